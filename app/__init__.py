@@ -1,0 +1,1 @@
+"""The Fiedler Tree Studio desktop application and command line."""

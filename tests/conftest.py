@@ -1,0 +1,31 @@
+"""Shared fixtures: where the shared test meshes are, and seeded randomness."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_MESHES = Path(os.environ.get("FIEDLER_SHARED_MESHES", REPO.parent / "shared" / "meshes"))
+
+
+def shared_mesh(kind: str, name: str) -> Path:
+    """Path of a shared test mesh, skipping the test when ``../shared`` is absent.
+
+    Under CI (``CI=true``) the shared meshes must be there, so their absence fails.
+    """
+    path = SHARED_MESHES / kind / name
+    if not path.exists():
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(f"CI needs the shared test mesh {path}, which is missing")
+        pytest.skip(f"shared test mesh {path} is not available (no ../shared here)")
+    return path
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A generator seeded the same way in every test."""
+    return np.random.default_rng(20260612)

@@ -1,0 +1,1 @@
+"""Reusable Qt and pyvista widgets of Fiedler Tree Studio."""

@@ -1,0 +1,227 @@
+"""The Fiedler tree: the refined mesh, the finest label of every triangle, and per-node data.
+
+Nodes carry heap labels: the root is 1 (level 0) and node ``k`` at level ``j`` has the
+children ``2k`` and ``2k + 1`` at level ``j + 1``; node ``k`` is at level
+``floor(log2(k))``. Per-node arrays are indexed by the label itself, so they have
+length ``2 ** (levels + 1)`` and entry 0 is unused.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class StopReason(enum.IntEnum):
+    """Why a node was not split (``NONE`` for nodes that were split)."""
+
+    NONE = 0
+    MAX_LEVEL = 1  #: the requested number of levels was reached
+    TOO_FEW_TRIANGLES = 2  #: fewer triangles than the builder's minimum
+    NO_SIGN_CHANGE = 3  #: the Fiedler vector did not change sign (nothing to cut)
+    SOLVER_FAILED = 4  #: the eigen solve gave no usable vector
+    EMPTY_SIDE = 5  #: one side of the cut had no area
+    CANCELLED = 6  #: the build was stopped before this node was reached
+
+
+class SplitKind(enum.IntEnum):
+    """How a node that was split was split."""
+
+    NONE = 0
+    FIEDLER = 1  #: exact cut along the zero set of the Fiedler vector
+    COMPONENTS = 2  #: the patch was disconnected: its components were grouped in two
+
+
+def level_of(labels: np.ndarray) -> np.ndarray:
+    """Level of each heap label.
+
+    Parameters
+    ----------
+    labels : (n,) int64
+        Heap labels, all >= 1.
+
+    Returns
+    -------
+    (n,) int64
+        ``floor(log2(label))``.
+    """
+    labels = np.asarray(labels, dtype=np.int64)
+    # frexp is exact for integers below 2**53: label = m * 2**e with 0.5 <= m < 1.
+    return np.frexp(labels.astype(np.float64))[1].astype(np.int64) - 1
+
+
+def ancestor_at(labels: np.ndarray, level: int) -> np.ndarray:
+    """Label of each node's ancestor at ``level`` (the node itself when it is coarser).
+
+    Parameters
+    ----------
+    labels : (n,) int64
+        Heap labels.
+    level : int
+        The level to read at, >= 0.
+
+    Returns
+    -------
+    (n,) int64
+        ``label >> (level_of(label) - level)`` where the node is deeper than
+        ``level``, else ``label``: a branch that ended above ``level`` keeps its leaf.
+    """
+    labels = np.asarray(labels, dtype=np.int64)
+    shift = np.maximum(level_of(labels) - int(level), 0)
+    return labels >> shift
+
+
+@dataclass(frozen=True, eq=False)
+class FiedlerTree:
+    """A built Fiedler tree (immutable: every array is read-only).
+
+    Attributes
+    ----------
+    vertices : (nv, 3) float64
+        Vertices of the refined mesh. The first ``n_input_vertices`` rows are the
+        input vertices, unchanged; the others lie on nodal lines.
+    faces : (nf, 3) int64
+        Triangles of the refined mesh, oriented as the input.
+    labels : (nf,) int64
+        Finest heap label of every refined triangle (its leaf).
+    input_faces : (nf0, 3) int64
+        Triangles of the input mesh (indices into the first ``n_input_vertices``).
+    levels : int
+        Number of levels requested; nodes exist at levels ``0 .. levels``.
+    node_area : (2 ** (levels + 1),) float64
+        Surface area of every node's patch; 0 where the node does not exist.
+    node_eigenvalue : (2 ** (levels + 1),) float64
+        Fiedler eigenvalue of every node that was solved; NaN elsewhere.
+    node_nodal_length : (2 ** (levels + 1),) float64
+        Length of the cut that split the node; 0 for nodes not cut.
+    node_split : (2 ** (levels + 1),) bool
+        Whether the node has children.
+    node_split_kind : (2 ** (levels + 1),) int8
+        A :class:`SplitKind` for every node.
+    node_reason : (2 ** (levels + 1),) int8
+        A :class:`StopReason` for every existing node that was not split.
+    level_seconds : (levels,) float64
+        Wall time spent splitting each level (level ``j`` makes level ``j + 1``).
+    seed : int
+        Seed of the random perturbation of near-zero Fiedler values.
+    source : str
+        Name of the input (a file path, or a description).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    labels: np.ndarray
+    input_faces: np.ndarray
+    levels: int
+    node_area: np.ndarray
+    node_eigenvalue: np.ndarray
+    node_nodal_length: np.ndarray
+    node_split: np.ndarray
+    node_split_kind: np.ndarray
+    node_reason: np.ndarray
+    level_seconds: np.ndarray
+    seed: int = 0
+    source: str = ""
+    n_input_vertices: int = field(default=0)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "vertices", "faces", "labels", "input_faces", "node_area", "node_eigenvalue",
+            "node_nodal_length", "node_split", "node_split_kind", "node_reason", "level_seconds",
+        ):
+            array = np.array(getattr(self, name), copy=True)
+            array.setflags(write=False)
+            object.__setattr__(self, name, array)
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def n_nodes(self) -> int:
+        """Length of the per-node arrays, ``2 ** (levels + 1)``."""
+        return int(self.node_area.shape[0])
+
+    @property
+    def node_exists(self) -> np.ndarray:
+        """(n_nodes,) bool: whether each heap label is a node of the tree."""
+        return self.node_area > 0
+
+    @property
+    def depth(self) -> int:
+        """Deepest level that has at least one node."""
+        return int(level_of(self.labels).max()) if self.labels.size else 0
+
+    def labels_at(self, level: int) -> np.ndarray:
+        """Heap label of every refined triangle at ``level``.
+
+        Returns
+        -------
+        (nf,) int64
+            The triangle's ancestor at ``level``; where its branch ended above
+            ``level``, its leaf label.
+        """
+        return ancestor_at(self.labels, level)
+
+    def patches_at(self, level: int) -> np.ndarray:
+        """Sorted labels of the patches that cover the surface at ``level``.
+
+        Returns
+        -------
+        (p,) int64
+        """
+        return np.unique(self.labels_at(level))
+
+    def nodes_at(self, level: int) -> np.ndarray:
+        """Sorted labels of the nodes that exist exactly at ``level``.
+
+        Returns
+        -------
+        (p,) int64
+        """
+        lo, hi = 1 << level, min(1 << (level + 1), self.n_nodes)
+        if lo >= self.n_nodes:
+            return np.zeros(0, dtype=np.int64)
+        return lo + np.flatnonzero(self.node_exists[lo:hi]).astype(np.int64)
+
+    def face_areas(self) -> np.ndarray:
+        """Area of every refined triangle, (nf,) float64."""
+        v = self.vertices
+        f = self.faces
+        return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+
+    @property
+    def input_vertices(self) -> np.ndarray:
+        """(n_input_vertices, 3) float64: the input mesh's vertices."""
+        return self.vertices[: self.n_input_vertices]
+
+    def summary(self) -> dict:
+        """Counts per level, for ``fiedler info`` and the statistics panel."""
+        rows = []
+        for level in range(self.levels + 1):
+            nodes = self.nodes_at(level)
+            patches = self.patches_at(level)
+            split = nodes[self.node_split[nodes]] if nodes.size else nodes
+            ratio = np.zeros(0)
+            if split.size and level < self.levels:
+                a = self.node_area[2 * split]
+                b = self.node_area[2 * split + 1]
+                ratio = np.minimum(a, b) / np.maximum(a, b)
+            rows.append({
+                "level": level,
+                "nodes": int(nodes.size),
+                "patches": int(patches.size),
+                "split": int(split.size),
+                "balance_median": float(np.median(ratio)) if ratio.size else None,
+                "balance_min": float(ratio.min()) if ratio.size else None,
+                "seconds": float(self.level_seconds[level]) if level < len(self.level_seconds) else None,
+            })
+        return {
+            "source": self.source,
+            "input": {"V": int(self.n_input_vertices), "F": int(self.input_faces.shape[0])},
+            "refined": {"V": int(self.vertices.shape[0]), "F": int(self.faces.shape[0])},
+            "levels": int(self.levels),
+            "depth": self.depth,
+            "seed": int(self.seed),
+            "seconds": float(np.sum(self.level_seconds)),
+            "per_level": rows,
+        }

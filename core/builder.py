@@ -1,0 +1,458 @@
+"""Build the Fiedler tree of a surface, one whole level at a time (paper, section 3.1).
+
+Every level solves the Fiedler vectors of all its patches together
+(:mod:`fiedler.core.eigen`), cuts all of them along their zero sets in one
+vectorised pass (:mod:`fiedler.core.cut`) and relabels the triangles: the child of
+larger area of node ``k`` is ``2k``, the other ``2k + 1``.
+
+Details that keep the tree well defined:
+
+- Near-zero values: where a cut would pass within ``NEAR_ZERO`` of an edge's
+  length from a vertex, that vertex's value is pushed away from zero, keeping its
+  sign, by a seeded random factor (section 3.1), so cuts leave no slivers.
+- Fragments: when a cut leaves a child in several pieces, the pieces other than
+  its largest are given to the sibling they touch, so children stay connected.
+- Disconnected patches (a mesh of several components, or a fragment that touches
+  no sibling) are split by grouping their components in two of similar area.
+- Patches with fewer than ``MIN_FACES`` triangles are not split.
+
+The build is a generator (:func:`iter_build`) that yields a :class:`Progress`
+after every step and a snapshot of the tree after every level; closing it cancels
+the build between two steps. :func:`build_tree` drives it to the end.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Generator
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from fiedler.core.cut import cut_mesh
+from fiedler.core.eigen import block_fiedler
+from fiedler.core.errors import BuildCancelled, FiedlerError
+from fiedler.core.operators import face_areas, laplacian
+from fiedler.core.tree import FiedlerTree, SplitKind, StopReason
+
+MIN_FACES = 2
+NEAR_ZERO = 0.05
+MAX_LEVELS = 24
+
+
+@dataclass(frozen=True)
+class Progress:
+    """One step of a build.
+
+    Attributes
+    ----------
+    level : int
+        The level being split (its children are at ``level + 1``).
+    nodes_done : int
+        Nodes of this level handled so far.
+    nodes_total : int
+        Nodes of this level to handle.
+    fraction : float
+        Estimated fraction of the whole build done, in [0, 1].
+    stage : str
+        ``"solve"``, ``"cut"`` or ``"level done"``.
+    elapsed : float
+        Seconds since the build started.
+    tree : FiedlerTree or None
+        After each finished level: the tree of the levels done so far.
+    """
+
+    level: int
+    nodes_done: int
+    nodes_total: int
+    fraction: float
+    stage: str
+    elapsed: float
+    tree: FiedlerTree | None = None
+
+
+def build_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
+               progress: Callable[[Progress], object] | None = None,
+               cancel: Callable[[], bool] | None = None, source: str = "") -> FiedlerTree:
+    """Build the Fiedler tree of a mesh to ``levels`` levels.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64
+        A manifold triangle mesh (open boundaries and several components are fine).
+    levels : int
+        Number of levels below the root, 0 to ``MAX_LEVELS``.
+    seed : int
+        Seed of the near-zero perturbation; the same input and seed give the same tree.
+    progress : callable, optional
+        Called with every :class:`Progress`.
+    cancel : callable, optional
+        Polled between steps; when it returns True the build raises :class:`BuildCancelled`.
+    source : str
+        Name of the input, stored in the tree.
+
+    Returns
+    -------
+    FiedlerTree
+    """
+    gen = iter_build(vertices, faces, levels, seed=seed, source=source)
+    try:
+        while True:
+            step = next(gen)
+            if progress is not None:
+                progress(step)
+            if cancel is not None and cancel():
+                gen.close()
+                raise BuildCancelled()
+    except StopIteration as stop:
+        return stop.value
+
+
+def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
+               source: str = "") -> Generator[Progress, None, FiedlerTree]:
+    """Generator form of :func:`build_tree`: yields progress, returns the tree."""
+    V = np.ascontiguousarray(vertices, dtype=np.float64)
+    F = np.ascontiguousarray(faces, dtype=np.int64)
+    _check_input(V, F, levels)
+    start = time.perf_counter()
+    state = _State(V, F, levels, seed, source)
+    total_work = float(sum(2.0 ** (0.35 * j) for j in range(levels))) or 1.0
+    done_work = 0.0
+    for level in range(levels):
+        t0 = time.perf_counter()
+        candidates = state.candidates(level)
+        n_total = len(candidates)
+        yield Progress(level, 0, n_total, done_work / total_work, "solve", time.perf_counter() - start)
+        plan = state.solve(level, candidates)
+        yield Progress(level, plan.n_solved, n_total, (done_work + 0.6 * 2.0 ** (0.35 * level)) / total_work,
+                       "cut", time.perf_counter() - start)
+        state.cut(level, plan)
+        state.level_seconds[level] = time.perf_counter() - t0
+        done_work += 2.0 ** (0.35 * level)
+        yield Progress(level, n_total, n_total, done_work / total_work, "level done",
+                       time.perf_counter() - start, tree=state.snapshot(level + 1))
+    return state.snapshot(levels)
+
+
+def _check_input(V: np.ndarray, F: np.ndarray, levels: int) -> None:
+    if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
+        raise FiedlerError("the mesh must have (n, 3) vertices and (m, 3) triangles")
+    if len(F) == 0:
+        raise FiedlerError("the mesh has no triangles")
+    if not np.isfinite(V).all():
+        raise FiedlerError("the mesh has non-finite vertex coordinates")
+    if F.min() < 0 or F.max() >= len(V):
+        raise FiedlerError("a triangle refers to a vertex that does not exist")
+    if not 0 <= int(levels) <= MAX_LEVELS:
+        raise FiedlerError(f"the number of levels must be between 0 and {MAX_LEVELS}, not {levels}")
+
+
+@dataclass
+class _Plan:
+    """What one level does to each candidate patch."""
+
+    fiedler: np.ndarray  # labels cut by their Fiedler vector
+    components: np.ndarray  # labels split by grouping components
+    corner_values: np.ndarray  # (nf, 3) values on triangles of `fiedler` patches
+    n_solved: int
+
+
+class _State:
+    """The mutable mesh, labels and node arrays of a build in progress."""
+
+    def __init__(self, V: np.ndarray, F: np.ndarray, levels: int, seed: int, source: str) -> None:
+        self.V = V
+        self.F = F
+        self.input_faces = F.copy()
+        self.n_input_vertices = len(V)
+        self.levels = int(levels)
+        self.seed = int(seed)
+        self.source = source
+        self.labels = np.ones(len(F), dtype=np.int64)
+        n = 1 << (self.levels + 1)
+        self.area = np.zeros(n)
+        self.eigenvalue = np.full(n, np.nan)
+        self.nodal_length = np.zeros(n)
+        self.split = np.zeros(n, dtype=bool)
+        self.split_kind = np.zeros(n, dtype=np.int8)
+        self.reason = np.zeros(n, dtype=np.int8)
+        self.level_seconds = np.zeros(self.levels)
+        self.face_area = face_areas(V, F)
+        self.area[1] = self.face_area.sum()
+        self.reason[1] = StopReason.MAX_LEVEL if self.levels == 0 else StopReason.NONE
+        self.component = _components(F, self.labels, len(V))
+
+    # ----------------------------------------------------------------- levels
+    def candidates(self, level: int) -> np.ndarray:
+        """Labels of the patches at ``level`` that still have triangles."""
+        lo = 1 << level
+        live = self.labels[(self.labels >= lo) & (self.labels < 2 * lo)]
+        return np.unique(live)
+
+    def solve(self, level: int, candidates: np.ndarray) -> _Plan:
+        """Classify the candidates and solve the Fiedler vectors of the connected ones."""
+        labels = self.labels
+        lo = 1 << level
+        at_level = (labels >= lo) & (labels < 2 * lo)
+        counts = np.bincount(labels[at_level] - lo, minlength=lo)
+        few = candidates[counts[candidates - lo] < MIN_FACES]
+        self.reason[few] = StopReason.TOO_FEW_TRIANGLES
+
+        # Components per patch: a patch in several pieces is split by grouping them.
+        comp = self.component
+        pairs = np.unique(np.stack([labels[at_level], comp[at_level]], 1), axis=0)
+        n_comp = np.bincount(pairs[:, 0] - lo, minlength=lo)
+        multi = candidates[(n_comp[candidates - lo] > 1) & (counts[candidates - lo] >= MIN_FACES)]
+        fiedler = candidates[(n_comp[candidates - lo] == 1) & (counts[candidates - lo] >= MIN_FACES)]
+
+        corner_values = np.zeros((len(self.F), 3))
+        if fiedler.size:
+            is_fiedler = np.zeros(2 * lo, dtype=bool)
+            is_fiedler[fiedler] = True
+            act = np.flatnonzero(at_level & is_fiedler[np.minimum(labels, 2 * lo - 1)])
+            Fa = self.F[act]
+            pa = labels[act]
+            nv = len(self.V)
+            key = pa[:, None] * nv + Fa
+            ukey, rows = np.unique(key.ravel(), return_inverse=True)
+            rows = rows.reshape(-1, 3)
+            block_label = ukey // nv
+            vertex = ukey % nv
+            starts = np.flatnonzero(np.r_[True, block_label[1:] != block_label[:-1]])
+            ptr = np.r_[starts, len(ukey)]
+            L, mass = laplacian(self.V, Fa, corner_rows=rows, n=len(ukey))
+            sol = block_fiedler(L, mass, ptr, self.V[vertex], seed=self.seed + 7919 * level)
+            labels_b = block_label[starts]
+            self.eigenvalue[labels_b] = sol.eigenvalues
+            values = sol.vectors.copy()
+            bad = ~sol.ok
+            if bad.any():
+                self.reason[labels_b[bad]] = StopReason.SOLVER_FAILED
+                fiedler = np.setdiff1d(fiedler, labels_b[bad])
+            values = _push_from_zero(values, rows, np.random.default_rng([self.seed, level]))
+            corner_values[act] = values[rows]
+        return _Plan(fiedler, multi, corner_values, int(fiedler.size + multi.size))
+
+    def cut(self, level: int, plan: _Plan) -> None:
+        """Cut the Fiedler patches, group the disconnected ones, relabel, record node data."""
+        lo = 1 << level
+        labels = self.labels
+        is_f = np.zeros(2 * lo, dtype=bool)
+        is_f[plan.fiedler] = True
+        at_level = (labels >= lo) & (labels < 2 * lo)
+        active = at_level & is_f[np.minimum(labels, 2 * lo - 1)]
+
+        result = cut_mesh(self.V, self.F, labels, plan.corner_values, active)
+        self.V, self.F = result.vertices, result.faces
+        parent = result.parent
+        labels = labels[parent]
+        side = result.side
+        self.face_area = face_areas(self.V, self.F)
+        chord = np.bincount(self.labels[active], weights=result.chord_length[active], minlength=2 * lo)
+
+        # Child order: the side of larger area becomes 2k.
+        cut_faces = side != 0
+        k = labels[cut_faces]
+        pos_area = np.bincount(k, weights=np.where(side[cut_faces] > 0, self.face_area[cut_faces], 0.0),
+                               minlength=2 * lo)
+        neg_area = np.bincount(k, weights=np.where(side[cut_faces] < 0, self.face_area[cut_faces], 0.0),
+                               minlength=2 * lo)
+        first_is_pos = pos_area >= neg_area
+        child = 2 * k + np.where((side[cut_faces] > 0) == first_is_pos[k], 0, 1)
+        new_labels = labels.copy()
+        new_labels[cut_faces] = child
+
+        # A patch whose function kept one sign is not cut after all.
+        empty = plan.fiedler[(pos_area[plan.fiedler] <= 0) | (neg_area[plan.fiedler] <= 0)]
+        if empty.size:
+            undo = np.isin(labels, empty) & cut_faces
+            new_labels[undo] = labels[undo]
+            self.reason[empty] = StopReason.NO_SIGN_CHANGE
+
+        # Disconnected patches: group their components into two halves of similar area.
+        comp_before = self.component[parent]
+        if plan.components.size:
+            grouped = _group_components(labels, comp_before, self.face_area, plan.components)
+            mask = np.isin(labels, plan.components)
+            new_labels[mask] = 2 * labels[mask] + grouped[mask]
+
+        cut_ok = np.setdiff1d(plan.fiedler, empty)
+        new_labels = _absorb_fragments(self.F, new_labels, self.face_area, len(self.V), cut_ok)
+        new_labels = _larger_first(new_labels, self.face_area, cut_ok)
+        self.labels = new_labels
+        self.component = _components(self.F, new_labels, len(self.V))
+
+        split_nodes = np.concatenate([cut_ok, plan.components])
+        self.split[split_nodes] = True
+        self.split_kind[cut_ok] = SplitKind.FIEDLER
+        self.split_kind[plan.components] = SplitKind.COMPONENTS
+        self.nodal_length[cut_ok] = chord[cut_ok]
+        child_area = np.bincount(new_labels, weights=self.face_area, minlength=4 * lo)
+        children = np.concatenate([2 * split_nodes, 2 * split_nodes + 1])
+        self.area[children] = child_area[children]
+        if level + 1 == self.levels:
+            self.reason[children] = StopReason.MAX_LEVEL
+
+    def snapshot(self, done_levels: int) -> FiedlerTree:
+        """The tree of the first ``done_levels`` levels (deeper arrays cut off)."""
+        n = 1 << (done_levels + 1)
+        reason = self.reason[:n].copy()
+        lo = 1 << done_levels
+        last = np.arange(lo, n)
+        if done_levels < self.levels:
+            exists = self.area[last] > 0
+            reason[last[exists & (reason[last] == StopReason.NONE)]] = StopReason.MAX_LEVEL
+        return FiedlerTree(
+            vertices=self.V, faces=self.F, labels=self.labels, input_faces=self.input_faces,
+            levels=done_levels, node_area=self.area[:n], node_eigenvalue=self.eigenvalue[:n],
+            node_nodal_length=self.nodal_length[:n], node_split=self.split[:n],
+            node_split_kind=self.split_kind[:n], node_reason=reason,
+            level_seconds=self.level_seconds[:done_levels], seed=self.seed, source=self.source,
+            n_input_vertices=self.n_input_vertices,
+        )
+
+
+def _push_from_zero(values: np.ndarray, rows: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Move values away from zero where a cut would pass too close to a vertex.
+
+    Parameters
+    ----------
+    values : (n,) float64
+        Fiedler values per (patch, vertex) row.
+    rows : (m, 3) int64
+        Row of every corner of the patches' triangles.
+    rng : numpy.random.Generator
+        Source of the random factors (seeded by the caller).
+
+    Returns
+    -------
+    (n,) float64
+        Values with no zero, and with every crossed edge cut at least
+        ``NEAR_ZERO`` of its length away from both ends.
+    """
+    values = values.copy()
+    zero = values == 0
+    if zero.any():
+        values[zero] = rng.choice([-1.0, 1.0], size=int(zero.sum())) * 1e-12
+    for _ in range(3):
+        a = rows.ravel()
+        b = rows[:, [1, 2, 0]].ravel()
+        fa, fb = values[a], values[b]
+        crossing = (fa > 0) != (fb > 0)
+        t = np.abs(fa) / (np.abs(fa) + np.abs(fb))
+        close = crossing & (t < NEAR_ZERO)
+        if not close.any():
+            break
+        need = np.zeros(len(values))
+        np.maximum.at(need, a[close], np.abs(fb[close]) * NEAR_ZERO / (1.0 - NEAR_ZERO))
+        grow = np.flatnonzero(need > 0)
+        factor = rng.uniform(1.0, 1.5, size=grow.size)
+        values[grow] = np.sign(values[grow]) * np.maximum(np.abs(values[grow]), need[grow] * factor)
+    return values
+
+
+def _face_pairs(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of triangles sharing an edge (each interior edge once)."""
+    a = F.ravel()
+    b = F[:, [1, 2, 0]].ravel()
+    key = np.minimum(a, b) * n + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    same = np.flatnonzero(ks[1:] == ks[:-1])
+    return order[same] // 3, order[same + 1] // 3
+
+
+def _components(F: np.ndarray, labels: np.ndarray, n: int) -> np.ndarray:
+    """Connected component of every triangle within its own patch, (m,) int64."""
+    f1, f2 = _face_pairs(F, n)
+    keep = labels[f1] == labels[f2]
+    m = len(F)
+    graph = sp.coo_matrix((np.ones(int(keep.sum()), dtype=np.int8), (f1[keep], f2[keep])), shape=(m, m))
+    _, comp = connected_components(graph, directed=False)
+    return comp.astype(np.int64)
+
+
+def _group_components(labels: np.ndarray, comp: np.ndarray, area: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """0/1 per triangle: the group of its component, for patches in ``nodes``.
+
+    The components of a patch are taken by decreasing area and each is given to the
+    lighter group; the heavier group is 0 (it becomes child ``2k``).
+    """
+    out = np.zeros(len(labels), dtype=np.int64)
+    mask = np.isin(labels, nodes)
+    idx = np.flatnonzero(mask)
+    pairs, inv = np.unique(np.stack([labels[idx], comp[idx]], 1), axis=0, return_inverse=True)
+    inv = inv.ravel()
+    comp_area = np.bincount(inv, weights=area[idx])
+    group = np.zeros(len(pairs), dtype=np.int64)
+    for node in np.unique(pairs[:, 0]):
+        members = np.flatnonzero(pairs[:, 0] == node)
+        members = members[np.lexsort((members, -comp_area[members]))]
+        load = [0.0, 0.0]
+        for mbr in members:
+            g = 0 if load[0] <= load[1] else 1
+            group[mbr] = g
+            load[g] += comp_area[mbr]
+        if load[1] > load[0]:
+            group[members] = 1 - group[members]
+    out[idx] = group[inv]
+    return out
+
+
+def _larger_first(labels: np.ndarray, area: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """Swap the children of ``nodes`` where ``2k + 1`` ended up larger than ``2k``."""
+    if nodes.size == 0:
+        return labels
+    child_area = np.bincount(labels, weights=area, minlength=2 * int(nodes.max()) + 2)
+    swap = np.zeros(len(child_area) // 2 + 1, dtype=bool)
+    swap[nodes] = child_area[2 * nodes + 1] > child_area[2 * nodes]
+    flip = swap[np.minimum(labels >> 1, len(swap) - 1)] & (labels >= 2 * nodes.min())
+    out = labels.copy()
+    out[flip] = labels[flip] ^ 1
+    return out
+
+
+def _absorb_fragments(F: np.ndarray, labels: np.ndarray, area: np.ndarray, n: int, cut_nodes: np.ndarray
+                      ) -> np.ndarray:
+    """Give every piece of a freshly cut child, other than its largest, to its sibling.
+
+    Only pieces that share an edge with the sibling move; the others stay (and the
+    child is split by components at the next level).
+    """
+    if cut_nodes.size == 0:
+        return labels
+    is_child = np.isin(labels >> 1, cut_nodes)
+    f1, f2 = _face_pairs(F, n)
+    keep = (labels[f1] == labels[f2]) & is_child[f1]
+    m = len(F)
+    graph = sp.coo_matrix((np.ones(int(keep.sum()), dtype=np.int8), (f1[keep], f2[keep])), shape=(m, m))
+    n_comp, comp = connected_components(graph, directed=False)
+    idx = np.flatnonzero(is_child)
+    comp_area = np.bincount(comp[idx], weights=area[idx], minlength=n_comp)
+    comp_label = np.zeros(n_comp, dtype=np.int64)
+    comp_label[comp[idx]] = labels[idx]
+    # Largest piece of every child label.
+    order = np.lexsort((-comp_area[comp[idx]], labels[idx]))
+    lab_sorted = labels[idx][order]
+    head = np.r_[True, lab_sorted[1:] != lab_sorted[:-1]]
+    largest = np.zeros(n_comp, dtype=bool)
+    largest[comp[idx][order][head]] = True
+    small = np.zeros(n_comp, dtype=bool)
+    small[np.unique(comp[idx])] = True
+    small &= ~largest
+    if not small.any():
+        return labels
+    # A small piece moves if it touches its sibling across an edge.
+    sibling = labels ^ 1
+    touch = (labels[f2] == sibling[f1]) & small[comp[f1]] & is_child[f1]
+    touch2 = (labels[f1] == sibling[f2]) & small[comp[f2]] & is_child[f2]
+    movable = np.zeros(n_comp, dtype=bool)
+    movable[comp[f1[touch]]] = True
+    movable[comp[f2[touch2]]] = True
+    move = is_child & movable[comp]
+    out = labels.copy()
+    out[move] = labels[move] ^ 1
+    return out

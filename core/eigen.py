@@ -1,0 +1,240 @@
+"""Fiedler vectors of many patches at once.
+
+Every level of the tree solves ``L f = lambda M f`` on each of its patches, where
+``L`` and ``M`` are block diagonal (one block per patch, rows contiguous). The
+smallest eigenvalue of a connected patch is 0 (constant vector); the Fiedler
+vector is the eigenvector of the next one.
+
+Two solvers share the work, chosen per block size:
+
+- small blocks (the thousands of tiny patches of the deep levels) are padded to
+  a few common sizes and solved with one batched dense ``numpy.linalg.eigh`` per
+  size, on the symmetric form ``M^-1/2 L M^-1/2``;
+- large blocks are solved together by inverse subspace iteration: one sparse LU
+  factorisation of ``L + delta M`` for all of them, a block of start vectors
+  made of the centred coordinate functions (a good guess for the first
+  eigenfunctions of a surface patch) and a seeded random one, the constant
+  removed M-orthogonally, and a Rayleigh-Ritz step per block, all vectorised
+  over blocks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.linalg import lapack
+
+#: Largest block solved densely; larger ones go to the sparse iteration.
+DENSE_MAX = 128
+_DENSE_SIZES = (4, 6, 8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48, 56, 64, 80, 96, 112, 128, 160, 192, 256)
+#: Up to this padded size one batched ``eigh`` is fastest; above it, LAPACK's
+#: ``dsyevr`` asked for the two smallest pairs only, block by block.
+_BATCH_MAX = 16
+_SUBSPACE = 4
+
+
+@dataclass(frozen=True)
+class BlockSolution:
+    """Fiedler vectors of a block-diagonal problem.
+
+    Attributes
+    ----------
+    vectors : (n,) float64
+        The Fiedler vector of every block, on that block's rows, scaled so that
+        its largest absolute value is 1.
+    eigenvalues : (b,) float64
+        The Fiedler eigenvalue of every block (NaN where the solve failed).
+    ok : (b,) bool
+        Whether the block's vector is usable (finite, converged or close).
+    iterations : int
+        Sparse iterations done (0 when every block was dense).
+    """
+
+    vectors: np.ndarray
+    eigenvalues: np.ndarray
+    ok: np.ndarray
+    iterations: int
+
+
+def block_fiedler(L: sp.csr_matrix, mass: np.ndarray, ptr: np.ndarray, points: np.ndarray, seed: int = 0,
+                  dense_max: int = DENSE_MAX, tol: float = 1e-6, max_iter: int = 60) -> BlockSolution:
+    """Fiedler vector of every diagonal block of ``L f = lambda diag(mass) f``.
+
+    Parameters
+    ----------
+    L : (n, n) scipy.sparse matrix of float64
+        Block-diagonal stiffness matrix; block ``b`` holds rows ``ptr[b]:ptr[b+1]``.
+    mass : (n,) float64
+        Lumped mass of every row, all positive.
+    ptr : (b + 1,) int64
+        Row offsets of the blocks, increasing, ``ptr[0] == 0``, ``ptr[-1] == n``.
+    points : (n, 3) float64
+        Position of the vertex of every row (used for the start vectors).
+    seed : int
+        Seed of the random start vector.
+    dense_max : int
+        Blocks with at most this many rows are solved densely.
+    tol : float
+        Relative residual at which a sparse block counts as converged.
+    max_iter : int
+        Bound on the sparse iterations.
+
+    Returns
+    -------
+    BlockSolution
+    """
+    ptr = np.asarray(ptr, dtype=np.int64)
+    n_blocks = len(ptr) - 1
+    sizes = np.diff(ptr)
+    block_of_row = np.repeat(np.arange(n_blocks), sizes)
+    vectors = np.zeros(len(mass))
+    eigenvalues = np.full(n_blocks, np.nan)
+    ok = np.zeros(n_blocks, dtype=bool)
+    iterations = 0
+    L = sp.csr_matrix(L)
+    coo = L.tocoo()
+
+    dense = (sizes <= min(dense_max, _DENSE_SIZES[-1])) & (sizes >= 2)
+    if dense.any():
+        _solve_dense(coo, mass, ptr, sizes, block_of_row, np.flatnonzero(dense), vectors, eigenvalues)
+    big = np.flatnonzero(~dense & (sizes >= 2))
+    if big.size:
+        iterations = _solve_sparse(L, mass, ptr, sizes, big, points, seed, tol, max_iter, vectors, eigenvalues)
+
+    # Canonical scale: largest absolute value 1 per block.
+    peak = np.zeros(n_blocks)
+    np.maximum.at(peak, block_of_row, np.abs(vectors))
+    good = np.isfinite(eigenvalues) & (peak > 0)
+    scale = np.where(good, peak, 1.0)
+    vectors = vectors / scale[block_of_row]
+    vectors[~good[block_of_row]] = 0.0
+    ok[:] = good
+    return BlockSolution(vectors=vectors, eigenvalues=eigenvalues, ok=ok, iterations=iterations)
+
+
+def _solve_dense(coo: sp.coo_matrix, mass: np.ndarray, ptr: np.ndarray, sizes: np.ndarray,
+                 block_of_row: np.ndarray, blocks: np.ndarray, vectors: np.ndarray,
+                 eigenvalues: np.ndarray) -> None:
+    """Batched dense solves of the blocks ``blocks``, grouped by padded size."""
+    bucket_sizes = np.array(_DENSE_SIZES)
+    bucket = np.searchsorted(bucket_sizes, sizes[blocks])
+    scale = 1.0 / np.sqrt(mass)
+    entry_block = block_of_row[coo.row]
+    for bi in np.unique(bucket):
+        s = int(bucket_sizes[bi])
+        members = blocks[bucket == bi]
+        slot_of_block = np.full(len(sizes), -1, dtype=np.int64)
+        slot_of_block[members] = np.arange(len(members))
+        slot = slot_of_block[entry_block]
+        keep = slot >= 0
+        r = coo.row[keep]
+        c = coo.col[keep]
+        base = ptr[entry_block[keep]]
+        values = coo.data[keep] * scale[r] * scale[c]
+        flat = (slot[keep] * s + (r - base)) * s + (c - base)
+        A = np.bincount(flat, weights=values, minlength=len(members) * s * s).reshape(len(members), s, s)
+        # Padding rows get a diagonal above every real eigenvalue (Gershgorin bound).
+        bound = 2.0 * np.abs(A).sum(axis=2).max() + 1.0
+        pad = np.arange(s)[None, :] >= sizes[members][:, None]
+        rows = ptr[members][:, None] + np.arange(s)[None, :]
+        valid = ~pad
+        if s <= _BATCH_MAX:
+            A[:, np.arange(s), np.arange(s)] += np.where(pad, bound, 0.0)
+            w, U = np.linalg.eigh(A)
+            eigenvalues[members] = w[:, 1]
+            vectors[rows[valid]] = U[:, :, 1][valid] * scale[rows[valid]]
+            continue
+        second = np.zeros((len(members), s))
+        for i, n in enumerate(sizes[members]):
+            w, z, _, _, info = lapack.dsyevr(A[i, :n, :n], compute_v=1, range="I", il=1, iu=2, overwrite_a=1)
+            if info == 0:
+                eigenvalues[members[i]] = w[1]
+                second[i, :n] = z[:, 1]
+        vectors[rows[valid]] = second[valid] * scale[rows[valid]]
+
+
+def _solve_sparse(L: sp.csr_matrix, mass: np.ndarray, ptr: np.ndarray, sizes: np.ndarray, blocks: np.ndarray,
+                  points: np.ndarray, seed: int, tol: float, max_iter: int, vectors: np.ndarray,
+                  eigenvalues: np.ndarray) -> int:
+    """Inverse subspace iteration on the union of the large blocks; returns the iteration count."""
+    rows = np.concatenate([np.arange(ptr[b], ptr[b + 1]) for b in blocks]) if len(blocks) < 64 else \
+        np.flatnonzero(np.isin(np.repeat(np.arange(len(sizes)), sizes), blocks))
+    nb = len(blocks)
+    local_sizes = sizes[blocks]
+    blk = np.repeat(np.arange(nb), local_sizes)
+    A = L[rows][:, rows].tocsc()
+    m = mass[rows]
+    block_area = np.bincount(blk, weights=m, minlength=nb)
+    # A tiny positive shift makes the matrix definite without moving the spectrum much.
+    delta = 1e-8 * np.bincount(blk, weights=A.diagonal(), minlength=nb) / block_area
+    K = (A + sp.diags(delta[blk] * m)).tocsc()
+    lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+
+    rng = np.random.default_rng(seed)
+    p = points[rows]
+    X = np.concatenate([p - _block_mean(p, m, blk, nb)[blk], rng.standard_normal((len(rows), _SUBSPACE - 3))], axis=1)
+    theta = np.full(nb, np.inf)
+    done = np.zeros(nb, dtype=bool)
+    it = 0
+    for it in range(1, max_iter + 1):
+        X = lu.solve(m[:, None] * X)
+        X -= _block_mean(X, m, blk, nb)[blk]
+        X, theta, residual = _rayleigh_ritz(A, X, m, blk, nb)
+        done = residual < tol
+        if done.all():
+            break
+    eigenvalues[blocks] = theta
+    vectors[rows] = X[:, 0]
+    return it
+
+
+def _block_mean(X: np.ndarray, m: np.ndarray, blk: np.ndarray, nb: int) -> np.ndarray:
+    """Mass-weighted mean of every column over every block, shape (nb, k)."""
+    X2 = X.reshape(len(X), -1)
+    total = np.bincount(blk, weights=m, minlength=nb)
+    out = np.stack([np.bincount(blk, weights=m * X2[:, j], minlength=nb) for j in range(X2.shape[1])], axis=1)
+    return out / total[:, None]
+
+
+def _block_gram(X: np.ndarray, Y: np.ndarray, blk: np.ndarray, nb: int) -> np.ndarray:
+    """Per-block ``X_b^T Y_b``, shape (nb, k, k)."""
+    k = X.shape[1]
+    G = np.empty((nb, k, k))
+    for i in range(k):
+        for j in range(i, k):
+            G[:, i, j] = np.bincount(blk, weights=X[:, i] * Y[:, j], minlength=nb)
+            G[:, j, i] = G[:, i, j]
+    return G
+
+
+def _rayleigh_ritz(A: sp.csc_matrix, X: np.ndarray, m: np.ndarray, blk: np.ndarray, nb: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ritz vectors (M-orthonormal, ascending) of every block's subspace.
+
+    Returns the new basis (n, k), the smallest Ritz value per block and the
+    relative residual of its Ritz vector.
+    """
+    k = X.shape[1]
+    AX = A @ X
+    GM = _block_gram(X, m[:, None] * X, blk, nb)
+    GA = _block_gram(X, AX, blk, nb)
+    # M-orthonormalise through an eigen-decomposition of the Gram matrix (robust to rank loss).
+    s, Q = np.linalg.eigh(GM)
+    floor = 1e-14 * s[:, -1:]
+    inv_sqrt = np.where(s > floor, 1.0 / np.sqrt(np.maximum(s, floor)), 0.0)
+    T = Q * inv_sqrt[:, None, :]
+    H = np.einsum("bji,bjk,bkl->bil", T, GA, T)
+    H[:, np.arange(k), np.arange(k)] += np.where(inv_sqrt == 0, 1e300, 0.0)
+    w, Z = np.linalg.eigh(H)
+    C = T @ Z
+    Xn = np.einsum("ij,ijk->ik", X, C[blk])
+    AXn = np.einsum("ij,ijk->ik", AX, C[blk])
+    theta = w[:, 0]
+    r = AXn[:, 0] - theta[blk] * m * Xn[:, 0]
+    rnorm = np.sqrt(np.bincount(blk, weights=r * r / m, minlength=nb))
+    scale = np.sqrt(np.bincount(blk, weights=AXn[:, 0] ** 2 / m, minlength=nb))
+    residual = rnorm / np.where(scale > 0, scale, 1.0)
+    return Xn, theta, residual

@@ -1,0 +1,120 @@
+"""Discrete Laplace-Beltrami operators: cotangent stiffness and barycentric lumped mass.
+
+The weak form of the Laplace-Beltrami eigenproblem on a triangle mesh is
+``L f = lambda M f`` with the cotangent stiffness matrix ``L`` (positive
+semi-definite, rows summing to zero) and the diagonal lumped mass matrix ``M``
+(a third of the area of every incident triangle, the barycentric dual area).
+Boundaries are free (Neumann): nothing is imposed on boundary vertices.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+
+def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area of every triangle.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64
+
+    Returns
+    -------
+    (m,) float64
+    """
+    p = vertices[faces]
+    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+
+
+def corner_cotangents(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cotangent of the angle at every triangle corner, and the triangle areas.
+
+    Returns
+    -------
+    cot : (m, 3) float64
+        ``cot[t, i]`` is the cotangent of the angle of triangle ``t`` at corner ``i``.
+    area : (m,) float64
+    """
+    p = vertices[faces]
+    e0 = p[:, 2] - p[:, 1]  # opposite corner 0
+    e1 = p[:, 0] - p[:, 2]
+    e2 = p[:, 1] - p[:, 0]
+    double_area = np.linalg.norm(np.cross(e2, -e1), axis=1)
+    safe = np.where(double_area > 0, double_area, 1.0)
+    cot = np.stack([
+        -np.einsum("ij,ij->i", e1, e2),
+        -np.einsum("ij,ij->i", e2, e0),
+        -np.einsum("ij,ij->i", e0, e1),
+    ], axis=1) / safe[:, None]
+    cot[double_area <= 0] = 0.0
+    return cot, 0.5 * double_area
+
+
+def stiffness_triplets(vertices: np.ndarray, faces: np.ndarray, corner_rows: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Off-diagonal cotangent weights and lumped masses, ready for assembly.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64
+    corner_rows : (m, 3) int64, optional
+        Matrix row of every triangle corner; ``faces`` when omitted. Giving each
+        patch its own copy of its vertices here assembles a block-diagonal
+        operator with free boundaries on every patch.
+
+    Returns
+    -------
+    rows, cols : (3 m,) int64
+        The two ends of every triangle edge (each edge once per triangle).
+    weights : (3 m,) float64
+        Half the cotangent of the angle opposite that edge.
+    corner_mass : (m,) float64
+        A third of each triangle's area, the lumped mass of each of its corners.
+    """
+    cot, area = corner_cotangents(vertices, faces)
+    idx = faces if corner_rows is None else corner_rows
+    rows = np.concatenate([idx[:, 1], idx[:, 2], idx[:, 0]])
+    cols = np.concatenate([idx[:, 2], idx[:, 0], idx[:, 1]])
+    weights = 0.5 * np.concatenate([cot[:, 0], cot[:, 1], cot[:, 2]])
+    return rows, cols, weights, area / 3.0
+
+
+def laplacian(vertices: np.ndarray, faces: np.ndarray, corner_rows: np.ndarray | None = None,
+              n: int | None = None) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Cotangent stiffness matrix and lumped mass diagonal.
+
+    Parameters
+    ----------
+    vertices : (nv, 3) float64
+    faces : (m, 3) int64
+    corner_rows : (m, 3) int64, optional
+        Matrix row of every corner (see :func:`stiffness_triplets`).
+    n : int, optional
+        Matrix size; ``len(vertices)`` by default.
+
+    Returns
+    -------
+    L : (n, n) scipy.sparse.csr_matrix of float64
+        Symmetric, positive semi-definite, every row sums to zero.
+    mass : (n,) float64
+        Diagonal of the lumped mass matrix; sums to the total area.
+    """
+    rows, cols, w, corner_mass = stiffness_triplets(vertices, faces, corner_rows)
+    idx = faces if corner_rows is None else corner_rows
+    size = len(vertices) if n is None else int(n)
+    L = _assemble(rows, cols, w, size)
+    mass = np.bincount(idx.ravel(), weights=np.repeat(corner_mass, 3), minlength=size)
+    return L, mass
+
+
+def _assemble(rows: np.ndarray, cols: np.ndarray, w: np.ndarray, size: int) -> sp.csr_matrix:
+    """Symmetric Laplacian from edge weights: ``-w`` off the diagonal, row sums on it."""
+    diag = np.bincount(rows, weights=w, minlength=size) + np.bincount(cols, weights=w, minlength=size)
+    r = np.concatenate([rows, cols, np.arange(size)])
+    c = np.concatenate([cols, rows, np.arange(size)])
+    v = np.concatenate([-w, -w, diag])
+    return sp.csr_matrix((v, (r, c)), shape=(size, size))

@@ -1,0 +1,64 @@
+"""Analytic eigenpairs: sphere, rectangle, and agreement of the dense and sparse solvers."""
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from fiedler.core import shapes
+from fiedler.core.eigen import block_fiedler
+from fiedler.core.operators import laplacian
+
+
+def _solve(v, f, **kw):
+    L, mass = laplacian(v, f)
+    return block_fiedler(L, mass, np.array([0, len(v)]), v, **kw)
+
+
+def test_unit_sphere_first_eigenvalue_is_two_with_multiplicity_three():
+    v, f = shapes.icosphere(4)
+    L, mass = laplacian(v, f)
+    w = np.sort(spla.eigsh(L, k=5, M=sp.diags(mass), sigma=-0.1, which="LM", return_eigenvectors=False))
+    assert abs(w[0]) < 1e-8
+    assert np.allclose(w[1:4], 2.0, rtol=0.02)
+    assert w[4] > 5.0  # next one is 6 (l = 2)
+    sol = _solve(v, f)
+    assert np.isclose(sol.eigenvalues[0], 2.0, rtol=0.02)
+
+
+def test_rectangle_fiedler_vector_is_cosine_along_long_side():
+    a, b = 2.0, 1.0
+    v, f = shapes.rectangle(a, b, 60, 30)
+    sol = _solve(v, f)
+    assert np.isclose(sol.eigenvalues[0], (np.pi / a) ** 2, rtol=0.01)
+    expected = np.cos(np.pi * v[:, 0] / a)
+    got = sol.vectors * np.sign(sol.vectors @ expected)
+    assert np.abs(got - expected).max() < 0.02
+
+
+def test_dense_and_sparse_paths_agree():
+    v, f = shapes.rectangle(1.5, 1.0, 9, 6)  # 70 vertices
+    dense = _solve(v, f, dense_max=128)
+    sparse = _solve(v, f, dense_max=8)
+    assert dense.iterations == 0 and sparse.iterations > 0
+    assert np.isclose(dense.eigenvalues[0], sparse.eigenvalues[0], rtol=1e-8)
+    s = np.sign(dense.vectors @ sparse.vectors)
+    assert np.abs(dense.vectors - s * sparse.vectors).max() < 1e-5
+
+
+def test_blocks_are_solved_independently():
+    parts = [shapes.rectangle(2.0, 1.0, 8, 4), shapes.rectangle(3.0, 1.0, 40, 12), shapes.icosphere(2)]
+    Ls, masses, points, ptr = [], [], [], [0]
+    for v, f in parts:
+        L, m = laplacian(v, f)
+        Ls.append(L), masses.append(m), points.append(v), ptr.append(ptr[-1] + len(v))
+    sol = block_fiedler(sp.block_diag(Ls).tocsr(), np.concatenate(masses), np.array(ptr), np.concatenate(points))
+    for i, (v, f) in enumerate(parts):
+        alone = _solve(v, f)
+        assert np.isclose(sol.eigenvalues[i], alone.eigenvalues[0], rtol=1e-8)
+    assert sol.ok.all()
+
+
+def test_same_seed_same_vectors():
+    v, f = shapes.ellipsoid(2.0, 1.0, 0.8, 3)
+    a, b = _solve(v, f, seed=3, dense_max=8), _solve(v, f, seed=3, dense_max=8)
+    assert np.array_equal(a.vectors, b.vectors)

@@ -7,11 +7,12 @@ import json
 import resource
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from fiedler.core.builder import MAX_LEVELS, Progress, build_tree
-from fiedler.core.errors import FiedlerError
+from fiedler.core.errors import ExportError, FiedlerError
 from fiedler.core.mesh_io import load_mesh, save_mesh
 from fiedler.core.tree import FiedlerTree
 from fiedler.core.treefile import load_tree, save_tree
@@ -58,6 +59,13 @@ def load_tree_or_mesh(path: str, levels: int, seed: int = 0, quiet: bool = True)
     return tree, list(mesh.repairs)
 
 
+def check_output_folder(path: str) -> None:
+    """Refuse, before any long work, an output whose folder does not exist."""
+    folder = Path(path).expanduser().resolve().parent
+    if not folder.is_dir():
+        raise ExportError(path, f"folder {folder} does not exist")
+
+
 def peak_rss_mb() -> float:
     """Peak resident memory of this process so far, in MiB."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -65,6 +73,7 @@ def peak_rss_mb() -> float:
 
 def _build(args: argparse.Namespace) -> int:
     start = time.perf_counter()
+    check_output_folder(args.output)
     mesh = load_mesh(args.mesh)
     if not args.json:
         for line in mesh.repairs:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import tempfile
 import zipfile
+from zlib import error as zlib_error
 from pathlib import Path
 
 import numpy as np
@@ -97,16 +98,17 @@ def load_tree(path: str | os.PathLike) -> FiedlerTree:
         raise TreeFileError(path, "is a folder, not a tree file")
     try:
         with open(path, "rb") as handle:
-            magic = handle.read(4)
+            if handle.read(4) != b"PK\x03\x04":
+                raise TreeFileError(path, "not a Fiedler tree file (not an .npz archive)")
+            handle.seek(0)
+            with np.load(handle, allow_pickle=False) as data:
+                content = {name: data[name] for name in data.files}
+    except TreeFileError:
+        raise
     except OSError as error:
-        raise TreeFileError(path, f"cannot read the file: {error.strerror}") from None
-    if magic != b"PK\x03\x04":
-        raise TreeFileError(path, "not a Fiedler tree file (not an .npz archive)")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            content = {name: data[name] for name in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as error:
-        raise TreeFileError(path, f"not a Fiedler tree file (cannot read it as .npz: {_short(error)})") from None
+        raise TreeFileError(path, f"cannot read the file: {error.strerror or _short(error)}") from None
+    except (ValueError, zipfile.BadZipFile, EOFError, KeyError, zlib_error) as error:
+        raise TreeFileError(path, f"not a Fiedler tree file or damaged ({_short(error)})") from None
     if "format" not in content or str(content["format"]) != FORMAT:
         raise TreeFileError(path, "not a Fiedler tree file (no 'fiedler-tree' marker)")
     version = int(content.get("version", -1))

@@ -1,0 +1,59 @@
+"""The build, labels and info sub-commands, run as a user runs them."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fiedler.core import shapes
+from fiedler.core.mesh_io import load_mesh, read_ply_face_property, save_mesh
+
+
+def fiedler(*args, check=True):
+    run = subprocess.run([sys.executable, "-m", "fiedler", *map(str, args)], capture_output=True, text=True)
+    if check:
+        assert run.returncode == 0, run.stderr
+    return run
+
+
+@pytest.fixture(scope="module")
+def torus_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cli") / "torus.ply"
+    save_mesh(path, *shapes.torus(1.0, 0.4, 40, 14))
+    return path
+
+
+def test_build_json_labels_and_info(torus_file, tmp_path):
+    tree = tmp_path / "torus.npz"
+    out = json.loads(fiedler("build", torus_file, "--levels", 5, "--seed", 3, "-o", tree, "--json").stdout)
+    assert out["input"] == {"V": 560, "F": 1120}
+    assert out["refined"]["F"] > out["input"]["F"]
+    assert out["levels"] == 5 and len(out["level_seconds"]) == 5
+    assert out["seconds"] > 0 and out["peak_rss_mb"] > 0
+    labels = tmp_path / "labels.ply"
+    fiedler("labels", tree, "--level", 3, "-o", labels)
+    patch = read_ply_face_property(labels, "patch")
+    assert len(patch) == out["refined"]["F"]
+    assert set(np.unique(patch)) == set(range(8, 16))
+    assert len(load_mesh(labels).faces) == out["refined"]["F"]
+    info = json.loads(fiedler("info", tree, "--json").stdout)
+    assert [row["patches"] for row in info["per_level"]] == [1, 2, 4, 8, 16, 32]
+    assert "level" in fiedler("info", tree).stdout
+
+
+def test_errors_are_one_line_with_nonzero_exit(tmp_path, torus_file):
+    empty = tmp_path / "empty.obj"
+    empty.write_text("")
+    run = fiedler("build", empty, "--levels", 2, "-o", tmp_path / "x.npz", check=False)
+    assert run.returncode != 0
+    assert run.stderr.count("\n") == 1 and "empty.obj" in run.stderr and "Traceback" not in run.stderr
+    run = fiedler("info", torus_file, check=False)
+    assert run.returncode != 0 and run.stderr.count("\n") == 1
+    tree = tmp_path / "t.npz"
+    fiedler("build", torus_file, "--levels", 2, "-o", tree)
+    run = fiedler("labels", tree, "--level", 7, "-o", tmp_path / "l.ply", check=False)
+    assert run.returncode != 0 and "outside the tree" in run.stderr
+    run = fiedler("build", torus_file, "--levels", 2, "-o", tmp_path / "no" / "such" / "t.npz", check=False)
+    assert run.returncode != 0 and run.stderr.count("\n") == 1

@@ -1,0 +1,77 @@
+"""Tree files: round trip, determinism, and clear errors for corrupt or foreign files."""
+
+import numpy as np
+import pytest
+
+from fiedler.core import shapes
+from fiedler.core.builder import build_tree
+from fiedler.core.errors import ExportError, TreeFileError
+from fiedler.core.treefile import load_tree, save_tree
+
+ARRAYS = ("vertices", "faces", "labels", "input_faces", "node_area", "node_eigenvalue", "node_nodal_length",
+          "node_split", "node_split_kind", "node_reason")
+
+
+@pytest.fixture(scope="module")
+def tree():
+    v, f = shapes.torus(1.0, 0.4, 32, 12)
+    return build_tree(v, f, 5, seed=2, source="torus")
+
+
+def test_round_trip(tree, tmp_path):
+    path = save_tree(tmp_path / "t.npz", tree)
+    back = load_tree(path)
+    for name in ARRAYS + ("level_seconds",):
+        assert np.array_equal(getattr(back, name), getattr(tree, name), equal_nan=True), name
+    assert (back.levels, back.seed, back.source, back.n_input_vertices) == (5, 2, "torus", tree.n_input_vertices)
+    assert not back.labels.flags.writeable
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_two_builds_with_the_same_seed_give_identical_files(tmp_path):
+    v, f = shapes.ellipsoid(2.0, 1.0, 0.7, 3)
+    a = load_tree(save_tree(tmp_path / "a.npz", build_tree(v, f, 6, seed=9)))
+    b = load_tree(save_tree(tmp_path / "b.npz", build_tree(v, f, 6, seed=9)))
+    for name in ARRAYS:  # everything but the wall-clock timings
+        assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
+
+
+@pytest.mark.parametrize("content", [b"", b"not a zip at all", b"PK\x03\x04garbage"])
+def test_corrupt_files_are_refused(tmp_path, content):
+    path = tmp_path / "bad.npz"
+    path.write_bytes(content)
+    with pytest.raises(TreeFileError, match="bad.npz"):
+        load_tree(path)
+
+
+def test_truncated_tree_file(tree, tmp_path):
+    path = save_tree(tmp_path / "t.npz", tree)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(TreeFileError):
+        load_tree(path)
+
+
+def test_foreign_npz_and_wrong_version(tree, tmp_path):
+    np.savez(tmp_path / "other.npz", x=np.arange(3))
+    with pytest.raises(TreeFileError, match="not a Fiedler tree"):
+        load_tree(tmp_path / "other.npz")
+    path = save_tree(tmp_path / "t.npz", tree)
+    with np.load(path) as data:
+        content = dict(data)
+    content["version"] = np.array(99)
+    np.savez(tmp_path / "v99.npz", **content)
+    with pytest.raises(TreeFileError, match="version 99"):
+        load_tree(tmp_path / "v99.npz")
+    content["version"] = np.array(1)
+    content["labels"] = content["labels"][:-1]
+    np.savez(tmp_path / "short.npz", **content)
+    with pytest.raises(TreeFileError, match="corrupt"):
+        load_tree(tmp_path / "short.npz")
+
+
+def test_missing_file_and_unwritable_folder(tree, tmp_path):
+    with pytest.raises(TreeFileError, match="no such file"):
+        load_tree(tmp_path / "nope.npz")
+    with pytest.raises(ExportError):
+        save_tree(tmp_path / "missing" / "t.npz", tree)

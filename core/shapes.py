@@ -111,3 +111,19 @@ def cylinder(radius: float = 1.0, height: float = 10.0, n_around: int = 32, n_al
         f.append(np.stack([np.full(n_around, bottom), nxt, ring], 1))
         f.append(np.stack([np.full(n_around, top), ring + n_along, nxt + n_along], 1))
     return v, np.concatenate(f).astype(np.int64)
+
+
+def bumpy_torus(n_major: int = 128, n_minor: int = 48) -> tuple[np.ndarray, np.ndarray]:
+    """The bundled sample surface: a torus with bumps of several sizes, genus 1.
+
+    Large lobes and small bumps give the tree something to find at coarse and at
+    fine levels, and the detail coefficients something to light up.
+    """
+    v, f = torus(1.0, 0.38, n_major, n_minor)
+    u = np.arctan2(v[:, 1], v[:, 0])
+    ring = np.stack([np.cos(u), np.sin(u), np.zeros_like(u)], axis=1)
+    radial = v - ring * 1.0
+    w = np.arctan2(radial[:, 2], np.einsum("ij,ij->i", radial, ring))
+    bump = 0.22 * np.sin(3 * u) * np.cos(w) + 0.06 * np.sin(11 * u) * np.sin(5 * w) ** 2
+    v = ring * 1.0 + radial * (1.0 + bump)[:, None]
+    return v, f

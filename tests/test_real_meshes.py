@@ -1,0 +1,63 @@
+"""Tree invariants on the shared real meshes (skipped without ../shared, required under CI)."""
+
+import numpy as np
+import pytest
+
+from fiedler.core.builder import _components, build_tree
+from fiedler.core.mesh_io import load_mesh
+from meshcheck import edge_valence, euler_characteristic, oriented_consistently, triangle_areas
+
+CASES = [("bunny.off", 9), ("fertility.off", 9), ("camelhead.off", 8), ("spot.obj", 8)]
+
+
+@pytest.fixture(scope="module", params=CASES, ids=[c[0] for c in CASES])
+def built(request):
+    from conftest import shared_mesh_path
+
+    name, levels = request.param
+    mesh = load_mesh(shared_mesh_path("real", name))
+    return mesh, build_tree(mesh.vertices, mesh.faces, levels, seed=0, source=name)
+
+
+def test_area_preserved(built):
+    mesh, tree = built
+    area_in = triangle_areas(mesh.vertices, mesh.faces).sum()
+    assert abs(triangle_areas(tree.vertices, tree.faces).sum() - area_in) <= 1e-9 * area_in
+    assert np.isclose(tree.node_area[1], area_in, rtol=1e-12)
+
+
+def test_refined_mesh_is_a_manifold_with_the_input_topology(built):
+    mesh, tree = built
+    _, counts_in = edge_valence(mesh.faces)
+    _, counts = edge_valence(tree.faces)
+    assert counts.max() == 2
+    assert oriented_consistently(tree.faces)
+    assert euler_characteristic(tree.faces) == euler_characteristic(mesh.faces)
+    # No new boundary: boundary edges only where the input had boundary.
+    assert (counts == 1).any() == (counts_in == 1).any()
+    assert (triangle_areas(tree.vertices, tree.faces) > 0).all()
+
+
+def test_labels_consistent_and_patches_connected(built, record_property):
+    _, tree = built
+    for level in range(1, tree.levels + 1):
+        lab = tree.labels_at(level)
+        up = tree.labels_at(level - 1)
+        deeper = lab != up
+        assert np.array_equal(lab[deeper] // 2, up[deeper])
+    comp = _components(tree.faces, tree.labels, len(tree.vertices))
+    leaves = np.unique(tree.labels)
+    pieces = np.bincount(np.unique(np.stack([tree.labels, comp], 1), axis=0)[:, 0], minlength=leaves.max() + 1)[leaves]
+    disconnected = int((pieces > 1).sum())
+    record_property("disconnected_leaves", f"{disconnected}/{len(leaves)}")
+    assert disconnected <= 0.02 * len(leaves)
+
+
+def test_children_have_similar_areas(built, record_property):
+    _, tree = built
+    split = np.flatnonzero(tree.node_split)
+    ratio = tree.node_area[2 * split + 1] / tree.node_area[2 * split]
+    q = np.quantile(ratio, [0.1, 0.5, 0.9])
+    record_property("child_area_ratio_q10_q50_q90", np.round(q, 3).tolist())
+    assert (ratio <= 1.0).all()
+    assert q[1] > 0.6 and q[0] > 0.3

@@ -32,9 +32,9 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from fiedler.core.cut import cut_mesh
-from fiedler.core.eigen import block_fiedler
+from fiedler.core.eigen import edge_fiedler
 from fiedler.core.errors import BuildCancelled, FiedlerError
-from fiedler.core.operators import face_areas, laplacian
+from fiedler.core.operators import face_areas, stiffness_triplets
 from fiedler.core.tree import FiedlerTree, SplitKind, StopReason
 
 MIN_FACES = 2
@@ -183,7 +183,8 @@ class _State:
         self.face_area = face_areas(V, F)
         self.area[1] = self.face_area.sum()
         self.reason[1] = StopReason.MAX_LEVEL if self.levels == 0 else StopReason.NONE
-        self.component = _components(F, self.labels, len(V))
+        self.pairs = _face_pairs(F, len(V))
+        self.component = _components(self.pairs, self.labels)
 
     # ----------------------------------------------------------------- levels
     def candidates(self, level: int) -> np.ndarray:
@@ -203,8 +204,8 @@ class _State:
 
         # Components per patch: a patch in several pieces is split by grouping them.
         comp = self.component
-        pairs = np.unique(np.stack([labels[at_level], comp[at_level]], 1), axis=0)
-        n_comp = np.bincount(pairs[:, 0] - lo, minlength=lo)
+        pair_key = np.unique(labels[at_level] * len(self.F) + comp[at_level])
+        n_comp = np.bincount(pair_key // len(self.F) - lo, minlength=lo)
         multi = candidates[(n_comp[candidates - lo] > 1) & (counts[candidates - lo] >= MIN_FACES)]
         fiedler = candidates[(n_comp[candidates - lo] == 1) & (counts[candidates - lo] >= MIN_FACES)]
 
@@ -223,8 +224,9 @@ class _State:
             vertex = ukey % nv
             starts = np.flatnonzero(np.r_[True, block_label[1:] != block_label[:-1]])
             ptr = np.r_[starts, len(ukey)]
-            L, mass = laplacian(self.V, Fa, corner_rows=rows, n=len(ukey))
-            sol = block_fiedler(L, mass, ptr, self.V[vertex], seed=self.seed + 7919 * level)
+            er, ec, ew, corner_mass = stiffness_triplets(self.V, Fa, corner_rows=rows)
+            mass = np.bincount(rows.ravel(), weights=np.repeat(corner_mass, 3), minlength=len(ukey))
+            sol = edge_fiedler(er, ec, ew, mass, ptr, self.V[vertex], seed=self.seed + 7919 * level)
             labels_b = block_label[starts]
             self.eigenvalue[labels_b] = sol.eigenvalues
             values = sol.vectors.copy()
@@ -280,10 +282,11 @@ class _State:
             new_labels[mask] = 2 * labels[mask] + grouped[mask]
 
         cut_ok = np.setdiff1d(plan.fiedler, empty)
-        new_labels = _absorb_fragments(self.F, new_labels, self.face_area, len(self.V), cut_ok)
+        self.pairs = _face_pairs(self.F, len(self.V))
+        new_labels = _absorb_fragments(self.pairs, new_labels, self.face_area, cut_ok)
         new_labels = _larger_first(new_labels, self.face_area, cut_ok)
         self.labels = new_labels
-        self.component = _components(self.F, new_labels, len(self.V))
+        self.component = _components(self.pairs, new_labels)
 
         split_nodes = np.concatenate([cut_ok, plan.components])
         self.split[split_nodes] = True
@@ -359,17 +362,17 @@ def _face_pairs(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     a = F.ravel()
     b = F[:, [1, 2, 0]].ravel()
     key = np.minimum(a, b) * n + np.maximum(a, b)
-    order = np.argsort(key, kind="stable")
+    order = np.argsort(key)
     ks = key[order]
     same = np.flatnonzero(ks[1:] == ks[:-1])
     return order[same] // 3, order[same + 1] // 3
 
 
-def _components(F: np.ndarray, labels: np.ndarray, n: int) -> np.ndarray:
+def _components(pairs: tuple[np.ndarray, np.ndarray], labels: np.ndarray) -> np.ndarray:
     """Connected component of every triangle within its own patch, (m,) int64."""
-    f1, f2 = _face_pairs(F, n)
+    f1, f2 = pairs
     keep = labels[f1] == labels[f2]
-    m = len(F)
+    m = len(labels)
     graph = sp.coo_matrix((np.ones(int(keep.sum()), dtype=np.int8), (f1[keep], f2[keep])), shape=(m, m))
     _, comp = connected_components(graph, directed=False)
     return comp.astype(np.int64)
@@ -415,8 +418,8 @@ def _larger_first(labels: np.ndarray, area: np.ndarray, nodes: np.ndarray) -> np
     return out
 
 
-def _absorb_fragments(F: np.ndarray, labels: np.ndarray, area: np.ndarray, n: int, cut_nodes: np.ndarray
-                      ) -> np.ndarray:
+def _absorb_fragments(pairs: tuple[np.ndarray, np.ndarray], labels: np.ndarray, area: np.ndarray,
+                      cut_nodes: np.ndarray) -> np.ndarray:
     """Give every piece of a freshly cut child, other than its largest, to its sibling.
 
     Only pieces that share an edge with the sibling move; the others stay (and the
@@ -424,10 +427,12 @@ def _absorb_fragments(F: np.ndarray, labels: np.ndarray, area: np.ndarray, n: in
     """
     if cut_nodes.size == 0:
         return labels
-    is_child = np.isin(labels >> 1, cut_nodes)
-    f1, f2 = _face_pairs(F, n)
+    is_cut = np.zeros(int(labels.max()) // 2 + 1, dtype=bool)
+    is_cut[cut_nodes[cut_nodes < len(is_cut)]] = True
+    is_child = is_cut[labels >> 1]
+    f1, f2 = pairs
     keep = (labels[f1] == labels[f2]) & is_child[f1]
-    m = len(F)
+    m = len(labels)
     graph = sp.coo_matrix((np.ones(int(keep.sum()), dtype=np.int8), (f1[keep], f2[keep])), shape=(m, m))
     n_comp, comp = connected_components(graph, directed=False)
     idx = np.flatnonzero(is_child)

@@ -110,11 +110,16 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
     all_vertices = np.concatenate([vertices, new_vertices])
     nv_total = len(all_vertices)
 
-    # Work only on the triangles that touch a split edge.
-    edge_keys = _edge_keys(faces, nv)
+    # Work only on the triangles that touch a split edge (both ends flagged, then exact keys).
+    flagged = np.zeros(nv, dtype=bool)
+    flagged[p_lo] = True
+    flagged[p_hi] = True
+    maybe = np.flatnonzero(flagged[faces].sum(axis=1) >= 2)
     split_keys = np.unique(p_lo * nv + p_hi)
-    touched = np.isin(edge_keys, split_keys).any(axis=1)
-    sub = np.flatnonzero(touched)
+    hit = np.isin(_edge_keys(faces[maybe], nv), split_keys).any(axis=1)
+    sub = maybe[hit]
+    touched = np.zeros(nf, dtype=bool)
+    touched[sub] = True
     F = faces[sub].copy()
     parent = sub.copy()
 
@@ -123,22 +128,26 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
     while pu.size:
         F, parent, pu, pw, ps, pv = _split_round(F, parent, pu, pw, ps, pv, nv_total)
 
-    new_faces = np.concatenate([faces[~touched], F])
-    new_parent = np.concatenate([np.flatnonzero(~touched), parent])
+    untouched = np.flatnonzero(~touched)
+    new_faces = np.concatenate([faces[untouched], F])
+    new_parent = np.concatenate([untouched, parent])
 
-    # Side of every new triangle: sign of its parent's linear function at its centroid.
+    # Side of a refined triangle: the sign of its parent's linear function at its centroid
+    # (untouched triangles have one sign on all corners).
     origin_lo = np.concatenate([np.arange(nv), p_lo])
     origin_hi = np.concatenate([np.arange(nv), p_hi])
     origin_t = np.concatenate([np.zeros(nv), p_t])
-    pf = faces[new_parent]
-    pvals = vals[new_parent]
-    total = np.zeros(len(new_faces))
+    pf = faces[parent]
+    pvals = vals[parent]
+    total = np.zeros(len(F))
     for c in range(3):
-        v = new_faces[:, c]
+        v = F[:, c]
         val_lo = _corner_value(pf, pvals, origin_lo[v])
         val_hi = _corner_value(pf, pvals, origin_hi[v])
         total += (1.0 - origin_t[v]) * val_lo + origin_t[v] * val_hi
-    side = np.where(active[new_parent], np.where(total > 0, 1, -1), 0).astype(np.int8)
+    side_untouched = np.where(pos[untouched, 0], 1, -1)
+    side = np.concatenate([side_untouched, np.where(total > 0, 1, -1)])
+    side = np.where(active[new_parent], side, 0).astype(np.int8)
     return CutResult(all_vertices, new_faces, new_parent, side, chord)
 
 

@@ -28,7 +28,7 @@ import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 
 #: Largest block solved densely; larger ones go to the sparse iteration.
-DENSE_MAX = 128
+DENSE_MAX = 64
 _DENSE_SIZES = (4, 6, 8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48, 56, 64, 80, 96, 112, 128, 160, 192, 256)
 #: Up to this padded size one batched ``eigh`` is fastest; above it, LAPACK's
 #: ``dsyevr`` asked for the two smallest pairs only, block by block.
@@ -59,14 +59,39 @@ class BlockSolution:
     iterations: int
 
 
-def block_fiedler(L: sp.csr_matrix, mass: np.ndarray, ptr: np.ndarray, points: np.ndarray, seed: int = 0,
+def block_fiedler(L: sp.spmatrix, mass: np.ndarray, ptr: np.ndarray, points: np.ndarray, seed: int = 0,
                   dense_max: int = DENSE_MAX, tol: float = 1e-6, max_iter: int = 60) -> BlockSolution:
     """Fiedler vector of every diagonal block of ``L f = lambda diag(mass) f``.
 
     Parameters
     ----------
     L : (n, n) scipy.sparse matrix of float64
-        Block-diagonal stiffness matrix; block ``b`` holds rows ``ptr[b]:ptr[b+1]``.
+        Block-diagonal Laplacian (rows summing to zero); block ``b`` holds rows
+        ``ptr[b]:ptr[b+1]``.
+    mass, ptr, points, seed, dense_max, tol, max_iter
+        As in :func:`edge_fiedler`.
+
+    Returns
+    -------
+    BlockSolution
+    """
+    upper = sp.triu(sp.coo_matrix(L), k=1)
+    return edge_fiedler(upper.row.astype(np.int64), upper.col.astype(np.int64), -upper.data, mass, ptr, points,
+                        seed=seed, dense_max=dense_max, tol=tol, max_iter=max_iter)
+
+
+def edge_fiedler(rows: np.ndarray, cols: np.ndarray, weights: np.ndarray, mass: np.ndarray, ptr: np.ndarray,
+                 points: np.ndarray, seed: int = 0, dense_max: int = DENSE_MAX, tol: float = 1e-6,
+                 max_iter: int = 60) -> BlockSolution:
+    """Fiedler vector of every block of the Laplacian ``sum_e w_e (x_r - x_c)^2``.
+
+    Parameters
+    ----------
+    rows, cols : (e,) int64
+        The two rows joined by every edge term (an edge may repeat; terms add up).
+        Both ends of an edge must lie in the same block.
+    weights : (e,) float64
+        Weight of every edge term.
     mass : (n,) float64
         Lumped mass of every row, all positive.
     ptr : (b + 1,) int64
@@ -92,37 +117,39 @@ def block_fiedler(L: sp.csr_matrix, mass: np.ndarray, ptr: np.ndarray, points: n
     block_of_row = np.repeat(np.arange(n_blocks), sizes)
     vectors = np.zeros(len(mass))
     eigenvalues = np.full(n_blocks, np.nan)
-    ok = np.zeros(n_blocks, dtype=bool)
     iterations = 0
-    L = sp.csr_matrix(L)
-    coo = L.tocoo()
 
     dense = (sizes <= min(dense_max, _DENSE_SIZES[-1])) & (sizes >= 2)
+    edge_block = block_of_row[rows]
     if dense.any():
-        _solve_dense(coo, mass, ptr, sizes, block_of_row, np.flatnonzero(dense), vectors, eigenvalues)
+        keep = dense[edge_block]
+        _solve_dense(rows[keep], cols[keep], weights[keep], mass, ptr, sizes, block_of_row,
+                     np.flatnonzero(dense), vectors, eigenvalues)
     big = np.flatnonzero(~dense & (sizes >= 2))
     if big.size:
-        iterations = _solve_sparse(L, mass, ptr, sizes, big, points, seed, tol, max_iter, vectors, eigenvalues)
+        keep = ~dense[edge_block]
+        iterations = _solve_sparse(rows[keep], cols[keep], weights[keep], mass, ptr, sizes, big, points, seed,
+                                   tol, max_iter, vectors, eigenvalues)
 
     # Canonical scale: largest absolute value 1 per block.
+    nonempty = sizes > 0
     peak = np.zeros(n_blocks)
-    np.maximum.at(peak, block_of_row, np.abs(vectors))
+    peak[nonempty] = np.maximum.reduceat(np.abs(vectors), ptr[:-1][nonempty])
     good = np.isfinite(eigenvalues) & (peak > 0)
     scale = np.where(good, peak, 1.0)
     vectors = vectors / scale[block_of_row]
     vectors[~good[block_of_row]] = 0.0
-    ok[:] = good
-    return BlockSolution(vectors=vectors, eigenvalues=eigenvalues, ok=ok, iterations=iterations)
+    return BlockSolution(vectors=vectors, eigenvalues=eigenvalues, ok=good, iterations=iterations)
 
 
-def _solve_dense(coo: sp.coo_matrix, mass: np.ndarray, ptr: np.ndarray, sizes: np.ndarray,
+def _solve_dense(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray, ptr: np.ndarray, sizes: np.ndarray,
                  block_of_row: np.ndarray, blocks: np.ndarray, vectors: np.ndarray,
                  eigenvalues: np.ndarray) -> None:
-    """Batched dense solves of the blocks ``blocks``, grouped by padded size."""
+    """Dense solves of the blocks ``blocks``, grouped by padded size."""
     bucket_sizes = np.array(_DENSE_SIZES)
     bucket = np.searchsorted(bucket_sizes, sizes[blocks])
     scale = 1.0 / np.sqrt(mass)
-    entry_block = block_of_row[coo.row]
+    entry_block = block_of_row[r]
     for bi in np.unique(bucket):
         s = int(bucket_sizes[bi])
         members = blocks[bucket == bi]
@@ -130,42 +157,52 @@ def _solve_dense(coo: sp.coo_matrix, mass: np.ndarray, ptr: np.ndarray, sizes: n
         slot_of_block[members] = np.arange(len(members))
         slot = slot_of_block[entry_block]
         keep = slot >= 0
-        r = coo.row[keep]
-        c = coo.col[keep]
         base = ptr[entry_block[keep]]
-        values = coo.data[keep] * scale[r] * scale[c]
-        flat = (slot[keep] * s + (r - base)) * s + (c - base)
-        A = np.bincount(flat, weights=values, minlength=len(members) * s * s).reshape(len(members), s, s)
-        # Padding rows get a diagonal above every real eigenvalue (Gershgorin bound).
-        bound = 2.0 * np.abs(A).sum(axis=2).max() + 1.0
-        pad = np.arange(s)[None, :] >= sizes[members][:, None]
+        lr = r[keep] - base
+        lc = c[keep] - base
+        sk = slot[keep] * (s * s)
+        ww = w[keep]
+        off = -ww * scale[r[keep]] * scale[c[keep]]
+        flat = np.concatenate([sk + lr * s + lc, sk + lc * s + lr, sk + lr * (s + 1), sk + lc * (s + 1)])
+        val = np.concatenate([off, off, ww * scale[r[keep]] ** 2, ww * scale[c[keep]] ** 2])
+        A = np.bincount(flat, weights=val, minlength=len(members) * s * s).reshape(len(members), s, s)
         rows = ptr[members][:, None] + np.arange(s)[None, :]
+        pad = np.arange(s)[None, :] >= sizes[members][:, None]
         valid = ~pad
         if s <= _BATCH_MAX:
+            # Padding rows get a diagonal above every real eigenvalue (Gershgorin bound).
+            bound = 2.0 * np.abs(A).sum(axis=2).max() + 1.0
             A[:, np.arange(s), np.arange(s)] += np.where(pad, bound, 0.0)
-            w, U = np.linalg.eigh(A)
-            eigenvalues[members] = w[:, 1]
+            lam, U = np.linalg.eigh(A)
+            eigenvalues[members] = lam[:, 1]
             vectors[rows[valid]] = U[:, :, 1][valid] * scale[rows[valid]]
             continue
         second = np.zeros((len(members), s))
         for i, n in enumerate(sizes[members]):
-            w, z, _, _, info = lapack.dsyevr(A[i, :n, :n], compute_v=1, range="I", il=1, iu=2, overwrite_a=1)
+            lam, z, _, _, info = lapack.dsyevr(A[i, :n, :n], compute_v=1, range="I", il=1, iu=2, overwrite_a=1)
             if info == 0:
-                eigenvalues[members[i]] = w[1]
+                eigenvalues[members[i]] = lam[1]
                 second[i, :n] = z[:, 1]
         vectors[rows[valid]] = second[valid] * scale[rows[valid]]
 
 
-def _solve_sparse(L: sp.csr_matrix, mass: np.ndarray, ptr: np.ndarray, sizes: np.ndarray, blocks: np.ndarray,
-                  points: np.ndarray, seed: int, tol: float, max_iter: int, vectors: np.ndarray,
-                  eigenvalues: np.ndarray) -> int:
+def _solve_sparse(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray, ptr: np.ndarray,
+                  sizes: np.ndarray, blocks: np.ndarray, points: np.ndarray, seed: int, tol: float, max_iter: int,
+                  vectors: np.ndarray, eigenvalues: np.ndarray) -> int:
     """Inverse subspace iteration on the union of the large blocks; returns the iteration count."""
-    rows = np.concatenate([np.arange(ptr[b], ptr[b + 1]) for b in blocks]) if len(blocks) < 64 else \
-        np.flatnonzero(np.isin(np.repeat(np.arange(len(sizes)), sizes), blocks))
+    in_big = np.zeros(len(sizes), dtype=bool)
+    in_big[blocks] = True
+    rows = np.flatnonzero(np.repeat(in_big, sizes))
+    compact = np.full(len(mass), -1, dtype=np.int64)
+    compact[rows] = np.arange(len(rows))
     nb = len(blocks)
-    local_sizes = sizes[blocks]
-    blk = np.repeat(np.arange(nb), local_sizes)
-    A = L[rows][:, rows].tocsc()
+    blk = np.repeat(np.arange(nb), sizes[blocks])
+    n = len(rows)
+    rr, cc = compact[r], compact[c]
+    diag = np.bincount(rr, weights=w, minlength=n) + np.bincount(cc, weights=w, minlength=n)
+    A = sp.csc_matrix((np.concatenate([-w, -w, diag]),
+                       (np.concatenate([rr, cc, np.arange(n)]), np.concatenate([cc, rr, np.arange(n)]))),
+                      shape=(n, n))
     m = mass[rows]
     block_area = np.bincount(blk, weights=m, minlength=nb)
     # A tiny positive shift makes the matrix definite without moving the spectrum much.

@@ -125,8 +125,15 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
 
     # Pending points: current sub-edge (u < w), parameter along u -> w, vertex id.
     pu, pw, ps, pv = p_lo.copy(), p_hi.copy(), p_t.copy(), new_ids
+    done_faces, done_parent = [], []
     while pu.size:
-        F, parent, pu, pw, ps, pv = _split_round(F, parent, pu, pw, ps, pv, nv_total)
+        F, parent, pu, pw, ps, pv, final = _split_round(F, parent, pu, pw, ps, pv, nv_total)
+        # A triangle with no pending edge can never get one: set it aside.
+        done_faces.append(F[final])
+        done_parent.append(parent[final])
+        F, parent = F[~final], parent[~final]
+    F = np.concatenate(done_faces + [F])
+    parent = np.concatenate(done_parent + [parent])
 
     untouched = np.flatnonzero(~touched)
     new_faces = np.concatenate([faces[untouched], F])
@@ -203,6 +210,7 @@ def _split_round(F: np.ndarray, parent: np.ndarray, pu: np.ndarray, pw: np.ndarr
     keep = ~go
     F_new = np.concatenate([F[keep], np.stack([a, p, cc], 1), np.stack([p, b, cc], 1)])
     parent_new = np.concatenate([parent[keep], parent[rows], parent[rows]])
+    final = np.concatenate([~has[keep], np.zeros(2 * len(rows), dtype=bool)])
 
     # Drop the used points; the others on a split edge move to the sub-edge beyond the point.
     used = np.zeros(len(pkey), dtype=bool)
@@ -224,4 +232,4 @@ def _split_round(F: np.ndarray, parent: np.ndarray, pu: np.ndarray, pw: np.ndarr
         pu[moved] = lo_new
         pw[moved] = hi_new
     keep_p = ~used
-    return F_new, parent_new, pu[keep_p], pw[keep_p], ps[keep_p], pv[keep_p]
+    return F_new, parent_new, pu[keep_p], pw[keep_p], ps[keep_p], pv[keep_p], final

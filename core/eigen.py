@@ -13,7 +13,8 @@ Two solvers share the work, chosen per block size:
 - large blocks are solved together by inverse subspace iteration: one sparse LU
   factorisation of ``L + delta M`` for all of them, a block of start vectors
   made of the centred coordinate functions (a good guess for the first
-  eigenfunctions of a surface patch) and a seeded random one, the constant
+  eigenfunctions of a surface patch) and a seeded random one, rows ordered by a
+  geometric nested dissection (:mod:`fiedler.core.ordering`), the constant
   removed M-orthogonally, and a Rayleigh-Ritz step per block, all vectorised
   over blocks.
 """
@@ -26,6 +27,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
+
+from fiedler.core.ordering import nested_dissection
 
 #: Largest block solved densely; larger ones go to the sparse iteration.
 DENSE_MAX = 64
@@ -60,7 +63,7 @@ class BlockSolution:
 
 
 def block_fiedler(L: sp.spmatrix, mass: np.ndarray, ptr: np.ndarray, points: np.ndarray, seed: int = 0,
-                  dense_max: int = DENSE_MAX, tol: float = 1e-6, max_iter: int = 60) -> BlockSolution:
+                  dense_max: int = DENSE_MAX, tol: float = 1e-5, max_iter: int = 60) -> BlockSolution:
     """Fiedler vector of every diagonal block of ``L f = lambda diag(mass) f``.
 
     Parameters
@@ -81,7 +84,7 @@ def block_fiedler(L: sp.spmatrix, mass: np.ndarray, ptr: np.ndarray, points: np.
 
 
 def edge_fiedler(rows: np.ndarray, cols: np.ndarray, weights: np.ndarray, mass: np.ndarray, ptr: np.ndarray,
-                 points: np.ndarray, seed: int = 0, dense_max: int = DENSE_MAX, tol: float = 1e-6,
+                 points: np.ndarray, seed: int = 0, dense_max: int = DENSE_MAX, tol: float = 1e-5,
                  max_iter: int = 60) -> BlockSolution:
     """Fiedler vector of every block of the Laplacian ``sum_e w_e (x_r - x_c)^2``.
 
@@ -198,6 +201,9 @@ def _solve_sparse(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray,
     nb = len(blocks)
     blk = np.repeat(np.arange(nb), sizes[blocks])
     n = len(rows)
+    perm = nested_dissection(compact[r], compact[c], points[rows], blk)
+    rows, blk = rows[perm], blk[perm]
+    compact[rows] = np.arange(n)
     rr, cc = compact[r], compact[c]
     diag = np.bincount(rr, weights=w, minlength=n) + np.bincount(cc, weights=w, minlength=n)
     A = sp.csc_matrix((np.concatenate([-w, -w, diag]),
@@ -206,20 +212,21 @@ def _solve_sparse(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray,
     m = mass[rows]
     block_area = np.bincount(blk, weights=m, minlength=nb)
     # A tiny positive shift makes the matrix definite without moving the spectrum much.
-    delta = 1e-8 * np.bincount(blk, weights=A.diagonal(), minlength=nb) / block_area
+    delta = 1e-8 * np.bincount(blk, weights=diag, minlength=nb) / block_area
     K = (A + sp.diags(delta[blk] * m)).tocsc()
-    lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+    lu = spla.splu(K, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
 
     rng = np.random.default_rng(seed)
     p = points[rows]
-    X = np.concatenate([p - _block_mean(p, m, blk, nb)[blk], rng.standard_normal((len(rows), _SUBSPACE - 3))], axis=1)
+    S = sp.csr_matrix((np.ones(n), (blk, np.arange(n))), shape=(nb, n))
+    X = np.concatenate([p - _block_mean(p, m, S)[blk], rng.standard_normal((n, _SUBSPACE - 3))], axis=1)
     theta = np.full(nb, np.inf)
     done = np.zeros(nb, dtype=bool)
     it = 0
     for it in range(1, max_iter + 1):
         X = lu.solve(m[:, None] * X)
-        X -= _block_mean(X, m, blk, nb)[blk]
-        X, theta, residual = _rayleigh_ritz(A, X, m, blk, nb)
+        X -= _block_mean(X, m, S)[blk]
+        X, theta, residual = _rayleigh_ritz(A, X, m, blk, S)
         done = residual < tol
         if done.all():
             break
@@ -228,26 +235,18 @@ def _solve_sparse(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray,
     return it
 
 
-def _block_mean(X: np.ndarray, m: np.ndarray, blk: np.ndarray, nb: int) -> np.ndarray:
+def _block_mean(X: np.ndarray, m: np.ndarray, S: sp.csr_matrix) -> np.ndarray:
     """Mass-weighted mean of every column over every block, shape (nb, k)."""
-    X2 = X.reshape(len(X), -1)
-    total = np.bincount(blk, weights=m, minlength=nb)
-    out = np.stack([np.bincount(blk, weights=m * X2[:, j], minlength=nb) for j in range(X2.shape[1])], axis=1)
-    return out / total[:, None]
+    return (S @ (m[:, None] * X)) / (S @ m)[:, None]
 
 
-def _block_gram(X: np.ndarray, Y: np.ndarray, blk: np.ndarray, nb: int) -> np.ndarray:
-    """Per-block ``X_b^T Y_b``, shape (nb, k, k)."""
+def _block_gram(X: np.ndarray, Y: np.ndarray, S: sp.csr_matrix) -> np.ndarray:
+    """Per-block ``X_b^T Y_b``, shape (nb, k, k); ``S`` sums rows into blocks."""
     k = X.shape[1]
-    G = np.empty((nb, k, k))
-    for i in range(k):
-        for j in range(i, k):
-            G[:, i, j] = np.bincount(blk, weights=X[:, i] * Y[:, j], minlength=nb)
-            G[:, j, i] = G[:, i, j]
-    return G
+    return (S @ (X[:, :, None] * Y[:, None, :]).reshape(len(X), k * k)).reshape(-1, k, k)
 
 
-def _rayleigh_ritz(A: sp.csc_matrix, X: np.ndarray, m: np.ndarray, blk: np.ndarray, nb: int
+def _rayleigh_ritz(A: sp.csc_matrix, X: np.ndarray, m: np.ndarray, blk: np.ndarray, S: sp.csr_matrix
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ritz vectors (M-orthonormal, ascending) of every block's subspace.
 
@@ -256,8 +255,10 @@ def _rayleigh_ritz(A: sp.csc_matrix, X: np.ndarray, m: np.ndarray, blk: np.ndarr
     """
     k = X.shape[1]
     AX = A @ X
-    GM = _block_gram(X, m[:, None] * X, blk, nb)
-    GA = _block_gram(X, AX, blk, nb)
+    GM = _block_gram(X, m[:, None] * X, S)
+    GA = _block_gram(X, AX, S)
+    GM = 0.5 * (GM + GM.transpose(0, 2, 1))
+    GA = 0.5 * (GA + GA.transpose(0, 2, 1))
     # M-orthonormalise through an eigen-decomposition of the Gram matrix (robust to rank loss).
     s, Q = np.linalg.eigh(GM)
     floor = 1e-14 * s[:, -1:]
@@ -271,7 +272,7 @@ def _rayleigh_ritz(A: sp.csc_matrix, X: np.ndarray, m: np.ndarray, blk: np.ndarr
     AXn = np.einsum("ij,ijk->ik", AX, C[blk])
     theta = w[:, 0]
     r = AXn[:, 0] - theta[blk] * m * Xn[:, 0]
-    rnorm = np.sqrt(np.bincount(blk, weights=r * r / m, minlength=nb))
-    scale = np.sqrt(np.bincount(blk, weights=AXn[:, 0] ** 2 / m, minlength=nb))
+    rnorm = np.sqrt(S @ (r * r / m))
+    scale = np.sqrt(S @ (AXn[:, 0] ** 2 / m))
     residual = rnorm / np.where(scale > 0, scale, 1.0)
     return Xn, theta, residual

@@ -1,0 +1,85 @@
+"""Fill-reducing orderings for the sparse factorisations of the tree build.
+
+SuperLU's own minimum-degree ordering is slow to compute on large surface meshes
+and leaves much fill. A geometric nested dissection is quick and near optimal for
+meshes: every part is cut at the median of its longest spread axis, the vertices
+of one side that touch the other form the separator, and separators are numbered
+after the two halves they separate (post order). All blocks of a level are
+dissected together, one vectorised pass per depth.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def nested_dissection(rows: np.ndarray, cols: np.ndarray, points: np.ndarray, block: np.ndarray,
+                      leaf: int = 48) -> np.ndarray:
+    """Permutation of the rows that keeps blocks contiguous and dissects each one.
+
+    Parameters
+    ----------
+    rows, cols : (e,) int64
+        The two ends of every edge of the matrix graph (both in the same block).
+    points : (n, 3) float64
+        Position of every row.
+    block : (n,) int64
+        Block of every row, non-decreasing.
+    leaf : int
+        Parts of at most this many rows are not dissected further.
+
+    Returns
+    -------
+    (n,) int64
+        ``perm`` such that ``A[perm][:, perm]`` is the reordered matrix.
+    """
+    n = len(points)
+    node = np.ones(n, dtype=np.int64)  # heap label of the part (or separator) holding each row
+    depth = np.zeros(n, dtype=np.int64)
+    settled = np.zeros(n, dtype=bool)  # separators and rows of small parts
+    max_depth = 0
+    for d in range(40):
+        key = block * (np.int64(1) << 41) + node
+        live = np.flatnonzero(~settled)
+        if live.size == 0:
+            break
+        uk, inv, counts = np.unique(key[live], return_inverse=True, return_counts=True)
+        big = counts[inv] > leaf
+        settled[live[~big]] = True
+        live = live[big]
+        if live.size == 0:
+            break
+        inv = np.unique(key[live], return_inverse=True)[1]
+        nparts = int(inv.max()) + 1
+        p = points[live]
+        cnt = np.bincount(inv, minlength=nparts)
+        mean = np.stack([np.bincount(inv, weights=p[:, k], minlength=nparts) for k in range(3)], 1) / cnt[:, None]
+        var = np.stack([np.bincount(inv, weights=(p[:, k] - mean[inv, k]) ** 2, minlength=nparts)
+                        for k in range(3)], 1)
+        axis = np.argmax(var, axis=1)
+        coord = p[np.arange(len(live)), axis[inv]]
+        order = np.lexsort((live, coord, inv))
+        start = np.r_[0, np.cumsum(cnt)[:-1]]
+        rank = np.empty(len(live), dtype=np.int64)
+        rank[order] = np.arange(len(live)) - start[inv[order]]
+        side = (rank >= cnt[inv] // 2).astype(np.int64)
+
+        # Separator: rows of side 0 with a neighbour of side 1 in the same part.
+        part_of = np.full(n, -1, dtype=np.int64)
+        part_of[live] = inv
+        side_of = np.full(n, -1, dtype=np.int64)
+        side_of[live] = side
+        same = (part_of[rows] >= 0) & (part_of[rows] == part_of[cols])
+        cross = same & (side_of[rows] != side_of[cols])
+        sep = np.zeros(n, dtype=bool)
+        r, c = rows[cross], cols[cross]
+        sep[np.where(side_of[r] == 0, r, c)] = True
+        sep_live = sep[live]
+        settled[live[sep_live]] = True
+        moving = live[~sep_live]
+        node[moving] = 2 * node[moving] + side[~sep_live]
+        depth[moving] += 1
+        max_depth = max(max_depth, d + 1)
+    # Post order: a node's rows come after all of its descendants.
+    right_leaf = ((node + 1) << (max_depth - depth)) - 1
+    return np.lexsort((np.arange(n), -depth, right_leaf, block)).astype(np.int64)

@@ -191,7 +191,7 @@ class _State:
         """Labels of the patches at ``level`` that still have triangles."""
         lo = 1 << level
         live = self.labels[(self.labels >= lo) & (self.labels < 2 * lo)]
-        return np.unique(live)
+        return lo + np.flatnonzero(np.bincount(live - lo, minlength=lo)).astype(np.int64)
 
     def solve(self, level: int, candidates: np.ndarray) -> _Plan:
         """Classify the candidates and solve the Fiedler vectors of the connected ones."""
@@ -204,8 +204,10 @@ class _State:
 
         # Components per patch: a patch in several pieces is split by grouping them.
         comp = self.component
-        pair_key = np.unique(labels[at_level] * len(self.F) + comp[at_level])
-        n_comp = np.bincount(pair_key // len(self.F) - lo, minlength=lo)
+        comp_label = np.zeros(int(comp.max()) + 1, dtype=np.int64)
+        comp_label[comp] = labels
+        comp_label = comp_label[(comp_label >= lo) & (comp_label < 2 * lo)]
+        n_comp = np.bincount(comp_label - lo, minlength=lo)
         multi = candidates[(n_comp[candidates - lo] > 1) & (counts[candidates - lo] >= MIN_FACES)]
         fiedler = candidates[(n_comp[candidates - lo] == 1) & (counts[candidates - lo] >= MIN_FACES)]
 
@@ -283,10 +285,13 @@ class _State:
 
         cut_ok = np.setdiff1d(plan.fiedler, empty)
         self.pairs = _face_pairs(self.F, len(self.V))
-        new_labels = _absorb_fragments(self.pairs, new_labels, self.face_area, cut_ok)
-        new_labels = _larger_first(new_labels, self.face_area, cut_ok)
+        comp = _components(self.pairs, new_labels)
+        absorbed = _absorb_fragments(self.pairs, new_labels, self.face_area, cut_ok, comp)
+        if absorbed is not new_labels:
+            comp = _components(self.pairs, absorbed)
+        new_labels = _larger_first(absorbed, self.face_area, cut_ok)
         self.labels = new_labels
-        self.component = _components(self.pairs, new_labels)
+        self.component = comp
 
         split_nodes = np.concatenate([cut_ok, plan.components])
         self.split[split_nodes] = True
@@ -419,45 +424,41 @@ def _larger_first(labels: np.ndarray, area: np.ndarray, nodes: np.ndarray) -> np
 
 
 def _absorb_fragments(pairs: tuple[np.ndarray, np.ndarray], labels: np.ndarray, area: np.ndarray,
-                      cut_nodes: np.ndarray) -> np.ndarray:
+                      cut_nodes: np.ndarray, comp: np.ndarray) -> np.ndarray:
     """Give every piece of a freshly cut child, other than its largest, to its sibling.
 
+    ``comp`` is the component of every triangle within its patch (for ``labels``).
     Only pieces that share an edge with the sibling move; the others stay (and the
     child is split by components at the next level).
     """
     if cut_nodes.size == 0:
         return labels
+    n_comp = int(comp.max()) + 1
     is_cut = np.zeros(int(labels.max()) // 2 + 1, dtype=bool)
     is_cut[cut_nodes[cut_nodes < len(is_cut)]] = True
     is_child = is_cut[labels >> 1]
-    f1, f2 = pairs
-    keep = (labels[f1] == labels[f2]) & is_child[f1]
-    m = len(labels)
-    graph = sp.coo_matrix((np.ones(int(keep.sum()), dtype=np.int8), (f1[keep], f2[keep])), shape=(m, m))
-    n_comp, comp = connected_components(graph, directed=False)
-    idx = np.flatnonzero(is_child)
-    comp_area = np.bincount(comp[idx], weights=area[idx], minlength=n_comp)
     comp_label = np.zeros(n_comp, dtype=np.int64)
-    comp_label[comp[idx]] = labels[idx]
-    # Largest piece of every child label.
-    order = np.lexsort((-comp_area[comp[idx]], labels[idx]))
-    lab_sorted = labels[idx][order]
-    head = np.r_[True, lab_sorted[1:] != lab_sorted[:-1]]
-    largest = np.zeros(n_comp, dtype=bool)
-    largest[comp[idx][order][head]] = True
-    small = np.zeros(n_comp, dtype=bool)
-    small[np.unique(comp[idx])] = True
-    small &= ~largest
-    if not small.any():
+    comp_label[comp] = labels
+    comp_child = is_cut[comp_label >> 1]
+    pieces = np.bincount(comp_label[comp_child], minlength=len(is_cut) * 2)
+    if not (pieces > 1).any():
         return labels
+    comp_area = np.bincount(comp, weights=area, minlength=n_comp)
+    # The largest piece of every child label stays.
+    cand = np.flatnonzero(comp_child)
+    order = cand[np.lexsort((cand, -comp_area[cand], comp_label[cand]))]
+    head = np.r_[True, comp_label[order][1:] != comp_label[order][:-1]]
+    small = np.zeros(n_comp, dtype=bool)
+    small[order[~head]] = True
     # A small piece moves if it touches its sibling across an edge.
+    f1, f2 = pairs
     sibling = labels ^ 1
     touch = (labels[f2] == sibling[f1]) & small[comp[f1]] & is_child[f1]
     touch2 = (labels[f1] == sibling[f2]) & small[comp[f2]] & is_child[f2]
     movable = np.zeros(n_comp, dtype=bool)
     movable[comp[f1[touch]]] = True
     movable[comp[f2[touch2]]] = True
-    move = is_child & movable[comp]
+    move = movable[comp]
     out = labels.copy()
     out[move] = labels[move] ^ 1
     return out

@@ -26,7 +26,8 @@ def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     (m,) float64
     """
     p = vertices[faces]
-    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    return 0.5 * np.sqrt(np.einsum("ij,ij->i", n, n))
 
 
 def corner_cotangents(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -42,7 +43,8 @@ def corner_cotangents(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
     e0 = p[:, 2] - p[:, 1]  # opposite corner 0
     e1 = p[:, 0] - p[:, 2]
     e2 = p[:, 1] - p[:, 0]
-    double_area = np.linalg.norm(np.cross(e2, -e1), axis=1)
+    n = np.cross(e2, -e1)
+    double_area = np.sqrt(np.einsum("ij,ij->i", n, n))
     safe = np.where(double_area > 0, double_area, 1.0)
     cot = np.stack([
         -np.einsum("ij,ij->i", e1, e2),

@@ -14,7 +14,7 @@ import numpy as np
 
 
 def nested_dissection(rows: np.ndarray, cols: np.ndarray, points: np.ndarray, block: np.ndarray,
-                      leaf: int = 48) -> np.ndarray:
+                      leaf: int = 64) -> np.ndarray:
     """Permutation of the rows that keeps blocks contiguous and dissects each one.
 
     Parameters
@@ -39,20 +39,27 @@ def nested_dissection(rows: np.ndarray, cols: np.ndarray, points: np.ndarray, bl
     settled = np.zeros(n, dtype=bool)  # separators and rows of small parts
     max_depth = 0
     for d in range(40):
-        key = block * (np.int64(1) << 41) + node
         live = np.flatnonzero(~settled)
         if live.size == 0:
             break
-        uk, inv, counts = np.unique(key[live], return_inverse=True, return_counts=True)
-        big = counts[inv] > leaf
-        settled[live[~big]] = True
-        live = live[big]
-        if live.size == 0:
-            break
-        inv = np.unique(key[live], return_inverse=True)[1]
-        nparts = int(inv.max()) + 1
-        p = points[live]
+        # One sort per depth: by part, then along the part's axis of largest spread.
+        key = block[live] * (np.int64(1) << 41) + node[live]
+        first = np.lexsort((key,))
+        ks = key[first]
+        head = np.r_[True, ks[1:] != ks[:-1]]
+        inv = np.empty(len(live), dtype=np.int64)
+        inv[first] = np.cumsum(head) - 1
+        nparts = int(head.sum())
         cnt = np.bincount(inv, minlength=nparts)
+        big = cnt[inv] > leaf
+        settled[live[~big]] = True
+        if not big.any():
+            break
+        keep_part = np.cumsum(cnt > leaf) - 1
+        live, inv = live[big], keep_part[inv[big]]
+        cnt = cnt[cnt > leaf]
+        nparts = len(cnt)
+        p = points[live]
         mean = np.stack([np.bincount(inv, weights=p[:, k], minlength=nparts) for k in range(3)], 1) / cnt[:, None]
         var = np.stack([np.bincount(inv, weights=(p[:, k] - mean[inv, k]) ** 2, minlength=nparts)
                         for k in range(3)], 1)

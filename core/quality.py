@@ -1,0 +1,259 @@
+"""Triangle quality and topology statistics of a triangle mesh.
+
+The radius ratio of a triangle is ``2 * inradius / circumradius``: 1 for an equilateral
+triangle, 0 for a degenerate one. A triangle is "good" when its radius ratio is at
+least 0.5 (the paper's Table 1).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+GOOD_RADIUS_RATIO = 0.5
+HISTOGRAM_BINS = 20
+
+
+def unique_ints(values: np.ndarray, return_inverse: bool = False, return_counts: bool = False):
+    """Sorted unique values of an integer array, by sorting (much faster than ``np.unique``'s hash path).
+
+    Parameters
+    ----------
+    values : (n,) int64
+
+    Returns
+    -------
+    unique : (u,) int64
+    inverse : (n,) int64, if ``return_inverse``
+        ``unique[inverse] == values``.
+    counts : (u,) int64, if ``return_counts``
+    """
+    x = np.asarray(values).reshape(-1)
+    if return_inverse:
+        order = np.argsort(x, kind="stable")
+        s = x[order]
+    else:
+        s = np.sort(x)
+    start = np.ones(s.size, dtype=bool)
+    start[1:] = s[1:] != s[:-1]
+    uniq = s[start]
+    out = [uniq]
+    if return_inverse:
+        inverse = np.empty(x.size, dtype=np.int64)
+        inverse[order] = np.cumsum(start) - 1
+        out.append(inverse)
+    if return_counts:
+        out.append(np.diff(np.append(np.flatnonzero(start), s.size)).astype(np.int64))
+    return out[0] if len(out) == 1 else tuple(out)
+
+
+def unique_labels(face_patch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted distinct labels and the index of every triangle's label among them.
+
+    Returns
+    -------
+    patch_ids : (p,) int64
+    index : (nf,) int64
+    """
+    labels = np.asarray(face_patch, dtype=np.int64).reshape(-1)
+    if labels.size and labels.min() >= 0 and labels.max() <= 8 * labels.size + (1 << 16):
+        present = np.zeros(int(labels.max()) + 1, dtype=bool)
+        present[labels] = True
+        patch_ids = np.flatnonzero(present).astype(np.int64)
+        lookup = np.cumsum(present) - 1
+        return patch_ids, lookup[labels].astype(np.int64)
+    return unique_ints(labels, return_inverse=True)
+
+
+def row_keys(rows: np.ndarray) -> np.ndarray:
+    """One int64 key per row of small non-negative integers ``(n, k)`` (rows equal iff keys equal)."""
+    r = np.asarray(rows, dtype=np.int64)
+    if r.size == 0:
+        return np.zeros(r.shape[0], dtype=np.int64)
+    base = int(r.max()) + 1
+    if base ** r.shape[1] >= 2 ** 63:
+        raise ValueError("row values too large for int64 keys")
+    key = np.zeros(r.shape[0], dtype=np.int64)
+    for i in range(r.shape[1]):
+        key = key * base + r[:, i]
+    return key
+
+
+def edge_lengths(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Side lengths of every triangle.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64
+
+    Returns
+    -------
+    (m, 3) float64
+        Column ``i`` is the length of the side opposite corner ``i``.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    return np.stack([
+        np.linalg.norm(p2 - p1, axis=1),
+        np.linalg.norm(p0 - p2, axis=1),
+        np.linalg.norm(p1 - p0, axis=1),
+    ], axis=1)
+
+
+def radius_ratio(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Radius ratio ``2 r / R`` of every triangle.
+
+    Uses ``2 r / R = (b + c - a)(c + a - b)(a + b - c) / (a b c)`` for the side lengths
+    ``a, b, c``.
+
+    Returns
+    -------
+    (m,) float64
+        In ``[0, 1]``; 0 for triangles with a zero-length side.
+    """
+    lengths = edge_lengths(vertices, faces)
+    a, b, c = lengths[:, 0], lengths[:, 1], lengths[:, 2]
+    num = np.clip(b + c - a, 0.0, None) * np.clip(c + a - b, 0.0, None) * np.clip(a + b - c, 0.0, None)
+    den = a * b * c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rr = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+    return np.clip(rr, 0.0, 1.0)
+
+
+def angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Interior angles of every triangle, in radians.
+
+    Returns
+    -------
+    (m, 3) float64
+        Column ``i`` is the angle at corner ``i`` (0 for degenerate corners).
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    out = np.empty((f.shape[0], 3), dtype=np.float64)
+    for i in range(3):
+        p = v[f[:, i]]
+        e1 = v[f[:, (i + 1) % 3]] - p
+        e2 = v[f[:, (i + 2) % 3]] - p
+        out[:, i] = np.arctan2(np.linalg.norm(np.cross(e1, e2), axis=1), np.einsum("ij,ij->i", e1, e2))
+    return out
+
+
+def min_angle(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Smallest interior angle of every triangle, (m,) float64 in degrees."""
+    return np.degrees(angles(vertices, faces).min(axis=1)) if len(faces) else np.zeros(0)
+
+
+def _edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Undirected edges with their face counts, and directed-duplicate count.
+
+    Returns
+    -------
+    edges : (e, 2) int64
+        Sorted vertex pairs.
+    counts : (e,) int64
+        Number of triangles on each edge.
+    same_direction : int
+        Number of edges used twice in the same direction (inconsistent orientation or
+        non-manifold).
+    """
+    f = np.asarray(faces, dtype=np.int64)
+    src = f.reshape(-1)
+    dst = f[:, [1, 2, 0]].reshape(-1)
+    n = int(f.max(initial=-1)) + 1
+    keys, counts = unique_ints(np.minimum(src, dst) * n + np.maximum(src, dst), return_counts=True)
+    edges = np.stack([keys // max(n, 1), keys % max(n, 1)], axis=1)
+    directed = unique_ints(src * n + dst, return_counts=True)[1]
+    return edges, counts, int(np.count_nonzero(directed > 1))
+
+
+def topology(vertices: np.ndarray, faces: np.ndarray) -> dict:
+    """Topology counts of a triangle mesh.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64
+
+    Returns
+    -------
+    dict
+        ``V`` (all vertices), ``F``, ``E``, ``euler`` (``V - E + F``), ``boundary_edges``
+        (edges of one triangle), ``nonmanifold_edges`` (edges of three or more),
+        ``same_direction_edges`` (edges two triangles traverse in the same direction:
+        orientation flips), ``duplicate_faces`` (triangles on the same vertex set as an
+        earlier one), ``degenerate_faces`` (a repeated vertex or zero area),
+        ``isolated_vertices``, ``components`` (connected components of the vertices
+        used by triangles) and ``manifold`` (no non-manifold edge, no duplicate or
+        degenerate triangle, consistent orientation).
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    n, m = v.shape[0], f.shape[0]
+    if m:
+        edges, counts, same_dir = _edges(f)
+        repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+        cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        area2 = np.linalg.norm(cross, axis=1)
+        scale = float(np.ptp(v, axis=0).max()) if n else 0.0
+        degenerate = repeated | (area2 <= 1e-14 * scale * scale)
+        dup = m - unique_ints(row_keys(np.sort(f, axis=1))).size
+        used = unique_ints(f)
+        graph = coo_matrix((np.ones(edges.shape[0]), (edges[:, 0], edges[:, 1])), shape=(n, n))
+        labels = connected_components(graph, directed=False)[1]
+        components = int(unique_ints(labels[used]).size)
+        isolated = n - used.size
+    else:
+        edges, counts, same_dir = np.zeros((0, 2), np.int64), np.zeros(0, np.int64), 0
+        degenerate = np.zeros(0, bool)
+        dup, components, isolated = 0, 0, n
+    boundary = int(np.count_nonzero(counts == 1))
+    nonmanifold = int(np.count_nonzero(counts > 2))
+    return {
+        "V": int(n),
+        "F": int(m),
+        "E": int(edges.shape[0]),
+        "euler": int(n - edges.shape[0] + m),
+        "boundary_edges": boundary,
+        "nonmanifold_edges": nonmanifold,
+        "same_direction_edges": int(same_dir),
+        "duplicate_faces": int(dup),
+        "degenerate_faces": int(np.count_nonzero(degenerate)),
+        "isolated_vertices": int(isolated),
+        "components": components,
+        "manifold": bool(nonmanifold == 0 and same_dir == 0 and dup == 0 and not degenerate.any()),
+    }
+
+
+def mesh_quality(vertices: np.ndarray, faces: np.ndarray) -> dict:
+    """Triangle quality and topology of a mesh as a plain, JSON-ready dict.
+
+    Returns
+    -------
+    dict
+        The keys of :func:`topology`, plus ``rr_mean``, ``rr_min``, ``rr_good_pct``
+        (percentage of triangles with radius ratio >= 0.5), ``rr_histogram`` (20 counts
+        over ``[0, 1]``), ``min_angle_deg`` (smallest angle of the mesh) and
+        ``min_angle_mean_deg`` (mean over triangles of their smallest angle).
+    """
+    out = topology(vertices, faces)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if f.shape[0]:
+        rr = radius_ratio(vertices, f)
+        ma = min_angle(vertices, f)
+        hist = np.histogram(rr, bins=HISTOGRAM_BINS, range=(0.0, 1.0))[0]
+        out.update({
+            "rr_mean": float(rr.mean()),
+            "rr_min": float(rr.min()),
+            "rr_good_pct": float(100.0 * np.count_nonzero(rr >= GOOD_RADIUS_RATIO) / rr.size),
+            "rr_histogram": [int(x) for x in hist],
+            "min_angle_deg": float(ma.min()),
+            "min_angle_mean_deg": float(ma.mean()),
+        })
+    else:
+        out.update({"rr_mean": None, "rr_min": None, "rr_good_pct": None,
+                    "rr_histogram": [0] * HISTOGRAM_BINS, "min_angle_deg": None, "min_angle_mean_deg": None})
+    return out

@@ -31,7 +31,7 @@ from scipy.linalg import lapack
 from fiedler.core.ordering import nested_dissection
 
 #: Largest block solved densely; larger ones go to the sparse iteration.
-DENSE_MAX = 64
+DENSE_MAX = 192
 _DENSE_SIZES = (4, 6, 8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48, 56, 64, 80, 96, 112, 128, 160, 192, 256)
 #: Up to this padded size one batched ``eigh`` is fastest; above it, LAPACK's
 #: ``dsyevr`` asked for the two smallest pairs only, block by block.

@@ -12,7 +12,7 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED_MESHES = Path(os.environ.get("FIEDLER_SHARED_MESHES", REPO.parent / "shared" / "meshes"))
 
 
-def shared_mesh(kind: str, name: str) -> Path:
+def shared_mesh_path(kind: str, name: str) -> Path:
     """Path of a shared test mesh, skipping the test when ``../shared`` is absent.
 
     Under CI (``CI=true``) the shared meshes must be there, so their absence fails.
@@ -29,3 +29,9 @@ def shared_mesh(kind: str, name: str) -> Path:
 def rng() -> np.random.Generator:
     """A generator seeded the same way in every test."""
     return np.random.default_rng(20260612)
+
+
+@pytest.fixture
+def shared_mesh():
+    """Factory fixture: ``shared_mesh("real", "bunny.off")`` gives the path or skips."""
+    return shared_mesh_path

@@ -193,6 +193,12 @@ class HalfEdges:
         boundary fan.
     on_boundary : (nv,) bool
         Vertices on a boundary edge.
+    is_boundary_half : (3 nf,) bool
+        Half-edges on the surface boundary (no twin).
+    twin_face : (3 nf,) int64
+        The face across each half-edge (its own face on the boundary).
+    vertex_corner : (nv,) int64
+        One corner of every vertex (-1 for unused vertices).
 
     Raises
     ------
@@ -259,6 +265,7 @@ def _first_per_group(group: np.ndarray, n: int) -> np.ndarray:
 
 
 def _next_in_face(h: np.ndarray) -> np.ndarray:
+    """The half-edge after ``h`` in its triangle."""
     return h - h % 3 + (h + 1) % 3
 
 
@@ -351,7 +358,7 @@ def _patch_disk_checks(he: HalfEdges, fp: np.ndarray, n_patches: int, bnd_half: 
     nf = fp.size
     hp = np.repeat(fp, 3)
     n_faces = np.bincount(fp, minlength=n_patches)
-    bh = np.flatnonzero(bnd_half)
+    bh = loops.halfedges
     n_bnd = np.bincount(hp[bh], minlength=n_patches)
     n_edges = (3 * n_faces + n_bnd) // 2
     on_patch_boundary = np.zeros(he.n_vertices, dtype=bool)

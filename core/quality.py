@@ -3,6 +3,10 @@
 The radius ratio of a triangle is ``2 * inradius / circumradius``: 1 for an equilateral
 triangle, 0 for a degenerate one. A triangle is "good" when its radius ratio is at
 least 0.5 (the paper's Table 1).
+
+Also the integer-array helpers the meshing modules share (:func:`unique_ints`,
+:func:`unique_labels`, :func:`row_keys`): with numpy 2.4, ``np.unique`` on large integer
+arrays takes a hash path that is about ten times slower than sorting.
 """
 
 from __future__ import annotations

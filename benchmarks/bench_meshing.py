@@ -1,0 +1,152 @@
+"""Uniform dual meshes from the Fiedler tree beside Open3D's quadric decimation.
+
+For each mesh and level: the dual of the level's patches with vertices at the centres of
+mass (alpha = 0), raw and after the optional edge-flip clean-up, and Open3D's
+``simplify_quadric_decimation`` to the same number of triangles: V, F, radius ratio
+(mean / min / % >= 0.5), Euler characteristic, manifoldness and seconds. Also the time
+to extract one level's mesh from a built tree (cold: first call on the tree, including the
+half-edge structure and the all-nodes centroids; warm: later levels of the same tree).
+
+Built trees are cached in ``benchmarks/out/`` (git-ignored). Usage::
+
+    python benchmarks/bench_meshing.py [mesh ...]   # default: all four meshes
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _results import machine_line, write_section  # noqa: E402
+
+from fiedler.core.builder import build_tree  # noqa: E402
+from fiedler.core.decimate import decimate  # noqa: E402
+from fiedler.core.dual import closed_ball_levels, improve_by_flips, level_mesh  # noqa: E402
+from fiedler.core.mesh_io import load_mesh  # noqa: E402
+from fiedler.core.quality import mesh_quality, topology  # noqa: E402
+from fiedler.core.tree import level_of  # noqa: E402
+from fiedler.core.treefile import load_tree, save_tree  # noqa: E402
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "meshes" / "real"
+OUT = Path(__file__).with_name("out")
+CASES = {
+    "rocker-arm": ("rocker-arm.obj", (11, 13)),
+    "fertility": ("fertility.off", (10, 12)),
+    "armadillo": ("armadillo.obj", (12, 14)),
+    "igea": ("igea.ply", (14, 16)),
+}
+
+
+def _tree(name: str, file: str, levels: int):
+    cache = OUT / f"{name}-L{levels}.tree.npz"
+    mesh = load_mesh(SHARED / file)
+    if cache.exists():
+        return mesh, load_tree(cache), None
+    start = time.perf_counter()
+    tree = build_tree(mesh.vertices, mesh.faces, levels, source=str(SHARED / file))
+    seconds = time.perf_counter() - start
+    OUT.mkdir(exist_ok=True)
+    save_tree(cache, tree)
+    return mesh, tree, seconds
+
+
+def _row(name, level, method, q, seconds):
+    return (f"| {name} | {level} | {method} | {q['V']} | {q['F']} | {q['rr_mean']:.3f} | {q['rr_min']:.3f} | "
+            f"{q['rr_good_pct']:.1f} | {q['euler']} | {'yes' if q['manifold'] and q['nonmanifold_edges'] == 0 else 'no'}"
+            f" | {seconds:.3f} |")
+
+
+def _open3d(vertices, faces, n_triangles):
+    import open3d as o3d
+
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(faces))
+    start = time.perf_counter()
+    out = m.simplify_quadric_decimation(target_number_of_triangles=int(n_triangles))
+    seconds = time.perf_counter() - start
+    return np.asarray(out.vertices), np.asarray(out.triangles).astype(np.int64), seconds
+
+
+def main(names: list[str]) -> None:
+    rows, notes, extract, dec_rows = [], [], [], []
+    for name in names:
+        file, levels = CASES[name]
+        mesh, tree, build_seconds = _tree(name, file, max(levels))
+        inp = topology(mesh.vertices, mesh.faces)
+        cb = closed_ball_levels(tree)
+        notes.append(f"- {name}: input V={inp['V']}, euler {inp['euler']}; refined F={len(tree.faces)}; "
+                     f"first closed-ball level {cb.first_good_level}"
+                     + (f"; tree built in {build_seconds:.1f} s" if build_seconds is not None else " (cached tree)"))
+        for i, level in enumerate(levels):
+            start = time.perf_counter()
+            dual = level_mesh(tree, level)
+            seconds = time.perf_counter() - start
+            if i == 0:
+                warm_start = time.perf_counter()
+                level_mesh(tree, level)
+                warm = time.perf_counter() - warm_start
+                fast_start = time.perf_counter()
+                level_mesh(tree, level, check_patches=False)
+                fast = time.perf_counter() - fast_start
+                extract.append(f"| {name} | {level} | {len(dual.vertices)} | {seconds * 1e3:.0f} | {warm * 1e3:.0f} | "
+                               f"{fast * 1e3:.0f} |")
+            else:
+                extract.append(f"| {name} | {level} | {len(dual.vertices)} | - | {seconds * 1e3:.0f} | - |")
+            q = mesh_quality(dual.vertices, dual.faces)
+            ok = "" if dual.report.ok else f" ({dual.report.violations} violations)"
+            rows.append(_row(name, level, "Fiedler dual" + ok, q, seconds))
+            start = time.perf_counter()
+            cleaned, n_flips = improve_by_flips(dual.vertices, dual.faces) if dual.report.ok else (dual.faces, 0)
+            clean_seconds = time.perf_counter() - start
+            qc = mesh_quality(dual.vertices, cleaned)
+            rows.append(_row(name, level, f"Fiedler dual + {n_flips} flips", qc, seconds + clean_seconds))
+            ov, of, o_seconds = _open3d(mesh.vertices, mesh.faces, q["F"])
+            rows.append(_row(name, level, "Open3D QEM", mesh_quality(ov, of), o_seconds))
+            print(rows[-3], rows[-2], rows[-1], sep="\n", flush=True)
+        if name in ("rocker-arm", "fertility"):
+            for target in (1024, 4096):
+                for alpha in (0.0, 0.5):
+                    start = time.perf_counter()
+                    result = decimate(tree, target, alpha=alpha)
+                    seconds = time.perf_counter() - start
+                    q = mesh_quality(result.mesh.vertices, result.mesh.faces)
+                    ok = "" if result.mesh.report.ok else f", {result.mesh.report.violations} violations"
+                    lv = level_of(result.nodes)
+                    dec_rows.append(_row(name, f"{lv.min()}-{lv.max()}", f"decimate N={target}, alpha={alpha}{ok}", q,
+                                         seconds))
+                    print(dec_rows[-1], flush=True)
+    text = "\n".join([
+        "## Meshing: uniform dual meshes (alpha = 0) against Open3D quadric decimation",
+        "",
+        machine_line(),
+        "",
+        "| mesh | level | method | V | F | rr mean | rr min | % >= 0.5 | Euler | manifold | seconds |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+        "Quadric-error meshing on the tree (`decimate`, no flips; levels = the range of the patches' levels;",
+        "seconds include the closed-ball scan of every level, which bars violating nodes, and the dual):",
+        "",
+        "| mesh | levels | method | V | F | rr mean | rr min | % >= 0.5 | Euler | manifold | seconds |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+        *dec_rows,
+        "",
+        "Extraction of one level's mesh from a built tree (ms): cold = first call on the tree (builds the",
+        "half-edge structure and every node's centroid), warm = later calls, fast = warm without the",
+        "per-patch disk check.",
+        "",
+        "| mesh | level | V | cold | warm | fast |",
+        "|---|---|---|---|---|---|",
+        *extract,
+        "",
+        *notes,
+    ])
+    print(text)
+    write_section("meshing", text)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:] or list(CASES))

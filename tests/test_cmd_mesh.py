@@ -1,0 +1,112 @@
+"""The remesh, decimate and quality sub-commands."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fiedler.app.cli import main
+from fiedler.core import shapes
+from fiedler.core.builder import build_tree
+from fiedler.core.mesh_io import load_mesh, save_mesh
+from fiedler.core.quality import mesh_quality
+from fiedler.core.treefile import save_tree
+
+KEYS = {"V", "F", "rr_mean", "rr_min", "rr_good_pct", "euler", "nonmanifold_edges", "seconds"}
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("mesh_cli")
+    v, f = shapes.icosphere(3)
+    mesh = folder / "sphere.off"
+    save_mesh(mesh, v, f)
+    tree = folder / "sphere.npz"
+    save_tree(tree, build_tree(v, f, 7))
+    return mesh, tree
+
+
+def _run(capsys, *args):
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_remesh_from_a_tree_file(files, tmp_path, capsys):
+    _, tree = files
+    out = tmp_path / "level6.ply"
+    code, stdout, _ = _run(capsys, "remesh", tree, "--level", 6, "-o", out, "--json")
+    assert code == 0
+    result = json.loads(stdout)
+    assert KEYS <= set(result)
+    assert result["V"] == 64 and result["euler"] == 2 and result["nonmanifold_edges"] == 0
+    assert result["closed_ball"]["ok"]
+    written = load_mesh(out)
+    assert len(written.vertices) == 64 and len(written.faces) == result["F"] == 124
+
+
+def test_remesh_from_a_mesh_builds_the_tree(files, tmp_path, capsys):
+    mesh, _ = files
+    out = tmp_path / "level5.obj"
+    code, stdout, _ = _run(capsys, "remesh", mesh, "--level", 5, "--alpha", 0.5, "-o", out)
+    assert code == 0 and "32 vertices" in stdout
+    assert len(load_mesh(out).vertices) == 32
+
+
+def test_remesh_clean_reports_raw_and_cleaned(files, tmp_path, capsys):
+    _, tree = files
+    code, stdout, _ = _run(capsys, "remesh", tree, "--level", 7, "--clean", "-o", tmp_path / "c.off", "--json")
+    result = json.loads(stdout)
+    assert code == 0 and "raw" in result and result["flips"] >= 0
+    assert result["rr_min"] >= result["raw"]["rr_min"]
+    assert result["euler"] == result["raw"]["euler"] == 2
+
+
+def test_decimate(files, tmp_path, capsys):
+    _, tree = files
+    out = tmp_path / "dec.ply"
+    code, stdout, _ = _run(capsys, "decimate", tree, "--vertices", 90, "-o", out, "--json")
+    result = json.loads(stdout)
+    assert code == 0 and KEYS <= set(result)
+    assert result["V"] == 90 and result["euler"] == 2
+    assert len(load_mesh(out).vertices) == 90
+
+
+def test_quality(files, capsys):
+    mesh, _ = files
+    code, stdout, _ = _run(capsys, "quality", mesh, "--json")
+    result = json.loads(stdout)
+    v, f = shapes.icosphere(3)
+    expected = mesh_quality(v, f)
+    assert code == 0 and KEYS <= set(result)
+    assert result["V"] == expected["V"] and result["euler"] == 2
+    assert np.isclose(result["rr_mean"], expected["rr_mean"], atol=1e-6)
+    code, stdout, _ = _run(capsys, "quality", mesh)
+    assert code == 0 and "radius ratio" in stdout
+
+
+@pytest.mark.parametrize("args, message", [
+    (("remesh", "{tree}", "--level", 12, "-o", "{tmp}/x.ply"), "deeper"),
+    (("remesh", "{tree}", "--level", 3, "--alpha", 2, "-o", "{tmp}/x.ply"), "alpha"),
+    (("remesh", "{tree}", "--level", 3, "-o", "{tmp}/x.xyz"), "x.xyz"),
+    (("quality", "{tmp}/missing.obj"), "missing.obj"),
+    (("decimate", "{tree}", "--vertices", 2, "-o", "{tmp}/x.ply"), "vertices"),
+])
+def test_errors_are_one_line(files, tmp_path, capsys, args, message):
+    _, tree = files
+    argv = [str(a).format(tree=tree, tmp=tmp_path) for a in args]
+    code, stdout, stderr = _run(capsys, *argv)
+    assert code != 0
+    assert stderr.count("\n") == 1 and message in stderr and "Traceback" not in stderr
+
+
+def test_runs_as_a_program(files, tmp_path):
+    _, tree = files
+    run = subprocess.run([sys.executable, "-m", "fiedler", "remesh", str(tree), "--level", "4", "-o",
+                          str(tmp_path / "p.ply"), "--json"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert json.loads(run.stdout)["V"] == 16

@@ -1,0 +1,318 @@
+"""The patch complex, its dual triangulation and the closed-ball checks."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from fiedler.core import shapes
+from fiedler.core.builder import build_tree
+from fiedler.core.dual import HalfEdges, closed_ball_levels, dual_mesh, level_mesh
+from fiedler.core.errors import FiedlerError
+from fiedler.core.mesh_io import load_mesh
+from fiedler.core.quality import topology
+
+
+def _centroids(v, f):
+    return v[f].mean(axis=1)
+
+
+def _dual_normals(mesh):
+    v, f = mesh.vertices, mesh.faces
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def _vertex_normals(v, f):
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    out = np.zeros_like(v)
+    for i in range(3):
+        np.add.at(out, f[:, i], n)
+    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-300)
+
+
+def _grid_blocks(n_blocks, per_block):
+    """Unit square in ``n_blocks**2`` square patches whose borders run along mesh edges."""
+    n = n_blocks * per_block
+    v, f = shapes.rectangle(1.0, 1.0, n, n)
+    c = _centroids(v, f)
+    bx = np.floor(c[:, 0] * n_blocks).astype(np.int64)
+    by = np.floor(c[:, 1] * n_blocks).astype(np.int64)
+    return v, f, bx, by
+
+
+# ------------------------------------------------------------------ constructed cases
+def test_grid_of_blocks_gives_a_fanned_quad_grid():
+    v, f, bx, by = _grid_blocks(3, 4)
+    labels = 10 + bx + 3 * by
+    mesh = dual_mesh(v, f, labels)
+    r = mesh.report
+    assert r.ok and not mesh.bad_patches.any()
+    assert (r.n_patches, r.n_zero_cells, r.n_boundary_zero_cells, r.high_valence_zero_cells) == (9, 12, 8, 4)
+    assert r.n_arcs == 12
+    assert np.array_equal(mesh.patch_ids, np.arange(10, 19))
+    t = topology(mesh.vertices, mesh.faces)
+    assert (t["V"], t["F"], t["euler"], t["boundary_edges"]) == (9, 8, 1, 8)
+    assert t["manifold"]
+    assert np.all(_dual_normals(mesh)[:, 2] > 0.99)
+    # each 2x2 quad is split along the diagonal from its smallest label (lower left)
+    edges = {tuple(sorted(e)) for tri in mesh.faces for e in ((tri[0], tri[1]), (tri[1], tri[2]), (tri[2], tri[0]))}
+    for i in range(2):
+        for j in range(2):
+            assert (i + 3 * j, i + 1 + 3 * (j + 1)) in edges
+    assert np.allclose(mesh.vertices[0], [1 / 6, 1 / 6, 0.0])
+
+
+def test_three_patches_meeting_on_the_boundary():
+    # a half disk fanned around the middle of its straight side, in three sectors
+    angle = np.radians(np.arange(0, 181, 15))
+    v = np.vstack([[0.0, 0.0, 0.0], np.column_stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)])])
+    f = np.array([[0, i + 1, i + 2] for i in range(12)])
+    labels = np.repeat([1, 2, 3], 4)  # 1 right, 2 top, 3 left
+    mesh = dual_mesh(v, f, labels)
+    assert mesh.report.ok, mesh.report
+    assert mesh.report.n_boundary_zero_cells == 3 and mesh.report.n_arcs == 2
+    assert mesh.faces.tolist() == [[0, 1, 2]]  # counter-clockwise seen from +z, like the input
+    assert topology(mesh.vertices, mesh.faces)["euler"] == 1
+
+
+def test_closed_zero_set_is_a_closed_loop():
+    v, f = shapes.icosphere(3)
+    labels = np.where(_centroids(v, f)[:, 2] > 0.3, 2, 1)
+    mesh = dual_mesh(v, f, labels)
+    r = mesh.report
+    assert r.closed_loops == 1
+    assert r.violations == 1  # both caps are disks, they share one (closed) arc
+    assert not r.ok
+    assert mesh.bad_patches.tolist() == [True, True]
+
+
+def test_patches_sharing_two_arcs():
+    v, f = shapes.icosphere(3)
+    c = _centroids(v, f)
+    labels = np.where(c[:, 2] > 0.5, 1, np.where(c[:, 2] < -0.5, 2, np.where(c[:, 1] > 0, 3, 4)))
+    mesh = dual_mesh(v, f, labels)
+    r = mesh.report
+    assert r.multi_arc_pairs == 1  # the two halves of the band
+    assert mesh.bad_patches[2] and mesh.bad_patches[3]
+    assert r.duplicate_triangles >= 1
+    assert r.n_zero_cells == 4 and mesh.faces.shape == (4, 3)
+
+
+def test_arc_from_a_zero_cell_back_to_itself():
+    v, f, bx, by = _grid_blocks(4, 2)
+    labels = np.full(len(f), 2)
+    labels[(bx == 1) & (by == 1)] = 1
+    labels[(bx == 0) & (by == 0)] = 3  # touches block (1, 1) at one vertex
+    r = dual_mesh(v, f, labels).report
+    assert r.self_arcs >= 1
+    assert r.duplicate_triangles >= 1 or r.degenerate_triangles >= 1
+    assert r.non_disk_patches >= 1
+    assert not r.ok
+
+
+def test_annulus_patch_is_not_a_disk():
+    v, f, bx, by = _grid_blocks(3, 3)
+    labels = np.where((bx == 1) & (by == 1), 1, 2)
+    r = dual_mesh(v, f, labels).report
+    assert r.closed_loops == 1
+    assert r.non_disk_patches == 1
+
+
+def test_long_cylinder_first_cut_is_a_closed_loop():
+    v, f = shapes.cylinder(1.0, 10.0, 16, 60)
+    tree = build_tree(v, f, 3)
+    levels = closed_ball_levels(tree)
+    assert levels.reports[1].closed_loops >= 1
+    assert levels.reports[1].non_disk_patches >= 1
+    assert levels.first_good_level is None or levels.first_good_level >= 2
+
+
+def test_labels_need_not_be_contiguous_and_result_is_deterministic():
+    v, f, bx, by = _grid_blocks(3, 2)
+    a = dual_mesh(v, f, bx + 3 * by)
+    b = dual_mesh(v, f, 1_000_003 * (bx + 3 * by) + 7)
+    assert np.array_equal(a.faces, b.faces)
+    assert np.array_equal(b.patch_ids, 1_000_003 * np.arange(9) + 7)
+    c = dual_mesh(v, f, bx + 3 * by)
+    assert np.array_equal(a.faces, c.faces) and np.array_equal(a.vertices, c.vertices)
+
+
+def test_positions_are_checked_and_used():
+    v, f, bx, by = _grid_blocks(2, 2)
+    pos = np.arange(12, dtype=np.float64).reshape(4, 3)
+    assert np.array_equal(dual_mesh(v, f, bx + 2 * by, positions=pos).vertices, pos)
+    with pytest.raises(ValueError):
+        dual_mesh(v, f, bx + 2 * by, positions=pos[:3])
+
+
+def test_non_manifold_input_is_refused():
+    v, f = shapes.icosphere(1)
+    f = np.vstack([f, f[:1]])
+    with pytest.raises(FiedlerError):
+        HalfEdges(f, len(v))
+
+
+# ------------------------------------------------------------------ real trees
+@lru_cache(maxsize=None)
+def _tree(path, levels):
+    if path == "sphere":
+        v, f = shapes.icosphere(3)
+    elif path == "torus":
+        v, f = shapes.torus(1.0, 0.35, 48, 18)
+    else:
+        m = load_mesh(path)
+        v, f = m.vertices, m.faces
+    return build_tree(v, f, levels)
+
+
+def _patch_normals(tree, labels, patch_ids):
+    v, f = tree.vertices, tree.faces
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    out = np.zeros((patch_ids.size, 3))
+    np.add.at(out, np.searchsorted(patch_ids, labels), n)
+    return out
+
+
+def _check_good_levels(tree, must_reach=None):
+    """Every level from the first closed-ball level on: manifold, input's Euler characteristic, 2^j vertices.
+
+    Orientation: the dual triangle's normal against the input surface near it, taken as the
+    area-weighted normal of its three patches. (The input normal at the closest input
+    vertex is also checked, on 97 % of the triangles: near thin parts, e.g. ears, the
+    closest input vertex of a coarse triangle can lie on the other side.) Every triangle
+    must agree at the deepest level; at coarser ones centroids may fold a rare triangle.
+    """
+    levels = closed_ball_levels(tree)
+    assert levels.first_good_level is not None
+    if must_reach is not None:
+        assert levels.first_good_level <= must_reach
+    inp = topology(tree.input_vertices, tree.input_faces)
+    kd = cKDTree(tree.input_vertices)
+    normals = _vertex_normals(tree.input_vertices, tree.input_faces)
+    for j in range(levels.first_good_level, tree.depth + 1):
+        labels = tree.labels_at(j)
+        mesh = level_mesh(tree, j)
+        assert mesh.report.ok
+        t = topology(mesh.vertices, mesh.faces)
+        assert t["manifold"], (j, t)
+        assert t["euler"] == inp["euler"], (j, t)
+        assert (t["boundary_edges"] > 0) == (inp["boundary_edges"] > 0)
+        assert t["V"] == np.unique(labels).size == mesh.report.n_patches
+        if tree.nodes_at(j).size == 2 ** j:
+            assert t["V"] == 2 ** j
+        dual_n = _dual_normals(mesh)
+        near = _patch_normals(tree, labels, mesh.patch_ids)[mesh.faces].sum(axis=1)
+        agree = np.einsum("ij,ij->i", dual_n, near) > 0
+        closest = kd.query(mesh.vertices[mesh.faces].mean(axis=1))[1]
+        agree_closest = np.einsum("ij,ij->i", dual_n, normals[closest]) > 0
+        assert agree_closest.mean() >= 0.97, j
+        if j == tree.depth:
+            assert agree.all(), j
+        else:
+            assert agree.mean() >= 0.98, j
+    return levels
+
+
+def test_sphere_tree_levels():
+    levels = _check_good_levels(_tree("sphere", 7), must_reach=3)
+    assert levels.reports[0].non_disk_patches == 1  # a whole sphere is not a disk
+
+
+def test_torus_tree_levels():
+    _check_good_levels(_tree("torus", 8), must_reach=7)
+
+
+@pytest.mark.parametrize("name, levels, reach", [
+    ("bunny.off", 9, 8), ("spot.obj", 8, 6), ("fertility.off", 11, 11), ("camelhead.off", 8, 8),
+])
+def test_shared_mesh_tree_levels(shared_mesh, name, levels, reach):
+    _check_good_levels(_tree(str(shared_mesh("real", name)), levels), must_reach=reach)
+
+
+def test_open_disk_dual_is_a_disk(shared_mesh):
+    tree = _tree(str(shared_mesh("real", "camelhead.off")), 8)
+    mesh = level_mesh(tree, 8)
+    t = topology(mesh.vertices, mesh.faces)
+    assert t["euler"] == 1 and t["components"] == 1 and t["boundary_edges"] > 0
+    assert mesh.report.n_boundary_zero_cells > 0
+
+
+def _reference_arcs(faces, labels, n_vertices):
+    """Arcs as connected components of the cut edges linked at non-0-cell vertices (scipy)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    he = HalfEdges(faces, n_vertices)
+    _, fp = np.unique(labels, return_inverse=True)
+    hp = np.repeat(fp, 3)
+    tp = np.where(he.twin >= 0, hp[np.maximum(he.twin, 0)], -1)
+    ce = np.flatnonzero((he.twin >= 0) & (tp != hp) & (he.src < he.dst))
+    u, w = he.src[ce], he.dst[ce]
+    degree = np.bincount(np.concatenate([u, w]), minlength=n_vertices)
+    zero = np.where(he.on_boundary, degree >= 1, degree >= 3)
+    inc_e = np.concatenate([np.arange(ce.size)] * 2)
+    inc_v = np.concatenate([u, w])
+    link = ~zero[inc_v]
+    order = np.argsort(inc_v[link], kind="stable")
+    le = inc_e[link][order]
+    graph = coo_matrix((np.ones(le.size // 2), (le[0::2], le[1::2])), shape=(ce.size, ce.size))
+    n_arcs, arc = connected_components(graph, directed=False)
+    ends = np.bincount(arc[inc_e[zero[inc_v]]], minlength=n_arcs)
+    pair = np.minimum(hp[ce], tp[ce]) * 100000 + np.maximum(hp[ce], tp[ce])
+    arc_pair = np.zeros(n_arcs, np.int64)
+    arc_pair[arc] = pair
+    multi = int(np.count_nonzero(np.unique(arc_pair, return_counts=True)[1] > 1))
+    return n_arcs, int(np.count_nonzero(ends == 0)), multi, int(np.count_nonzero(zero))
+
+
+@pytest.mark.parametrize("n_seeds, open_surface", [(6, False), (40, False), (25, True), (200, True)])
+def test_arcs_agree_with_a_graph_reference_on_random_labellings(rng, n_seeds, open_surface):
+    if open_surface:
+        v, f = shapes.rectangle(2.0, 1.0, 40, 20)
+    else:
+        v, f = shapes.icosphere(3)
+    c = _centroids(v, f)
+    seeds = c[rng.choice(len(c), n_seeds, replace=False)] + rng.normal(scale=0.05, size=(n_seeds, 3))
+    labels = cKDTree(seeds).query(c + rng.normal(scale=0.03, size=c.shape))[1]  # ragged, often not disks
+    r = dual_mesh(v, f, labels).report
+    n_arcs, closed, multi, n_zero = _reference_arcs(f, labels, len(v))
+    assert (r.n_arcs, r.closed_loops, r.multi_arc_pairs, r.n_zero_cells) == (n_arcs, closed, multi, n_zero)
+
+
+def test_flips_fix_a_bad_diagonal_and_keep_topology():
+    from fiedler.core.dual import improve_by_flips
+    from fiedler.core.quality import radius_ratio
+
+    # a flat rhombus split along its long diagonal, inside a ring so both ends keep valence > 3
+    v = np.array([[-2.0, 0, 0], [2.0, 0, 0], [0, 0.6, 0], [0, -0.6, 0],
+                  [-1.5, 1.5, 0], [1.5, 1.5, 0], [1.5, -1.5, 0], [-1.5, -1.5, 0]])
+    f = np.array([[0, 1, 2], [1, 0, 3], [0, 2, 4], [2, 1, 5], [1, 3, 6], [3, 0, 7], [4, 2, 5], [6, 3, 7]])
+    before = radius_ratio(v, f).min()
+    new, n = improve_by_flips(v, f)
+    assert n >= 1
+    assert radius_ratio(v, new).min() > before
+    t = topology(v, new)
+    assert t["manifold"] and t["euler"] == topology(v, f)["euler"]
+    n_new = np.cross(v[new[:, 1]] - v[new[:, 0]], v[new[:, 2]] - v[new[:, 0]])
+    assert np.all(n_new[:, 2] > 0)
+
+
+def test_flips_on_a_tree_dual_never_lower_the_worst_triangle(shared_mesh):
+    from fiedler.core.dual import improve_by_flips
+    from fiedler.core.quality import mesh_quality
+
+    tree = _tree(str(shared_mesh("real", "bunny.off")), 9)
+    mesh = level_mesh(tree, 9)
+    new, n = improve_by_flips(mesh.vertices, mesh.faces)
+    before, after = mesh_quality(mesh.vertices, mesh.faces), mesh_quality(mesh.vertices, new)
+    assert n > 0
+    assert after["rr_min"] >= before["rr_min"] and after["rr_good_pct"] >= before["rr_good_pct"]
+    assert after["manifold"] and after["euler"] == before["euler"] == 2
+    assert np.array_equal(np.unique(new), np.arange(len(mesh.vertices)))
+    cleaned = level_mesh(tree, 9, clean=True)
+    assert np.array_equal(cleaned.faces, new)
+    assert np.all(cleaned.face_zero_cell[(cleaned.faces == mesh.faces).all(axis=1)] >= 0)

@@ -111,7 +111,7 @@ def _labels(args: argparse.Namespace) -> int:
         raise FiedlerError(f"{args.tree}: level {args.level} is outside the tree (levels 0 to {tree.levels})")
     patch = tree.labels_at(args.level)
     save_mesh(args.output, tree.vertices, tree.faces, face_data={"patch": patch.astype(np.int32)})
-    print(f"wrote {args.output}: {len(tree.faces)} triangles in {len(np.unique(patch))} patches at level {args.level}")
+    print(f"wrote {args.output}: {len(tree.faces)} triangles in {len(tree.patches_at(args.level))} patches at level {args.level}")
     return 0
 
 

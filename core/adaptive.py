@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fiedler.core.arrays import unique_ints
 from fiedler.core.errors import FiedlerError
 from fiedler.core.tree import FiedlerTree, level_of
 from fiedler.core.wavelets import (
@@ -223,7 +224,7 @@ def adaptive_patches(tree: FiedlerTree, n_vertices: int, by: str = "feature",
         raise FiedlerError(f"unknown adaptive method {by!r}; choose one of {', '.join(METHODS)}")
     s = patch_structure(tree)
     labels = np.asarray(tree.labels, dtype=np.int64)
-    leaves = np.unique(labels)
+    leaves = unique_ints(labels)
     n_vertices = int(n_vertices)
     if n_vertices < 4:
         raise FiedlerError(f"an adaptive mesh needs at least 4 vertices, not {n_vertices}")

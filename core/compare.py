@@ -27,6 +27,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_matrix
 
+from fiedler.core.arrays import unique_ints
 from fiedler.core.errors import FiedlerError
 from fiedler.core.tree import FiedlerTree, ancestor_at, level_of
 
@@ -457,7 +458,7 @@ def delaunay_flips(vertices: np.ndarray, faces: np.ndarray, seed: int = 0, toler
         n_new2 = np.cross(pb - p2, p1 - p2)
         ok &= (np.einsum("ij,ij->i", n_new1, n_old) > 0) & (np.einsum("ij,ij->i", n_new2, n_old) > 0)
         new_key = np.minimum(c1, c2) * nv + np.maximum(c1, c2)
-        undirected = np.unique(np.minimum(a, b) * nv + np.maximum(a, b))
+        undirected = unique_ints(np.minimum(a, b) * nv + np.maximum(a, b))
         ok &= ~np.isin(new_key, undirected)
         idx = np.flatnonzero(ok)
         if idx.size == 0:

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fiedler.core.arrays import unique_ints
+
 
 @dataclass(frozen=True)
 class CutResult:
@@ -115,7 +117,7 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
     flagged[p_lo] = True
     flagged[p_hi] = True
     maybe = np.flatnonzero(flagged[faces].sum(axis=1) >= 2)
-    split_keys = np.unique(p_lo * nv + p_hi)
+    split_keys = unique_ints(p_lo * nv + p_hi)
     hit = np.isin(_edge_keys(faces[maybe], nv), split_keys).any(axis=1)
     sub = maybe[hit]
     touched = np.zeros(nf, dtype=bool)

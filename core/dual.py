@@ -51,7 +51,7 @@ from scipy.sparse.csgraph import connected_components
 
 from fiedler.core.embedding import node_positions, patch_centroids
 from fiedler.core.errors import FiedlerError
-from fiedler.core.quality import row_keys, unique_ints, unique_labels
+from fiedler.core.arrays import row_keys, unique_ints, unique_labels
 from fiedler.core.tree import FiedlerTree, level_of
 
 

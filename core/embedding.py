@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fiedler.core.quality import unique_labels
+from fiedler.core.arrays import unique_labels
 from fiedler.core.tree import FiedlerTree, level_of
 
 #: Eigenvalues of a quadric's 3x3 matrix below ``RCOND`` times its largest are ignored.

@@ -73,6 +73,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fiedler.core.arrays import unique_ints
 from fiedler.core import readers, writers
 from fiedler.core.errors import ExportError, MeshError
 from fiedler.core.repair import repair, validate
@@ -129,7 +130,7 @@ class LoadedMesh:
     def n_edges(self) -> int:
         """Number of distinct edges."""
         e = np.sort(np.concatenate([self.faces[:, [0, 1]], self.faces[:, [1, 2]], self.faces[:, [2, 0]]]), axis=1)
-        return len(np.unique(e[:, 0] * np.int64(len(self.vertices)) + e[:, 1]))
+        return len(unique_ints(e[:, 0] * np.int64(len(self.vertices)) + e[:, 1]))
 
     @property
     def euler_characteristic(self) -> int:

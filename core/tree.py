@@ -169,7 +169,9 @@ class FiedlerTree:
         -------
         (p,) int64
         """
-        return np.unique(self.labels_at(level))
+        present = np.zeros(self.n_nodes, dtype=bool)
+        present[self.labels_at(level)] = True
+        return np.flatnonzero(present).astype(np.int64)
 
     def nodes_at(self, level: int) -> np.ndarray:
         """Sorted labels of the nodes that exist exactly at ``level``.

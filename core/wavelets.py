@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fiedler.core.arrays import unique_ints
 from fiedler.core.errors import FiedlerError
 from fiedler.core.tree import FiedlerTree, level_of
 
@@ -87,7 +88,7 @@ def patch_structure(tree: FiedlerTree) -> PatchStructure:
     if labels.min() < 1 or labels.max() >= n_nodes:
         raise FiedlerError("the tree's triangle labels are outside its node range")
     exists = np.zeros(n_nodes, dtype=bool)
-    exists[np.unique(labels)] = True
+    exists[labels] = True
     split = np.zeros(n_nodes, dtype=bool)
     depth = int(level_of(labels).max())
     for level in range(depth, 0, -1):
@@ -213,7 +214,7 @@ def _leaf_means(tree: FiedlerTree, face_values: np.ndarray, structure: PatchStru
     leaf_area = np.bincount(labels, weights=areas, minlength=n_nodes)
     leaf_count = np.bincount(labels, minlength=n_nodes).astype(np.float64)
     out = np.full((n_nodes, columns.shape[1]), np.nan)
-    leaves = np.unique(labels)
+    leaves = unique_ints(labels)
     positive = leaf_area[leaves] > 0
     for c in range(columns.shape[1]):
         weighted = np.bincount(labels, weights=areas * columns[:, c], minlength=n_nodes)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from fiedler.core import shapes
-from fiedler.core.quality import mesh_quality, min_angle, radius_ratio, row_keys, topology, unique_ints
+from fiedler.core.arrays import row_keys, unique_ints
+from fiedler.core.quality import mesh_quality, min_angle, radius_ratio, topology
 
 
 def test_radius_ratio_analytic_values():

@@ -9,13 +9,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from fiedler.core.atomic import write_atomically
 from fiedler.core.errors import ExportError, FiedlerError
 
 TREE_SUFFIX = ".npz"
@@ -72,20 +71,7 @@ def save_npz(path: str, arrays: dict[str, np.ndarray]) -> None:
     target = Path(path)
     if target.suffix.lower() != ".npz":
         raise ExportError(path, "the output must be a .npz file")
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
-        raise ExportError(path, f"folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            np.savez_compressed(handle, **arrays)
-        os.replace(tmp, target)
-    except OSError as error:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise ExportError(path, error.strerror or str(error)) from None
+    write_atomically(target, lambda stream: np.savez_compressed(stream, **arrays), path)
 
 
 def _print_json(data: dict) -> None:

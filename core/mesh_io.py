@@ -67,14 +67,14 @@ including the repairs and topology checks).
 from __future__ import annotations
 
 import os
-import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from fiedler.core.arrays import unique_ints
 from fiedler.core import readers, writers
+from fiedler.core.arrays import unique_ints
+from fiedler.core.atomic import write_atomically
 from fiedler.core.errors import ExportError, MeshError
 from fiedler.core.repair import repair, validate
 
@@ -289,36 +289,4 @@ def save_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
             data = writers.stl_bytes(vertices.astype(np.float64), faces.astype(np.int64))
     except ValueError as error:
         raise ExportError(shown, str(error)) from None
-    _write_atomically(target, data, shown)
-
-
-def _write_atomically(target: Path, data: bytes, shown: str) -> None:
-    folder = target.parent
-    if not folder.is_dir():
-        raise ExportError(shown, f"the folder {str(folder)!r} does not exist")
-    if target.is_dir():
-        raise ExportError(shown, "is a folder")
-    temp = folder / f".{target.name}.{secrets.token_hex(4)}.tmp"
-    try:
-        # os.open with mode 0o666 lets the umask decide the final permissions
-        handle = os.open(temp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
-    except PermissionError:
-        raise ExportError(shown, f"cannot write in the folder {str(folder)!r} (permission denied)") from None
-    except OSError as error:
-        raise ExportError(shown, f"cannot create the file ({error.strerror or error})") from None
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(data)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temp, target)
-    except BaseException as error:
-        try:
-            os.remove(temp)
-        except OSError:
-            pass
-        if isinstance(error, PermissionError):
-            raise ExportError(shown, "cannot write the file (permission denied)") from None
-        if isinstance(error, OSError):
-            raise ExportError(shown, f"cannot write the file ({error.strerror or error})") from None
-        raise
+    write_atomically(target, lambda stream: stream.write(data), shown)

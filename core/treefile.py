@@ -10,14 +10,14 @@ half-written tree behind.
 from __future__ import annotations
 
 import os
-import tempfile
 import zipfile
 from zlib import error as zlib_error
 from pathlib import Path
 
 import numpy as np
 
-from fiedler.core.errors import ExportError, TreeFileError
+from fiedler.core.atomic import write_atomically
+from fiedler.core.errors import TreeFileError
 from fiedler.core.tree import FiedlerTree, level_of
 
 FORMAT = "fiedler-tree"
@@ -53,9 +53,6 @@ def save_tree(path: str | os.PathLike, tree: FiedlerTree) -> Path:
         The folder does not exist or cannot be written.
     """
     path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise ExportError(path, f"folder {folder} does not exist")
     arrays = {name: getattr(tree, name) for name in _ARRAYS}
     meta = {
         "format": np.array(FORMAT),
@@ -65,20 +62,7 @@ def save_tree(path: str | os.PathLike, tree: FiedlerTree) -> Path:
         "n_input_vertices": np.array(tree.n_input_vertices),
         "source": np.array(tree.source),
     }
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    except OSError as error:
-        raise ExportError(path, f"cannot write in {folder}: {error.strerror}") from None
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            np.savez_compressed(handle, **meta, **arrays)
-        os.replace(tmp, path)
-    except OSError as error:
-        _remove(tmp)
-        raise ExportError(path, f"cannot write the tree file: {error.strerror or error}") from None
-    except BaseException:
-        _remove(tmp)
-        raise
+    write_atomically(path, lambda stream: np.savez_compressed(stream, **meta, **arrays))
     return path
 
 
@@ -162,10 +146,3 @@ def _check_consistent(path: Path, c: dict, levels: int) -> None:
 
 def _short(error: BaseException) -> str:
     return str(error).splitlines()[0][:120] if str(error) else type(error).__name__
-
-
-def _remove(tmp: str) -> None:
-    try:
-        os.unlink(tmp)
-    except OSError:
-        pass

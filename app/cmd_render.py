@@ -1,0 +1,95 @@
+"""``fiedler render``: the viewer's pictures without a window (off-screen VTK), for figures and slides.
+
+    fiedler render TREE_OR_MESH --level J --color patches|details|fiedler|quality|plain [--dual] -o OUT.png
+
+A mesh is given its tree first (``--levels``, default ``J``); a tree file (``.npz``) is used as it is.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from fiedler.app.scene import COLOR_MODES, LevelScene, compute_dual
+from fiedler.core.errors import ExportError, FiedlerError
+
+DEFAULT_SIZE = (1200, 900)
+
+
+def register(subparsers) -> None:
+    """Add the ``render`` sub-command."""
+    parser = subparsers.add_parser(
+        "render", help="render a view of a tree or mesh to a PNG, off-screen",
+        description="Render the viewer's view of one level to a PNG without opening a window.")
+    parser.add_argument("input", metavar="TREE_OR_MESH", help="a tree file (.npz) or a mesh (.obj .off .ply .stl)")
+    parser.add_argument("--level", "-j", type=int, default=4, help="level to show (default 4)")
+    parser.add_argument("--color", choices=list(COLOR_MODES), default="patches", help="colour mode")
+    parser.add_argument("--dual", action="store_true", help="draw the dual mesh of the level as a wireframe")
+    parser.add_argument("--no-lines", action="store_true", help="do not draw the nodal lines")
+    parser.add_argument("--levels", type=int, help="levels to build when the input is a mesh (default: --level)")
+    parser.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), default=DEFAULT_SIZE,
+                        help="picture size in pixels (default 1200 900)")
+    parser.add_argument("--azimuth", type=float, default=0.0, help="turn the camera about the view-up axis (degrees)")
+    parser.add_argument("--elevation", type=float, default=0.0, help="raise the camera (degrees)")
+    parser.add_argument("-o", "--output", required=True, help="PNG file to write")
+    parser.set_defaults(func=run)
+
+
+def load_scene(path: str, levels: int) -> LevelScene:
+    """A scene from a tree file, or from a mesh whose tree is built to ``levels``."""
+    from fiedler.app.workers import file_kind
+
+    if file_kind(path) == "tree":
+        from fiedler.core.treefile import load_tree
+
+        return LevelScene(load_tree(path))
+    from fiedler.core.builder import build_tree
+    from fiedler.core.mesh_io import load_mesh
+
+    mesh = load_mesh(path)
+    return LevelScene(build_tree(mesh.vertices, mesh.faces, levels, source=str(path)))
+
+
+def render_scene(scene: LevelScene, output: str | Path, level: int, color: str = "patches", dual: bool = False,
+                 lines: bool = True, size: tuple[int, int] = DEFAULT_SIZE, azimuth: float = 0.0,
+                 elevation: float = 0.0) -> Path:
+    """Render one view of ``scene`` to a PNG off-screen (written atomically)."""
+    import pyvista as pv
+
+    from fiedler.widgets.mesh_view import BACKGROUND, BACKGROUND_TOP, save_screenshot
+    from fiedler.widgets.scene_renderer import SceneRenderer
+
+    output = Path(output)
+    if output.suffix.lower() != ".png":
+        raise ExportError(output, "the picture must be a .png file")
+    plotter = pv.Plotter(off_screen=True, window_size=[int(size[0]), int(size[1])])
+    try:
+        plotter.set_background(BACKGROUND, top=BACKGROUND_TOP)
+        renderer = SceneRenderer(plotter)
+        renderer.mode = color
+        renderer.show_lines = lines
+        renderer.dual_mode = "wireframe" if dual else "hidden"
+        renderer.set_scene(scene, level=level)
+        if dual or color == "quality":
+            renderer.set_dual(compute_dual(scene.tree, renderer.level))
+        plotter.reset_camera()
+        plotter.camera.zoom(1.25)
+        if azimuth:
+            plotter.camera.azimuth = azimuth
+        if elevation:
+            plotter.camera.elevation = elevation
+        return save_screenshot(plotter, output)
+    finally:
+        plotter.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.level < 0:
+        raise FiedlerError(f"--level must be >= 0, not {args.level}")
+    scene = load_scene(args.input, args.levels if args.levels else max(args.level, 1))
+    if args.level > scene.max_level:
+        raise FiedlerError(f"{args.input}: the tree has {scene.max_level} levels, level {args.level} does not exist")
+    path = render_scene(scene, args.output, args.level, args.color, args.dual, not args.no_lines,
+                        tuple(args.size), args.azimuth, args.elevation)
+    print(f"wrote {path} (level {args.level}, {args.color}{', dual' if args.dual else ''})")
+    return 0

@@ -1,0 +1,124 @@
+"""Writing the viewer's outputs, every file atomically (temp file in the folder + ``os.replace``).
+
+Meshes go through :func:`fiedler.core.mesh_io.save_mesh` (PLY, OBJ, OFF, STL), tree
+files through :func:`fiedler.core.treefile.save_tree`; patch labels (CSV) and wavelet
+coefficients (NPZ / CSV) are written here. Errors are raised as ExportError.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from fiedler.app.scene import LevelScene, optional_module
+from fiedler.core.errors import ExportError
+from fiedler.core.tree import level_of
+
+MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl")
+LABEL_SUFFIXES = (".ply", ".csv")
+WAVELET_SUFFIXES = (".npz", ".csv")
+
+
+def write_atomically(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file renamed into place."""
+    path = Path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as error:
+        raise ExportError(path, f"cannot write in this folder ({error.strerror or error})") from error
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.replace(tmp, path)
+    except OSError as error:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise ExportError(path, f"cannot write the file ({error.strerror or error})") from error
+    return path
+
+
+def _suffix(path: str | os.PathLike, allowed: tuple[str, ...], what: str) -> str:
+    suffix = Path(path).suffix.lower()
+    if suffix not in allowed:
+        raise ExportError(path, f"{what} can be saved as {', '.join(allowed)}, not {suffix or 'no extension'}")
+    return suffix
+
+
+def export_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
+                face_data: dict[str, np.ndarray] | None = None) -> Path:
+    """Save a triangle mesh (PLY/OBJ/OFF/STL by extension)."""
+    _suffix(path, MESH_SUFFIXES, "a mesh")
+    mesh_io = optional_module("mesh_io")
+    if mesh_io is None:
+        raise ExportError(path, "mesh export is not available (fiedler.core.mesh_io is missing)")
+    mesh_io.save_mesh(path, vertices, faces, face_data=face_data)
+    return Path(path)
+
+
+def export_labels(path: str | os.PathLike, scene: LevelScene, level: int) -> Path:
+    """Per-triangle patch labels of the refined mesh at ``level``.
+
+    ``.ply``: the refined mesh with an int face property ``patch``;
+    ``.csv``: one row ``face,patch`` per refined triangle.
+    """
+    suffix = _suffix(path, LABEL_SUFFIXES, "patch labels")
+    labels = np.asarray(scene.labels(level), dtype=np.int64)
+    if suffix == ".ply":
+        return export_mesh(path, scene.vertices, scene.faces, face_data={"patch": labels.astype(np.int32)})
+    buffer = io.StringIO()
+    buffer.write("face,patch\n")
+    np.savetxt(buffer, np.stack([np.arange(labels.size), labels], axis=1), fmt="%d", delimiter=",")
+    return write_atomically(path, buffer.getvalue().encode())
+
+
+def wavelet_table(scene: LevelScene) -> dict[str, np.ndarray]:
+    """Haar coefficients of the normals for every node of the tree.
+
+    Returns
+    -------
+    dict
+        ``label`` (k,) int64, ``level`` (k,) int64, ``area`` (k,) float64,
+        ``scaling`` (k, 3) float64, ``detail`` (k, 3) float64 (NaN for leaves),
+        ``feature`` (k,) float64 = ``||detail||``.
+    """
+    coefficients = scene.coefficients()
+    exists = np.asarray(coefficients.exists, dtype=bool)
+    labels = np.flatnonzero(exists).astype(np.int64)
+    labels = labels[labels >= 1]
+    return {
+        "label": labels,
+        "level": level_of(labels),
+        "area": np.asarray(coefficients.area, np.float64)[labels],
+        "scaling": np.asarray(coefficients.scaling, np.float64).reshape(exists.size, -1)[labels],
+        "detail": np.asarray(coefficients.detail, np.float64).reshape(exists.size, -1)[labels],
+        "feature": np.asarray(scene.feature(), np.float64)[labels],
+    }
+
+
+def export_wavelets(path: str | os.PathLike, scene: LevelScene) -> Path:
+    """Wavelet coefficients of the normals: ``.npz`` (arrays of :func:`wavelet_table`) or ``.csv``."""
+    suffix = _suffix(path, WAVELET_SUFFIXES, "wavelet coefficients")
+    table = wavelet_table(scene)
+    buffer = io.BytesIO()
+    if suffix == ".npz":
+        np.savez_compressed(buffer, **table)
+        return write_atomically(path, buffer.getvalue())
+    rows = np.column_stack([table["label"], table["level"], table["area"], table["scaling"],
+                            table["detail"], table["feature"]])
+    header = "label,level,area,c_x,c_y,c_z,d_x,d_y,d_z,feature"
+    text = io.StringIO()
+    np.savetxt(text, rows, delimiter=",", header=header, comments="",
+               fmt=["%d", "%d"] + ["%.17g"] * (rows.shape[1] - 2))
+    return write_atomically(path, text.getvalue().encode())
+
+
+def export_tree(path: str | os.PathLike, scene: LevelScene) -> Path:
+    """Save the tree file (``.npz``, :func:`fiedler.core.treefile.save_tree`)."""
+    treefile = optional_module("treefile")
+    if treefile is None:
+        raise ExportError(path, "tree files are not available (fiedler.core.treefile is missing)")
+    return Path(treefile.save_tree(path, scene.tree) or path)

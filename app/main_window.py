@@ -1,0 +1,1014 @@
+"""The Fiedler Tree Studio main window.
+
+The window holds up to two "sides" (the loaded mesh and, for the noise comparison, a
+noisy copy), each a :class:`Side` with its mesh, its tree scene and its 3D view. Every
+long job (loading, building, dual meshes, noise, adaptive meshing, exports) runs in a
+superqt worker; results are applied here, on the GUI thread.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from qtpy import QtCore, QtGui, QtWidgets
+from superqt.utils import create_worker
+
+from fiedler.app import export, workers
+from fiedler.app.scene import COLOR_LABELS, COLOR_MODES, LevelScene, dual_available, optional_module
+from fiedler.app.settings import Settings
+from fiedler.core.errors import FiedlerError
+from fiedler.widgets.histogram import Histogram
+from fiedler.widgets.level_slider import LevelSlider
+from fiedler.widgets.mesh_view import MeshView
+from fiedler.widgets.progress import BuildProgress
+from fiedler.widgets.scene_renderer import DUAL_MODES
+from fiedler.widgets.stats_panel import PatchInfo, StatsPanel
+
+APP_NAME = "Fiedler Tree Studio"
+MESH_FILTER = "Meshes (*.obj *.off *.ply *.stl);;All files (*)"
+TREE_FILTER = "Fiedler trees (*.npz)"
+DEFAULT_LEVELS = 8
+PLAY_INTERVAL_MS = 900
+DUAL_CACHE = 24
+#: While a tree builds, the view follows the newest level up to this one (a readable picture).
+FOLLOW_LEVELS = 6
+
+
+def sample_input() -> tuple[str, np.ndarray | None, np.ndarray | None]:
+    """The bundled sample: (path, None, None), or a generated shape while none is bundled."""
+    try:
+        from fiedler.resources import sample_mesh_path  # type: ignore[attr-defined]
+
+        return str(sample_mesh_path()), None, None
+    except (ImportError, AttributeError, FileNotFoundError, FiedlerError):
+        from fiedler.core.shapes import ellipsoid
+
+        vertices, faces = ellipsoid(1.0, 0.75, 0.55, 4)
+        return "sample ellipsoid", vertices, faces
+
+
+class Side:
+    """One mesh with its tree and its view (the original, or the noisy copy)."""
+
+    def __init__(self, key: str, view: MeshView) -> None:
+        self.key = key
+        self.view = view
+        self.vertices: np.ndarray | None = None
+        self.faces: np.ndarray | None = None
+        self.source = ""
+        self.scene: LevelScene | None = None
+        self.build_worker = None
+        self.levels_requested = 0
+        self.duals: dict[tuple[int, float], object] = {}
+        self.dual_failed: set[tuple[int, float]] = set()
+        self.dual_worker = None
+        self.dual_pending: tuple[int, float] | None = None
+        self.fiedler_worker = None
+        self.fiedler_failed: set[tuple[int, int]] = set()
+        self.adaptive = None
+
+    @property
+    def building(self) -> bool:
+        return self.build_worker is not None
+
+    def set_scene(self, scene: LevelScene) -> None:
+        if self.scene is None or scene.tree is not self.scene.tree:
+            self.duals = {}
+            self.dual_failed = set()
+        self.scene = scene
+
+
+class MainWindow(QtWidgets.QMainWindow):
+    """The viewer's main window.
+
+    Parameters
+    ----------
+    settings : Settings, optional
+        Where the window keeps its layout, folders and choices (tests pass a temporary one).
+    """
+
+    sceneChanged = QtCore.Signal(str)  #: a side got a new tree scene ("original" / "noisy")
+    buildFinished = QtCore.Signal(str, str)  #: side, outcome ("done", "cancelled", "failed")
+    dualReady = QtCore.Signal(str)  #: a side's dual mesh of the current level is shown
+    fiedlerReady = QtCore.Signal(str)  #: a side's recomputed Fiedler vectors of the current level are shown
+    jobFinished = QtCore.Signal(str)  #: a named background job ended (load, noise, adaptive, export)
+
+    def __init__(self, settings: Settings | None = None, parent: QtWidgets.QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.settings = settings if settings is not None else Settings()
+        self.setWindowTitle(APP_NAME)
+        self.setAcceptDrops(True)
+        self._workers: set = set()
+        self._closing = False
+        self.level = 0
+        self._follow_build = True  # show each new level while building, until the user picks one
+        self._following = False
+        self.mode = self.settings.color_mode()
+        if self.mode not in COLOR_MODES:
+            self.mode = "patches"
+        self._build_ui()
+        self.sides: dict[str, Side] = {
+            "original": Side("original", self.view_a),
+            "noisy": Side("noisy", self.view_b),
+        }
+        self._dual_timer = QtCore.QTimer(self, singleShot=True, interval=120)
+        self._dual_timer.timeout.connect(self._request_duals)
+        self._play_timer = QtCore.QTimer(self, interval=PLAY_INTERVAL_MS)
+        self._play_timer.timeout.connect(self._play_step)
+        self._update_enabled()
+        self.settings.restore_window(self)
+
+    # ================================================================== UI
+    def _build_ui(self) -> None:
+        self.resize(1400, 860)
+        self.view_a = MeshView("Original")
+        self.view_b = MeshView("Noisy copy")
+        self.view_b.hide()
+        self.view_a.setToolTip("Drag to rotate, scroll to zoom, click a patch to see its numbers.")
+        self.splitter = QtWidgets.QSplitter(QtCore.Qt.Orientation.Horizontal)
+        self.splitter.addWidget(self.view_a)
+        self.splitter.addWidget(self.view_b)
+        self.setCentralWidget(self.splitter)
+        self.view_a.facePicked.connect(lambda face: self._face_picked("original", face))
+        self.view_b.facePicked.connect(lambda face: self._face_picked("noisy", face))
+
+        self._build_controls()
+        self._build_stats()
+        self._build_menus()
+        self.statusBar().showMessage("Open a mesh (File > Open, or drop a file here).")
+
+    def _group(self, title: str, tip: str) -> tuple[QtWidgets.QGroupBox, QtWidgets.QFormLayout]:
+        box = QtWidgets.QGroupBox(title)
+        box.setToolTip(tip)
+        form = QtWidgets.QFormLayout(box)
+        form.setFieldGrowthPolicy(QtWidgets.QFormLayout.FieldGrowthPolicy.AllNonFixedFieldsGrow)
+        return box, form
+
+    def _build_controls(self) -> None:
+        panel = QtWidgets.QWidget()
+        column = QtWidgets.QVBoxLayout(panel)
+
+        # --- build
+        box, form = self._group("Tree", "The Fiedler tree cuts the surface in two along the zero set of its "
+                                        "Fiedler vector, then cuts each half again, level after level.")
+        self.levels_spin = QtWidgets.QSpinBox()
+        self.levels_spin.setRange(1, 16)
+        self.levels_spin.setValue(self.settings.levels(DEFAULT_LEVELS))
+        self.levels_spin.setToolTip("How many times every patch is cut in two (level j has up to 2^j patches).")
+        self.levels_spin.valueChanged.connect(self.settings.set_levels)
+        self.build_button = QtWidgets.QPushButton("Build tree")
+        self.build_button.setToolTip("Build the tree of the loaded mesh with this many levels (in the background).")
+        self.build_button.clicked.connect(lambda: self.start_build("original"))
+        row = QtWidgets.QHBoxLayout()
+        row.addWidget(self.levels_spin)
+        row.addWidget(self.build_button, 1)
+        form.addRow("Levels", row)
+        self.progress = BuildProgress()
+        self.progress.cancelRequested.connect(self.cancel_builds)
+        form.addRow(self.progress)
+        column.addWidget(box)
+
+        # --- explore
+        box, form = self._group("View", "What the 3D view shows.")
+        self.slider = LevelSlider()
+        self.slider.levelChanged.connect(self.set_level)
+        form.addRow(self.slider)
+        self.play_button = QtWidgets.QPushButton("▶ Play")
+        self.play_button.setCheckable(True)
+        self.play_button.setToolTip("Teaching mode: step through the levels one by one; the newest cuts "
+                                    "are drawn in yellow.")
+        self.play_button.toggled.connect(self.set_playing)
+        form.addRow(self.play_button)
+        self.color_combo = QtWidgets.QComboBox()
+        for key, label in COLOR_LABELS.items():
+            self.color_combo.addItem(label, key)
+            self.color_combo.setItemData(self.color_combo.count() - 1, COLOR_MODES[key],
+                                         QtCore.Qt.ItemDataRole.ToolTipRole)
+        self.color_combo.setCurrentIndex(list(COLOR_MODES).index(self.mode))
+        self.color_combo.setToolTip(COLOR_MODES[self.mode])
+        self.color_combo.currentIndexChanged.connect(lambda i: self.set_color_mode(self.color_combo.itemData(i)))
+        form.addRow("Colour by", self.color_combo)
+        self.lines_check = QtWidgets.QCheckBox("Nodal lines")
+        self.lines_check.setChecked(True)
+        self.lines_check.setToolTip("Draw the patch boundaries: the zero sets of the Fiedler vectors that cut them.")
+        self.lines_check.toggled.connect(self.set_lines_visible)
+        form.addRow(self.lines_check)
+        self.dual_combo = QtWidgets.QComboBox()
+        for key in DUAL_MODES:
+            self.dual_combo.addItem({"hidden": "Hidden", "wireframe": "Wireframe over surface",
+                                     "alone": "Dual mesh alone"}[key], key)
+            self.dual_combo.setItemData(self.dual_combo.count() - 1, DUAL_MODES[key],
+                                        QtCore.Qt.ItemDataRole.ToolTipRole)
+        self.dual_combo.setToolTip("The dual mesh: one vertex per patch, one triangle where three patches meet.")
+        self.dual_combo.currentIndexChanged.connect(lambda i: self.set_dual_mode(self.dual_combo.itemData(i)))
+        form.addRow("Dual mesh", self.dual_combo)
+        self.alpha_slider = QtWidgets.QSlider(QtCore.Qt.Orientation.Horizontal)
+        self.alpha_slider.setRange(0, 10)
+        self.alpha_slider.setPageStep(1)
+        self.alpha_label = QtWidgets.QLabel("α = 0.0")
+        self.alpha_slider.setToolTip("Embedding of the dual vertices: 0 puts them at the patch centres of mass "
+                                     "(best triangles), 1 at the quadric-error points (sharpest features).")
+        self.alpha_slider.valueChanged.connect(self._alpha_changed)
+        row = QtWidgets.QHBoxLayout()
+        row.addWidget(self.alpha_slider, 1)
+        row.addWidget(self.alpha_label)
+        form.addRow("Embedding", row)
+        column.addWidget(box)
+
+        # --- noise
+        box, form = self._group("Original vs noisy", "Add noise to a copy of the mesh, build its tree too, and "
+                                                      "compare both side by side with linked cameras.")
+        self.noise_amount = QtWidgets.QDoubleSpinBox()
+        self.noise_amount.setRange(0.0, 5.0)
+        self.noise_amount.setSingleStep(0.1)
+        self.noise_amount.setValue(0.5)
+        self.noise_amount.setToolTip("Largest displacement, in mean edge lengths.")
+        self.noise_region = QtWidgets.QComboBox()
+        self.noise_region.addItems(["all", "half"])
+        self.noise_region.setToolTip("Noise on the whole surface, or on one half only.")
+        self.noise_seed = QtWidgets.QSpinBox()
+        self.noise_seed.setRange(0, 2 ** 31 - 1)
+        self.noise_seed.setToolTip("Seed of the noise: the same seed gives the same noisy mesh.")
+        form.addRow("Amount", self.noise_amount)
+        form.addRow("Region", self.noise_region)
+        form.addRow("Seed", self.noise_seed)
+        self.compare_button = QtWidgets.QPushButton("Compare with noisy copy")
+        self.compare_button.setToolTip("Make the noisy copy, build its tree and show it beside the original.")
+        self.compare_button.clicked.connect(lambda: self.start_comparison())
+        self.close_compare_button = QtWidgets.QPushButton("Close comparison")
+        self.close_compare_button.clicked.connect(self.close_comparison)
+        row = QtWidgets.QHBoxLayout()
+        row.addWidget(self.compare_button, 1)
+        row.addWidget(self.close_compare_button)
+        form.addRow(row)
+        self.noise_box = box
+        column.addWidget(box)
+
+        # --- adaptive
+        box, form = self._group("Adaptive mesh", "A mesh denser where the surface has features: patches of "
+                                                 "different levels, merged where the surface is flat.")
+        self.adaptive_target = QtWidgets.QSpinBox()
+        self.adaptive_target.setRange(4, 10 ** 7)
+        self.adaptive_target.setValue(200)
+        self.adaptive_target.setToolTip("Number of vertices of the adaptive mesh (one per patch).")
+        self.adaptive_by = QtWidgets.QComboBox()
+        self.adaptive_by.addItem("feature (normal details)", "feature")
+        self.adaptive_by.addItem("quadric error", "quadric")
+        self.adaptive_by.setToolTip("Merge first where the normals vary least (feature) or where the patch is "
+                                    "flattest (quadric error).")
+        form.addRow("Vertices", self.adaptive_target)
+        form.addRow("Driven by", self.adaptive_by)
+        self.adaptive_preview = QtWidgets.QPushButton("Preview")
+        self.adaptive_preview.setToolTip("Compute the adaptive mesh and show it in the view.")
+        self.adaptive_preview.clicked.connect(lambda: self.preview_adaptive())
+        self.adaptive_export = QtWidgets.QPushButton("Export…")
+        self.adaptive_export.clicked.connect(lambda: self._ask_export("adaptive"))
+        row = QtWidgets.QHBoxLayout()
+        row.addWidget(self.adaptive_preview, 1)
+        row.addWidget(self.adaptive_export)
+        form.addRow(row)
+        self.adaptive_box = box
+        column.addWidget(box)
+        column.addStretch(1)
+
+        scroll = QtWidgets.QScrollArea()
+        scroll.setWidget(panel)
+        scroll.setWidgetResizable(True)
+        scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        scroll.setMinimumWidth(340)
+        self.controls_dock = QtWidgets.QDockWidget("Controls")
+        self.controls_dock.setObjectName("controls")
+        self.controls_dock.setWidget(scroll)
+        self.controls_dock.setFeatures(QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetMovable
+                                       | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetFloatable)
+        self.addDockWidget(QtCore.Qt.DockWidgetArea.LeftDockWidgetArea, self.controls_dock)
+
+    def _build_stats(self) -> None:
+        panel = QtWidgets.QWidget()
+        column = QtWidgets.QVBoxLayout(panel)
+        title = QtWidgets.QLabel("<b>Statistics</b>")
+        column.addWidget(title)
+        self.stats = StatsPanel()
+        column.addWidget(self.stats)
+        column.addWidget(QtWidgets.QLabel("<b>Dual triangle quality</b> (radius ratio)"))
+        self.histogram = Histogram()
+        column.addWidget(self.histogram)
+        column.addWidget(QtWidgets.QLabel("<b>Picked patch</b>"))
+        self.patch_info = PatchInfo()
+        column.addWidget(self.patch_info)
+        column.addStretch(1)
+        self.stats_dock = QtWidgets.QDockWidget("Statistics")
+        self.stats_dock.setObjectName("statistics")
+        self.stats_dock.setWidget(panel)
+        self.stats_dock.setFeatures(QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetMovable
+                                    | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetFloatable)
+        self.addDockWidget(QtCore.Qt.DockWidgetArea.RightDockWidgetArea, self.stats_dock)
+
+    def _build_menus(self) -> None:
+        bar = self.menuBar()
+        file_menu = bar.addMenu("&File")
+        self.open_action = file_menu.addAction("&Open mesh…", self._ask_open_mesh, QtGui.QKeySequence.StandardKey.Open)
+        self.open_tree_action = file_menu.addAction("Open &tree…", self._ask_open_tree)
+        self.recent_menu = file_menu.addMenu("Open &recent")
+        file_menu.addAction("Open &sample", self.open_sample)
+        file_menu.addSeparator()
+        self.save_tree_action = file_menu.addAction("&Save tree…", lambda: self._ask_export("tree"),
+                                                    QtGui.QKeySequence.StandardKey.Save)
+        export_menu = file_menu.addMenu("&Export")
+        self.export_actions = {
+            "dual": export_menu.addAction("&Dual mesh of this level…", lambda: self._ask_export("dual")),
+            "adaptive": export_menu.addAction("&Adaptive mesh…", lambda: self._ask_export("adaptive")),
+            "labels": export_menu.addAction("Patch &labels…", lambda: self._ask_export("labels")),
+            "wavelets": export_menu.addAction("&Wavelet coefficients…", lambda: self._ask_export("wavelets")),
+            "screenshot": export_menu.addAction("&Screenshot…", lambda: self._ask_export("screenshot")),
+        }
+        file_menu.addSeparator()
+        file_menu.addAction("&Quit", self.close, QtGui.QKeySequence.StandardKey.Quit)
+        view_menu = bar.addMenu("&View")
+        view_menu.addAction("&Reset camera", self.reset_camera, "R")
+        previous = view_menu.addAction("&Previous level", lambda: self.slider.step(-1), "[")
+        following = view_menu.addAction("&Next level", lambda: self.slider.step(1), "]")
+        previous.setShortcutContext(QtCore.Qt.ShortcutContext.ApplicationShortcut)
+        following.setShortcutContext(QtCore.Qt.ShortcutContext.ApplicationShortcut)
+        view_menu.addSeparator()
+        view_menu.addAction(self.controls_dock.toggleViewAction())
+        view_menu.addAction(self.stats_dock.toggleViewAction())
+        help_menu = bar.addMenu("&Help")
+        help_menu.addAction("What am I looking at?", self._show_help)
+        self._rebuild_recent_menu()
+
+    # ================================================================== workers
+    def _start(self, func, *args, what: str, returned=None, yielded=None, aborted=None, errored=None):
+        """Run ``func(*args)`` in a superqt worker; errors go to a dialog unless ``errored`` takes them."""
+        def failed(error: Exception) -> None:
+            if errored is not None:
+                errored(error)
+            self._show_error(what, error)
+
+        worker = create_worker(func, *args, _start_thread=False, _connect={"errored": failed})
+        if returned is not None:
+            worker.returned.connect(returned)
+        if yielded is not None:
+            worker.yielded.connect(yielded)
+        if aborted is not None and hasattr(worker, "aborted"):
+            worker.aborted.connect(aborted)
+        self._workers.add(worker)
+        worker.finished.connect(lambda: self._worker_done(worker, what))
+        worker.start()
+        return worker
+
+    def _worker_done(self, worker, what: str) -> None:
+        self._workers.discard(worker)
+        if not self._closing:
+            self.jobFinished.emit(what)
+
+    def busy(self) -> bool:
+        """Whether any background job is still running."""
+        return bool(self._workers)
+
+    def _show_error(self, what: str, error: Exception) -> None:
+        if self._closing:
+            return
+        if isinstance(error, FiedlerError):
+            text = str(error)
+        else:
+            text = f"{type(error).__name__}: {error}"
+        self.statusBar().showMessage(f"{what} failed: {text}", 10000)
+        QtWidgets.QMessageBox.warning(self, f"{APP_NAME}: {what} failed", text)
+
+    # ================================================================== loading
+    def _ask_open_mesh(self) -> None:
+        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Open mesh", self.settings.last_folder(), MESH_FILTER)
+        if path:
+            self.open_path(path)
+
+    def _ask_open_tree(self) -> None:
+        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Open tree", self.settings.last_folder(), TREE_FILTER)
+        if path:
+            self.open_tree(path)
+
+    def open_path(self, path: str) -> None:
+        """Open a mesh or a tree file, by extension."""
+        if workers.file_kind(path) == "tree":
+            self.open_tree(path)
+        else:
+            self.open_mesh(path)
+
+    def open_mesh(self, path: str, build: bool = True) -> None:
+        """Load a mesh in the background; on success it replaces the current one and its tree is built."""
+        self.statusBar().showMessage(f"Loading {path} …")
+
+        def loaded(result: workers.LoadedInput) -> None:
+            self._remember(result.path)
+            self.set_mesh(result.vertices, result.faces, result.path, build=build)
+            if result.repairs:
+                self.statusBar().showMessage(f"Loaded {Path(result.path).name}; repaired: "
+                                             + "; ".join(result.repairs), 10000)
+
+        self._start(workers.load_mesh_job, str(path), what="Opening the mesh", returned=loaded)
+
+    def open_tree(self, path: str) -> None:
+        """Load a tree file in the background and show it."""
+        def loaded(scene: LevelScene) -> None:
+            self._remember(str(path))
+            self.close_comparison()
+            self.cancel_builds(detach=True)
+            side = self.sides["original"]
+            side.vertices = np.asarray(scene.tree.input_vertices)
+            side.faces = np.asarray(scene.tree.input_faces)
+            side.source = str(path)
+            side.levels_requested = scene.max_level
+            self._apply_scene(side, scene, reset_camera=True)
+            self.progress.finish(f"Loaded tree: {scene.max_level} levels")
+
+        self._start(workers.load_tree_job, str(path), what="Opening the tree", returned=loaded)
+
+    def open_sample(self) -> None:
+        """Open the bundled sample mesh and build its tree."""
+        path, vertices, faces = sample_input()
+        if vertices is None:
+            self.open_mesh(path)
+        else:
+            self.set_mesh(vertices, faces, path)
+
+    def set_mesh(self, vertices: np.ndarray, faces: np.ndarray, source: str, build: bool = True) -> None:
+        """Make (vertices, faces) the current mesh (GUI thread)."""
+        self.close_comparison()
+        self.cancel_builds(detach=True)
+        side = self.sides["original"]
+        side.vertices = np.asarray(vertices, dtype=np.float64)
+        side.faces = np.asarray(faces, dtype=np.int64)
+        side.source = str(source)
+        side.scene = None
+        side.duals = {}
+        side.adaptive = None
+        side.view.clear()
+        name = Path(source).name if os.sep in str(source) or "." in str(source) else str(source)
+        side.view.set_title(f"{name} · {side.vertices.shape[0]:,} vertices, {side.faces.shape[0]:,} triangles")
+        self.setWindowTitle(f"{name} – {APP_NAME}")
+        self.patch_info.clear_info()
+        self.statusBar().showMessage(f"Opened {name}. Drag to rotate, scroll to zoom, click a patch.", 8000)
+        self._update_enabled()
+        if build:
+            self.start_build("original")
+
+    def _remember(self, path: str) -> None:
+        self.settings.add_recent(path)
+        self.settings.set_last_folder(str(Path(path).parent))
+        self._rebuild_recent_menu()
+
+    def _rebuild_recent_menu(self) -> None:
+        self.recent_menu.clear()
+        recent = self.settings.recent()
+        for path in recent:
+            action = self.recent_menu.addAction(Path(path).name, lambda p=path: self.open_path(p))
+            action.setToolTip(path)
+        self.recent_menu.setEnabled(bool(recent))
+
+    def dragEnterEvent(self, event: QtGui.QDragEnterEvent) -> None:  # noqa: N802
+        if event.mimeData().hasUrls() and any(u.isLocalFile() for u in event.mimeData().urls()):
+            event.acceptProposedAction()
+
+    def dropEvent(self, event: QtGui.QDropEvent) -> None:  # noqa: N802
+        for url in event.mimeData().urls():
+            if url.isLocalFile():
+                self.open_path(url.toLocalFile())
+                event.acceptProposedAction()
+                return
+
+    # ================================================================== building
+    def start_build(self, key: str = "original") -> None:
+        """Build the tree of a side's mesh in the background (the current one is cancelled)."""
+        side = self.sides[key]
+        if side.vertices is None:
+            return
+        self._cancel(side, detach=True)
+        if key == "original" and side.scene is None:
+            self._follow_build = True
+        levels = int(self.levels_spin.value())
+        side.levels_requested = levels
+        what = "Building the tree" if key == "original" else "Building the noisy tree"
+        self.progress.start(what)
+        started = time.monotonic()
+
+        def step(update: workers.BuildStep) -> None:
+            if side.build_worker is not worker:
+                return
+            self.progress.update_progress(update.level, levels, update.nodes_done, update.nodes_total,
+                                          update.fraction)
+            if update.scene is not None:
+                self._apply_scene(side, update.scene, reset_camera=side.scene is None)
+
+        def done(scene: LevelScene) -> None:
+            if side.build_worker is not worker:
+                return
+            side.build_worker = None
+            self._apply_scene(side, scene, reset_camera=side.scene is None)
+            self.progress.finish(f"{'Noisy tree' if key == 'noisy' else 'Tree'}: {scene.max_level} levels "
+                                 f"built in {time.monotonic() - started:.1f} s")
+            self.buildFinished.emit(key, "done")
+            self._update_enabled()
+            self._after_build(key)
+
+        def stopped() -> None:
+            if side.build_worker is not worker:
+                return
+            side.build_worker = None
+            built = side.scene.max_level if side.scene is not None else 0
+            self.progress.finish(f"Build cancelled; levels 0–{built} can be explored.")
+            self.buildFinished.emit(key, "cancelled")
+            self._update_enabled()
+
+        def failed(_error: Exception) -> None:
+            if side.build_worker is not worker:
+                return
+            side.build_worker = None
+            self.progress.finish("Build failed.")
+            self.buildFinished.emit(key, "failed")
+            self._update_enabled()
+
+        worker = self._start(workers.build_job, side.vertices, side.faces, levels, 0, side.source,
+                             what=what, yielded=step, returned=done, aborted=stopped, errored=failed)
+        side.build_worker = worker
+        self._update_slider_range()
+        self._update_enabled()
+
+    def _cancel(self, side: Side, detach: bool = False) -> None:
+        """Ask a side's build to stop; ``detach`` also drops its later results (it is being replaced)."""
+        worker = side.build_worker
+        if worker is not None:
+            worker.quit()
+            if detach:
+                side.build_worker = None
+                self.progress.finish("Build stopped.")
+
+    def cancel_builds(self, detach: bool = False) -> None:
+        """Ask every running build to stop at its next step (the Cancel button)."""
+        for side in self.sides.values():
+            self._cancel(side, detach=detach)
+
+    def _after_build(self, key: str) -> None:
+        noisy = self.sides["noisy"]
+        if key == "original" and self._comparing and noisy.vertices is not None and noisy.scene is None \
+                and not noisy.building:
+            self.start_build("noisy")
+
+    def _apply_scene(self, side: Side, scene: LevelScene, reset_camera: bool) -> None:
+        if self._follow_build and side.key == "original":
+            self.level = min(scene.max_level, FOLLOW_LEVELS)
+        side.set_scene(scene)
+        side.adaptive = None
+        side.view.renderer.highlight_newest = self._play_timer.isActive()
+        side.view.renderer.mode = self.mode
+        side.view.renderer.show_lines = self.lines_check.isChecked()
+        side.view.renderer.dual_mode = self.dual_combo.currentData()
+        side.view.set_scene(scene, level=self.level, reset_camera=reset_camera)
+        self._update_slider_range()
+        if self.slider.value() != self.level:
+            self._following = True
+            try:
+                self.slider.set_value(self.level)
+            finally:
+                self._following = False
+        self._refresh_stats()
+        self._schedule_duals()
+        self._update_enabled()
+        self.sceneChanged.emit(side.key)
+
+    def _shown_sides(self) -> list[Side]:
+        sides = [self.sides["original"]]
+        if self._comparing:
+            sides.append(self.sides["noisy"])
+        return [s for s in sides if s.scene is not None]
+
+    def _update_slider_range(self) -> None:
+        sides = self._shown_sides()
+        available = max((s.scene.max_level for s in sides), default=0)
+        requested = max([s.levels_requested for s in self.sides.values() if s.building] + [available])
+        self._following = True
+        try:
+            self.slider.set_range(available, requested)
+        finally:
+            self._following = False
+
+    # ================================================================== exploring
+    def set_level(self, level: int) -> None:
+        """Show ``level`` in every view (colours and lines updated in place)."""
+        self.level = int(level)
+        if self.slider.value() != self.level:
+            self.slider.set_value(self.level)
+            return
+        if not self._following:
+            self._follow_build = False
+        if self.patch_info.info is not None:
+            self.patch_info.clear_info()
+        for side in self._shown_sides():
+            if side.adaptive is not None:
+                self._end_adaptive_preview(side)
+            side.view.renderer.set_level(self.level)
+            side.view.render()
+        self._refresh_stats()
+        self._schedule_duals()
+
+    def _end_adaptive_preview(self, side: Side) -> None:
+        side.adaptive = None
+        side.view.renderer.dual_mode = self.dual_combo.currentData()
+        side.view.renderer.set_dual(None)
+        self._update_enabled()
+
+    def set_color_mode(self, mode: str) -> None:
+        if mode not in COLOR_MODES:
+            raise ValueError(f"unknown colour mode {mode!r}")
+        self.mode = mode
+        self.settings.set_color_mode(mode)
+        index = list(COLOR_MODES).index(mode)
+        if self.color_combo.currentIndex() != index:
+            self.color_combo.setCurrentIndex(index)
+            return
+        self.color_combo.setToolTip(COLOR_MODES[mode])
+        for side in self.sides.values():
+            side.view.renderer.mode = mode
+            if side.scene is not None:
+                side.view.renderer.update()
+                side.view.render()
+        self._schedule_duals()
+
+    def set_lines_visible(self, visible: bool) -> None:
+        for side in self.sides.values():
+            side.view.renderer.set_lines_visible(visible)
+            side.view.render()
+
+    def set_dual_mode(self, mode: str) -> None:
+        index = list(DUAL_MODES).index(mode)
+        if self.dual_combo.currentIndex() != index:
+            self.dual_combo.setCurrentIndex(index)
+            return
+        for side in self.sides.values():
+            if side.adaptive is not None:
+                self._end_adaptive_preview(side)
+            side.view.renderer.set_dual_mode(mode)
+            side.view.render()
+        self._schedule_duals()
+
+    def alpha(self) -> float:
+        return self.alpha_slider.value() / 10.0
+
+    def _alpha_changed(self, value: int) -> None:
+        self.alpha_label.setText(f"α = {value / 10:.1f}")
+        self._schedule_duals()
+
+    def reset_camera(self) -> None:
+        for side in self._shown_sides():
+            side.view.renderer.default_camera()
+            side.view.plotter.camera.zoom(1.25)
+            side.view.render()
+
+    # ---------------------------------------------------------------- duals
+    def _schedule_duals(self) -> None:
+        if dual_available() or self.mode == "fiedler":
+            self._dual_timer.start()
+
+    def _request_fiedler(self) -> None:
+        """Recompute the Fiedler vectors of the current level's patches (colour mode "fiedler")."""
+        if self.mode != "fiedler":
+            return
+        for side in self._shown_sides():
+            scene = side.scene
+            level = scene.clamp(self.level)
+            key = (id(scene.tree), level)
+            if scene.fiedler_values(level) is not None or side.fiedler_worker is not None \
+                    or key in side.fiedler_failed:
+                continue
+
+            def done(values, side=side, scene=scene, level=level) -> None:
+                scene.set_fiedler_values(level, values)
+                if side.scene is scene and scene.clamp(self.level) == level and self.mode == "fiedler":
+                    side.view.renderer.update()
+                    side.view.render()
+                    self.fiedlerReady.emit(side.key)
+
+            def failed(_error, side=side, key=key) -> None:
+                side.fiedler_failed.add(key)
+
+            def finished(side=side) -> None:
+                side.fiedler_worker = None
+                if not self._closing:
+                    self._request_fiedler()  # the level may have moved meanwhile
+
+            worker = self._start(workers.fiedler_job, scene, level, what="Computing Fiedler vectors",
+                                 returned=done, errored=failed)
+            worker.finished.connect(finished)
+            side.fiedler_worker = worker
+
+    def _request_duals(self) -> None:
+        self._request_fiedler()
+        if not dual_available():
+            return
+        key = (self.level, self.alpha())
+        for side in self._shown_sides():
+            if side.adaptive is not None:
+                continue
+            level_key = (side.scene.clamp(key[0]), key[1])
+            cached = side.duals.get(level_key)
+            if level_key in side.dual_failed:
+                continue
+            if cached is not None:
+                self._show_dual(side, cached)
+            elif side.dual_worker is not None:
+                side.dual_pending = level_key
+            else:
+                self._start_dual(side, level_key)
+
+    def _start_dual(self, side: Side, key: tuple[int, float]) -> None:
+        scene = side.scene
+
+        def done(result) -> None:
+            if side.scene is scene:
+                side.duals[key] = result
+                while len(side.duals) > DUAL_CACHE:
+                    side.duals.pop(next(iter(side.duals)))
+                if key == (side.scene.clamp(self.level), self.alpha()) and side.adaptive is None:
+                    self._show_dual(side, result)
+
+        def finished(_what=None) -> None:
+            side.dual_worker = None
+            pending, side.dual_pending = side.dual_pending, None
+            if pending is not None and side.scene is not None and not self._closing:
+                if pending in side.dual_failed:
+                    return
+                if pending in side.duals:
+                    self._request_duals()
+                else:
+                    self._start_dual(side, pending)
+
+        def failed(_error: Exception) -> None:
+            if side.scene is scene:
+                side.dual_failed.add(key)  # shown once, not at every slider step
+
+        worker = self._start(workers.dual_job, scene, key[0], key[1], what="Computing the dual mesh",
+                             returned=done, errored=failed)
+        worker.finished.connect(finished)
+        side.dual_worker = worker
+
+    def _show_dual(self, side: Side, result) -> None:
+        side.view.renderer.set_dual(result)
+        side.view.render()
+        self._refresh_stats()
+        self.dualReady.emit(side.key)
+
+    def current_dual(self, key: str = "original"):
+        """The dual mesh shown for a side's current level, or None while it is computed."""
+        side = self.sides[key]
+        if side.scene is None:
+            return None
+        return side.duals.get((side.scene.clamp(self.level), self.alpha()))
+
+    # ---------------------------------------------------------------- stats, picking
+    def _refresh_stats(self) -> None:
+        sides = self._shown_sides()
+        self.stats.set_columns(2 if self._comparing else 1)
+        series = []
+        for column, key in enumerate(("original", "noisy")):
+            side = self.sides[key]
+            if side.scene is None or (key == "noisy" and not self._comparing):
+                self.stats.set_stats(column, None)
+                continue
+            shown = side.adaptive.mesh if side.adaptive is not None else self.current_dual(key)
+            self.stats.set_stats(column, side.scene.stats(self.level), shown.summary() if shown else None)
+            if shown is not None:
+                series.append(("original" if key == "original" else "noisy", shown.quality))
+        if not sides:
+            self.stats.set_stats(0, None)
+        self.histogram.set_series(series)
+
+    def _face_picked(self, key: str, face: int) -> None:
+        side = self.sides[key]
+        if side.scene is None or face < 0 or face >= side.scene.faces.shape[0]:
+            return
+        info = side.scene.patch_info(face, self.level)
+        self.patch_info.show_info(info, "Noisy" if key == "noisy" else "")
+        self.statusBar().showMessage(f"Patch {info['id']} at level {info['level']}: area {info['area']:.4g}", 5000)
+
+    # ---------------------------------------------------------------- teaching mode
+    def set_playing(self, playing: bool) -> None:
+        if self.play_button.isChecked() != playing:
+            self.play_button.setChecked(playing)
+            return
+        self.play_button.setText("■ Stop" if playing else "▶ Play")
+        for side in self.sides.values():
+            side.view.renderer.highlight_newest = playing
+            if side.scene is not None:
+                side.view.renderer.update()
+                side.view.render()
+        if playing:
+            if self.slider.value() >= self.slider.available():
+                self.slider.set_value(0)
+            self._play_timer.start()
+        else:
+            self._play_timer.stop()
+
+    def _play_step(self) -> None:
+        if self.slider.value() >= self.slider.available():
+            self.set_playing(False)
+            return
+        self.slider.step(1)
+
+    # ================================================================== noise comparison
+    @property
+    def _comparing(self) -> bool:
+        return self.view_b.isVisibleTo(self)
+
+    def start_comparison(self, amount: float | None = None, region: str | None = None,
+                         seed: int | None = None) -> None:
+        """Make a noisy copy of the mesh, build its tree and show both with linked cameras."""
+        original = self.sides["original"]
+        if original.vertices is None:
+            return
+        amount = float(self.noise_amount.value() if amount is None else amount)
+        region = str(self.noise_region.currentText() if region is None else region)
+        seed = int(self.noise_seed.value() if seed is None else seed)
+        noisy = self.sides["noisy"]
+        self._cancel(noisy, detach=True)
+        noisy.scene = None
+        noisy.duals = {}
+        noisy.view.clear()
+
+        def made(vertices: np.ndarray) -> None:
+            noisy.vertices = vertices
+            noisy.faces = original.faces
+            noisy.source = f"{original.source} + noise {amount:g} ({region}, seed {seed})"
+            self.view_b.set_title(f"Noisy copy · amount {amount:g}, region {region}, seed {seed}")
+            self.view_a.set_title("Original · " + Path(original.source).name)
+            self.view_b.show()
+            self.view_a.link_camera(self.view_b)
+            self.stats.set_columns(2)
+            if not original.building:
+                self.start_build("noisy")
+
+        self._start(workers.noise_job, original.vertices, original.faces, amount, region, seed,
+                    what="Adding noise", returned=made)
+
+    def close_comparison(self) -> None:
+        noisy = self.sides["noisy"]
+        self._cancel(noisy, detach=True)
+        if self._comparing:
+            self.view_a.unlink_cameras()
+            self.view_b.hide()
+            self.view_b.clear()
+        noisy.scene = None
+        noisy.vertices = None
+        noisy.duals = {}
+        self.stats.set_columns(1)
+        self._update_slider_range()
+        self._refresh_stats()
+        self._update_enabled()
+
+    # ================================================================== adaptive
+    def preview_adaptive(self, n_vertices: int | None = None, by: str | None = None) -> None:
+        side = self.sides["original"]
+        if side.scene is None:
+            return
+        n = int(self.adaptive_target.value() if n_vertices is None else n_vertices)
+        by = str(self.adaptive_by.currentData() if by is None else by)
+        scene = side.scene
+
+        def done(output: workers.AdaptiveOutput) -> None:
+            if side.scene is not scene:
+                return
+            mesh = output.mesh
+            from dataclasses import replace
+
+            side.adaptive = output
+            side.view.renderer.set_dual(replace(mesh, level=side.view.renderer.level))
+            side.view.renderer.set_dual_mode("alone")
+            side.view.render()
+            self._refresh_stats()
+            self.statusBar().showMessage(f"Adaptive mesh: {mesh.vertices.shape[0]:,} vertices, "
+                                         f"{mesh.faces.shape[0]:,} triangles (by {output.by}); move the level "
+                                         "slider to go back.", 10000)
+            self._update_enabled()
+
+        self._start(workers.adaptive_job, scene, n, by, what="Adaptive meshing", returned=done)
+
+    # ================================================================== export
+    EXPORT_FILTERS = {
+        "dual": "PLY (*.ply);;OBJ (*.obj);;OFF (*.off);;STL (*.stl)",
+        "adaptive": "PLY (*.ply);;OBJ (*.obj);;OFF (*.off);;STL (*.stl)",
+        "labels": "PLY with a face property (*.ply);;CSV (*.csv)",
+        "wavelets": "NumPy archive (*.npz);;CSV (*.csv)",
+        "screenshot": "PNG image (*.png)",
+        "tree": TREE_FILTER,
+    }
+
+    def _ask_export(self, kind: str) -> None:
+        stem = Path(self.sides["original"].source).stem or "fiedler"
+        default = {"dual": f"{stem}-dual-L{self.level}.ply", "adaptive": f"{stem}-adaptive.ply",
+                   "labels": f"{stem}-labels-L{self.level}.ply", "wavelets": f"{stem}-wavelets.npz",
+                   "screenshot": f"{stem}-L{self.level}.png", "tree": f"{stem}-tree.npz"}[kind]
+        folder = self.settings.last_folder()
+        path, chosen = QtWidgets.QFileDialog.getSaveFileName(self, "Export", str(Path(folder) / default),
+                                                             self.EXPORT_FILTERS[kind])
+        if not path:
+            return
+        if not Path(path).suffix:
+            path += chosen[chosen.rfind("*.") + 1: chosen.rfind(")")]
+        self.settings.set_last_folder(str(Path(path).parent))
+        self.export(kind, path)
+
+    def export(self, kind: str, path: str) -> None:
+        """Write one kind of output ("dual", "adaptive", "labels", "wavelets", "screenshot", "tree")."""
+        side = self.sides["original"]
+        if kind == "screenshot":
+            try:
+                side.view.screenshot(path)
+            except FiedlerError as error:
+                self._show_error("Export", error)
+                return
+            self.statusBar().showMessage(f"Saved {path}", 5000)
+            self.jobFinished.emit("Export")
+            return
+        if side.scene is None:
+            self._show_error("Export", FiedlerError("there is no tree to export yet"))
+            return
+        scene = side.scene
+        if kind == "dual":
+            dual = self.current_dual()
+            if dual is None:
+                self._show_error("Export", FiedlerError("the dual mesh of this level is still being computed"))
+                return
+            args = (export.export_mesh, path, dual.vertices, dual.faces)
+        elif kind == "adaptive":
+            if side.adaptive is None:
+                self._show_error("Export", FiedlerError("preview an adaptive mesh first"))
+                return
+            args = (export.export_mesh, path, side.adaptive.mesh.vertices, side.adaptive.mesh.faces)
+        elif kind == "labels":
+            args = (export.export_labels, path, scene, self.level)
+        elif kind == "wavelets":
+            args = (export.export_wavelets, path, scene)
+        elif kind == "tree":
+            args = (export.export_tree, path, scene)
+        else:
+            raise ValueError(f"unknown export kind {kind!r}")
+        self._start(workers.export_job, *args, what="Export",
+                    returned=lambda p: self.statusBar().showMessage(f"Saved {p}", 5000))
+
+    # ================================================================== misc
+    def _update_enabled(self) -> None:
+        side = self.sides["original"] if hasattr(self, "sides") else None
+        has_mesh = side is not None and side.vertices is not None
+        has_tree = side is not None and side.scene is not None
+        self.build_button.setEnabled(has_mesh)
+        self.save_tree_action.setEnabled(has_tree and side.scene.final and optional_module("treefile") is not None)
+        for key, action in self.export_actions.items():
+            action.setEnabled(has_tree or key == "screenshot")
+        has_dual = dual_available()
+        self.dual_combo.setEnabled(has_dual)
+        self.alpha_slider.setEnabled(has_dual)
+        if not has_dual:
+            self.dual_combo.setToolTip("Not available yet: fiedler.core.dual is missing.")
+        noise_ok = optional_module("noise") is not None
+        self.compare_button.setEnabled(has_mesh and noise_ok)
+        self.close_compare_button.setEnabled(self._comparing)
+        if not noise_ok:
+            self.noise_box.setToolTip("Not available yet: fiedler.core.noise is missing.")
+        adaptive_ok = optional_module("adaptive") is not None and has_dual
+        self.adaptive_preview.setEnabled(has_tree and adaptive_ok)
+        self.adaptive_export.setEnabled(side is not None and side.adaptive is not None)
+        self.export_actions["adaptive"].setEnabled(side is not None and side.adaptive is not None)
+        if not adaptive_ok:
+            self.adaptive_box.setToolTip("Not available yet: fiedler.core.adaptive is missing.")
+
+    def _show_help(self) -> None:
+        text = "<p>The <b>Fiedler tree</b> cuts the surface in two along the zero set of its Fiedler vector " \
+               "(the smoothest non-constant vibration mode), then each half again, level after level.</p><ul>"
+        for key, tip in COLOR_MODES.items():
+            text += f"<li><b>{COLOR_LABELS[key]}</b>: {tip}</li>"
+        text += "</ul><p>Black lines are the nodal lines (patch boundaries). Use [ and ] or the slider to change " \
+                "level, and Play to watch the cuts happen one level at a time.</p>"
+        QtWidgets.QMessageBox.information(self, "What am I looking at?", text)
+
+    def shutdown(self) -> None:
+        """Stop the workers, wait for them and close the 3D views."""
+        if self._closing:
+            return
+        self._closing = True
+        self._play_timer.stop()
+        self._dual_timer.stop()
+        for worker in list(self._workers):
+            worker.quit()
+        pool = QtCore.QThreadPool.globalInstance()
+        deadline = time.monotonic() + 30
+        while self._workers and time.monotonic() < deadline:
+            pool.waitForDone(50)
+            QtWidgets.QApplication.processEvents()
+        self.settings.save_window(self)
+        self.view_a.close_view()
+        self.view_b.close_view()
+
+    def closeEvent(self, event: QtGui.QCloseEvent) -> None:  # noqa: N802
+        self.shutdown()
+        super().closeEvent(event)

@@ -1,0 +1,401 @@
+"""What the viewer draws for one tree, level by level, as plain numpy arrays.
+
+A :class:`LevelScene` is built once per tree (on a worker thread: it only uses numpy and
+the core) and then answers, for any level, the face colours, the nodal lines, the sides
+of the next split and the detail magnitudes in a few milliseconds, so that a slider step
+only updates arrays in place. Both the window and ``fiedler render`` draw from it.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from fiedler.core.errors import FiedlerError
+from fiedler.core.tree import FiedlerTree, level_of
+from fiedler.widgets.colors import node_colors
+
+#: Colour modes, in menu order, with the one sentence a tooltip shows for each.
+COLOR_MODES = {
+    "patches": "Each patch of the current level in its own colour; the two halves of a split "
+               "share their parent's hue family.",
+    "details": "How much the surface normal changes between the two halves of each patch "
+               "(the wavelet detail magnitude ||d|| at this level): warm colours mark features.",
+    "fiedler": "The Fiedler vector of each patch of this level (recomputed on its triangles); its zero set, "
+               "white, is where the patch is cut next: blue becomes child 2k, orange child 2k+1.",
+    "quality": "The dual mesh of this level coloured by triangle radius ratio "
+               "(1 = equilateral, below 0.5 = poor).",
+    "plain": "Plain shading of the surface, to look at its shape alone.",
+}
+COLOR_LABELS = {
+    "patches": "Patches", "details": "Detail magnitude", "fiedler": "Fiedler vector (next cut)",
+    "quality": "Dual mesh quality", "plain": "Plain shading",
+}
+
+
+def optional_module(name: str):
+    """The module ``fiedler.core.<name>``, or None while it does not exist yet."""
+    try:
+        return importlib.import_module(f"fiedler.core.{name}")
+    except ModuleNotFoundError as error:
+        if error.name not in (f"fiedler.core.{name}",):
+            raise
+        return None
+
+
+def divergence_level(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """First level at which the branches of two different leaves are different nodes.
+
+    Parameters
+    ----------
+    a, b : (n,) int64
+        Leaf heap labels, ``a != b``.
+
+    Returns
+    -------
+    (n,) int64
+        The level of the nodal line that separates them.
+    """
+    la, lb = level_of(a), level_of(b)
+    m = np.minimum(la, lb)
+    a2, b2 = a >> (la - m), b >> (lb - m)
+    x = a2 ^ b2
+    top = level_of(np.maximum(x, 1))
+    return np.where(x > 0, m - top, m)
+
+
+def radius_ratio(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Radius ratio ``2 r_in / r_circ`` of every triangle (1 for equilateral).
+
+    Uses :mod:`fiedler.core.quality` when it provides ``radius_ratio``.
+
+    Returns
+    -------
+    (m,) float64
+        In [0, 1]; 0 for degenerate triangles.
+    """
+    quality = optional_module("quality")
+    if quality is not None and hasattr(quality, "radius_ratio"):
+        return np.asarray(quality.radius_ratio(vertices, faces), dtype=np.float64)
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    a = np.linalg.norm(v[f[:, 1]] - v[f[:, 2]], axis=1)
+    b = np.linalg.norm(v[f[:, 2]] - v[f[:, 0]], axis=1)
+    c = np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1)
+    num = (b + c - a) * (c + a - b) * (a + b - c)
+    den = a * b * c
+    return np.clip(np.divide(num, den, out=np.zeros_like(den), where=den > 0), 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class DualResult:
+    """The dual mesh of one level, ready to draw.
+
+    Attributes
+    ----------
+    level : int
+    alpha : float
+        Embedding parameter the vertex positions were computed with.
+    vertices : (p, 3) float64
+    faces : (t, 3) int64
+    patch_ids : (p,) int64
+        Heap label of the patch of each dual vertex.
+    quality : (t,) float64
+        Radius ratio of each dual triangle.
+    violations : int
+        Number of closed-ball violations reported by the dual construction.
+    """
+
+    level: int
+    alpha: float
+    vertices: np.ndarray
+    faces: np.ndarray
+    patch_ids: np.ndarray
+    quality: np.ndarray
+    violations: int = 0
+
+    def summary(self) -> dict:
+        """Counts and radius-ratio statistics for the statistics panel."""
+        q = self.quality
+        return {
+            "dual_V": int(self.vertices.shape[0]),
+            "dual_F": int(self.faces.shape[0]),
+            "rr_mean": float(q.mean()) if q.size else float("nan"),
+            "rr_min": float(q.min()) if q.size else float("nan"),
+            "rr_good": float(100.0 * np.mean(q >= 0.5)) if q.size else float("nan"),
+        }
+
+
+def dual_available() -> bool:
+    """Whether :mod:`fiedler.core.dual` has landed."""
+    dual = optional_module("dual")
+    return dual is not None and hasattr(dual, "dual_mesh")
+
+
+def compute_dual(tree: FiedlerTree, level: int, alpha: float = 0.0) -> DualResult:
+    """The dual mesh of ``tree`` at ``level`` (worker-safe: numpy only).
+
+    ``alpha`` moves each dual vertex from the patch's centre of mass (0) towards its
+    quadric-error vertex (1) when :mod:`fiedler.core.embedding` provides the positions.
+    """
+    dual = optional_module("dual")
+    if dual is None or not hasattr(dual, "dual_mesh"):
+        raise FiedlerError("the dual mesh is not available yet (fiedler.core.dual is missing)")
+    if hasattr(dual, "level_mesh"):
+        mesh = dual.level_mesh(tree, int(level), alpha=float(alpha), check_patches=False)
+    else:
+        labels = tree.labels_at(level)
+        positions = None
+        embedding = optional_module("embedding")
+        if alpha > 0 and embedding is not None:
+            positions = embedding.patch_positions(tree.vertices, tree.faces, labels, alpha=alpha)
+        mesh = dual.dual_mesh(tree.vertices, tree.faces, labels, positions=positions)
+    return dual_result(mesh, level, alpha)
+
+
+def dual_result(mesh, level: int, alpha: float = 0.0) -> DualResult:
+    """A :class:`DualResult` from a :class:`fiedler.core.dual.DualMesh`."""
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
+    report = getattr(mesh, "report", None)
+    violations = int(getattr(report, "violations", 0) or 0)
+    return DualResult(
+        level=int(level), alpha=float(alpha), vertices=vertices, faces=faces,
+        patch_ids=np.asarray(mesh.patch_ids, dtype=np.int64),
+        quality=radius_ratio(vertices, faces) if faces.size else np.zeros(0), violations=violations,
+    )
+
+
+def patch_fiedler_values(tree: FiedlerTree, level: int, seed: int = 0) -> np.ndarray:
+    """Fiedler vector of every patch of ``level`` that is split, recomputed on its refined triangles.
+
+    Each patch is solved on its own copy of its vertices (free boundary), as the builder
+    does (:func:`fiedler.core.eigen.edge_fiedler` on cotangent weights), scaled to a
+    largest absolute value of 1 and signed so that child ``2k`` is on the negative side.
+
+    Returns
+    -------
+    (nf,) float64
+        Mean of the three corner values on every refined triangle, in [-1, 1]; NaN on the
+        triangles of patches that are not split.
+    """
+    from fiedler.core.eigen import edge_fiedler
+    from fiedler.core.operators import stiffness_triplets
+
+    V = np.asarray(tree.vertices, dtype=np.float64)
+    labels = tree.labels_at(level)
+    out = np.full(labels.shape[0], np.nan)
+    if level >= tree.levels:
+        return out
+    below = tree.labels_at(level + 1)
+    act = np.flatnonzero(below != labels)
+    if act.size == 0:
+        return out
+    F = np.asarray(tree.faces, dtype=np.int64)[act]
+    pa = labels[act]
+    nv = V.shape[0]
+    ukey, rows = np.unique((pa[:, None] * nv + F).ravel(), return_inverse=True)
+    rows = rows.reshape(-1, 3)
+    block_label = ukey // nv
+    starts = np.flatnonzero(np.r_[True, block_label[1:] != block_label[:-1]])
+    ptr = np.r_[starts, ukey.size]
+    er, ec, ew, corner_mass = stiffness_triplets(V, F, corner_rows=rows)
+    mass = np.bincount(rows.ravel(), weights=np.repeat(corner_mass, 3), minlength=ukey.size)
+    mass = np.maximum(mass, 1e-12 * max(float(mass.max()), 1e-300))
+    solution = edge_fiedler(er, ec, ew, mass, ptr, V[ukey % nv], seed=seed + 7919 * int(level))
+    values = solution.vectors[rows].mean(axis=1)
+    block = np.searchsorted(starts, rows[:, 0], side="right") - 1
+    even = (below[act] & 1) == 0
+    lean = np.bincount(block, weights=np.where(even, values, -values), minlength=starts.size)
+    values = np.where(lean[block] > 0, -values, values)
+    values[~solution.ok[block]] = np.nan
+    out[act] = values
+    return out
+
+
+class LevelScene:
+    """Per-level drawing data of one tree.
+
+    Parameters
+    ----------
+    tree : FiedlerTree
+        A final tree or a snapshot of the levels built so far.
+    built_levels : int, optional
+        Deepest level that may be shown (default ``tree.levels``).
+    final : bool
+        Whether the tree is complete (False for a snapshot during a build).
+    """
+
+    def __init__(self, tree: FiedlerTree, built_levels: int | None = None, final: bool = True) -> None:
+        self.tree = tree
+        self.final = bool(final)
+        self.max_level = int(tree.levels if built_levels is None else min(built_levels, tree.levels))
+        self.colors = node_colors(tree.n_nodes)
+        self._labels_cache: dict[int, np.ndarray] = {}
+        self._edges, self._edge_level = self._nodal_edges()
+        self._feature: np.ndarray | None = None
+        self._coefficients = None
+        self._fiedler: dict[int, np.ndarray] = {}
+
+    # ------------------------------------------------------------------ geometry
+    def _nodal_edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """Refined edges between triangles of different leaves, sorted by nodal level."""
+        f = np.asarray(self.tree.faces, dtype=np.int64)
+        nf = f.shape[0]
+        if nf == 0:
+            return np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
+        e = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1).reshape(-1, 2)
+        e.sort(axis=1)
+        face_of = np.repeat(np.arange(nf, dtype=np.int64), 3)
+        key = e[:, 0] * np.int64(self.tree.vertices.shape[0]) + e[:, 1]
+        order = np.argsort(key, kind="stable")
+        same = key[order[1:]] == key[order[:-1]]
+        i, j = order[:-1][same], order[1:][same]
+        labels = np.asarray(self.tree.labels, dtype=np.int64)
+        a, b = labels[face_of[i]], labels[face_of[j]]
+        cut = a != b
+        edges = e[i[cut]]
+        first = divergence_level(a[cut], b[cut])
+        # An edge shared by more than two triangles appears several times: keep one.
+        edges, unique_index = np.unique(edges, axis=0, return_index=True)
+        first = first[unique_index]
+        by_level = np.argsort(first, kind="stable")
+        return edges[by_level], first[by_level]
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """(nv, 3) float64: the refined mesh's vertices."""
+        return self.tree.vertices
+
+    @property
+    def faces(self) -> np.ndarray:
+        """(nf, 3) int64: the refined mesh's triangles."""
+        return self.tree.faces
+
+    def clamp(self, level: int) -> int:
+        """``level`` limited to the levels that exist."""
+        return int(min(max(int(level), 0), self.max_level))
+
+    def labels(self, level: int) -> np.ndarray:
+        """(nf,) int64: heap label of every refined triangle at ``level`` (cached)."""
+        level = self.clamp(level)
+        cached = self._labels_cache.get(level)
+        if cached is None:
+            cached = self.tree.labels_at(level)
+            cached.setflags(write=False)
+            self._labels_cache[level] = cached
+        return cached
+
+    def nodal_edges(self, level: int) -> np.ndarray:
+        """(k, 2) int64: vertex pairs of the nodal lines that bound the patches of ``level``."""
+        level = self.clamp(level)
+        count = int(np.searchsorted(self._edge_level, level, side="right"))
+        return self._edges[:count]
+
+    def newest_edges(self, level: int) -> np.ndarray:
+        """(k, 2) int64: the nodal lines cut when going from ``level - 1`` to ``level``."""
+        level = self.clamp(level)
+        lo = int(np.searchsorted(self._edge_level, level, side="left"))
+        hi = int(np.searchsorted(self._edge_level, level, side="right"))
+        return self._edges[lo:hi]
+
+    # ------------------------------------------------------------------ colourings
+    def patch_rgb(self, level: int) -> np.ndarray:
+        """(nf, 3) uint8: patch colour of every refined triangle."""
+        return self.colors[self.labels(level)]
+
+    def split_sides(self, level: int) -> np.ndarray:
+        """(nf,) int64: side of the next split (0 = child 2k, 1 = child 2k+1, -1 = none)."""
+        level = self.clamp(level)
+        here = self.labels(level)
+        if level >= self.max_level:
+            return np.full(here.shape, -1, dtype=np.int64)
+        below = self.tree.labels_at(level + 1)
+        return np.where(below != here, below & 1, -1).astype(np.int64)
+
+    def fiedler_values(self, level: int) -> np.ndarray | None:
+        """(nf,) float64 Fiedler values of ``level`` if computed (:meth:`set_fiedler_values`), else None."""
+        return self._fiedler.get(self.clamp(level))
+
+    def set_fiedler_values(self, level: int, values: np.ndarray) -> None:
+        """Keep the result of :func:`patch_fiedler_values` (computed on a worker)."""
+        values = np.asarray(values, dtype=np.float64)
+        values.setflags(write=False)
+        self._fiedler[self.clamp(level)] = values
+
+    def compute_fiedler_values(self, level: int) -> np.ndarray:
+        """:func:`patch_fiedler_values` of ``level`` (slow: call it on a worker), not stored."""
+        return patch_fiedler_values(self.tree, self.clamp(level), seed=int(self.tree.seed))
+
+    def coefficients(self):
+        """Haar coefficients of the normals (:func:`fiedler.core.wavelets.normal_analysis`)."""
+        if self._coefficients is None:
+            wavelets = optional_module("wavelets")
+            if wavelets is None:
+                raise FiedlerError("wavelet coefficients are not available (fiedler.core.wavelets is missing)")
+            self._coefficients = wavelets.normal_analysis(self.tree)
+            self._feature = np.asarray(wavelets.feature_measure(self._coefficients), dtype=np.float64)
+        return self._coefficients
+
+    def feature(self) -> np.ndarray:
+        """(n_nodes,) float64: ``||d_k||`` of the normals for split nodes, NaN elsewhere."""
+        self.coefficients()
+        return self._feature
+
+    def detail_values(self, level: int) -> np.ndarray:
+        """(nf,) float64: detail magnitude of each triangle's patch at ``level`` (NaN if not split)."""
+        feature = self.feature()
+        labels = self.labels(level)
+        values = feature[labels].copy()
+        if self.clamp(level) >= self.max_level:
+            values[:] = np.nan
+        return values
+
+    def detail_range(self, level: int | None = None) -> tuple[float, float]:
+        """Colour range of the detail magnitudes: 0 to the largest at ``level`` (all levels if None)."""
+        feature = self.feature()
+        if level is not None:
+            values = feature[np.unique(self.labels(level))]
+        else:
+            values = feature
+        finite = values[np.isfinite(values)]
+        if finite.size == 0:
+            return 0.0, 1.0
+        top = float(finite.max())
+        return 0.0, top if top > 0 else 1.0
+
+    # ------------------------------------------------------------------ numbers
+    def patch_info(self, face: int, level: int) -> dict:
+        """What the viewer shows for a clicked triangle: its patch at ``level``."""
+        level = self.clamp(level)
+        label = int(self.labels(level)[int(face)])
+        tree = self.tree
+        eigen = float(tree.node_eigenvalue[label]) if label < tree.n_nodes else float("nan")
+        try:
+            feature = float(self.feature()[label])
+        except FiedlerError:
+            feature = float("nan")
+        return {
+            "id": label,
+            "level": int(level_of(np.array([label]))[0]),
+            "area": float(tree.node_area[label]),
+            "eigenvalue": eigen,
+            "feature": feature,
+            "split": bool(tree.node_split[label]),
+        }
+
+    def stats(self, level: int) -> dict:
+        """Input size, patch count and build time for the statistics panel."""
+        tree = self.tree
+        return {
+            "input_V": int(tree.n_input_vertices),
+            "input_F": int(tree.input_faces.shape[0]),
+            "refined_V": int(tree.vertices.shape[0]),
+            "refined_F": int(tree.faces.shape[0]),
+            "level": self.clamp(level),
+            "levels": self.max_level,
+            "patches": int(np.unique(self.labels(level)).size),
+            "build_seconds": float(np.sum(tree.level_seconds)),
+        }

@@ -1,0 +1,58 @@
+"""``fiedler-viewer [MESH]``: start the desktop viewer.
+
+Without a file it opens the bundled sample and builds its tree, so something shows at once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+
+def install_excepthook(window) -> None:
+    """Show an unexpected error of a GUI-thread slot in a dialog (traceback on stderr) and keep going."""
+    import traceback
+
+    from qtpy import QtWidgets
+
+    from fiedler.core.errors import FiedlerError
+
+    def hook(kind, error, tb) -> None:
+        if issubclass(kind, KeyboardInterrupt):
+            QtWidgets.QApplication.quit()
+            return
+        traceback.print_exception(kind, error, tb)
+        text = str(error) if isinstance(error, FiedlerError) else f"{kind.__name__}: {error}"
+        QtWidgets.QMessageBox.warning(window, "Fiedler Tree Studio: unexpected error", text)
+
+    sys.excepthook = hook
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the viewer; returns the exit code of the Qt event loop."""
+    parser = argparse.ArgumentParser(prog="fiedler-viewer", description="Explore the Fiedler tree of a mesh.")
+    parser.add_argument("mesh", nargs="?", help="a mesh (.obj .off .ply .stl) or a tree file (.npz)")
+    parser.add_argument("--levels", type=int, help="levels of the tree to build")
+    args = parser.parse_args(argv)
+
+    from qtpy import QtWidgets
+
+    from fiedler.app.main_window import APP_NAME, MainWindow
+
+    app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
+    app.setApplicationName(APP_NAME)
+    window = MainWindow()
+    install_excepthook(window)
+    if args.levels:
+        window.levels_spin.setValue(args.levels)
+    window.show()
+    if args.mesh:
+        window.open_path(args.mesh)
+    else:
+        window.open_sample()
+    return int(app.exec())
+
+
+if __name__ == "__main__":
+    sys.exit(main())

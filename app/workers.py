@@ -1,0 +1,145 @@
+"""The viewer's long jobs, run on worker threads.
+
+Every job takes plain arrays (or an immutable tree) and returns plain arrays or
+read-only objects; none touches Qt widgets or VTK. The window starts them with
+``superqt.utils.create_worker`` and applies their results on the GUI thread.
+Generators (:func:`build_job`) yield between steps, which is where a Cancel is honoured.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Generator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fiedler.app.scene import DualResult, LevelScene, compute_dual, dual_result, optional_module
+from fiedler.core.errors import FiedlerError
+
+#: The generator used to build trees; tests may replace it (same contract as
+#: ``fiedler.core.builder.iter_build``). None means the core builder.
+ITER_BUILD: Callable | None = None
+
+
+def iter_build_function() -> Callable:
+    """The tree builder generator in use."""
+    if ITER_BUILD is not None:
+        return ITER_BUILD
+    builder = optional_module("builder")
+    if builder is None:
+        raise FiedlerError("the tree builder is not available (fiedler.core.builder is missing)")
+    return builder.iter_build
+
+
+@dataclass(frozen=True)
+class BuildStep:
+    """What a build worker yields: the progress, and a scene after every finished level."""
+
+    level: int
+    nodes_done: int
+    nodes_total: int
+    fraction: float
+    scene: LevelScene | None = None
+
+
+def build_job(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
+              source: str = "") -> Generator[BuildStep, None, LevelScene]:
+    """Build a tree, yielding progress and per-level scenes; returns the final scene."""
+    gen = iter_build_function()(vertices, faces, levels, seed=seed, source=source)
+    try:
+        while True:
+            try:
+                step = next(gen)
+            except StopIteration as stop:
+                tree = stop.value
+                break
+            snapshot = getattr(step, "tree", None)
+            scene = None
+            if snapshot is not None:
+                scene = LevelScene(snapshot, built_levels=int(step.level) + 1, final=False)
+            yield BuildStep(int(step.level), int(step.nodes_done), int(step.nodes_total),
+                            float(step.fraction), scene)
+    finally:
+        gen.close()
+    return LevelScene(tree, final=True)
+
+
+@dataclass(frozen=True)
+class LoadedInput:
+    """A mesh read from a file: arrays and the loader's repair messages."""
+
+    path: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    repairs: tuple[str, ...] = ()
+
+
+def load_mesh_job(path: str) -> LoadedInput:
+    """Read a mesh with :func:`fiedler.core.mesh_io.load_mesh` (raises MeshError)."""
+    mesh_io = optional_module("mesh_io")
+    if mesh_io is None:
+        raise FiedlerError("loading meshes is not available (fiedler.core.mesh_io is missing)")
+    mesh = mesh_io.load_mesh(path)
+    return LoadedInput(str(path), np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64),
+                       tuple(getattr(mesh, "repairs", ()) or ()))
+
+
+def load_tree_job(path: str) -> LevelScene:
+    """Read a tree file (raises TreeFileError) and prepare its scene."""
+    treefile = optional_module("treefile")
+    if treefile is None:
+        raise FiedlerError("tree files are not available (fiedler.core.treefile is missing)")
+    return LevelScene(treefile.load_tree(path), final=True)
+
+
+def dual_job(scene: LevelScene, level: int, alpha: float = 0.0) -> DualResult:
+    """Dual mesh of one level."""
+    return compute_dual(scene.tree, level, alpha)
+
+
+def fiedler_job(scene: LevelScene, level: int) -> np.ndarray:
+    """Fiedler vectors of the patches split at ``level``, (nf,) float64 (see :func:`patch_fiedler_values`)."""
+    return scene.compute_fiedler_values(level)
+
+
+def noise_job(vertices: np.ndarray, faces: np.ndarray, amount: float, region: str, seed: int) -> np.ndarray:
+    """Noisy copy of the vertices (:func:`fiedler.core.noise.add_noise`)."""
+    noise = optional_module("noise")
+    if noise is None:
+        raise FiedlerError("noise is not available (fiedler.core.noise is missing)")
+    return np.asarray(noise.add_noise(vertices, faces, amount, region=region, seed=seed), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class AdaptiveOutput:
+    """An adaptive mesh: the dual of a mixed-level antichain."""
+
+    mesh: DualResult
+    face_patch: np.ndarray
+    by: str
+    target: int
+
+
+def adaptive_job(scene: LevelScene, n_vertices: int, by: str) -> AdaptiveOutput:
+    """Feature- or quadric-driven adaptive mesh (:func:`fiedler.core.adaptive.adaptive_mesh`)."""
+    adaptive = optional_module("adaptive")
+    if adaptive is None:
+        raise FiedlerError("adaptive meshing is not available (fiedler.core.adaptive is missing)")
+    result, mesh = adaptive.adaptive_mesh(scene.tree, int(n_vertices), by=by)
+    return AdaptiveOutput(dual_result(mesh, level=-1), np.asarray(result.face_patch), by, int(n_vertices))
+
+
+def export_job(func: Callable, *args) -> str:
+    """Run an export function off the GUI thread; returns the written path."""
+    return str(func(*args))
+
+
+def file_kind(path: str | Path) -> str:
+    """"tree" for tree files, "mesh" for mesh files (by extension)."""
+    suffix = Path(path).suffix.lower()
+    treefile = optional_module("treefile")
+    tree_suffixes = tuple(getattr(treefile, "SUFFIXES", ())) or (".ftree", ".npz")
+    if suffix in tree_suffixes or (treefile is not None and suffix == getattr(treefile, "SUFFIX", None)):
+        return "tree"
+    return "mesh"

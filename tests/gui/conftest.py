@@ -1,0 +1,143 @@
+"""Fixtures of the GUI tests: a main window on temporary settings, and leak checks.
+
+After every test: no superqt worker or pooled thread is still running, every
+pyvista plotter (QtInteractor or off-screen) was closed, and no window is left open
+(napari's and pyvistaqt's conftest habits). Run under Xvfb::
+
+    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python -m pytest tests/gui -q
+"""
+
+from __future__ import annotations
+
+import gc
+import importlib.util
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+HERE = Path(__file__).resolve().parent
+
+
+def _standin():
+    spec = importlib.util.spec_from_file_location("fiedler_gui_standin", HERE / "standin.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="session")
+def standin():
+    """Stand-in builder of tests/gui/standin.py (slow on purpose with ``delay=``)."""
+    return _standin()
+
+
+def pytest_collection_modifyitems(config, items):
+    """Without a display, skip the tests that need a QApplication (Qt would abort the run)."""
+    if os.environ.get("DISPLAY"):
+        return
+    skip = pytest.mark.skip(reason="no display: run the GUI tests under xvfb-run")
+    for item in items:
+        if HERE in Path(str(item.fspath)).resolve().parents and "qtbot" in item.fixturenames:
+            item.add_marker(skip)
+
+
+@pytest.fixture
+def need_display():
+    if not os.environ.get("DISPLAY"):
+        pytest.skip("no display: run the GUI tests under xvfb-run")
+
+
+@pytest.fixture(autouse=True)
+def no_leaks():
+    """Fail a test that leaves workers running or plotters open."""
+    yield
+    import pyvista.plotting.plotter as pv_plotter
+
+    try:
+        from qtpy import QtCore, QtWidgets
+        from superqt.utils._qthreading import WorkerBase
+    except ImportError:  # pragma: no cover
+        return
+    app = QtWidgets.QApplication.instance()
+    pool = QtCore.QThreadPool.globalInstance()
+    pool.waitForDone(10000)
+    if app is not None:
+        app.processEvents()
+    assert pool.activeThreadCount() == 0, "a worker thread is still running after the test"
+    assert not WorkerBase._worker_set, f"workers left running: {WorkerBase._worker_set}"
+    gc.collect()
+    open_plotters = [p for p in pv_plotter._ALL_PLOTTERS.values() if not getattr(p, "_closed", True)]
+    assert not open_plotters, f"plotters left open: {open_plotters}"
+
+
+@pytest.fixture
+def settings(tmp_path):
+    """Viewer settings in a temporary INI file (never the user's)."""
+    from fiedler.app.settings import Settings
+
+    return Settings(tmp_path / "viewer.ini")
+
+
+@pytest.fixture
+def small_mesh():
+    """A small closed surface: (642, 3) float64 vertices, (1280, 3) int64 faces."""
+    from fiedler.core.shapes import ellipsoid
+
+    return ellipsoid(1.0, 0.7, 0.5, 3)
+
+
+@pytest.fixture
+def window(need_display, qtbot, settings, monkeypatch):
+    """A shown main window; closed (workers stopped, interactors closed) at the end."""
+    from qtpy import QtWidgets
+
+    from fiedler.app.main_window import MainWindow
+
+    dialogs: list[tuple[str, str]] = []
+
+    def record(_parent, title, text, *args, **kwargs):
+        dialogs.append((title, text))
+        return QtWidgets.QMessageBox.StandardButton.Ok
+
+    monkeypatch.setattr(QtWidgets.QMessageBox, "warning", record)
+    monkeypatch.setattr(QtWidgets.QMessageBox, "critical", record)
+    monkeypatch.setattr(QtWidgets.QMessageBox, "information", record)
+    win = MainWindow(settings)
+    win.dialogs = dialogs
+    qtbot.addWidget(win)
+    win.show()
+    qtbot.waitExposed(win)
+    yield win
+    win.close()
+
+
+def wait_build(qtbot, window, key="original", timeout=60000, start=None):
+    """Start (optional callable) and wait until a side's build ends; returns the outcome."""
+    outcome = []
+
+    def check(side, result):
+        return side == key
+
+    with qtbot.waitSignal(window.buildFinished, timeout=timeout, check_params_cb=check) as blocker:
+        if start is not None:
+            start()
+    outcome = blocker.args[1]
+    qtbot.waitUntil(lambda: not window.busy(), timeout=timeout)
+    return outcome
+
+
+@pytest.fixture
+def built(qtbot, window, small_mesh):
+    """The window with a 5-level tree of the small ellipsoid."""
+    window.levels_spin.setValue(5)
+    result = wait_build(qtbot, window, start=lambda: window.set_mesh(*small_mesh, "ellipsoid"))
+    assert result == "done"
+    return window
+
+
+def face_rgb(view) -> np.ndarray:
+    return np.asarray(view.renderer.surface.cell_data["rgb"]).copy()

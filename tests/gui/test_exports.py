@@ -1,0 +1,101 @@
+"""Every export of the window, written to a temporary folder and read back."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from qtpy import QtGui
+
+from fiedler.core.mesh_io import load_mesh, read_ply_face_property
+from fiedler.core.treefile import load_tree
+
+pytestmark = pytest.mark.gui
+
+
+def export(qtbot, window, kind, path):
+    with qtbot.waitSignal(window.jobFinished, timeout=20000, check_params_cb=lambda what: what == "Export"):
+        window.export(kind, str(path))
+    assert not window.dialogs, window.dialogs
+    assert path.exists()
+    assert not [p for p in path.parent.iterdir() if p.name.startswith(".")], "temporary file left behind"
+
+
+def test_export_everything(qtbot, built, tmp_path):
+    built.slider.set_value(4)
+    with qtbot.waitSignal(built.dualReady, timeout=20000):
+        built.set_dual_mode("alone")
+    scene = built.sides["original"].scene
+    dual = built.current_dual()
+
+    for suffix in (".ply", ".obj", ".off", ".stl"):
+        path = tmp_path / f"dual{suffix}"
+        export(qtbot, built, "dual", path)
+        back = load_mesh(path)
+        assert back.faces.shape == dual.faces.shape
+        assert back.vertices.shape[0] == dual.vertices.shape[0]
+        np.testing.assert_allclose(np.sort(back.vertices, axis=0), np.sort(dual.vertices, axis=0),
+                                   atol=1e-5 if suffix == ".stl" else 1e-12)
+
+    labels = scene.labels(4)
+    path = tmp_path / "labels.ply"
+    export(qtbot, built, "labels", path)
+    np.testing.assert_array_equal(read_ply_face_property(path, "patch"), labels)
+    path = tmp_path / "labels.csv"
+    export(qtbot, built, "labels", path)
+    table = np.loadtxt(path, delimiter=",", skiprows=1, dtype=np.int64)
+    np.testing.assert_array_equal(table[:, 0], np.arange(labels.size))
+    np.testing.assert_array_equal(table[:, 1], labels)
+
+    path = tmp_path / "wavelets.npz"
+    export(qtbot, built, "wavelets", path)
+    with np.load(path) as data:
+        feature = scene.feature()
+        np.testing.assert_array_equal(data["feature"], feature[data["label"]])
+        assert data["detail"].shape == (data["label"].size, 3)
+        assert set(np.unique(data["level"])) == set(range(scene.max_level + 1))
+    path = tmp_path / "wavelets.csv"
+    export(qtbot, built, "wavelets", path)
+    rows = np.genfromtxt(path, delimiter=",", names=True)
+    np.testing.assert_allclose(rows["feature"], feature[rows["label"].astype(np.int64)], equal_nan=True)
+
+    path = tmp_path / "shot.png"
+    export(qtbot, built, "screenshot", path)
+    image = QtGui.QImage(str(path))
+    assert not image.isNull() and image.width() > 100
+
+    path = tmp_path / "tree.npz"
+    export(qtbot, built, "tree", path)
+    tree = load_tree(path)
+    np.testing.assert_array_equal(tree.labels, scene.tree.labels)
+    assert tree.levels == scene.tree.levels
+
+    with qtbot.waitSignal(built.jobFinished, timeout=20000, check_params_cb=lambda w: w == "Adaptive meshing"):
+        built.preview_adaptive(20, "feature")
+    adaptive = built.sides["original"].adaptive
+    assert adaptive is not None and adaptive.mesh.vertices.shape[0] == 20
+    assert built.view_a.renderer.dual_actor.GetVisibility()
+    path = tmp_path / "adaptive.off"
+    export(qtbot, built, "adaptive", path)
+    assert load_mesh(path).vertices.shape[0] == 20
+
+    # Moving the slider ends the preview and restores the chosen dual mode.
+    built.set_dual_mode("hidden")
+    assert built.sides["original"].adaptive is None
+    built.slider.set_value(3)
+    qtbot.waitUntil(lambda: built.current_dual() is not None and built.view_a.renderer.dual_is_current(),
+                    timeout=20000)
+    assert built.view_a.renderer.dual_mode == "hidden"
+    assert not built.view_a.renderer.dual_actor.GetVisibility()
+    assert built.view_a.renderer.surface_actor.GetVisibility()
+
+    # The tree file opens again in the window.
+    with qtbot.waitSignal(built.sceneChanged, timeout=20000):
+        built.open_path(str(tmp_path / "tree.npz"))
+    np.testing.assert_array_equal(built.sides["original"].scene.tree.labels, scene.tree.labels)
+
+
+def test_export_refuses_bad_suffix(qtbot, built, tmp_path):
+    with qtbot.waitSignal(built.jobFinished, timeout=20000, check_params_cb=lambda what: what == "Export"):
+        built.export("labels", str(tmp_path / "labels.txt"))
+    assert built.dialogs and "labels.txt" in built.dialogs[0][1]
+    assert not (tmp_path / "labels.txt").exists()

@@ -1,0 +1,182 @@
+"""A 3D view of one tree: a ``pyvistaqt.QtInteractor`` with a title, picking and camera links."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import vtk
+from pyvistaqt import QtInteractor
+from qtpy import QtCore, QtWidgets
+
+from fiedler.core.errors import ExportError
+from fiedler.widgets.scene_renderer import SceneRenderer
+
+#: MSAA samples of the 3D views: 0 by default, since with software OpenGL (Mesa llvmpipe)
+#: 4x multisampling makes every redraw about four times slower.
+MULTI_SAMPLES = int(os.environ.get("FIEDLER_MULTI_SAMPLES", "0"))
+BACKGROUND = "#f4f4f2"
+BACKGROUND_TOP = "#ffffff"
+
+
+def save_screenshot(plotter, path: str | os.PathLike) -> Path:
+    """Render ``plotter`` and write a PNG atomically (temp file + ``os.replace``).
+
+    Raises
+    ------
+    ExportError
+        When the folder cannot be written.
+    """
+    path = Path(path)
+    plotter.render()
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
+    except OSError as error:
+        raise ExportError(path, f"cannot write here ({error.strerror or error})") from error
+    os.close(fd)
+    try:
+        plotter.screenshot(tmp)
+        os.replace(tmp, path)
+    except Exception as error:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise ExportError(path, f"cannot save the screenshot ({error})") from error
+    return path
+
+
+class MeshView(QtWidgets.QWidget):
+    """One tree drawn in an embedded VTK window.
+
+    Signals
+    -------
+    facePicked(int)
+        Index of the refined triangle under a click (not emitted for drags).
+    """
+
+    facePicked = QtCore.Signal(int)
+
+    def __init__(self, title: str = "", parent: QtWidgets.QWidget | None = None) -> None:
+        super().__init__(parent)
+        layout = QtWidgets.QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.setSpacing(2)
+        self.title = QtWidgets.QLabel(title)
+        self.title.setStyleSheet("font-weight: 600; padding: 2px 4px;")
+        layout.addWidget(self.title)
+        self.plotter = QtInteractor(self, multi_samples=MULTI_SAMPLES)
+        self.plotter.set_background(BACKGROUND, top=BACKGROUND_TOP)
+        layout.addWidget(self.plotter.interactor, 1)
+        self.renderer = SceneRenderer(self.plotter)
+        self._picker = vtk.vtkCellPicker()
+        self._picker.SetTolerance(0.0005)
+        self._press: tuple[int, int] | None = None
+        self.plotter.iren.add_observer("LeftButtonPressEvent", self._on_press)
+        self.plotter.iren.add_observer("LeftButtonReleaseEvent", self._on_release)
+        self._linked: list[MeshView] = []
+        self._camera_observer = None
+        self._rendering = False
+        self._closed = False
+
+    # ------------------------------------------------------------------ content
+    def set_title(self, text: str) -> None:
+        self.title.setText(text)
+
+    def set_scene(self, scene, level: int | None = None, reset_camera: bool = True) -> None:
+        had_scene = self.renderer.surface is not None
+        self.renderer.set_scene(scene, level=level, reset_camera=reset_camera or not had_scene)
+        if reset_camera or not had_scene:
+            self.plotter.camera.zoom(1.25)
+        self.render()
+
+    def clear(self) -> None:
+        self.renderer.clear()
+        self.render()
+
+    def render(self) -> None:
+        if not self._closed:
+            self.plotter.render()
+
+    # ------------------------------------------------------------------ picking
+    def _on_press(self, iren, _event) -> None:
+        self._press = tuple(iren.GetEventPosition())
+
+    def _on_release(self, iren, _event) -> None:
+        if self._press is None:
+            return
+        x, y = iren.GetEventPosition()
+        x0, y0 = self._press
+        self._press = None
+        if abs(x - x0) + abs(y - y0) <= 3:
+            self.pick_at(x, y)
+
+    def pick_at(self, x: int, y: int) -> int:
+        """Pick the refined triangle at display position (x, y); emits facePicked. Returns -1 on a miss."""
+        actor = self.renderer.surface_actor
+        if actor is None or not actor.GetVisibility():
+            return -1
+        self._picker.Pick(x, y, 0, self.plotter.renderer)
+        if self._picker.GetActor() is not actor:
+            return -1
+        cell = int(self._picker.GetCellId())
+        if cell >= 0:
+            self.facePicked.emit(cell)
+        return cell
+
+    def display_position(self, point: np.ndarray) -> tuple[int, int]:
+        """Display coordinates of a world point (for tests and tools)."""
+        coordinate = vtk.vtkCoordinate()
+        coordinate.SetCoordinateSystemToWorld()
+        coordinate.SetValue(*map(float, point))
+        x, y = coordinate.GetComputedDisplayValue(self.plotter.renderer)
+        return int(x), int(y)
+
+    # ------------------------------------------------------------------ cameras
+    def link_camera(self, other: MeshView) -> None:
+        """Share this view's camera with ``other``: moving either moves both."""
+        other.plotter.renderer.camera = self.plotter.renderer.camera
+        self._linked.append(other)
+        other._linked.append(self)
+        if self._camera_observer is None:
+            self._camera_observer = self.plotter.renderer.camera.AddObserver("ModifiedEvent", self._camera_moved)
+        other.render()
+
+    def unlink_cameras(self) -> None:
+        """Give every linked view a camera of its own again."""
+        camera = self.plotter.renderer.camera
+        if self._camera_observer is not None:
+            camera.RemoveObserver(self._camera_observer)
+            self._camera_observer = None
+        for other in self._linked:
+            if self in other._linked:
+                other._linked.remove(self)
+            if not other._closed:
+                copy = vtk.vtkCamera()
+                copy.DeepCopy(camera)
+                other.plotter.renderer.SetActiveCamera(copy)
+        self._linked = []
+
+    def _camera_moved(self, *_args) -> None:
+        if self._rendering:
+            return
+        self._rendering = True
+        try:
+            for other in self._linked:
+                if not other._closed:
+                    other.plotter.render()
+        finally:
+            self._rendering = False
+
+    # ------------------------------------------------------------------ output
+    def screenshot(self, path: str | os.PathLike) -> Path:
+        return save_screenshot(self.plotter, path)
+
+    def close_view(self) -> None:
+        """Close the VTK window (call before the widget goes away)."""
+        if self._closed:
+            return
+        self.unlink_cameras()
+        self._closed = True
+        self.renderer.clear()
+        self.plotter.close()

@@ -1,0 +1,72 @@
+"""Build progress: a bar, "level 3 of 8 · 120 / 256 nodes · 2.1 s", and a Cancel button."""
+
+from __future__ import annotations
+
+import time
+
+from qtpy import QtCore, QtWidgets
+
+
+class BuildProgress(QtWidgets.QWidget):
+    """Progress of a tree build.
+
+    Signals
+    -------
+    cancelRequested()
+    """
+
+    cancelRequested = QtCore.Signal()
+
+    def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
+        super().__init__(parent)
+        layout = QtWidgets.QGridLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        self.bar = QtWidgets.QProgressBar()
+        self.bar.setRange(0, 1000)
+        self.bar.setTextVisible(True)
+        self.bar.setFormat("%p %")
+        self.cancel = QtWidgets.QPushButton("Cancel")
+        self.cancel.setToolTip("Stop the build after the current step; the levels already built stay.")
+        self.cancel.setEnabled(False)
+        self.text = QtWidgets.QLabel("No build running")
+        self.text.setStyleSheet("color: #555;")
+        self.text.setWordWrap(True)
+        layout.addWidget(self.bar, 0, 0)
+        layout.addWidget(self.cancel, 0, 1)
+        layout.addWidget(self.text, 1, 0, 1, 2)
+        self.cancel.clicked.connect(self.cancelRequested)
+        self._start = 0.0
+        self._what = ""
+        self._timer = QtCore.QTimer(self)
+        self._timer.setInterval(250)
+        self._timer.timeout.connect(self._tick)
+        self._last = ""
+
+    def start(self, what: str) -> None:
+        self._start = time.monotonic()
+        self._what = what
+        self._last = "starting"
+        self.bar.setValue(0)
+        self.cancel.setEnabled(True)
+        self._timer.start()
+        self._tick()
+
+    def elapsed(self) -> float:
+        return time.monotonic() - self._start
+
+    def update_progress(self, level: int, levels: int, nodes_done: int, nodes_total: int, fraction: float) -> None:
+        self.bar.setValue(int(round(1000 * min(max(fraction, 0.0), 1.0))))
+        self._last = f"level {level + 1} of {levels} · {nodes_done} / {nodes_total} nodes"
+        self._tick()
+
+    def _tick(self) -> None:
+        self.text.setText(f"{self._what}: {self._last} · {self.elapsed():.1f} s")
+
+    def finish(self, message: str) -> None:
+        self._timer.stop()
+        self.cancel.setEnabled(False)
+        self.text.setText(message)
+
+    @property
+    def running(self) -> bool:
+        return self._timer.isActive()

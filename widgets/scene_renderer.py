@@ -1,0 +1,291 @@
+"""Draw a :class:`fiedler.app.scene.LevelScene` into any pyvista plotter.
+
+The same class fills the window's ``QtInteractor`` and the off-screen ``Plotter`` of
+``fiedler render``. It owns three actors made once per tree: the refined surface (one
+``(nf, 3) uint8`` cell array of colours), the nodal lines, and the dual mesh; a level
+or colour change writes new values into the existing arrays instead of adding meshes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyvista as pv
+import vtk
+
+from fiedler.widgets.colors import PLAIN, colormap_table, map_values, side_colors
+
+DUAL_MODES = {
+    "hidden": "The dual mesh of the current level is not drawn.",
+    "wireframe": "The dual mesh (one vertex per patch, one triangle where three patches meet) "
+                 "drawn as lines over the surface.",
+    "alone": "Only the dual mesh of the current level: the uniform remeshing the tree gives at this scale.",
+}
+LINE_COLOR = (0.08, 0.08, 0.1)
+NEW_LINE_COLOR = (1.0, 0.95, 0.2)
+DUAL_EDGE_COLOR = (0.1, 0.2, 0.45)
+
+
+def _lines_array(edges: np.ndarray) -> np.ndarray:
+    """VTK cell array ``[2, a, b, 2, c, d, ...]`` of (k, 2) int64 edges."""
+    if edges.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    out = np.empty((edges.shape[0], 3), dtype=np.int64)
+    out[:, 0] = 2
+    out[:, 1:] = edges
+    return out.ravel()
+
+
+def _line_mesh(vertices: np.ndarray) -> pv.PolyData:
+    """A polydata holding only points (no vertex cells) that lines can be set on."""
+    mesh = pv.PolyData()
+    mesh.points = np.asarray(vertices, dtype=np.float64)
+    mesh.lines = _lines_array(np.zeros((0, 2), np.int64))
+    return mesh
+
+
+def _lookup_table(name: str, lo: float, hi: float) -> vtk.vtkLookupTable:
+    table = colormap_table(name)
+    lut = vtk.vtkLookupTable()
+    lut.SetNumberOfTableValues(table.shape[0])
+    for i, (r, g, b) in enumerate(table.astype(float) / 255.0):
+        lut.SetTableValue(i, r, g, b, 1.0)
+    lut.SetRange(lo, hi if hi > lo else lo + 1.0)
+    lut.Build()
+    return lut
+
+
+class SceneRenderer:
+    """The actors of one tree in one plotter, updated in place.
+
+    Parameters
+    ----------
+    plotter : pyvista.Plotter
+        A ``pyvistaqt.QtInteractor`` or an off-screen ``pyvista.Plotter``.
+    """
+
+    def __init__(self, plotter: pv.Plotter) -> None:
+        self.plotter = plotter
+        self.scene = None
+        self.level = 0
+        self.mode = "patches"
+        self.show_lines = True
+        self.highlight_newest = False
+        self.dual_mode = "hidden"
+        self.dual = None
+        self.surface: pv.PolyData | None = None
+        self.surface_actor = None
+        self.lines: pv.PolyData | None = None
+        self.lines_actor = None
+        self.new_lines: pv.PolyData | None = None
+        self.new_lines_actor = None
+        self.dual_actor = None
+        self._rgb = None
+        self._bar = vtk.vtkScalarBarActor()
+        self._bar.SetNumberOfLabels(5)
+        self._bar.SetVerticalTitleSeparation(14)
+        self._bar.SetLabelFormat("%.2g")
+        self._bar.UnconstrainedFontSizeOn()
+        self._bar.SetMaximumWidthInPixels(90)
+        self._bar.SetMaximumHeightInPixels(320)
+        self._bar.SetPosition(0.86, 0.06)
+        self._bar.SetWidth(0.12)
+        self._bar.SetHeight(0.42)
+        for prop in (self._bar.GetTitleTextProperty(), self._bar.GetLabelTextProperty()):
+            prop.SetColor(0.1, 0.1, 0.1)
+            prop.SetShadow(False)
+            prop.SetItalic(False)
+            prop.SetFontSize(12)
+        self._bar.VisibilityOff()
+        self.plotter.add_actor(self._bar, reset_camera=False, name="scalar-bar", pickable=False, render=False)
+
+    # ------------------------------------------------------------------ set up
+    def clear(self) -> None:
+        """Remove every actor of the current tree."""
+        for name in ("surface", "nodal", "nodal-new", "dual"):
+            self.plotter.remove_actor(name, render=False)
+        self.scene = None
+        self.dual = None
+        self.surface = self.lines = self.new_lines = None
+        self.surface_actor = self.lines_actor = self.new_lines_actor = self.dual_actor = None
+        self._bar.VisibilityOff()
+
+    def set_scene(self, scene, level: int | None = None, reset_camera: bool = True) -> None:
+        """Make the actors of a new tree (GUI thread only)."""
+        keep_camera = not reset_camera and self.surface is not None
+        self.clear()
+        self.scene = scene
+        if level is not None:
+            self.level = scene.clamp(level)
+        else:
+            self.level = scene.clamp(self.level)
+        surface = pv.PolyData.from_regular_faces(np.asarray(scene.vertices), np.asarray(scene.faces))
+        surface.cell_data["rgb"] = np.zeros((scene.faces.shape[0], 3), dtype=np.uint8)
+        self.surface = surface
+        self._rgb = surface.GetCellData().GetArray("rgb")
+        self.surface_actor = self.plotter.add_mesh(
+            surface, scalars="rgb", rgb=True, name="surface", show_scalar_bar=False,
+            reset_camera=False, render=False, pickable=True,
+        )
+        mapper = self.surface_actor.GetMapper()
+        # Push the surface back a little so lines drawn on it stay visible.
+        mapper.SetResolveCoincidentTopologyToPolygonOffset()
+        mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(1.5, 1.5)
+        self.lines = _line_mesh(scene.vertices)
+        self.lines_actor = self.plotter.add_mesh(
+            self.lines, color=LINE_COLOR, line_width=2, name="nodal", reset_camera=False,
+            render=False, pickable=False, lighting=False,
+        )
+        self.new_lines = _line_mesh(scene.vertices)
+        self.new_lines_actor = self.plotter.add_mesh(
+            self.new_lines, color=NEW_LINE_COLOR, line_width=5, name="nodal-new", reset_camera=False,
+            render=False, pickable=False, lighting=False,
+        )
+        self.update()
+        if reset_camera and not keep_camera:
+            self.default_camera()
+
+    def default_camera(self) -> None:
+        """Look from the front, a little from the right and above, with +y up (the usual up
+        axis of scanned models)."""
+        if self.surface is None:
+            return
+        center = np.asarray(self.surface.center, dtype=np.float64)
+        direction = np.array([0.45, 0.35, 1.0])
+        camera = self.plotter.camera
+        camera.focal_point = tuple(center)
+        camera.position = tuple(center + direction)
+        camera.up = (0.0, 1.0, 0.0)
+        self.plotter.reset_camera(render=False)
+
+    # ------------------------------------------------------------------ state
+    def set_level(self, level: int) -> None:
+        """Show another level: new colours and lines written in place."""
+        if self.scene is None:
+            return
+        self.level = self.scene.clamp(level)
+        self.update()
+
+    def set_mode(self, mode: str) -> None:
+        self.mode = mode
+        self.update()
+
+    def set_lines_visible(self, visible: bool) -> None:
+        self.show_lines = bool(visible)
+        self.update()
+
+    def set_dual_mode(self, mode: str) -> None:
+        self.dual_mode = mode
+        self.update()
+
+    def set_dual(self, dual) -> None:
+        """Install a :class:`fiedler.app.scene.DualResult` (new actor: it changes with the level)."""
+        self.plotter.remove_actor("dual", render=False)
+        self.dual_actor = None
+        self.dual = dual
+        if dual is None or dual.faces.shape[0] == 0 or self.scene is None:
+            self.update()
+            return
+        mesh = pv.PolyData.from_regular_faces(dual.vertices, dual.faces)
+        mesh.cell_data["quality_rgb"] = map_values(dual.quality, 0.0, 1.0, "quality")
+        mesh.point_data["patch_rgb"] = self.scene.colors[np.clip(dual.patch_ids, 0, self.scene.colors.shape[0] - 1)]
+        self._dual_mesh = mesh
+        self.dual_actor = self.plotter.add_mesh(
+            mesh, scalars="patch_rgb", rgb=True, name="dual", show_scalar_bar=False,
+            reset_camera=False, render=False, pickable=False, show_edges=True,
+            edge_color=DUAL_EDGE_COLOR, line_width=1,
+        )
+        self.update()
+
+    @property
+    def effective_dual_mode(self) -> str:
+        """The quality colouring always shows the dual mesh alone."""
+        return "alone" if self.mode == "quality" else self.dual_mode
+
+    def dual_is_current(self) -> bool:
+        return self.dual is not None and self.dual.level == self.level
+
+    # ------------------------------------------------------------------ drawing
+    def render(self) -> None:
+        """Render now (a screenshot alone does not re-render changed arrays)."""
+        self.plotter.render()
+
+    def update(self) -> None:
+        """Write the colours, lines and dual visibility of the current state (no render)."""
+        scene = self.scene
+        if scene is None or self.surface is None:
+            return
+        level = self.level
+        mode = self.mode
+        bar = None
+        if mode == "patches":
+            rgb = scene.patch_rgb(level)
+        elif mode == "details":
+            try:
+                lo, hi = scene.detail_range(level)
+                rgb = map_values(scene.detail_values(level), lo, hi, "details")
+                bar = ("normal detail", "details", lo, hi)
+            except Exception:  # wavelets missing: plain shading instead
+                rgb = None
+        elif mode == "fiedler":
+            values = scene.fiedler_values(level)
+            if values is None:  # until the worker's vector arrives: the sign sides of the next split
+                rgb = side_colors(scene.split_sides(level))
+            else:
+                rgb = map_values(0.5 * (values + 1.0), 0.0, 1.0, "fiedler")
+                bar = ("Fiedler vector", "fiedler", -1.0, 1.0)
+        else:
+            rgb = None
+        array = self.surface.cell_data["rgb"]
+        if rgb is None:
+            array[:] = PLAIN
+        else:
+            array[:] = rgb
+        self._rgb.Modified()
+        dual_mode = self.effective_dual_mode
+        current = self.dual_is_current() and self.dual_actor is not None
+        self.surface_actor.SetVisibility(not (dual_mode == "alone" and current))
+        # Dual vertices sit at patch centroids, under a convex surface: see through it.
+        see_through = dual_mode == "wireframe" and current
+        self.surface_actor.GetProperty().SetOpacity(0.45 if see_through else 1.0)
+        show_lines = self.show_lines and not (dual_mode == "alone" and current)
+        if self.highlight_newest:
+            edges = scene.nodal_edges(level - 1) if level > 0 else np.zeros((0, 2), np.int64)
+            newest = scene.newest_edges(level)
+        else:
+            edges = scene.nodal_edges(level)
+            newest = np.zeros((0, 2), np.int64)
+        self.lines.lines = _lines_array(edges if show_lines else np.zeros((0, 2), np.int64))
+        self.new_lines.lines = _lines_array(newest if show_lines else np.zeros((0, 2), np.int64))
+        self.lines_actor.SetVisibility(show_lines and edges.size > 0)
+        self.new_lines_actor.SetVisibility(show_lines and newest.size > 0)
+        if self.dual_actor is not None:
+            visible = current and dual_mode != "hidden"
+            self.dual_actor.SetVisibility(visible)
+            prop = self.dual_actor.GetProperty()
+            mapper = self.dual_actor.GetMapper()
+            if mode == "quality":
+                mapper.SetScalarModeToUseCellFieldData()
+                mapper.SelectColorArray("quality_rgb")
+                mapper.ScalarVisibilityOn()
+                bar = ("radius ratio", "quality", 0.0, 1.0)
+            else:
+                mapper.SetScalarModeToUsePointFieldData()
+                mapper.SelectColorArray("patch_rgb")
+                mapper.SetScalarVisibility(dual_mode == "alone")
+            if dual_mode == "wireframe" and mode != "quality":
+                prop.SetRepresentationToWireframe()
+                prop.SetColor(*DUAL_EDGE_COLOR)
+                prop.SetLineWidth(1.5)
+                prop.LightingOff()
+            else:
+                prop.SetRepresentationToSurface()
+                prop.EdgeVisibilityOn()
+                prop.SetLineWidth(1.0)
+                prop.LightingOn()
+        if bar is None:
+            self._bar.VisibilityOff()
+        else:
+            title, name, lo, hi = bar
+            self._bar.SetLookupTable(_lookup_table(name, lo, hi))
+            self._bar.SetTitle(title)
+            self._bar.VisibilityOn()

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
+from threadpoolctl import ThreadpoolController
 
 from fiedler.core.cut import cut_mesh
 from fiedler.core.eigen import edge_fiedler
@@ -118,6 +119,9 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
     F = np.ascontiguousarray(faces, dtype=np.int64)
     _check_input(V, F, levels)
     start = time.perf_counter()
+    # Thousands of tiny LAPACK calls: a multi-threaded BLAS only spins and, on a busy
+    # machine, slows them by an order of magnitude. Limited during each step only.
+    blas = ThreadpoolController()
     state = _State(V, F, levels, seed, source)
     total_work = float(sum(2.0 ** (0.35 * j) for j in range(levels))) or 1.0
     done_work = 0.0
@@ -126,7 +130,8 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
         candidates = state.candidates(level)
         n_total = len(candidates)
         yield Progress(level, 0, n_total, done_work / total_work, "solve", time.perf_counter() - start)
-        plan = state.solve(level, candidates)
+        with blas.limit(limits=1, user_api="blas"):
+            plan = state.solve(level, candidates)
         yield Progress(level, plan.n_solved, n_total, (done_work + 0.6 * 2.0 ** (0.35 * level)) / total_work,
                        "cut", time.perf_counter() - start)
         state.cut(level, plan)

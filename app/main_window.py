@@ -390,14 +390,14 @@ class MainWindow(QtWidgets.QMainWindow):
         if path:
             self.open_tree(path)
 
-    def open_path(self, path: str) -> None:
-        """Open a mesh or a tree file, by extension."""
+    def open_path(self, path: str, on_error=None) -> None:
+        """Open a mesh or a tree file, by extension; ``on_error(exception)`` runs if it fails."""
         if workers.file_kind(path) == "tree":
-            self.open_tree(path)
+            self.open_tree(path, on_error=on_error)
         else:
-            self.open_mesh(path)
+            self.open_mesh(path, on_error=on_error)
 
-    def open_mesh(self, path: str, build: bool = True) -> None:
+    def open_mesh(self, path: str, build: bool = True, on_error=None) -> None:
         """Load a mesh in the background; on success it replaces the current one and its tree is built."""
         self.statusBar().showMessage(f"Loading {path} …")
 
@@ -408,9 +408,9 @@ class MainWindow(QtWidgets.QMainWindow):
                 self.statusBar().showMessage(f"Loaded {Path(result.path).name}; repaired: "
                                              + "; ".join(result.repairs), 10000)
 
-        self._start(workers.load_mesh_job, str(path), what="Opening the mesh", returned=loaded)
+        self._start(workers.load_mesh_job, str(path), what="Opening the mesh", returned=loaded, errored=on_error)
 
-    def open_tree(self, path: str) -> None:
+    def open_tree(self, path: str, on_error=None) -> None:
         """Load a tree file in the background and show it."""
         def loaded(scene: LevelScene) -> None:
             self._remember(str(path))
@@ -424,7 +424,7 @@ class MainWindow(QtWidgets.QMainWindow):
             self._apply_scene(side, scene, reset_camera=True)
             self.progress.finish(f"Loaded tree: {scene.max_level} levels")
 
-        self._start(workers.load_tree_job, str(path), what="Opening the tree", returned=loaded)
+        self._start(workers.load_tree_job, str(path), what="Opening the tree", returned=loaded, errored=on_error)
 
     def open_sample(self) -> None:
         """Open the bundled sample mesh and build its tree."""

@@ -48,7 +48,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         window.levels_spin.setValue(args.levels)
     window.show()
     if args.mesh:
-        window.open_path(args.mesh)
+        # A file that fails at start-up leaves no current mesh: show the sample instead.
+        window.open_path(args.mesh, on_error=lambda _error: window.open_sample())
     else:
         window.open_sample()
     return int(app.exec())

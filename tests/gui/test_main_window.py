@@ -274,3 +274,12 @@ def test_new_mesh_replaces_running_build(qtbot, window, small_mesh, standin, mon
     qtbot.wait(300)
     scene = window.sides["original"].scene
     assert scene.final and scene.tree.n_input_vertices == 162 and scene.max_level == 3
+
+
+def test_faulty_file_at_start_falls_back_to_the_sample(qtbot, window, shared_mesh):
+    path = shared_mesh("faulty", "random-bytes.ply")
+    window.levels_spin.setValue(3)
+    start = lambda: window.open_path(str(path), on_error=lambda _e: window.open_sample())  # noqa: E731
+    assert wait_build(qtbot, window, start=start) == "done"
+    assert any("random-bytes.ply" in text for _, text in window.dialogs)
+    assert window.sides["original"].source.endswith("sample.ply")

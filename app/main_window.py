@@ -279,12 +279,18 @@ class MainWindow(QtWidgets.QMainWindow):
         scroll.setWidgetResizable(True)
         scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
         scroll.setMinimumWidth(340)
-        self.controls_dock = QtWidgets.QDockWidget("Controls")
-        self.controls_dock.setObjectName("controls")
-        self.controls_dock.setWidget(scroll)
-        self.controls_dock.setFeatures(QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetMovable
-                                       | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetFloatable)
-        self.addDockWidget(QtCore.Qt.DockWidgetArea.LeftDockWidgetArea, self.controls_dock)
+        self.controls_dock = self._add_dock("Controls", "controls", scroll, QtCore.Qt.DockWidgetArea.LeftDockWidgetArea)
+
+    def _add_dock(self, title: str, name: str, widget: QtWidgets.QWidget,
+                  area: QtCore.Qt.DockWidgetArea) -> QtWidgets.QDockWidget:
+        """A movable, floatable (not closable) dock holding ``widget``; ``name`` keys the saved layout."""
+        dock = QtWidgets.QDockWidget(title)
+        dock.setObjectName(name)
+        dock.setWidget(widget)
+        dock.setFeatures(QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetMovable
+                         | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetFloatable)
+        self.addDockWidget(area, dock)
+        return dock
 
     def _build_stats(self) -> None:
         panel = QtWidgets.QWidget()
@@ -300,12 +306,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.patch_info = PatchInfo()
         column.addWidget(self.patch_info)
         column.addStretch(1)
-        self.stats_dock = QtWidgets.QDockWidget("Statistics")
-        self.stats_dock.setObjectName("statistics")
-        self.stats_dock.setWidget(panel)
-        self.stats_dock.setFeatures(QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetMovable
-                                    | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetFloatable)
-        self.addDockWidget(QtCore.Qt.DockWidgetArea.RightDockWidgetArea, self.stats_dock)
+        self.stats_dock = self._add_dock("Statistics", "statistics", panel, QtCore.Qt.DockWidgetArea.RightDockWidgetArea)
 
     def _build_menus(self) -> None:
         bar = self.menuBar()

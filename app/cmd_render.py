@@ -8,6 +8,7 @@ A mesh is given its tree first (``--levels``, default ``J``); a tree file (``.np
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from fiedler.app.scene import COLOR_MODES, LevelScene, compute_dual
@@ -50,6 +51,15 @@ def load_scene(path: str, levels: int) -> LevelScene:
     return LevelScene(build_tree(mesh.vertices, mesh.faces, levels, source=str(path)))
 
 
+def _quiet_vtk_without_display() -> None:
+    """Without a display VTK falls back to off-screen OpenGL by itself; hide its X warning."""
+    if os.environ.get("DISPLAY"):
+        return
+    from vtkmodules.vtkCommonCore import vtkLogger
+
+    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)
+
+
 def render_scene(scene: LevelScene, output: str | Path, level: int, color: str = "patches", dual: bool = False,
                  lines: bool = True, size: tuple[int, int] = DEFAULT_SIZE, azimuth: float = 0.0,
                  elevation: float = 0.0) -> Path:
@@ -62,6 +72,7 @@ def render_scene(scene: LevelScene, output: str | Path, level: int, color: str =
     output = Path(output)
     if output.suffix.lower() != ".png":
         raise ExportError(output, "the picture must be a .png file")
+    _quiet_vtk_without_display()
     plotter = pv.Plotter(off_screen=True, window_size=[int(size[0]), int(size[1])])
     try:
         plotter.set_background(BACKGROUND, top=BACKGROUND_TOP)

@@ -14,7 +14,8 @@ Details that keep the tree well defined:
   its largest are given to the sibling they touch, so children stay connected.
 - Disconnected patches (a mesh of several components, or a fragment that touches
   no sibling) are split by grouping their components in two of similar area.
-- Patches with fewer than ``MIN_FACES`` triangles are not split.
+- Patches with fewer than ``MIN_FACES`` triangles are not split, and at most
+  ``MAX_LEVELS`` levels are built (per-node arrays have ``2 ** (levels + 1)`` entries).
 
 The build is a generator (:func:`iter_build`) that yields a :class:`Progress`
 after every step and a snapshot of the tree after every level; closing it cancels
@@ -40,7 +41,7 @@ from fiedler.core.tree import FiedlerTree, SplitKind, StopReason
 
 MIN_FACES = 2
 NEAR_ZERO = 0.05
-MAX_LEVELS = 24
+MAX_LEVELS = 20
 
 
 @dataclass(frozen=True)

@@ -157,3 +157,11 @@ def test_bad_input_is_refused():
         build_tree(v, f + 1000, 2)
     with pytest.raises(FiedlerError):
         build_tree(v, f[:0], 2)
+
+
+def test_too_many_levels_is_refused_before_any_work():
+    from fiedler.core.builder import MAX_LEVELS
+
+    v, f = shapes.icosphere(1)
+    with pytest.raises(FiedlerError, match="between 0 and"):
+        build_tree(v, f, MAX_LEVELS + 1)

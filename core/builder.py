@@ -36,7 +36,7 @@ from threadpoolctl import ThreadpoolController
 from fiedler.core.cut import cut_mesh
 from fiedler.core.eigen import edge_fiedler
 from fiedler.core.errors import BuildCancelled, FiedlerError
-from fiedler.core.operators import face_areas, stiffness_triplets
+from fiedler.core.operators import corner_cotangents, stiffness_triplets
 from fiedler.core.tree import FiedlerTree, SplitKind, StopReason
 
 MIN_FACES = 2
@@ -186,7 +186,7 @@ class _State:
         self.split_kind = np.zeros(n, dtype=np.int8)
         self.reason = np.zeros(n, dtype=np.int8)
         self.level_seconds = np.zeros(self.levels)
-        self.face_area = face_areas(V, F)
+        self.face_cot, self.face_area = corner_cotangents(V, F)
         self.area[1] = self.face_area.sum()
         self.reason[1] = StopReason.MAX_LEVEL if self.levels == 0 else StopReason.NONE
         self.pairs = _face_pairs(F, len(V))
@@ -232,7 +232,8 @@ class _State:
             vertex = ukey % nv
             starts = np.flatnonzero(np.r_[True, block_label[1:] != block_label[:-1]])
             ptr = np.r_[starts, len(ukey)]
-            er, ec, ew, corner_mass = stiffness_triplets(self.V, Fa, corner_rows=rows)
+            er, ec, ew, corner_mass = stiffness_triplets(self.V, Fa, corner_rows=rows,
+                                                         cotangents=(self.face_cot[act], self.face_area[act]))
             mass = np.bincount(rows.ravel(), weights=np.repeat(corner_mass, 3), minlength=len(ukey))
             sol = edge_fiedler(er, ec, ew, mass, ptr, self.V[vertex], seed=self.seed + 7919 * level)
             labels_b = block_label[starts]
@@ -260,7 +261,11 @@ class _State:
         parent = result.parent
         labels = labels[parent]
         side = result.side
-        self.face_area = face_areas(self.V, self.F)
+        # Triangles the cut left alone keep their cotangents and areas.
+        kept = parent[: result.n_kept]
+        new_cot, new_area = corner_cotangents(self.V, self.F[result.n_kept:])
+        self.face_cot = np.concatenate([self.face_cot[kept], new_cot])
+        self.face_area = np.concatenate([self.face_area[kept], new_area])
         chord = np.bincount(self.labels[active], weights=result.chord_length[active], minlength=2 * lo)
 
         # Child order: the side of larger area becomes 2k.

@@ -41,6 +41,8 @@ class CutResult:
         (0 for triangles of patches that were not cut).
     chord_length : (nf,) float64
         Length of the zero-set segment inside every old triangle (0 where none).
+    n_kept : int
+        The first ``n_kept`` triangles are old triangles left as they were.
     """
 
     vertices: np.ndarray
@@ -48,6 +50,7 @@ class CutResult:
     parent: np.ndarray
     side: np.ndarray
     chord_length: np.ndarray
+    n_kept: int
 
 
 def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_values: np.ndarray,
@@ -81,7 +84,7 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
 
     fi, ci = np.nonzero(crossed)
     if fi.size == 0:
-        return CutResult(vertices.copy(), faces.copy(), np.arange(nf), _side_of(active, pos), chord)
+        return CutResult(vertices.copy(), faces.copy(), np.arange(nf), _side_of(active, pos), chord, nf)
 
     a = faces[fi, ci]
     b = faces[fi, np.take(nxt, ci)]
@@ -157,7 +160,7 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
     side_untouched = np.where(pos[untouched, 0], 1, -1)
     side = np.concatenate([side_untouched, np.where(total > 0, 1, -1)])
     side = np.where(active[new_parent], side, 0).astype(np.int8)
-    return CutResult(all_vertices, new_faces, new_parent, side, chord)
+    return CutResult(all_vertices, new_faces, new_parent, side, chord, len(untouched))
 
 
 def _side_of(active: np.ndarray, pos: np.ndarray) -> np.ndarray:

@@ -52,7 +52,7 @@ from scipy.sparse.csgraph import connected_components
 from fiedler.core.embedding import node_positions, patch_centroids
 from fiedler.core.errors import FiedlerError
 from fiedler.core.arrays import row_keys, unique_ints, unique_labels
-from fiedler.core.tree import FiedlerTree, level_of
+from fiedler.core.tree import FiedlerTree, ancestor_at, level_of
 
 
 @dataclass(frozen=True)
@@ -230,13 +230,13 @@ class HalfEdges:
         self.twin[a] = b
         self.twin[b] = a
         h = np.arange(self.src.size, dtype=np.int64)
-        prev_he = h - (h % 3) + (h + 2) % 3
-        self.next_corner = self.twin[prev_he]
+        self.next_corner = self.twin.reshape(-1, 3)[:, [2, 0, 1]].reshape(-1)  # twin of the previous half-edge
         self.on_boundary = np.zeros(nv, dtype=bool)
         self.on_boundary[self.src[self.twin < 0]] = True
         self._n_components: int | None = None
         self.is_boundary_half = self.twin < 0
-        self.twin_face = np.where(self.is_boundary_half, h // 3, self.twin // 3)
+        self.twin_face = self.twin // 3
+        self.twin_face[self.is_boundary_half] = np.flatnonzero(self.is_boundary_half) // 3
         self.vertex_corner = np.full(nv, -1, dtype=np.int64)
         self.vertex_corner[self.src] = h
 
@@ -275,22 +275,13 @@ class _Loops:
 
     Attributes
     ----------
-    halfedges : (b,) int64
-        The patch-boundary half-edges (patch on their left), ascending.
-    succ : (b,) int64
-        Index (into ``halfedges``) of the next half-edge along the same patch's boundary.
-    loop : (b,) int64
-        Smallest index of each element's loop.
     loop_heads : (l,) int64
-        One element per loop (its smallest index).
+        One element per loop.
     head : (b,) int64
         The element starting each element's run between 0-cells (a loop without 0-cells is
         one run, started at its smallest element).
     """
 
-    halfedges: np.ndarray
-    succ: np.ndarray
-    loop: np.ndarray
     loop_heads: np.ndarray
     head: np.ndarray
 
@@ -308,123 +299,143 @@ def _cycle_min(succ: np.ndarray) -> np.ndarray:
         ptr = ptr[ptr]
 
 
-def _nearest_mark_back(pred: np.ndarray, mark: np.ndarray) -> np.ndarray:
+def _nearest_mark_back(pred: np.ndarray, mark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For every element the nearest marked element going backwards (itself if marked).
 
-    Every cycle of ``pred`` must hold a mark.
+    Pointer doubling on the unresolved elements only (log rounds of the longest run).
+
+    Returns
+    -------
+    ptr : (n,) int64
+        The nearest mark, where the element's cycle holds one.
+    unmarked : (u,) int64
+        The elements of cycles without a mark (their ``ptr`` is meaningless).
     """
-    small = np.int32 if pred.size < 2 ** 31 else np.int64
-    ptr = np.where(mark, np.arange(pred.size, dtype=small), pred.astype(small))
-    while True:
-        new = ptr[ptr]
-        if np.array_equal(new, ptr):
-            return ptr.astype(np.int64)
-        ptr = new
+    n = pred.size
+    small = np.int32 if n < 2 ** 31 else np.int64
+    ptr = np.where(mark, np.arange(n, dtype=small), pred.astype(small))
+    active = np.flatnonzero(~mark[ptr])
+    rounds = 0
+    while active.size and (1 << rounds) <= n:
+        ptr[active] = ptr[ptr[active]]
+        active = active[~mark[ptr[active]]]
+        rounds += 1
+    return ptr.astype(np.int64), active
 
 
-def _boundary_loops(he: HalfEdges, bnd_half: np.ndarray, zero: np.ndarray) -> _Loops:
-    """Walk every patch's boundary: successors, loops and runs between 0-cells."""
-    bh = np.flatnonzero(bnd_half)
-    cur = _next_in_face(bh)
-    active = np.flatnonzero(~bnd_half[cur])
+def _rotate_to(start: np.ndarray, stop: np.ndarray, step) -> np.ndarray:
+    """Follow ``step`` from every ``start`` until an element with ``stop`` set (lock-step, vectorised)."""
+    cur = np.array(start, dtype=np.int64, copy=True)
+    active = np.flatnonzero(~stop[cur])
     while active.size:
-        c = _next_in_face(he.twin[cur[active]])
+        c = step(cur[active])
         cur[active] = c
-        active = active[~bnd_half[c]]
-    index = np.full(bnd_half.size, -1, dtype=np.int64)
-    index[bh] = np.arange(bh.size)
-    succ = index[cur]
-    loop = _cycle_min(succ)
-    loop_heads = np.flatnonzero(loop == np.arange(bh.size))
-    mark = zero[he.src[bh]]
-    marked_loops = np.zeros(bh.size, dtype=bool)
-    marked_loops[loop[mark]] = True
-    mark[loop_heads[~marked_loops[loop_heads]]] = True
-    pred = np.empty(bh.size, dtype=np.int64)
-    pred[succ] = np.arange(bh.size)
-    head = _nearest_mark_back(pred, mark)
-    return _Loops(halfedges=bh, succ=succ, loop=loop, loop_heads=loop_heads, head=head)
+        active = active[~stop[c]]
+    return cur
 
 
-def _patch_disk_checks(he: HalfEdges, fp: np.ndarray, n_patches: int, bnd_half: np.ndarray,
-                       pinched: np.ndarray, loops: "_Loops") -> np.ndarray:
-    """Whether each patch is a topological disk, (p,) bool.
+def _loops_from_succ(succ: np.ndarray, mark: np.ndarray) -> _Loops:
+    """Loops and runs between marked elements of the boundary permutation ``succ`` (indices into itself).
 
-    A patch is a disk when its closure has Euler characteristic 1, its boundary is one
-    loop, it touches itself at no vertex (``pinched``, found from the 0-cell sequences)
-    and, on a surface of several components, it is connected. Vertices are counted once
-    per run of the patch's triangles around them, which is exact without pinches.
+    Runs come from the nearest mark back; the loops through marks are the cycles of the much
+    shorter permutation of runs (run -> the run after its last element); a loop without a
+    mark is one run, started at its smallest element.
     """
-    nf = fp.size
-    hp = np.repeat(fp, 3)
-    n_faces = np.bincount(fp, minlength=n_patches)
-    bh = loops.halfedges
-    n_bnd = np.bincount(hp[bh], minlength=n_patches)
-    n_edges = (3 * n_faces + n_bnd) // 2
-    on_patch_boundary = np.zeros(he.n_vertices, dtype=bool)
-    on_patch_boundary[he.src[bh]] = True
-    corner = he.vertex_corner
-    inside = np.flatnonzero(~on_patch_boundary & (corner >= 0))
-    n_verts = np.bincount(hp[corner[inside]], minlength=n_patches) + n_bnd
-    euler = n_verts - n_edges + n_faces
-    n_loops = np.bincount(hp[loops.halfedges[loops.loop_heads]], minlength=n_patches)
-    disk = (euler == 1) & (n_loops == 1) & ~pinched
-    if he.n_components > 1:
-        # connectivity: faces joined across edges inside a patch. On a connected surface
-        # it follows from the counts: a patch of several pieces with one boundary loop in
-        # all has a closed piece, i.e. a whole component of the surface, and more.
-        inner = np.flatnonzero(~bnd_half & (he.twin > np.arange(he.twin.size)))
-        fcomp = _components(nf, inner // 3, he.twin[inner] // 3)
-        first_f = _first_per_group(fcomp, int(fcomp.max(initial=-1)) + 1)
-        disk &= np.bincount(fp[first_f], minlength=n_patches) == 1
-    return disk
+    nb = succ.size
+    mark = np.asarray(mark, dtype=bool)
+    pred = np.empty(nb, dtype=np.int64)
+    pred[succ] = np.arange(nb)
+    head, unmarked = _nearest_mark_back(pred, mark)
+    loop_heads = []
+    if unmarked.size:
+        local = np.full(nb, -1, dtype=np.int64)
+        local[unmarked] = np.arange(unmarked.size)
+        smallest = unmarked[_cycle_min(local[succ[unmarked]])]
+        head[unmarked] = smallest
+        loop_heads.append(unmarked[smallest == unmarked])
+    runs = np.flatnonzero(mark)
+    if runs.size:
+        rank = np.full(nb, -1, dtype=np.int64)
+        rank[runs] = np.arange(runs.size)
+        ends = np.flatnonzero(mark[succ])
+        next_run = np.empty(runs.size, dtype=np.int64)
+        next_run[rank[head[ends]]] = rank[succ[ends]]
+        loop_heads.append(runs[_cycle_min(next_run) == np.arange(runs.size)])
+    loop_heads = np.sort(np.concatenate(loop_heads)) if loop_heads else np.zeros(0, np.int64)
+    return _Loops(loop_heads=loop_heads, head=head)
 
 
-def _zero_cell_sequences(he: HalfEdges, hp: np.ndarray, zero: np.ndarray, cut_half: np.ndarray):
+@dataclass
+class _Boundary:
+    """The patch-boundary half-edges of one labelling, in ascending half-edge order.
+
+    ``src``/``dst`` index a vertex space of ``vertex_ids.size`` vertices (all mesh vertices,
+    or only those that can lie on a patch boundary); ``twin`` and ``succ`` index the
+    boundary itself (``twin`` is -1 on the surface boundary; ``succ`` is the next
+    half-edge along the same patch's boundary).
+    """
+
+    src: np.ndarray
+    dst: np.ndarray
+    hp: np.ndarray
+    tp: np.ndarray
+    is_surface: np.ndarray
+    twin: np.ndarray
+    succ: np.ndarray
+    zero: np.ndarray
+    on_surface_boundary: np.ndarray
+    vertex_ids: np.ndarray
+
+
+def _zero_cell_sequences(b: _Boundary):
     """Patches around every 0-cell vertex, counter-clockwise, consecutive repeats removed.
+
+    The boundary half-edges leaving a vertex, in clockwise order, follow each other as
+    ``g -> succ(twin(g))``; each starts the wedge of its left patch. Interior 0-cells start
+    at their smallest cut half-edge, boundary 0-cells at the surface-boundary half-edge
+    leaving them (the first corner of their fan).
 
     Returns
     -------
     zverts : (z,) int64
-        The 0-cell vertices (sorted).
+        The 0-cell vertices (in the vertex space of ``b``, sorted).
     offsets, counts : (z,) int64
         Where each 0-cell's sequence starts in ``seq`` and its length.
     seq : (s,) int64
         Patch indices.
     """
-    zverts = np.flatnonzero(zero)
+    zverts = np.flatnonzero(b.zero)
     nz = zverts.size
-    zindex = np.full(he.n_vertices, -1, dtype=np.int64)
+    nb = b.src.size
+    ccw = np.full(nb, -1, dtype=np.int64)
+    g = np.flatnonzero(b.twin >= 0)
+    ccw[b.succ[b.twin[g]]] = g
+    zindex = np.full(b.zero.size, -1, dtype=np.int64)
     zindex[zverts] = np.arange(nz)
-    # start: interior 0-cells after a patch change (outgoing half-edge is cut); boundary
-    # 0-cells at the first corner of the fan (outgoing half-edge on the boundary)
-    bh = np.flatnonzero(cut_half | he.is_boundary_half)
-    src = he.src[bh]
-    cand = bh[np.where(he.on_boundary[src], he.is_boundary_half[bh], True) & zero[src]]
+    cand = np.flatnonzero(np.where(b.on_surface_boundary[b.src], b.is_surface, True) & b.zero[b.src])
     start = np.full(nz, -1, dtype=np.int64)
-    start[zindex[he.src[cand[::-1]]]] = cand[::-1]
-    rec_z, rec_p = [], []
-    last = np.full(nz, -1, dtype=np.int64)
+    start[zindex[b.src[cand[::-1]]]] = cand[::-1]
+    rec_z, rec_p, rec_r = [], [], []
     cur = start.copy()
     active = np.flatnonzero(start >= 0)
+    counts = np.zeros(nz, dtype=np.int64)
     guard = 0
-    while active.size and guard <= he.src.size:
+    while active.size and guard <= nb:
         c = cur[active]
-        p = hp[c]
-        new = p != last[active]
-        rec_z.append(active[new])
-        rec_p.append(p[new])
-        last[active] = p
-        nxt = he.next_corner[c]
+        rec_z.append(active)
+        rec_p.append(b.hp[c])
+        rec_r.append(np.full(active.size, guard, dtype=np.int64))
+        counts[active] += 1
+        nxt = ccw[c]
         cur[active] = nxt
-        active = active[(nxt >= 0) & (nxt != start[active])]
+        keep = nxt >= 0
+        keep[keep] = nxt[keep] != start[active[keep]]
+        active = active[keep]
         guard += 1
-    z = np.concatenate(rec_z) if rec_z else np.zeros(0, np.int64)
-    s = np.concatenate(rec_p).astype(np.int64) if rec_p else np.zeros(0, np.int64)
-    order = np.argsort(z, kind="stable")
-    z, s = z[order], s[order]
-    counts = np.bincount(z, minlength=nz).astype(np.int64)
     offsets = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+    s = np.zeros(int(counts.sum()), dtype=np.int64)
+    if rec_z:
+        s[offsets[np.concatenate(rec_z)] + np.concatenate(rec_r)] = np.concatenate(rec_p)
     return zverts, offsets, counts, s
 
 
@@ -490,6 +501,123 @@ def _canonical_rotation(tri: np.ndarray) -> np.ndarray:
     return np.take_along_axis(tri, idx, axis=1)
 
 
+def _complex(b: _Boundary, p: int, disk_counts=None, connected: np.ndarray | None = None):
+    """Arcs, 0-cells, dual triangles and closed-ball checks from a labelling's boundary.
+
+    Parameters
+    ----------
+    b : _Boundary
+    p : int
+        Number of patches.
+    disk_counts : tuple of (p,) int64, optional
+        ``(n_faces, n_inside_vertices)`` of every patch (inside: on no patch boundary);
+        None skips the disk checks.
+    connected : (p,) bool, optional
+        Whether each patch is connected, when the counts cannot tell (surfaces of several
+        components).
+
+    Returns
+    -------
+    See :func:`dual_topology` (``face_zero_cell`` in the vertex space of ``b``, mapped
+    through ``b.vertex_ids``).
+    """
+    nb = b.src.size
+    cut = b.twin >= 0
+    lo_side = cut & (b.hp < b.tp)
+    mark = b.zero[b.src]
+    loops = _loops_from_succ(b.succ, mark)
+    # a run between 0-cells has one neighbour patch all along, so the runs on the side of
+    # the smaller patch are the arcs, each started by its head
+    is_head = lo_side & (loops.head == np.arange(nb))
+    arc_heads = np.flatnonzero(is_head)
+    arc_rank = np.cumsum(is_head) - 1
+    n_arcs = int(arc_heads.size)
+    closed = ~b.zero[b.src[arc_heads]]
+    closed_loops = int(np.count_nonzero(closed))
+    last = np.flatnonzero(lo_side & b.zero[b.dst])
+    end_v = np.full(n_arcs, -1, dtype=np.int64)
+    end_v[arc_rank[loops.head[last]]] = b.dst[last]
+    start_v = b.src[arc_heads]
+    self_arcs = int(np.count_nonzero(~closed & (start_v == end_v)))
+    arc_pair = b.hp[arc_heads].astype(np.int64) * p + b.tp[arc_heads]  # hp < tp on this side
+    pairs, arcs_per_pair = unique_ints(arc_pair, return_counts=True)
+    multi_arc_pairs = int(np.count_nonzero(arcs_per_pair > 1))
+    n_ends = np.where(closed, 0, 2)
+
+    # dual triangles
+    zverts, offsets, counts, seq = _zero_cell_sequences(b)
+    boundary_z = b.on_surface_boundary[zverts]
+    nz = zverts.size
+    if nz:
+        anchor = _fan_anchors(offsets, counts, seq, pairs, p)
+        tri, towner = _fan_triangles(offsets, counts, seq, anchor)
+    else:
+        tri, towner = np.zeros((0, 3), np.int64), np.zeros(0, np.int64)
+    face_zero_cell = b.vertex_ids[zverts[towner]]
+    degenerate = (tri[:, 0] == tri[:, 1]) | (tri[:, 1] == tri[:, 2]) | (tri[:, 0] == tri[:, 2])
+    keys = np.sort(tri[~degenerate], axis=1)
+    if keys.size:
+        _, tri_key_of, tri_key_count = unique_ints(row_keys(keys), return_inverse=True, return_counts=True)
+        duplicates = int(keys.shape[0] - tri_key_count.size)
+        duplicated_tris = keys[tri_key_count[tri_key_of] > 1]
+    else:
+        duplicates, duplicated_tris = 0, np.zeros((0, 3), np.int64)
+
+    # dangling arcs: arcs whose patch pair is an edge of no dual triangle
+    te = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    te_keys = unique_ints(np.minimum(te[:, 0], te[:, 1]) * p + np.maximum(te[:, 0], te[:, 1]))
+    at = np.minimum(np.searchsorted(te_keys, arc_pair), max(te_keys.size - 1, 0))
+    in_triangle = (te_keys[at] == arc_pair) if te_keys.size else np.zeros(n_arcs, dtype=bool)
+    dangling = int(np.count_nonzero((n_ends > 0) & ~in_triangle))
+
+    # patches and the surface boundary
+    non_disk = 0
+    bad = np.zeros(p, dtype=bool)
+    if disk_counts is not None and p:
+        # an interior 0-cell of three patches cannot repeat one (neighbours differ, cyclically)
+        may_repeat = (counts > 3) | boundary_z
+        seq_owner = np.repeat(np.arange(nz, dtype=np.int64), counts)
+        sel = may_repeat[seq_owner]
+        seq_keys = np.sort(seq_owner[sel] * p + seq[sel])
+        repeated = seq_keys[1:][seq_keys[1:] == seq_keys[:-1]] % p if seq_keys.size > 1 else seq_keys[:0]
+        pinched = np.zeros(p, dtype=bool)
+        pinched[repeated] = True
+        # Euler characteristic of every patch's closure, vertices counted once per run of
+        # the patch's triangles around them (exact without pinches)
+        n_faces, n_inside = disk_counts
+        n_bnd = np.bincount(b.hp, minlength=p)
+        n_edges = (3 * n_faces + n_bnd) // 2
+        euler = n_inside + n_bnd - n_edges + n_faces
+        n_loops = np.bincount(b.hp[loops.loop_heads], minlength=p)
+        disk = (euler == 1) & (n_loops == 1) & ~pinched
+        if connected is not None:
+            disk &= connected
+        non_disk = int(np.count_nonzero(~disk))
+        bad |= ~disk
+    bstart = np.flatnonzero(b.is_surface & b.zero[b.src])
+    runs = np.bincount(b.hp[bstart], minlength=p)
+    pinches = int(np.count_nonzero(runs > 1))
+
+    # the patches taking part in any violation
+    bad |= runs > 1
+    bad_arc = closed | (~closed & (start_v == end_v)) | ((n_ends > 0) & ~in_triangle)
+    if multi_arc_pairs:
+        bad_arc |= (arcs_per_pair > 1)[np.searchsorted(pairs, arc_pair)]
+    bad[arc_pair[bad_arc] // max(p, 1)] = True
+    bad[arc_pair[bad_arc] % max(p, 1)] = True
+    bad[tri[degenerate].ravel()] = True
+    bad[duplicated_tris.ravel()] = True
+
+    report = ClosedBallReport(
+        n_patches=p, n_arcs=n_arcs, n_zero_cells=int(nz), n_boundary_zero_cells=int(np.count_nonzero(boundary_z)),
+        high_valence_zero_cells=int(np.count_nonzero((counts > 3) & ~boundary_z)),
+        closed_loops=closed_loops, dangling_arcs=dangling, multi_arc_pairs=multi_arc_pairs, self_arcs=self_arcs,
+        duplicate_triangles=duplicates, degenerate_triangles=int(np.count_nonzero(degenerate)),
+        non_disk_patches=non_disk, boundary_pinches=pinches,
+    )
+    return _canonical_rotation(tri), face_zero_cell.astype(np.int64), report, bad
+
+
 def dual_topology(vertices: np.ndarray, faces: np.ndarray, face_patch: np.ndarray,
                   halfedges: HalfEdges | None = None, check_patches: bool = True):
     """The cell complex and dual triangles of a labelling, without positions.
@@ -525,90 +653,38 @@ def dual_topology(vertices: np.ndarray, faces: np.ndarray, face_patch: np.ndarra
     bnd_half = cut_half | he.is_boundary_half
 
     # cut edges (the half-edge with the smaller patch on its left) and 0-cells
-    lo_side = cut_half & (hp < tp)
-    ce = np.flatnonzero(lo_side)
+    ce = np.flatnonzero(cut_half & (hp < tp))
     degree = np.bincount(he.src[ce], minlength=nv) + np.bincount(he.dst[ce], minlength=nv)
     zero = np.where(he.on_boundary, degree >= 1, degree >= 3)
 
-    # patch boundary loops, cut into arcs at the 0-cells
-    loops = _boundary_loops(he, bnd_half, zero)
-    bh = loops.halfedges
-    on_lo = lo_side[bh]
-    arc_heads, arc_of = unique_ints(loops.head[on_lo], return_inverse=True)
-    n_arcs = int(arc_heads.size)
-    closed = ~zero[he.src[bh[arc_heads]]]
-    closed_loops = int(np.count_nonzero(closed))
-    lo_elems = np.flatnonzero(on_lo)
-    last = lo_elems[zero[he.dst[bh[lo_elems]]]]
-    end_v = np.full(n_arcs, -1, dtype=np.int64)
-    end_v[arc_of[np.searchsorted(lo_elems, last)]] = he.dst[bh[last]]
-    start_v = he.src[bh[arc_heads]]
-    self_arcs = int(np.count_nonzero(~closed & (start_v == end_v)))
-    head_he = bh[arc_heads]
-    arc_pair = hp[head_he].astype(np.int64) * p + tp[head_he]  # hp < tp on this side
-    pairs, arcs_per_pair = unique_ints(arc_pair, return_counts=True)
-    multi_arc_pairs = int(np.count_nonzero(arcs_per_pair > 1))
-    n_ends = np.where(closed, 0, 2)
-
-    # dual triangles
-    zverts, offsets, counts, seq = _zero_cell_sequences(he, hp, zero, cut_half)
-    boundary_z = he.on_boundary[zverts]
-    nz = zverts.size
-    if nz:
-        anchor = _fan_anchors(offsets, counts, seq, pairs, p)
-        tri, towner = _fan_triangles(offsets, counts, seq, anchor)
-    else:
-        tri, towner = np.zeros((0, 3), np.int64), np.zeros(0, np.int64)
-    face_zero_cell = zverts[towner]
-    degenerate = (tri[:, 0] == tri[:, 1]) | (tri[:, 1] == tri[:, 2]) | (tri[:, 0] == tri[:, 2])
-    keys = np.sort(tri[~degenerate], axis=1)
-    if keys.size:
-        _, tri_key_of, tri_key_count = unique_ints(row_keys(keys), return_inverse=True, return_counts=True)
-        duplicates = int(keys.shape[0] - tri_key_count.size)
-        duplicated_tris = keys[tri_key_count[tri_key_of] > 1]
-    else:
-        duplicates, duplicated_tris = 0, np.zeros((0, 3), np.int64)
-
-    # dangling arcs: arcs whose patch pair is an edge of no dual triangle
-    te = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
-    te_keys = unique_ints(np.minimum(te[:, 0], te[:, 1]) * p + np.maximum(te[:, 0], te[:, 1]))
-    at = np.minimum(np.searchsorted(te_keys, arc_pair), max(te_keys.size - 1, 0))
-    in_triangle = (te_keys[at] == arc_pair) if te_keys.size else np.zeros(n_arcs, dtype=bool)
-    dangling = int(np.count_nonzero((n_ends > 0) & ~in_triangle))
-
-    # patches and the surface boundary
-    non_disk = 0
-    bad = np.zeros(p, dtype=bool)
+    # the boundary of every patch: next boundary half-edge around each end vertex
+    bh = np.flatnonzero(bnd_half)
+    cur = _rotate_to(_next_in_face(bh), bnd_half, lambda c: _next_in_face(he.twin[c]))
+    index = np.full(bnd_half.size, -1, dtype=np.int64)
+    index[bh] = np.arange(bh.size)
+    twin = he.twin[bh]
+    b = _Boundary(src=he.src[bh], dst=he.dst[bh], hp=hp[bh], tp=tp[bh], is_surface=he.is_boundary_half[bh],
+                  twin=np.where(twin >= 0, index[twin], -1), succ=index[cur], zero=zero,
+                  on_surface_boundary=he.on_boundary, vertex_ids=np.arange(nv, dtype=np.int64))
+    disk_counts, connected = None, None
     if check_patches and p:
-        seq_owner = np.repeat(np.arange(nz, dtype=np.int64), counts)
-        seq_keys = np.sort(seq_owner * p + seq)
-        repeated = seq_keys[1:][seq_keys[1:] == seq_keys[:-1]] % p if seq_keys.size > 1 else seq_keys[:0]
-        pinched = np.zeros(p, dtype=bool)
-        pinched[repeated] = True
-        not_disk = ~_patch_disk_checks(he, fp, p, bnd_half, pinched, loops)
-        non_disk = int(np.count_nonzero(not_disk))
-        bad |= not_disk
-    bstart = bh[he.is_boundary_half[bh] & zero[he.src[bh]]]
-    runs = np.bincount(hp[bstart], minlength=p)
-    pinches = int(np.count_nonzero(runs > 1))
-
-    # the patches taking part in any violation
-    bad |= runs > 1
-    bad_arc = closed | (~closed & (start_v == end_v)) | ((n_ends > 0) & ~in_triangle)
-    bad_arc |= (arcs_per_pair > 1)[np.searchsorted(pairs, arc_pair)] if n_arcs else bad_arc
-    bad[arc_pair[bad_arc] // max(p, 1)] = True
-    bad[arc_pair[bad_arc] % max(p, 1)] = True
-    bad[tri[degenerate].ravel()] = True
-    bad[duplicated_tris.ravel()] = True
-
-    report = ClosedBallReport(
-        n_patches=p, n_arcs=n_arcs, n_zero_cells=int(nz), n_boundary_zero_cells=int(np.count_nonzero(boundary_z)),
-        high_valence_zero_cells=int(np.count_nonzero((counts > 3) & ~boundary_z)),
-        closed_loops=closed_loops, dangling_arcs=dangling, multi_arc_pairs=multi_arc_pairs, self_arcs=self_arcs,
-        duplicate_triangles=duplicates, degenerate_triangles=int(np.count_nonzero(degenerate)),
-        non_disk_patches=non_disk, boundary_pinches=pinches,
-    )
-    return patch_ids, _canonical_rotation(tri), face_zero_cell.astype(np.int64), report, bad
+        n_faces = np.bincount(fp, minlength=p)
+        on_patch_boundary = np.zeros(nv, dtype=bool)
+        on_patch_boundary[b.src] = True
+        corner = he.vertex_corner
+        inside = np.flatnonzero(~on_patch_boundary & (corner >= 0))
+        disk_counts = (n_faces, np.bincount(hp[corner[inside]], minlength=p))
+        if he.n_components > 1:
+            # connectivity: faces joined across edges inside a patch. On a connected surface
+            # it follows from the counts: a patch of several pieces with one boundary loop in
+            # all has a closed piece, i.e. a whole component of the surface, and more.
+            nf = fp.size
+            inner = np.flatnonzero(~bnd_half & (he.twin > np.arange(he.twin.size)))
+            fcomp = _components(nf, inner // 3, he.twin[inner] // 3)
+            first_f = _first_per_group(fcomp, int(fcomp.max(initial=-1)) + 1)
+            connected = np.bincount(fp[first_f], minlength=p) == 1
+    tri, zc, report, bad = _complex(b, p, disk_counts, connected)
+    return patch_ids, tri, zc, report, bad
 
 
 def dual_mesh(vertices: np.ndarray, faces: np.ndarray, face_patch: np.ndarray,
@@ -654,11 +730,10 @@ def closed_ball_levels(tree: FiedlerTree, check_patches: bool = True) -> LevelsR
         Per-level reports and the first level from which the property holds at every
         finer level (up to the tree's depth).
     """
-    he = tree_halfedges(tree)
     reports = []
     bad_nodes = np.zeros(tree.n_nodes, dtype=bool)
     for j in range(tree.depth + 1):
-        patch_ids, _, _, report, bad = dual_topology(tree.vertices, tree.faces, tree.labels_at(j), he, check_patches)
+        patch_ids, _, _, report, bad = level_topology(tree, j, check_patches)
         reports.append(report)
         culprits = patch_ids[bad]
         bad_nodes[culprits[level_of(culprits) == j]] = True
@@ -673,6 +748,7 @@ def closed_ball_levels(tree: FiedlerTree, check_patches: bool = True) -> LevelsR
 # ------------------------------------------------------------------ from a tree
 _HALFEDGES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _POSITIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_BOUNDARIES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def tree_halfedges(tree: FiedlerTree) -> HalfEdges:
@@ -692,6 +768,185 @@ def tree_positions(tree: FiedlerTree, alpha: float = 0.0) -> np.ndarray:
         cache[key] = node_positions(tree, key)
         cache[key].setflags(write=False)
     return cache[key]
+
+
+class TreeBoundaries:
+    """Everything about a tree's refined mesh that does not depend on the level, built once.
+
+    Every patch boundary of every antichain runs along edges where the triangles' leaf
+    labels differ (or along the surface boundary): these *candidate* half-edges, their
+    vertices, the order of the candidates around each vertex and the coarsest level at
+    which each is cut are found once, in linear time. A level then costs operations on its
+    own boundary half-edges only (plus one byte-compare pass over the candidates), and
+    finding the next half-edge along a patch's boundary skips only candidates of finer cuts.
+
+    Attributes
+    ----------
+    half : (c,) int64
+        Candidate half-edges, ascending.
+    leaf, twin_leaf : (c,) int64
+        Leaf label of the triangle on the left of each candidate, and across it (own on
+        the surface boundary).
+    face, twin_face : (c,) int64
+    cut_level : (c,) int16
+        Coarsest level at which the candidate lies on a patch boundary (0 on the surface
+        boundary): it does at every finer level.
+    twin : (c,) int64
+        Index of the opposite candidate, -1 on the surface boundary.
+    is_surface : (c,) bool
+    first, after : (c,) int64
+        Index of the first candidate met turning clockwise around the end vertex from the
+        next half-edge in the triangle (``first``), and around the start vertex from the
+        candidate itself, exclusive (``after``; itself on the surface boundary).
+    src, dst : (c,) int64
+        Compact indices of the end vertices into ``vertex_ids``.
+    vertex_ids : (w,) int64
+        Vertices on a candidate (sorted).
+    on_surface_boundary : (w,) bool
+    node_faces, node_inside : (n_nodes,) int64
+        Triangles of every node's patch, and vertices all of whose triangles lie in it
+        (off the surface boundary): the same in every antichain holding the node.
+    simple : bool
+        Whether the fast path applies (one connected component and at least one candidate).
+    """
+
+    def __init__(self, tree: FiedlerTree, he: HalfEdges) -> None:
+        from fiedler.core.embedding import sum_up_tree
+
+        leaf = np.asarray(tree.labels, dtype=np.int64)
+        hl = np.repeat(leaf, 3)
+        tl = leaf[he.twin_face]
+        is_cand = (hl != tl) | he.is_boundary_half
+        half = np.flatnonzero(is_cand)
+        self.half = half
+        self.leaf, self.twin_leaf = hl[half], tl[half]
+        self.face, self.twin_face = half // 3, he.twin_face[half]
+        index = np.full(is_cand.size, -1, dtype=np.int64)
+        index[half] = np.arange(half.size)
+        twin = he.twin[half]
+        self.twin = np.where(twin >= 0, index[twin], -1)
+        self.is_surface = he.is_boundary_half[half]
+        depth = tree.depth
+        same = np.zeros(half.size, dtype=np.int16)
+        lv, tlv = level_of(self.leaf), level_of(self.twin_leaf)
+        for j in range(depth + 1):  # ancestors differ from the cut level on (monotone)
+            same += (self.leaf >> np.maximum(lv - j, 0)) == (self.twin_leaf >> np.maximum(tlv - j, 0))
+        self.cut_level = np.where(self.is_surface, 0, same).astype(np.int16)
+
+        def step(c):
+            return _next_in_face(he.twin[c])
+
+        self.first = index[_rotate_to(_next_in_face(half), is_cand, step)]
+        inner = twin >= 0
+        after = half.copy()
+        after[inner] = _rotate_to(step(half[inner]), is_cand, step)
+        self.after = index[after]
+
+        nv = he.n_vertices
+        on_cand = np.zeros(nv, dtype=bool)
+        on_cand[he.src[half]] = True
+        self.vertex_ids = np.flatnonzero(on_cand).astype(np.int64)
+        nw = self.vertex_ids.size
+        compact = np.cumsum(on_cand) - 1
+        self.src, self.dst = compact[he.src[half]], compact[he.dst[half]]
+        self.on_surface_boundary = he.on_boundary[self.vertex_ids]
+
+        # the smallest node holding all triangles around each vertex: the leaf of its
+        # triangles off the candidates, else the common ancestor of the leaves on the left of
+        # its outgoing candidates (one per wedge between cuts)
+        n = tree.n_nodes
+        order = np.argsort(self.src, kind="stable")
+        starts = np.flatnonzero(np.diff(self.src[order], prepend=-1))
+        grouped = self.leaf[order]
+        common = np.zeros(nw, dtype=np.int16)
+        glv = level_of(grouped)
+        for j in range(depth + 1):
+            anc = grouped >> np.maximum(glv - j, 0)
+            common += np.minimum.reduceat(anc, starts) == np.maximum.reduceat(anc, starts)
+        first = grouped[starts]
+        lca = first >> np.maximum(level_of(first) - np.maximum(common - 1, 0), 0)
+        inside = np.flatnonzero(~on_cand & (he.vertex_corner >= 0))
+        holder = np.concatenate([leaf[he.vertex_corner[inside] // 3], lca[~self.on_surface_boundary]])
+        counts = np.stack([np.bincount(leaf, minlength=n), np.bincount(holder, minlength=n)], axis=1)
+        sums = np.rint(sum_up_tree(counts.astype(np.float64))).astype(np.int64)
+        self.node_faces, self.node_inside = sums[:, 0], sums[:, 1]
+        self.n_nodes = n
+        self.simple = bool(half.size) and he.n_components == 1
+
+    def patches(self, lab: np.ndarray):
+        """Sorted patch labels present in ``lab`` and the label-to-index lookup, (n_nodes,)."""
+        present = np.zeros(self.n_nodes, dtype=bool)
+        present[lab] = True
+        patch_ids = np.flatnonzero(present).astype(np.int64)
+        small = np.int32 if patch_ids.size < 2 ** 31 else np.int64
+        return patch_ids, (np.cumsum(present) - 1).astype(small)
+
+    def topology(self, bh: np.ndarray, hp_b: np.ndarray, tp_b: np.ndarray, patch_ids: np.ndarray,
+                 check_patches: bool = True):
+        """:func:`dual_topology` of a labelling from its boundary candidates.
+
+        Parameters
+        ----------
+        bh : (b,) int64
+            The candidates on a patch boundary (ascending).
+        hp_b, tp_b : (b,) int32
+            Patch index (into ``patch_ids``) on their left and across them (own on the surface).
+        patch_ids : (p,) int64
+        check_patches : bool
+        """
+        p = int(patch_ids.size)
+        src, dst = self.src[bh], self.dst[bh]
+        lo = np.flatnonzero(hp_b < tp_b)
+        nw = self.vertex_ids.size
+        degree = np.bincount(src[lo], minlength=nw) + np.bincount(dst[lo], minlength=nw)
+        zero = np.where(self.on_surface_boundary, degree >= 1, degree >= 3)
+        bnd = np.zeros(self.half.size, dtype=bool)
+        bnd[bh] = True
+        succ = _rotate_to(self.first[bh], bnd, lambda c: self.after[c])
+        index = np.full(self.half.size, -1, dtype=np.int64)
+        index[bh] = np.arange(bh.size)
+        twin = self.twin[bh]
+        b = _Boundary(src=src, dst=dst, hp=hp_b, tp=tp_b, is_surface=self.is_surface[bh],
+                      twin=np.where(twin >= 0, index[twin], -1), succ=index[succ], zero=zero,
+                      on_surface_boundary=self.on_surface_boundary, vertex_ids=self.vertex_ids)
+        disk_counts = (self.node_faces[patch_ids], self.node_inside[patch_ids]) if check_patches and p else None
+        tri, zc, report, bad = _complex(b, p, disk_counts)
+        return patch_ids, tri, zc, report, bad
+
+
+def tree_boundaries(tree: FiedlerTree) -> TreeBoundaries:
+    """The level-independent boundary structure of a tree (see :class:`TreeBoundaries`), built once per tree."""
+    tb = _BOUNDARIES.get(tree)
+    if tb is None:
+        tb = TreeBoundaries(tree, tree_halfedges(tree))
+        _BOUNDARIES[tree] = tb
+    return tb
+
+
+def antichain_topology(tree: FiedlerTree, face_patch: np.ndarray, check_patches: bool = True):
+    """:func:`dual_topology` of an antichain of a tree (per-triangle node labels), on the candidates only."""
+    tb = tree_boundaries(tree)
+    fp = np.asarray(face_patch, dtype=np.int64).reshape(-1)
+    if not tb.simple or fp.size != tree.faces.shape[0] or (fp.size and (fp.min() < 1 or fp.max() >= tb.n_nodes)):
+        return dual_topology(tree.vertices, tree.faces, fp, tree_halfedges(tree), check_patches)
+    lab, twin_lab = fp[tb.face], fp[tb.twin_face]
+    patch_ids, lookup = tb.patches(lab)
+    hp, tp = lookup[lab], lookup[twin_lab]
+    bh = np.flatnonzero((hp != tp) | tb.is_surface)
+    if patch_ids.size < 2 and bh.size == 0:
+        return dual_topology(tree.vertices, tree.faces, fp, tree_halfedges(tree), check_patches)
+    return tb.topology(bh, hp[bh], tp[bh], patch_ids, check_patches)
+
+
+def level_topology(tree: FiedlerTree, level: int, check_patches: bool = True):
+    """:func:`dual_topology` of the patches of ``level`` (see :meth:`FiedlerTree.labels_at`), without a per-triangle pass."""
+    tb = tree_boundaries(tree)
+    bh = np.flatnonzero(tb.cut_level <= level) if tb.simple else np.zeros(0, np.int64)
+    if bh.size == 0:
+        return dual_topology(tree.vertices, tree.faces, tree.labels_at(level), tree_halfedges(tree), check_patches)
+    lab, twin_lab = ancestor_at(tb.leaf[bh], level), ancestor_at(tb.twin_leaf[bh], level)
+    patch_ids, lookup = tb.patches(lab)
+    return tb.topology(bh, lookup[lab], lookup[twin_lab], patch_ids, check_patches)
 
 
 def antichain_mesh(tree: FiedlerTree, face_patch: np.ndarray, alpha: float = 0.0,
@@ -715,8 +970,11 @@ def antichain_mesh(tree: FiedlerTree, face_patch: np.ndarray, alpha: float = 0.0
     -------
     DualMesh
     """
-    patch_ids, tri, zc, report, bad = dual_topology(tree.vertices, tree.faces, face_patch, tree_halfedges(tree),
-                                               check_patches)
+    patch_ids, tri, zc, report, bad = antichain_topology(tree, face_patch, check_patches)
+    return _tree_mesh(tree, patch_ids, tri, zc, report, bad, alpha, clean)
+
+
+def _tree_mesh(tree, patch_ids, tri, zc, report, bad, alpha, clean) -> DualMesh:
     positions = np.array(tree_positions(tree, alpha)[patch_ids])
     if clean and report.ok:
         new, _ = improve_by_flips(positions, tri)
@@ -732,7 +990,8 @@ def level_mesh(tree: FiedlerTree, level: int, alpha: float = 0.0, check_patches:
 
     See :func:`antichain_mesh` for the parameters.
     """
-    return antichain_mesh(tree, tree.labels_at(level), alpha, check_patches, clean)
+    patch_ids, tri, zc, report, bad = level_topology(tree, level, check_patches)
+    return _tree_mesh(tree, patch_ids, tri, zc, report, bad, alpha, clean)
 
 
 # ------------------------------------------------------------------ optional clean-up
@@ -823,3 +1082,179 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         f[fb[e]] = t2[e]
         total += int(e.size)
     return f, total
+def closest_points_on_triangles(points: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Closest point of every triangle ``(a, b, c)`` to its point (Ericson's region tests, vectorised).
+
+    Parameters
+    ----------
+    points, a, b, c : (m, 3) float64
+
+    Returns
+    -------
+    (m, 3) float64
+    """
+    def dot(x, y):
+        return np.einsum("ij,ij->i", x, y)
+
+    ab, ac = b - a, c - a
+    ap, bp, cp = points - a, points - b, points - c
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v = np.where(denom != 0, vb / np.where(denom != 0, denom, 1.0), 0.0)
+        w = np.where(denom != 0, vc / np.where(denom != 0, denom, 1.0), 0.0)
+        out = a + ab * v[:, None] + ac * w[:, None]
+        # edges and corners, lowest priority first (later assignments win, as Ericson's early returns)
+        e_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+        t = (d4 - d3) / np.where(e_bc, (d4 - d3) + (d5 - d6), 1.0)
+        out[e_bc] = (b + (c - b) * t[:, None])[e_bc]
+        e_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+        t = d2 / np.where(e_ac, d2 - d6, 1.0)
+        out[e_ac] = (a + ac * t[:, None])[e_ac]
+        in_c = (d6 >= 0) & (d5 <= d6)
+        out[in_c] = c[in_c]
+        e_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+        t = d1 / np.where(e_ab, d1 - d3, 1.0)
+        out[e_ab] = (a + ab * t[:, None])[e_ab]
+        in_b = (d3 >= 0) & (d4 <= d3)
+        out[in_b] = b[in_b]
+        in_a = (d1 <= 0) & (d2 <= 0)
+        out[in_a] = a[in_a]
+    bad = ~np.isfinite(out).all(axis=1)
+    out[bad] = a[bad]
+    return out
+
+
+_FACE_ORDER: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _subtree_face_order(tree: FiedlerTree) -> np.ndarray:
+    """Refined triangles ordered so that every node's triangles are contiguous (once per tree), (nf,) int64."""
+    order = _FACE_ORDER.get(tree)
+    if order is None:
+        leaf = np.asarray(tree.labels, dtype=np.int64)
+        key = leaf << (tree.depth - level_of(leaf))  # in-order position of the leaf at the deepest level
+        order = np.argsort(key, kind="stable")
+        order.setflags(write=False)
+        _FACE_ORDER[tree] = order
+    return order
+
+
+def project_to_patches(tree: FiedlerTree, patch_ids: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Closest point to each point on the refined triangles of its own patch.
+
+    Parameters
+    ----------
+    tree : FiedlerTree
+    patch_ids : (p,) int64
+        Nodes of an antichain covering the surface (sorted), e.g. a :class:`DualMesh`'s.
+    points : (p, 3) float64
+        One point per patch.
+
+    Returns
+    -------
+    (p, 3) float64
+        On the surface of each patch.
+    """
+    order = _subtree_face_order(tree)
+    leaf = np.asarray(tree.labels, dtype=np.int64)[order]
+    # the patch of every (ordered) triangle: its ancestor among patch_ids
+    depth_key = leaf << (tree.depth - level_of(leaf))
+    ids = np.asarray(patch_ids, dtype=np.int64)
+    p_lo = ids << (tree.depth - level_of(ids))  # first in-order key of each patch's subtree
+    by_key = np.argsort(p_lo, kind="stable")
+    owner = by_key[np.searchsorted(p_lo[by_key], depth_key, side="right") - 1]
+    f = np.asarray(tree.faces)[order]
+    v = tree.vertices
+    q = np.asarray(points, dtype=np.float64)[owner]
+    close = closest_points_on_triangles(q, v[f[:, 0]], v[f[:, 1]], v[f[:, 2]])
+    d = np.einsum("ij,ij->i", close - q, close - q)
+    new_run = np.ones(owner.size, dtype=bool)
+    new_run[1:] = owner[1:] != owner[:-1]
+    best = np.minimum.reduceat(d, np.flatnonzero(new_run))
+    is_best = d == best[np.cumsum(new_run) - 1]
+    first = np.full(patch_ids.size, -1, dtype=np.int64)
+    idx = np.flatnonzero(is_best)[::-1]
+    first[owner[idx]] = idx
+    return close[first]
+
+
+def smooth_in_patches(tree: FiedlerTree, mesh: DualMesh, iterations: int = 3, step: float = 1.0,
+                      keep_above: float = 0.5) -> tuple[np.ndarray, int]:
+    """Move every dual vertex within its own patch towards the centre of its neighbours.
+
+    Each iteration moves every vertex tangentially (along the dual's vertex normal) by
+    ``step`` times the way to the mean of its neighbours, then back onto its own patch
+    (the closest point of the patch's refined triangles), and keeps a move only if no
+    triangle around the vertex ends below ``min(its old radius ratio, keep_above)`` or
+    turns by more than 60 degrees (moves are reverted until that holds for every
+    triangle). So no triangle gets worse than it was unless it stays good, the smallest
+    radius ratio and the share of good triangles never decrease, each vertex stays on its
+    patch and the connectivity is unchanged.
+
+    Parameters
+    ----------
+    tree : FiedlerTree
+    mesh : DualMesh
+        A dual mesh of an antichain of ``tree`` (e.g. from :func:`level_mesh`).
+    iterations : int
+    step : float
+    keep_above : float
+
+    Returns
+    -------
+    vertices : (p, 3) float64
+    n_moved : int
+        Vertices that moved at least once.
+    """
+    from fiedler.core.quality import radius_ratio
+
+    x = np.array(mesh.vertices, dtype=np.float64, copy=True)
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    p = x.shape[0]
+    if f.shape[0] == 0:
+        return x, 0
+    edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    edges = np.concatenate([edges, edges[:, ::-1]])
+    keys = unique_ints(edges[:, 0] * p + edges[:, 1])
+    ea, eb = keys // p, keys % p
+    n_nb = np.bincount(ea, minlength=p)
+    moved = np.zeros(p, dtype=bool)
+
+    def normals(pos):
+        n = np.cross(pos[f[:, 1]] - pos[f[:, 0]], pos[f[:, 2]] - pos[f[:, 0]])
+        return n
+
+    for _ in range(int(iterations)):
+        rr_old = radius_ratio(x, f)
+        fn_old = normals(x)
+        vn = np.zeros_like(x)
+        for i in range(3):
+            vn += np.stack([np.bincount(f[:, i], weights=fn_old[:, k], minlength=p) for k in range(3)], axis=1)
+        vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
+        mean = np.stack([np.bincount(ea, weights=x[eb, k], minlength=p) for k in range(3)], axis=1)
+        mean /= np.maximum(n_nb, 1)[:, None]
+        delta = step * (mean - x)
+        delta -= np.einsum("ij,ij->i", delta, vn)[:, None] * vn
+        proposal = project_to_patches(tree, mesh.patch_ids, x + delta)
+        accept = np.ones(p, dtype=bool)
+        floor = np.minimum(rr_old, keep_above)
+        un_old = fn_old / np.maximum(np.linalg.norm(fn_old, axis=1, keepdims=True), 1e-300)
+        for _round in range(64):
+            y = np.where(accept[:, None], proposal, x)
+            fn = normals(y)
+            un = fn / np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+            bad = (radius_ratio(y, f) < floor) | (np.einsum("ij,ij->i", un, un_old) < 0.5)
+            bad &= accept[f].any(axis=1)
+            if not bad.any():
+                break
+            accept[f[bad].ravel()] = False
+        else:
+            accept[:] = False
+        y = np.where(accept[:, None], proposal, x)
+        moved |= accept & (np.abs(y - x).max(axis=1) > 0)
+        x = y
+    return x, int(np.count_nonzero(moved))

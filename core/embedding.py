@@ -41,8 +41,13 @@ def face_areas_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndar
     """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
-    cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    norm = np.linalg.norm(cross, axis=1)
+    p0 = v[f[:, 0]]
+    e1, e2 = v[f[:, 1]] - p0, v[f[:, 2]] - p0
+    cross = np.empty_like(e1)  # np.cross is several times slower on long arrays
+    cross[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+    cross[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+    cross[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    norm = np.sqrt(np.einsum("ij,ij->i", cross, cross))
     normals = np.divide(cross, norm[:, None], out=np.zeros_like(cross), where=norm[:, None] > 0)
     return 0.5 * norm, normals
 
@@ -58,8 +63,13 @@ def face_moments(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     area, _ = face_areas_normals(v, f)
-    centroid = (v[f[:, 0]] + v[f[:, 1]] + v[f[:, 2]]) / 3.0
-    return np.column_stack([area, area[:, None] * centroid])
+    out = np.empty((f.shape[0], 4))
+    out[:, 0] = area
+    out[:, 1:] = v[f[:, 0]]
+    out[:, 1:] += v[f[:, 1]]
+    out[:, 1:] += v[f[:, 2]]
+    out[:, 1:] *= (area / 3.0)[:, None]
+    return out
 
 
 def face_quadrics(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

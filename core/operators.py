@@ -55,7 +55,8 @@ def corner_cotangents(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
     return cot, 0.5 * double_area
 
 
-def stiffness_triplets(vertices: np.ndarray, faces: np.ndarray, corner_rows: np.ndarray | None = None
+def stiffness_triplets(vertices: np.ndarray, faces: np.ndarray, corner_rows: np.ndarray | None = None,
+                       cotangents: tuple[np.ndarray, np.ndarray] | None = None
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Off-diagonal cotangent weights and lumped masses, ready for assembly.
 
@@ -67,6 +68,8 @@ def stiffness_triplets(vertices: np.ndarray, faces: np.ndarray, corner_rows: np.
         Matrix row of every triangle corner; ``faces`` when omitted. Giving each
         patch its own copy of its vertices here assembles a block-diagonal
         operator with free boundaries on every patch.
+    cotangents : ((m, 3) float64, (m,) float64), optional
+        :func:`corner_cotangents` of these triangles, when already known.
 
     Returns
     -------
@@ -77,7 +80,7 @@ def stiffness_triplets(vertices: np.ndarray, faces: np.ndarray, corner_rows: np.
     corner_mass : (m,) float64
         A third of each triangle's area, the lumped mass of each of its corners.
     """
-    cot, area = corner_cotangents(vertices, faces)
+    cot, area = corner_cotangents(vertices, faces) if cotangents is None else cotangents
     idx = faces if corner_rows is None else corner_rows
     rows = np.concatenate([idx[:, 1], idx[:, 2], idx[:, 0]])
     cols = np.concatenate([idx[:, 2], idx[:, 0], idx[:, 1]])

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import io
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from fiedler.app.scene import LevelScene, optional_module
+from fiedler.core.atomic import write_atomically as core_write_atomically
 from fiedler.core.errors import ExportError
 from fiedler.core.tree import level_of
 
@@ -26,18 +26,7 @@ WAVELET_SUFFIXES = (".npz", ".csv")
 def write_atomically(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` through a temporary file renamed into place."""
     path = Path(path)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as error:
-        raise ExportError(path, f"cannot write in this folder ({error.strerror or error})") from error
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except OSError as error:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise ExportError(path, f"cannot write the file ({error.strerror or error})") from error
+    core_write_atomically(path, lambda stream: stream.write(data))
     return path
 
 

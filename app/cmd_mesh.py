@@ -26,7 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="vertex positions: 0 centres of mass (best triangles) .. 1 quadric points (features)")
     p.add_argument("--levels", type=int, default=None, help="levels to build for a mesh input (default --level)")
     p.add_argument("--seed", type=int, default=0, help="seed of the tree build for a mesh input")
-    p.add_argument("--clean", action="store_true", help="improve the triangles by edge flips (keeps topology)")
+    p.add_argument("--clean", action=argparse.BooleanOptionalAction, default=None,
+                   help="improve the triangles: edge flips and moving each vertex within its own patch (keeps "
+                        "the topology; default: on for --alpha 0, off otherwise)")
     p.add_argument("-o", "--output", required=True, help="output mesh (.ply also keeps each vertex's patch)")
     p.add_argument("--json", action="store_true", help="print one JSON object with the mesh's statistics")
     p.set_defaults(func=_remesh)
@@ -40,7 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--levels", type=int, default=None,
                    help="levels to build for a mesh input (default: enough for the target)")
     p.add_argument("--seed", type=int, default=0, help="seed of the tree build for a mesh input")
-    p.add_argument("--clean", action="store_true", help="improve the triangles by edge flips (keeps topology)")
+    p.add_argument("--clean", action=argparse.BooleanOptionalAction, default=None,
+                   help="improve the triangles: edge flips and moving each vertex within its own patch (keeps "
+                        "the topology; default: on for --alpha 0, off otherwise)")
     p.add_argument("-o", "--output", required=True, help="output mesh (.ply also keeps each vertex's patch)")
     p.add_argument("--json", action="store_true", help="print one JSON object with the mesh's statistics")
     p.set_defaults(func=_decimate)
@@ -71,25 +75,27 @@ def _write(path: str, mesh, vertices: np.ndarray, faces: np.ndarray) -> None:
     save_mesh(path, vertices, faces, vertex_data=vertex_data)
 
 
-def _finish(args: argparse.Namespace, mesh, seconds: float, extra: dict) -> int:
+def _finish(args: argparse.Namespace, tree, mesh, seconds: float, extra: dict) -> int:
     vertices, faces = mesh.vertices, mesh.faces
     raw = mesh_quality(vertices, faces)
     result = {key: raw[key] for key in JSON_KEYS}
     result.update(boundary_edges=raw["boundary_edges"], duplicate_faces=raw["duplicate_faces"],
                   degenerate_faces=raw["degenerate_faces"], manifold=raw["manifold"])
-    if args.clean and not mesh.report.ok:
+    clean = args.clean if args.clean is not None else extra.get("alpha", 0.0) == 0.0
+    if clean and not mesh.report.ok:
         result["flips"] = 0
-        result["clean_skipped"] = "the closed-ball property does not hold: the dual is not flipped"
-    elif args.clean:
-        from fiedler.core.dual import improve_by_flips
+        result["clean_skipped"] = "the closed-ball property does not hold: the dual is left raw"
+    elif clean:
+        from fiedler.core.dual import clean_dual
 
         t0 = time.perf_counter()
-        faces, n_flips = improve_by_flips(vertices, faces)
+        mesh, stats = clean_dual(tree, mesh)
+        vertices, faces = mesh.vertices, mesh.faces
         seconds += time.perf_counter() - t0
         cleaned = mesh_quality(vertices, faces)
         result["raw"] = {key: raw[key] for key in JSON_KEYS}
         result.update({key: cleaned[key] for key in JSON_KEYS})
-        result["flips"] = int(n_flips)
+        result.update(stats)
     result["seconds"] = seconds
     result["closed_ball"] = mesh.report.as_dict()
     result.update(extra)
@@ -121,7 +127,7 @@ def _remesh(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     mesh = level_mesh(tree, args.level, alpha=alpha)
     seconds = time.perf_counter() - start
-    return _finish(args, mesh, seconds, {"level": args.level, "alpha": alpha, "load_seconds": load_seconds,
+    return _finish(args, tree, mesh, seconds, {"level": args.level, "alpha": alpha, "load_seconds": load_seconds,
                                          "repairs": repairs})
 
 
@@ -138,7 +144,7 @@ def _decimate(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     result = decimate(tree, args.vertices, alpha=alpha)
     seconds = time.perf_counter() - start
-    return _finish(args, result.mesh, seconds, {"target": args.vertices, "alpha": alpha, "min_level": result.min_level,
+    return _finish(args, tree, result.mesh, seconds, {"target": args.vertices, "alpha": alpha, "min_level": result.min_level,
                                                 "load_seconds": load_seconds, "repairs": repairs})
 
 

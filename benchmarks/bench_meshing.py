@@ -1,11 +1,12 @@
 """Uniform dual meshes from the Fiedler tree beside Open3D's quadric decimation.
 
 For each mesh and level: the dual of the level's patches with vertices at the centres of
-mass (alpha = 0), raw and after the optional edge-flip clean-up, and Open3D's
-``simplify_quadric_decimation`` to the same number of triangles: V, F, radius ratio
-(mean / min / % >= 0.5), Euler characteristic, manifoldness and seconds. Also the time
-to extract one level's mesh from a built tree (cold: first call on the tree, including the
-half-edge structure and the all-nodes centroids; warm: later levels of the same tree).
+mass (alpha = 0), raw, after edge flips only and after the full clean-up (``clean_dual``),
+and Open3D's ``simplify_quadric_decimation`` to the same number of triangles: V, F, radius
+ratio (mean / min / % >= 0.5), Euler characteristic, manifoldness and seconds. Also the
+time to extract one level's mesh from a built tree (cold: first call on a freshly loaded
+tree, including the half-edge structure, the candidate boundaries and the all-nodes
+centroids; warm: best of three later calls).
 
 Built trees are cached in ``benchmarks/out/`` (git-ignored). Usage::
 
@@ -25,7 +26,7 @@ from _results import machine_line, write_section  # noqa: E402
 
 from fiedler.core.builder import build_tree  # noqa: E402
 from fiedler.core.decimate import decimate  # noqa: E402
-from fiedler.core.dual import closed_ball_levels, improve_by_flips, level_mesh  # noqa: E402
+from fiedler.core.dual import clean_dual, closed_ball_levels, improve_by_flips, level_mesh  # noqa: E402
 from fiedler.core.mesh_io import load_mesh  # noqa: E402
 from fiedler.core.quality import mesh_quality, topology  # noqa: E402
 from fiedler.core.tree import level_of  # noqa: E402
@@ -76,25 +77,26 @@ def main(names: list[str]) -> None:
         file, levels = CASES[name]
         mesh, tree, build_seconds = _tree(name, file, max(levels))
         inp = topology(mesh.vertices, mesh.faces)
+        # cold: the first call on a freshly loaded tree (half-edges, candidate boundaries, centroids)
+        start = time.perf_counter()
+        level_mesh(tree, levels[0])
+        cold = time.perf_counter() - start
         cb = closed_ball_levels(tree)
         notes.append(f"- {name}: input V={inp['V']}, euler {inp['euler']}; refined F={len(tree.faces)}; "
                      f"first closed-ball level {cb.first_good_level}"
                      + (f"; tree built in {build_seconds:.1f} s" if build_seconds is not None else " (cached tree)"))
         for i, level in enumerate(levels):
-            start = time.perf_counter()
-            dual = level_mesh(tree, level)
-            seconds = time.perf_counter() - start
-            if i == 0:
-                warm_start = time.perf_counter()
-                level_mesh(tree, level)
-                warm = time.perf_counter() - warm_start
-                fast_start = time.perf_counter()
-                level_mesh(tree, level, check_patches=False)
-                fast = time.perf_counter() - fast_start
-                extract.append(f"| {name} | {level} | {len(dual.vertices)} | {seconds * 1e3:.0f} | {warm * 1e3:.0f} | "
-                               f"{fast * 1e3:.0f} |")
-            else:
-                extract.append(f"| {name} | {level} | {len(dual.vertices)} | - | {seconds * 1e3:.0f} | - |")
+            warm = []
+            for _ in range(3):
+                start = time.perf_counter()
+                dual = level_mesh(tree, level)
+                warm.append(time.perf_counter() - start)
+            seconds = min(warm)
+            fast_start = time.perf_counter()
+            level_mesh(tree, level, check_patches=False)
+            fast = time.perf_counter() - fast_start
+            extract.append(f"| {name} | {level} | {len(dual.vertices)} | {f'{cold * 1e3:.0f}' if i == 0 else '-'} | "
+                           f"{seconds * 1e3:.0f} | {fast * 1e3:.0f} |")
             q = mesh_quality(dual.vertices, dual.faces)
             ok = "" if dual.report.ok else f" ({dual.report.violations} violations)"
             rows.append(_row(name, level, "Fiedler dual" + ok, q, seconds))
@@ -103,9 +105,15 @@ def main(names: list[str]) -> None:
             clean_seconds = time.perf_counter() - start
             qc = mesh_quality(dual.vertices, cleaned)
             rows.append(_row(name, level, f"Fiedler dual + {n_flips} flips", qc, seconds + clean_seconds))
+            start = time.perf_counter()
+            full, stats = clean_dual(tree, dual)
+            full_seconds = time.perf_counter() - start
+            qf = mesh_quality(full.vertices, full.faces)
+            rows.append(_row(name, level, f"Fiedler dual + clean-up ({stats['flips']} flips, {stats['moved']} moved, "
+                                          f"{stats['repaired']} repaired)", qf, seconds + full_seconds))
             ov, of, o_seconds = _open3d(mesh.vertices, mesh.faces, q["F"])
             rows.append(_row(name, level, "Open3D QEM", mesh_quality(ov, of), o_seconds))
-            print(rows[-3], rows[-2], rows[-1], sep="\n", flush=True)
+            print(*rows[-4:], sep="\n", flush=True)
         if name in ("rocker-arm", "fertility"):
             for target in (1024, 4096):
                 for alpha in (0.0, 0.5):
@@ -118,6 +126,13 @@ def main(names: list[str]) -> None:
                     dec_rows.append(_row(name, f"{lv.min()}-{lv.max()}", f"decimate N={target}, alpha={alpha}{ok}", q,
                                          seconds))
                     print(dec_rows[-1], flush=True)
+                    if alpha == 0.0:
+                        start = time.perf_counter()
+                        full, _ = clean_dual(tree, result.mesh)
+                        clean_seconds = time.perf_counter() - start
+                        dec_rows.append(_row(name, f"{lv.min()}-{lv.max()}", f"decimate N={target}, alpha=0.0 + clean-up",
+                                             mesh_quality(full.vertices, full.faces), seconds + clean_seconds))
+                        print(dec_rows[-1], flush=True)
     text = "\n".join([
         "## Meshing: uniform dual meshes (alpha = 0) against Open3D quadric decimation",
         "",
@@ -127,16 +142,22 @@ def main(names: list[str]) -> None:
         "|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
-        "Quadric-error meshing on the tree (`decimate`, no flips; levels = the range of the patches' levels;",
-        "seconds include the closed-ball scan of every level, which bars violating nodes, and the dual):",
+        "Quadric-error meshing on the tree (`decimate`; levels = the range of the patches' levels; seconds",
+        "include the closed-ball scan of every level, which bars violating nodes, the dual and the clean-up):",
         "",
         "| mesh | levels | method | V | F | rr mean | rr min | % >= 0.5 | Euler | manifold | seconds |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
         *dec_rows,
         "",
-        "Extraction of one level's mesh from a built tree (ms): cold = first call on the tree (builds the",
-        "half-edge structure and every node's centroid), warm = later calls, fast = warm without the",
-        "per-patch disk check.",
+        "Clean-up (`clean_dual`, opt-in in the library, default of `fiedler remesh` at alpha 0): flips, 3",
+        "iterations of tangential smoothing with every vertex projected back onto its own patch (moves that",
+        "would push a triangle below min(its radius ratio, 0.5) or turn it are reverted), flips, repair of",
+        "the vertices of triangles still below 0.5 (best refined-triangle centroid of the patch), flips.",
+        "Meshes with closed-ball violations are left raw. Seconds = extraction + clean-up.",
+        "",
+        "Extraction of one level's mesh from a built tree (ms): cold = first call on a freshly loaded tree",
+        "(builds the half-edge structure, the candidate patch boundaries and every node's centroid), warm =",
+        "best of 3 later calls, fast = warm without the per-patch disk check.",
         "",
         "| mesh | level | V | cold | warm | fast |",
         "|---|---|---|---|---|---|",

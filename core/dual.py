@@ -32,6 +32,12 @@ Violations of the closed-ball property are counted in a :class:`ClosedBallReport
 mesh is always produced. With no violation the dual is a manifold oriented like the input,
 with its Euler characteristic and no duplicate or degenerate triangle.
 
+From a tree (:func:`level_mesh`, :func:`antichain_mesh`) the level-independent part is built
+once per tree (:class:`TreeBoundaries`: the candidate half-edges where leaf labels differ, their
+order around each vertex, the level at which each is first cut, per-node face and inner-vertex
+counts), so a level costs operations on its own patch boundaries only. The optional clean-up
+(:func:`clean_dual`) flips edges and moves every dual vertex within its own patch.
+
 All steps are vectorised: half-edge twins from sorted edge keys; the boundary of every
 patch walked in lock-step (the next patch-boundary half-edge around each end vertex), its
 loops found by pointer doubling on that permutation and cut into arcs at the 0-cells;
@@ -299,28 +305,52 @@ def _cycle_min(succ: np.ndarray) -> np.ndarray:
         ptr = ptr[ptr]
 
 
-def _nearest_mark_back(pred: np.ndarray, mark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _nearest_mark_back(succ: np.ndarray, mark: np.ndarray, walk: int = 16) -> tuple[np.ndarray, np.ndarray]:
     """For every element the nearest marked element going backwards (itself if marked).
 
-    Pointer doubling on the unresolved elements only (log rounds of the longest run).
+    Walks forward from every mark for up to ``walk`` steps (each element is visited once),
+    then finishes the long runs by pointer doubling on the elements still open.
 
     Returns
     -------
-    ptr : (n,) int64
+    head : (n,) int64
         The nearest mark, where the element's cycle holds one.
     unmarked : (u,) int64
-        The elements of cycles without a mark (their ``ptr`` is meaningless).
+        The elements of cycles without a mark (their ``head`` is meaningless).
     """
-    n = pred.size
-    small = np.int32 if n < 2 ** 31 else np.int64
-    ptr = np.where(mark, np.arange(n, dtype=small), pred.astype(small))
-    active = np.flatnonzero(~mark[ptr])
+    n = succ.size
+    head = np.full(n, -1, dtype=np.int64)
+    owner = np.flatnonzero(mark)
+    head[owner] = owner
+    cur = succ[owner]
+    for _ in range(int(walk)):
+        keep = ~mark[cur]
+        cur, owner = cur[keep], owner[keep]
+        if cur.size == 0:
+            break
+        head[cur] = owner
+        cur = succ[cur]
+    open_ = np.flatnonzero(head < 0)
+    if open_.size == 0:
+        return head, open_
+    done = head >= 0
+    pred = np.empty(n, dtype=np.int64)
+    pred[succ] = np.arange(n)
+    ptr = np.where(done, np.arange(n), pred)
+    active = open_[~done[ptr[open_]]]
     rounds = 0
     while active.size and (1 << rounds) <= n:
         ptr[active] = ptr[ptr[active]]
-        active = active[~mark[ptr[active]]]
+        active = active[~done[ptr[active]]]
         rounds += 1
-    return ptr.astype(np.int64), active
+    resolved = open_[done[ptr[open_]]]
+    head[resolved] = head[ptr[resolved]]
+    return head, active
+
+
+def _bit_length(x: np.ndarray) -> np.ndarray:
+    """Number of bits of each non-negative integer below 2**53 (0 for 0), (n,) int64."""
+    return np.frexp(np.asarray(x, dtype=np.float64))[1].astype(np.int64)
 
 
 def _rotate_to(start: np.ndarray, stop: np.ndarray, step) -> np.ndarray:
@@ -343,9 +373,7 @@ def _loops_from_succ(succ: np.ndarray, mark: np.ndarray) -> _Loops:
     """
     nb = succ.size
     mark = np.asarray(mark, dtype=bool)
-    pred = np.empty(nb, dtype=np.int64)
-    pred[succ] = np.arange(nb)
-    head, unmarked = _nearest_mark_back(pred, mark)
+    head, unmarked = _nearest_mark_back(succ, mark)
     loop_heads = []
     if unmarked.size:
         local = np.full(nb, -1, dtype=np.int64)
@@ -782,23 +810,23 @@ class TreeBoundaries:
 
     Attributes
     ----------
-    half : (c,) int64
+    half : (c,) int32 (int64 on huge meshes, as every index array below)
         Candidate half-edges, ascending.
-    leaf, twin_leaf : (c,) int64
+    leaf, twin_leaf : (c,) int32
         Leaf label of the triangle on the left of each candidate, and across it (own on
         the surface boundary).
-    face, twin_face : (c,) int64
+    face, twin_face : (c,) int32
     cut_level : (c,) int16
         Coarsest level at which the candidate lies on a patch boundary (0 on the surface
         boundary): it does at every finer level.
-    twin : (c,) int64
+    twin : (c,) int32
         Index of the opposite candidate, -1 on the surface boundary.
     is_surface : (c,) bool
-    first, after : (c,) int64
+    first, after : (c,) int32
         Index of the first candidate met turning clockwise around the end vertex from the
         next half-edge in the triangle (``first``), and around the start vertex from the
         candidate itself, exclusive (``after``; itself on the surface boundary).
-    src, dst : (c,) int64
+    src, dst : (c,) int32
         Compact indices of the end vertices into ``vertex_ids``.
     vertex_ids : (w,) int64
         Vertices on a candidate (sorted).
@@ -826,12 +854,13 @@ class TreeBoundaries:
         twin = he.twin[half]
         self.twin = np.where(twin >= 0, index[twin], -1)
         self.is_surface = he.is_boundary_half[half]
-        depth = tree.depth
-        same = np.zeros(half.size, dtype=np.int16)
+        # two leaves first differ one level below their common ancestor (two distinct leaves
+        # are never one above the other)
         lv, tlv = level_of(self.leaf), level_of(self.twin_leaf)
-        for j in range(depth + 1):  # ancestors differ from the cut level on (monotone)
-            same += (self.leaf >> np.maximum(lv - j, 0)) == (self.twin_leaf >> np.maximum(tlv - j, 0))
-        self.cut_level = np.where(self.is_surface, 0, same).astype(np.int16)
+        m = np.minimum(lv, tlv)
+        differ = (self.leaf >> (lv - m)) ^ (self.twin_leaf >> (tlv - m))
+        cut = m - _bit_length(differ) + 1
+        self.cut_level = np.where(self.is_surface, 0, cut).astype(np.int16)
 
         def step(c):
             return _next_in_face(he.twin[c])
@@ -846,7 +875,6 @@ class TreeBoundaries:
         on_cand = np.zeros(nv, dtype=bool)
         on_cand[he.src[half]] = True
         self.vertex_ids = np.flatnonzero(on_cand).astype(np.int64)
-        nw = self.vertex_ids.size
         compact = np.cumsum(on_cand) - 1
         self.src, self.dst = compact[he.src[half]], compact[he.dst[half]]
         self.on_surface_boundary = he.on_boundary[self.vertex_ids]
@@ -858,13 +886,12 @@ class TreeBoundaries:
         order = np.argsort(self.src, kind="stable")
         starts = np.flatnonzero(np.diff(self.src[order], prepend=-1))
         grouped = self.leaf[order]
-        common = np.zeros(nw, dtype=np.int16)
         glv = level_of(grouped)
-        for j in range(depth + 1):
-            anc = grouped >> np.maximum(glv - j, 0)
-            common += np.minimum.reduceat(anc, starts) == np.maximum.reduceat(anc, starts)
-        first = grouped[starts]
-        lca = first >> np.maximum(level_of(first) - np.maximum(common - 1, 0), 0)
+        # at the group's shallowest level the subtrees are ranges: the extremes' ancestor is everyone's
+        top = np.minimum.reduceat(glv, starts)
+        at_top = grouped >> (glv - np.repeat(top, np.diff(np.append(starts, grouped.size))))
+        lo_, hi_ = np.minimum.reduceat(at_top, starts), np.maximum.reduceat(at_top, starts)
+        lca = lo_ >> _bit_length(lo_ ^ hi_)
         inside = np.flatnonzero(~on_cand & (he.vertex_corner >= 0))
         holder = np.concatenate([leaf[he.vertex_corner[inside] // 3], lca[~self.on_surface_boundary]])
         counts = np.stack([np.bincount(leaf, minlength=n), np.bincount(holder, minlength=n)], axis=1)
@@ -872,6 +899,9 @@ class TreeBoundaries:
         self.node_faces, self.node_inside = sums[:, 0], sums[:, 1]
         self.n_nodes = n
         self.simple = bool(half.size) and he.n_components == 1
+        if max(he.src.size, n) < 2 ** 31:  # halve the memory kept per tree
+            for name in ("half", "leaf", "twin_leaf", "face", "twin_face", "twin", "first", "after", "src", "dst"):
+                setattr(self, name, getattr(self, name).astype(np.int32))
 
     def patches(self, lab: np.ndarray):
         """Sorted patch labels present in ``lab`` and the label-to-index lookup, (n_nodes,)."""
@@ -963,8 +993,9 @@ def antichain_mesh(tree: FiedlerTree, face_patch: np.ndarray, alpha: float = 0.0
     check_patches : bool
         Count non-disk patches (see :func:`dual_topology`).
     clean : bool
-        Apply :func:`improve_by_flips` when the closed-ball property holds; flipped
-        triangles get ``face_zero_cell == -1``.
+        Apply :func:`clean_dual` (flips, smoothing within the patches, repair of the worst
+        triangles) when the closed-ball property holds; flipped triangles get
+        ``face_zero_cell == -1``. Off by default: it costs several times the extraction.
 
     Returns
     -------
@@ -976,12 +1007,9 @@ def antichain_mesh(tree: FiedlerTree, face_patch: np.ndarray, alpha: float = 0.0
 
 def _tree_mesh(tree, patch_ids, tri, zc, report, bad, alpha, clean) -> DualMesh:
     positions = np.array(tree_positions(tree, alpha)[patch_ids])
-    if clean and report.ok:
-        new, _ = improve_by_flips(positions, tri)
-        zc = np.where((new == tri).all(axis=1), zc, -1)
-        tri = new
-    return DualMesh(vertices=positions, faces=tri, patch_ids=patch_ids, report=report, face_zero_cell=zc,
+    mesh = DualMesh(vertices=positions, faces=tri, patch_ids=patch_ids, report=report, face_zero_cell=zc,
                     bad_patches=bad)
+    return clean_dual(tree, mesh)[0] if clean else mesh
 
 
 def level_mesh(tree: FiedlerTree, level: int, alpha: float = 0.0, check_patches: bool = True,
@@ -996,7 +1024,7 @@ def level_mesh(tree: FiedlerTree, level: int, alpha: float = 0.0, check_patches:
 
 # ------------------------------------------------------------------ optional clean-up
 def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 50,
-                     min_gain: float = 1e-6) -> tuple[np.ndarray, int]:
+                     min_gain: float = 1e-6, vertex_normals: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """Quality-improving edge flips that keep the vertices and the topology.
 
     An interior edge ``ab`` with triangles ``abc`` and ``bad`` is flipped to ``cd`` when the
@@ -1015,6 +1043,9 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         An oriented manifold mesh (e.g. a dual mesh without violations).
     max_passes : int
     min_gain : float
+    vertex_normals : (n, 3) float64, optional
+        Reference normals (e.g. each patch's area-weighted normal): a new triangle must
+        face the way the sum of its corners' normals does.
 
     Returns
     -------
@@ -1028,6 +1059,7 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
     f = np.array(faces, dtype=np.int64, copy=True).reshape(-1, 3)
     nv = v.shape[0]
     total = 0
+    focus = None  # after a pass only edges near its candidates can change
     for _ in range(int(max_passes)):
         if f.shape[0] < 2:
             break
@@ -1038,6 +1070,11 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         a, b = he.src[h], he.dst[h]
         c = f[fa, (h % 3 + 2) % 3]
         d = f[fb, (t % 3 + 2) % 3]
+        if focus is not None:
+            # an edge none of whose four vertices belonged to a candidate of the last pass
+            # has the same triangles, degrees and opposite edge as then: still no candidate
+            near = focus[a] | focus[b] | focus[c] | focus[d]
+            h, t, fa, fb, a, b, c, d = h[near], t[near], fa[near], fb[near], a[near], b[near], c[near], d[near]
         edge_keys = np.sort(np.minimum(he.src, he.dst) * nv + np.maximum(he.src, he.dst))
         new_key = np.minimum(c, d) * nv + np.maximum(c, d)
         pos = np.minimum(np.searchsorted(edge_keys, new_key), edge_keys.size - 1)
@@ -1062,12 +1099,16 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
               & (new_rr > old_rr + min_gain)
               & (np.einsum("ij,ij->i", n1, mean) > 0.5) & (np.einsum("ij,ij->i", n2, mean) > 0.5)
               & (new_dihedral >= np.minimum(old_dihedral, 0.8)))
+        if vertex_normals is not None:
+            ok &= _faces_agree(n1, t1, vertex_normals) & _faces_agree(n2, t2, vertex_normals)
         cand = np.flatnonzero(ok)
         if cand.size == 0:
             break
         gain = new_rr[cand] - old_rr[cand]
         # the best candidate of each of its four vertices (ties: lowest edge) is flipped
         quad = np.stack([a[cand], b[cand], c[cand], d[cand]], axis=1)
+        focus = np.zeros(nv, dtype=bool)
+        focus[quad.ravel()] = True
         best = np.full(nv, -np.inf)
         np.maximum.at(best, quad.ravel(), np.repeat(gain, 4))
         top = (gain[:, None] == best[quad]).all(axis=1)
@@ -1082,6 +1123,31 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         f[fb[e]] = t2[e]
         total += int(e.size)
     return f, total
+def _faces_agree(normals: np.ndarray, tri: np.ndarray, vertex_normals: np.ndarray) -> np.ndarray:
+    """Whether each triangle's normal, (m, 3), faces the way the sum of its corners' reference normals does."""
+    ref = vertex_normals[tri[:, 0]] + vertex_normals[tri[:, 1]] + vertex_normals[tri[:, 2]]
+    return np.einsum("ij,ij->i", normals, ref) > 0
+
+
+_NORMALS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def tree_normals(tree: FiedlerTree) -> np.ndarray:
+    """Area-weighted normal sum of every node's patch, (n_nodes, 3) float64, computed once per tree."""
+    out = _NORMALS.get(tree)
+    if out is None:
+        from fiedler.core.embedding import face_areas_normals, sum_up_tree
+
+        area, n = face_areas_normals(tree.vertices, tree.faces)
+        leaf = np.asarray(tree.labels)
+        per_leaf = np.stack([np.bincount(leaf, weights=area * n[:, k], minlength=tree.n_nodes) for k in range(3)],
+                            axis=1)
+        out = sum_up_tree(per_leaf)
+        out.setflags(write=False)
+        _NORMALS[tree] = out
+    return out
+
+
 def closest_points_on_triangles(points: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Closest point of every triangle ``(a, b, c)`` to its point (Ericson's region tests, vectorised).
 
@@ -1143,7 +1209,7 @@ def _subtree_face_order(tree: FiedlerTree) -> np.ndarray:
     return order
 
 
-def project_to_patches(tree: FiedlerTree, patch_ids: np.ndarray, points: np.ndarray) -> np.ndarray:
+def project_to_patches(tree: FiedlerTree, patch_ids: np.ndarray, points: np.ndarray, _prepared=None) -> np.ndarray:
     """Closest point to each point on the refined triangles of its own patch.
 
     Parameters
@@ -1159,27 +1225,29 @@ def project_to_patches(tree: FiedlerTree, patch_ids: np.ndarray, points: np.ndar
     (p, 3) float64
         On the surface of each patch.
     """
-    order = _subtree_face_order(tree)
-    leaf = np.asarray(tree.labels, dtype=np.int64)[order]
-    # the patch of every (ordered) triangle: its ancestor among patch_ids
-    depth_key = leaf << (tree.depth - level_of(leaf))
-    ids = np.asarray(patch_ids, dtype=np.int64)
-    p_lo = ids << (tree.depth - level_of(ids))  # first in-order key of each patch's subtree
-    by_key = np.argsort(p_lo, kind="stable")
-    owner = by_key[np.searchsorted(p_lo[by_key], depth_key, side="right") - 1]
-    f = np.asarray(tree.faces)[order]
-    v = tree.vertices
+    owner, new_run, a, b, c = _prepared if _prepared is not None else _patch_surfaces(tree, patch_ids)
     q = np.asarray(points, dtype=np.float64)[owner]
-    close = closest_points_on_triangles(q, v[f[:, 0]], v[f[:, 1]], v[f[:, 2]])
-    d = np.einsum("ij,ij->i", close - q, close - q)
-    new_run = np.ones(owner.size, dtype=bool)
-    new_run[1:] = owner[1:] != owner[:-1]
+    close = closest_points_on_triangles(q, a, b, c)
+    diff = close - q
+    d = np.einsum("ij,ij->i", diff, diff)
     best = np.minimum.reduceat(d, np.flatnonzero(new_run))
     is_best = d == best[np.cumsum(new_run) - 1]
-    first = np.full(patch_ids.size, -1, dtype=np.int64)
+    first = np.full(len(patch_ids), -1, dtype=np.int64)
     idx = np.flatnonzero(is_best)[::-1]
     first[owner[idx]] = idx
     return close[first]
+
+
+def _patch_surfaces(tree: FiedlerTree, patch_ids: np.ndarray):
+    """Refined triangles in subtree order with their patch index, run starts and corners."""
+    order, start, count = _patch_face_runs(tree, patch_ids)
+    by_start = np.argsort(start, kind="stable")
+    owner = np.repeat(by_start, count[by_start])
+    new_run = np.ones(owner.size, dtype=bool)
+    new_run[1:] = owner[1:] != owner[:-1]
+    f = np.asarray(tree.faces)[order]
+    v = tree.vertices
+    return owner, new_run, v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
 
 
 def smooth_in_patches(tree: FiedlerTree, mesh: DualMesh, iterations: int = 3, step: float = 1.0,
@@ -1190,8 +1258,8 @@ def smooth_in_patches(tree: FiedlerTree, mesh: DualMesh, iterations: int = 3, st
     ``step`` times the way to the mean of its neighbours, then back onto its own patch
     (the closest point of the patch's refined triangles), and keeps a move only if no
     triangle around the vertex ends below ``min(its old radius ratio, keep_above)`` or
-    turns by more than 60 degrees (moves are reverted until that holds for every
-    triangle). So no triangle gets worse than it was unless it stays good, the smallest
+    turns by more than 60 degrees or against its patches' normals (moves are reverted until
+    that holds for every triangle). So no triangle gets worse than it was unless it stays good, the smallest
     radius ratio and the share of good triangles never decrease, each vertex stays on its
     patch and the connectivity is unchanged.
 
@@ -1223,6 +1291,8 @@ def smooth_in_patches(tree: FiedlerTree, mesh: DualMesh, iterations: int = 3, st
     ea, eb = keys // p, keys % p
     n_nb = np.bincount(ea, minlength=p)
     moved = np.zeros(p, dtype=bool)
+    prepared = _patch_surfaces(tree, mesh.patch_ids)
+    ref = tree_normals(tree)[mesh.patch_ids]
 
     def normals(pos):
         n = np.cross(pos[f[:, 1]] - pos[f[:, 0]], pos[f[:, 2]] - pos[f[:, 0]])
@@ -1239,15 +1309,17 @@ def smooth_in_patches(tree: FiedlerTree, mesh: DualMesh, iterations: int = 3, st
         mean /= np.maximum(n_nb, 1)[:, None]
         delta = step * (mean - x)
         delta -= np.einsum("ij,ij->i", delta, vn)[:, None] * vn
-        proposal = project_to_patches(tree, mesh.patch_ids, x + delta)
+        proposal = project_to_patches(tree, mesh.patch_ids, x + delta, prepared)
         accept = np.ones(p, dtype=bool)
         floor = np.minimum(rr_old, keep_above)
         un_old = fn_old / np.maximum(np.linalg.norm(fn_old, axis=1, keepdims=True), 1e-300)
+        agree_old = _faces_agree(un_old, f, ref)
         for _round in range(64):
             y = np.where(accept[:, None], proposal, x)
             fn = normals(y)
             un = fn / np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
-            bad = (radius_ratio(y, f) < floor) | (np.einsum("ij,ij->i", un, un_old) < 0.5)
+            bad = ((radius_ratio(y, f) < floor) | (np.einsum("ij,ij->i", un, un_old) < 0.5)
+                   | (agree_old & ~_faces_agree(un, f, ref)))
             bad &= accept[f].any(axis=1)
             if not bad.any():
                 break
@@ -1258,3 +1330,158 @@ def smooth_in_patches(tree: FiedlerTree, mesh: DualMesh, iterations: int = 3, st
         moved |= accept & (np.abs(y - x).max(axis=1) > 0)
         x = y
     return x, int(np.count_nonzero(moved))
+
+
+def _patch_face_runs(tree: FiedlerTree, patch_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The refined triangles of every patch as runs of the subtree order.
+
+    Returns
+    -------
+    faces : (nf,) int64
+        Refined triangles in the subtree order (each patch's contiguous).
+    start, count : (p,) int64
+        Each patch's run in ``faces``.
+    """
+    order = _subtree_face_order(tree)
+    leaf = np.asarray(tree.labels, dtype=np.int64)[order]
+    depth_key = leaf << (tree.depth - level_of(leaf))
+    ids = np.asarray(patch_ids, dtype=np.int64)
+    p_lo = ids << (tree.depth - level_of(ids))
+    p_hi = (ids + 1) << (tree.depth - level_of(ids))
+    start = np.searchsorted(depth_key, p_lo, side="left")
+    return np.asarray(order), start, np.searchsorted(depth_key, p_hi, side="left") - start
+
+
+def repair_worst(tree: FiedlerTree, patch_ids: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
+                 below: float = 0.5, rounds: int = 8) -> tuple[np.ndarray, int]:
+    """Move the vertices of bad triangles to the best point of their own patch.
+
+    For every vertex of a triangle with radius ratio below ``below``, the centroids of its
+    patch's refined triangles (points of the patch) are tried as its position; the one that
+    most raises the smallest radius ratio of the vertex's triangles is taken if it raises
+    it, lowers no triangle below ``min(its old radius ratio, below)`` and turns none by more
+    than 60 degrees. Each round moves vertices that share no triangle (the best gain of
+    their neighbourhood), so the smallest radius ratio never decreases.
+
+    Returns
+    -------
+    vertices : (p, 3) float64
+    n_moves : int
+    """
+    from fiedler.core.quality import radius_ratio
+
+    x = np.array(vertices, dtype=np.float64, copy=True)
+    f = np.asarray(faces, dtype=np.int64)
+    p = x.shape[0]
+    if f.shape[0] == 0:
+        return x, 0
+    order, run_start, run_count = _patch_face_runs(tree, patch_ids)
+    ref = tree_normals(tree)[np.asarray(patch_ids)]
+    tv, tf = tree.vertices, np.asarray(tree.faces)
+    # vertex -> incident triangles (CSR)
+    inc_v = f.ravel()
+    inc_f = np.repeat(np.arange(f.shape[0]), 3)
+    by_v = np.argsort(inc_v, kind="stable")
+    inc_v, inc_f = inc_v[by_v], inc_f[by_v]
+    inc_ptr = np.concatenate([[0], np.cumsum(np.bincount(inc_v, minlength=p))])
+    total = 0
+
+    def unit_normals(corners):
+        n = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+    for _ in range(int(rounds)):
+        rr = radius_ratio(x, f)
+        worst = np.flatnonzero(rr < below)
+        if worst.size == 0:
+            break
+        cand_v = unique_ints(f[worst].ravel())
+        # (vertex, candidate point) pairs
+        n_c = run_count[cand_v]
+        pair_v = np.repeat(cand_v, n_c)
+        pair_first = np.concatenate([[0], np.cumsum(n_c)[:-1]])
+        pair_face = order[np.repeat(run_start[cand_v] - pair_first, n_c) + np.arange(pair_v.size)]
+        pair_pos = tv[tf[pair_face]].mean(axis=1)
+        # (pair, incident triangle) rows
+        deg = inc_ptr[pair_v + 1] - inc_ptr[pair_v]
+        row_pair = np.repeat(np.arange(pair_v.size), deg)
+        row_first = np.concatenate([[0], np.cumsum(deg)[:-1]])
+        row_tri = inc_f[np.repeat(inc_ptr[pair_v] - row_first, deg) + np.arange(row_pair.size)]
+        corners = x[f[row_tri]]
+        is_me = f[row_tri] == pair_v[row_pair][:, None]
+        corners = np.where(is_me[:, :, None], pair_pos[row_pair][:, None, :], corners)
+        a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+        la, lb, lc = np.linalg.norm(c - b, axis=1), np.linalg.norm(a - c, axis=1), np.linalg.norm(b - a, axis=1)
+        num = np.clip(lb + lc - la, 0, None) * np.clip(lc + la - lb, 0, None) * np.clip(la + lb - lc, 0, None)
+        den = la * lb * lc
+        new_rr = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+        old_n = unit_normals(x[f[row_tri]])
+        new_n = unit_normals(corners)
+        ok_row = ((new_rr >= np.minimum(rr[row_tri], below)) & (np.einsum("ij,ij->i", old_n, new_n) > 0.5)
+                  & (_faces_agree(new_n, f[row_tri], ref) | ~_faces_agree(old_n, f[row_tri], ref)))
+        ok_pair = np.bincount(row_pair, weights=~ok_row, minlength=pair_v.size) == 0
+        score = np.full(pair_v.size, np.inf)
+        np.minimum.at(score, row_pair, new_rr)
+        score = np.where(ok_pair, score, -np.inf)
+        current = np.full(p, np.inf)
+        np.minimum.at(current, inc_v, rr[inc_f])
+        # best candidate per vertex
+        best = np.full(p, -np.inf)
+        np.maximum.at(best, pair_v, score)
+        gain = best[cand_v] - current[cand_v]
+        improving = cand_v[gain > 1e-9]
+        if improving.size == 0:
+            break
+        g = np.full(p, -np.inf)
+        g[improving] = (best - current)[improving]
+        # independent set: the best gain among the vertices of all its triangles (ties: lowest index)
+        tri_best = g[f].max(axis=1)
+        nb_best = np.full(p, -np.inf)
+        np.maximum.at(nb_best, inc_v, tri_best[inc_f])
+        chosen = improving[g[improving] >= nb_best[improving]]
+        tri_first = np.where(g[f] == tri_best[:, None], f, p).min(axis=1)
+        lowest = np.full(p, p)
+        np.minimum.at(lowest, inc_v, tri_first[inc_f])
+        chosen = chosen[lowest[chosen] == chosen]
+        pick = np.flatnonzero(np.isin(pair_v, chosen) & (score == best[pair_v]))
+        first_pick = np.full(p, -1)
+        first_pick[pair_v[pick[::-1]]] = pick[::-1]
+        x[chosen] = pair_pos[first_pick[chosen]]
+        total += int(chosen.size)
+    return x, total
+
+
+def clean_dual(tree: FiedlerTree, mesh: DualMesh, iterations: int = 3) -> tuple[DualMesh, dict]:
+    """The light clean-up of a tree's dual mesh: flips, smoothing within the patches, repair, flips.
+
+    :func:`improve_by_flips`, then :func:`smooth_in_patches`, flips again,
+    :func:`repair_worst` on the triangles still below 0.5 and a last round of flips. Every
+    vertex stays on its own patch (a moved one lies on the patch's refined triangles), the
+    connectivity keeps its topology (the same vertices, triangle count, orientation and Euler
+    characteristic), no triangle is made to face against the normals of its patches
+    (:func:`tree_normals`) and the smallest radius ratio never decreases. A mesh that violates the closed-ball property is returned unchanged.
+
+    Returns
+    -------
+    DualMesh
+        Triangles changed by a flip get ``face_zero_cell == -1``.
+    stats : dict
+        ``flips``, ``moved`` (vertices moved by the smoothing) and ``repaired`` (moves of the repair).
+    """
+    if not mesh.report.ok or mesh.faces.shape[0] == 0:
+        return mesh, {"flips": 0, "moved": 0, "repaired": 0}
+    ref = tree_normals(tree)[mesh.patch_ids]
+    try:
+        tri, n1 = improve_by_flips(mesh.vertices, mesh.faces, vertex_normals=ref)
+    except FiedlerError:  # not a manifold after all (e.g. built with check_patches=False)
+        return mesh, {"flips": 0, "moved": 0, "repaired": 0}
+    staged = DualMesh(vertices=mesh.vertices, faces=tri, patch_ids=mesh.patch_ids, report=mesh.report)
+    x, moved = smooth_in_patches(tree, staged, iterations=iterations)
+    tri, n2 = improve_by_flips(x, tri, vertex_normals=ref)
+    x, repaired = repair_worst(tree, mesh.patch_ids, x, tri)
+    tri, n3 = improve_by_flips(x, tri, vertex_normals=ref)
+    zc = np.where((tri == mesh.faces).all(axis=1), mesh.face_zero_cell, -1) if mesh.face_zero_cell.size else \
+        mesh.face_zero_cell
+    out = DualMesh(vertices=x, faces=tri, patch_ids=mesh.patch_ids, report=mesh.report, face_zero_cell=zc,
+                   bad_patches=mesh.bad_patches)
+    return out, {"flips": int(n1 + n2 + n3), "moved": int(moved), "repaired": int(repaired)}

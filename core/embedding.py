@@ -62,13 +62,16 @@ def face_moments(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
-    area, _ = face_areas_normals(v, f)
+    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    e1, e2 = p1 - p0, p2 - p0
     out = np.empty((f.shape[0], 4))
-    out[:, 0] = area
-    out[:, 1:] = v[f[:, 0]]
-    out[:, 1:] += v[f[:, 1]]
-    out[:, 1:] += v[f[:, 2]]
-    out[:, 1:] *= (area / 3.0)[:, None]
+    cx = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+    cy = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+    cz = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    out[:, 0] = 0.5 * np.sqrt(cx * cx + cy * cy + cz * cz)
+    p0 += p1
+    p0 += p2
+    out[:, 1:] = p0 * (out[:, :1] / 3.0)
     return out
 
 

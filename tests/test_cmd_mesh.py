@@ -110,3 +110,16 @@ def test_runs_as_a_program(files, tmp_path):
                           str(tmp_path / "p.ply"), "--json"], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert json.loads(run.stdout)["V"] == 16
+
+
+def test_remesh_cleans_by_default_at_alpha_zero_only(files, tmp_path, capsys):
+    _, tree = files
+    code, stdout, _ = _run(capsys, "remesh", tree, "--level", 7, "-o", tmp_path / "d.off", "--json")
+    result = json.loads(stdout)
+    assert code == 0 and "raw" in result and result["moved"] > 0
+    assert result["rr_min"] >= result["raw"]["rr_min"] and result["rr_mean"] > result["raw"]["rr_mean"]
+    assert (result["V"], result["F"], result["euler"]) == (result["raw"]["V"], result["raw"]["F"], 2)
+    code, stdout, _ = _run(capsys, "remesh", tree, "--level", 7, "--no-clean", "-o", tmp_path / "r.off", "--json")
+    assert code == 0 and "raw" not in json.loads(stdout)
+    code, stdout, _ = _run(capsys, "remesh", tree, "--level", 7, "--alpha", 0.5, "-o", tmp_path / "a.off", "--json")
+    assert code == 0 and "raw" not in json.loads(stdout)

@@ -314,5 +314,138 @@ def test_flips_on_a_tree_dual_never_lower_the_worst_triangle(shared_mesh):
     assert after["manifold"] and after["euler"] == before["euler"] == 2
     assert np.array_equal(np.unique(new), np.arange(len(mesh.vertices)))
     cleaned = level_mesh(tree, 9, clean=True)
-    assert np.array_equal(cleaned.faces, new)
+    q = mesh_quality(cleaned.vertices, cleaned.faces)
+    assert q["rr_min"] >= before["rr_min"] and q["rr_good_pct"] >= before["rr_good_pct"]
+    assert q["manifold"] and q["euler"] == 2 and q["F"] == before["F"]
     assert np.all(cleaned.face_zero_cell[(cleaned.faces == mesh.faces).all(axis=1)] >= 0)
+
+
+# ------------------------------------------------------------------ the per-tree fast path
+def _same_topology(a, b):
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
+    assert a[3] == b[3]
+    assert np.array_equal(a[4], b[4])
+
+
+@pytest.mark.parametrize("name, levels", [("sphere", 7), ("torus", 8), ("camelhead.off", 8)])
+def test_fast_level_extraction_matches_the_generic_one(shared_mesh, name, levels):
+    from fiedler.core.dual import antichain_topology, dual_topology, level_topology, tree_boundaries
+
+    path = name if name in ("sphere", "torus") else str(shared_mesh("real", name))
+    tree = _tree(path, levels)
+    assert tree_boundaries(tree).simple and tree_boundaries(tree) is tree_boundaries(tree)
+    for j in range(tree.depth + 1):
+        labels = tree.labels_at(j)
+        ref = dual_topology(tree.vertices, tree.faces, labels)
+        _same_topology(level_topology(tree, j), ref)
+        _same_topology(antichain_topology(tree, labels), ref)
+    # an antichain of mixed levels: coarse under node 2, fine under node 3
+    from fiedler.core.tree import ancestor_at
+
+    leaf = np.asarray(tree.labels)
+    mixed = np.where(ancestor_at(leaf, 1) == 2, ancestor_at(leaf, 3), ancestor_at(leaf, levels - 1))
+    _same_topology(antichain_topology(tree, mixed), dual_topology(tree.vertices, tree.faces, mixed))
+    _same_topology(antichain_topology(tree, mixed, check_patches=False),
+                   dual_topology(tree.vertices, tree.faces, mixed, check_patches=False))
+
+
+def test_fast_path_falls_back_on_several_components():
+    from fiedler.core.dual import dual_topology, level_topology, tree_boundaries
+
+    v, f = shapes.icosphere(2)
+    v2 = np.vstack([v, v + [3.0, 0, 0]])
+    f2 = np.vstack([f, f + len(v)])
+    tree = build_tree(v2, f2, 5)
+    assert not tree_boundaries(tree).simple
+    for j in range(tree.depth + 1):
+        _same_topology(level_topology(tree, j), dual_topology(tree.vertices, tree.faces, tree.labels_at(j)))
+
+
+# ------------------------------------------------------------------ moving vertices within their patches
+def test_closest_points_on_triangles_beat_dense_samples(rng):
+    from fiedler.core.dual import closest_points_on_triangles
+
+    a, b, c = (rng.normal(size=(200, 3)) for _ in range(3))
+    q = rng.normal(scale=2.0, size=(200, 3))
+    close = closest_points_on_triangles(q, a, b, c)
+    # on the triangle: barycentric coordinates in [0, 1]
+    m = np.stack([b - a, c - a], axis=2)
+    uv = np.linalg.lstsq(m[0], close[0] - a[0], rcond=None)[0]
+    assert uv.min() >= -1e-9 and uv.sum() <= 1 + 1e-9
+    s = rng.random((400, 2))
+    s = np.where(s.sum(axis=1, keepdims=True) > 1, 1 - s, s)
+    pts = a[:, None] + s[None, :, :1] * (b - a)[:, None] + s[None, :, 1:] * (c - a)[:, None]
+    dense = np.linalg.norm(pts - q[:, None], axis=2).min(axis=1)
+    assert np.all(np.linalg.norm(close - q, axis=1) <= dense + 1e-12)
+    # corner, edge and inside cases of a fixed triangle
+    t = np.array([[0.0, 0, 0], [1.0, 0, 0], [0.0, 1, 0]])
+    pts = np.array([[-1.0, -1, 2], [0.5, -3, 0], [0.2, 0.2, 5], [2.0, 2.0, 0], [3.0, -0.5, 0]])
+    got = closest_points_on_triangles(pts, *(np.repeat(t[i:i + 1], 5, axis=0) for i in range(3)))
+    assert np.allclose(got, [[0, 0, 0], [0.5, 0, 0], [0.2, 0.2, 0], [0.5, 0.5, 0], [1, 0, 0]])
+
+
+def _on_own_patch(tree, mesh, raw=None, tol=1e-9):
+    """Every vertex (every moved one, given the raw mesh) lies on its own patch's refined triangles."""
+    from fiedler.core.dual import project_to_patches
+
+    back = project_to_patches(tree, mesh.patch_ids, mesh.vertices)
+    scale = np.ptp(tree.vertices, axis=0).max()
+    off = np.linalg.norm(back - mesh.vertices, axis=1) > tol * scale
+    if raw is not None:
+        off &= np.any(mesh.vertices != raw.vertices, axis=1)
+    return not off.any()
+
+
+@pytest.mark.parametrize("name, levels, level", [("sphere", 7, 6), ("torus", 8, 8), ("bunny.off", 9, 9),
+                                                 ("camelhead.off", 8, 8)])
+def test_clean_up_keeps_vertices_in_their_patches_and_the_topology(shared_mesh, name, levels, level):
+    from fiedler.core.dual import clean_dual, smooth_in_patches
+    from fiedler.core.quality import mesh_quality
+
+    path = name if name in ("sphere", "torus") else str(shared_mesh("real", name))
+    tree = _tree(path, levels)
+    raw = level_mesh(tree, level)
+    assert raw.report.ok
+    x, moved = smooth_in_patches(tree, raw)
+    assert moved > 0
+    smoothed = type(raw)(vertices=x, faces=raw.faces, patch_ids=raw.patch_ids, report=raw.report)
+    assert _on_own_patch(tree, smoothed, raw)
+    cleaned, stats = clean_dual(tree, raw)
+    assert _on_own_patch(tree, cleaned, raw)
+    assert np.array_equal(cleaned.patch_ids, raw.patch_ids)
+    q0, q1 = mesh_quality(raw.vertices, raw.faces), mesh_quality(cleaned.vertices, cleaned.faces)
+    for key in ("V", "F", "euler", "boundary_edges", "components"):
+        assert q1[key] == q0[key], key
+    assert q1["manifold"]
+    assert q1["rr_min"] >= q0["rr_min"] and q1["rr_good_pct"] >= q0["rr_good_pct"]
+    assert q1["rr_mean"] > q0["rr_mean"]
+    assert stats["flips"] > 0 and stats["moved"] > 0
+    # orientation kept: each cleaned triangle faces the way the input surface does near its patches
+    labels = tree.labels_at(level)
+    near = _patch_normals(tree, labels, cleaned.patch_ids)[cleaned.faces].sum(axis=1)
+    assert np.all(np.einsum("ij,ij->i", _dual_normals(cleaned), near) > 0)
+
+
+def test_repair_moves_a_bad_vertex_within_its_patch_and_never_lowers_the_minimum():
+    from fiedler.core.dual import repair_worst
+    from fiedler.core.quality import radius_ratio
+
+    tree = _tree("sphere", 7)
+    mesh = level_mesh(tree, 6)
+    x = mesh.vertices.copy()
+    # push one vertex towards a neighbour, inside its own patch (its patch's closest point to there)
+    from fiedler.core.dual import project_to_patches
+
+    v0, v1 = mesh.faces[0, 0], mesh.faces[0, 1]
+    target = x.copy()
+    target[v0] = x[v0] + 0.9 * (x[v1] - x[v0])
+    x[v0] = project_to_patches(tree, mesh.patch_ids, target)[v0]
+    before = radius_ratio(x, mesh.faces).min()
+    fixed, n = repair_worst(tree, mesh.patch_ids, x, mesh.faces)
+    after = radius_ratio(fixed, mesh.faces).min()
+    assert after >= before
+    moved = type(mesh)(vertices=fixed, faces=mesh.faces, patch_ids=mesh.patch_ids, report=mesh.report)
+    assert _on_own_patch(tree, moved, type(mesh)(vertices=x, faces=mesh.faces, patch_ids=mesh.patch_ids,
+                                                  report=mesh.report))
+    if before < 0.5:
+        assert n >= 1 and after > before

@@ -29,6 +29,7 @@ from fiedler.core import compare as C  # noqa: E402
 from fiedler.core.adaptive import adaptive_mesh  # noqa: E402
 from fiedler.core.builder import build_tree  # noqa: E402
 from fiedler.core.mesh_io import load_mesh  # noqa: E402
+from fiedler.core.embedding import lift_to_surface  # noqa: E402
 from fiedler.core.noise import add_noise  # noqa: E402
 from fiedler.core.quality import mesh_quality  # noqa: E402
 from fiedler.core.wavelets import feature_measure, normal_analysis  # noqa: E402
@@ -178,15 +179,18 @@ def bench_noise(rows: list[str]) -> None:
     fv, ff = C.fiedler_level_mesh(clean_tree, 12)
     qv, qf = C.qem_simplify(v, f, fv.shape[0])
     rows.append(row("clean", "input", C.measure_mesh(v, f, v, f, n_samples=50_000)))
+    lv = lift_to_surface(clean_tree.vertices, clean_tree.faces, clean_tree.labels_at(12), fv)
     rows.append(row("clean", "Fiedler level 12", C.measure_mesh(fv, ff, v, f)))
+    rows.append(row("clean", "Fiedler level 12, lifted", C.measure_mesh(lv, ff, v, f)))
     rows.append(row("clean", "Open3D QEM", C.measure_mesh(qv, qf, v, f)))
-    log("\n".join(rows[-3:]))
+    log("\n".join(rows[-4:]))
     for region in ("all", "half"):
         noisy = add_noise(v, f, 0.5, region=region, seed=0)
         tree, _ = cached_tree(f"armadillo-noise{region}-0.5", noisy, f, 12)
         report = C.noise_robustness(v, f, tree, 12, n_samples=200_000)
         rows.append(row(f"noise {region}", "noisy input", report["noisy"]))
         rows.append(row(f"noise {region}", "Fiedler level 12", report["fiedler"]))
+        rows.append(row(f"noise {region}", "Fiedler level 12, lifted", report["fiedler_lifted"]))
         rows.append(row(f"noise {region}", "Open3D QEM", report["qem"]))
         log("\n".join(rows[-3:]))
     rows.append("")

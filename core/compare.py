@@ -377,13 +377,19 @@ def noise_robustness(clean_vertices: np.ndarray, clean_faces: np.ndarray, noisy_
     Returns
     -------
     dict
-        ``fiedler`` and ``qem`` (QEM to the Fiedler mesh's vertex count), each a
-        :func:`measure_mesh` dict; ``noisy`` the same for the noisy input itself; ``level``.
+        ``fiedler`` (centroid embedding), ``fiedler_lifted`` (the same mesh with its
+        vertices lifted onto a quadratic fitted to each patch,
+        :func:`fiedler.core.embedding.lift_to_surface`) and ``qem`` (QEM to the Fiedler
+        mesh's vertex count), each a :func:`measure_mesh` dict; ``noisy`` the same for
+        the noisy input itself; ``level``.
     """
     fv, ff = fiedler_level_mesh(noisy_tree, level)
+    from fiedler.core.embedding import lift_to_surface
+
+    lv = lift_to_surface(noisy_tree.vertices, noisy_tree.faces, noisy_tree.labels_at(level), fv)
     qv, qf = qem_simplify(noisy_tree.input_vertices, noisy_tree.input_faces, fv.shape[0])
     out = {"level": int(level)}
-    for name, (v, f) in (("fiedler", (fv, ff)), ("qem", (qv, qf)),
+    for name, (v, f) in (("fiedler", (fv, ff)), ("fiedler_lifted", (lv, ff)), ("qem", (qv, qf)),
                          ("noisy", (noisy_tree.input_vertices, noisy_tree.input_faces))):
         out[name] = measure_mesh(v, f, clean_vertices, clean_faces, n_samples, seed)
     return out

@@ -282,3 +282,57 @@ def node_positions(tree: FiedlerTree, alpha: float = 0.0, rcond: float = RCOND) 
     q = quadric_points(node_quadrics(tree)[exists], centroids[exists], rcond)
     out[exists] = interpolate(centroids[exists], q, alpha)
     return out
+
+
+# ------------------------------------------------------------------ lifted onto the surface
+def lift_to_surface(vertices: np.ndarray, faces: np.ndarray, face_patch: np.ndarray,
+                    positions: np.ndarray) -> np.ndarray:
+    """Move every patch's point along the patch normal onto a quadratic fitted to the patch.
+
+    A centre of mass lies inside a curved patch (by about ``rho**2 / 4R`` for a cap of
+    radius ``rho`` on a sphere of radius ``R``), which pulls a dual mesh in. Here each
+    patch gets a height field ``h(u, v) = a + b u + c v + d u**2 + e u v + f v**2`` over
+    its tangent plane at ``positions`` (normal = the patch's mean normal), fitted by area-
+    weighted least squares to its triangles' centroids, and the point moves to ``h(0, 0)``.
+    The fit averages over the whole patch, so noise on the surface is averaged out too.
+    Patches with fewer than 12 triangles keep their point.
+
+    Parameters
+    ----------
+    vertices : (nv, 3) float64
+    faces : (nf, 3) int64
+    face_patch : (nf,) int64
+    positions : (p, 3) float64
+        One point per label of ``np.unique(face_patch)`` (e.g. :func:`patch_centroids`).
+
+    Returns
+    -------
+    (p, 3) float64
+    """
+    index = unique_labels(face_patch)[1].reshape(-1)
+    p = int(index.max(initial=-1)) + 1
+    area, normals = face_areas_normals(vertices, faces)
+    mean_normal = _group_sum(area[:, None] * normals, index, p)
+    length = np.linalg.norm(mean_normal, axis=1, keepdims=True)
+    n = np.divide(mean_normal, length, out=np.zeros_like(mean_normal), where=length > 0)
+    # Tangent frame: t1 perpendicular to n, t2 = n x t1.
+    helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    t1 = np.cross(n, helper)
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
+    t2 = np.cross(n, t1)
+    centre = np.asarray(vertices, dtype=np.float64)[faces].mean(axis=1) - positions[index]
+    u = np.einsum("ij,ij->i", centre, t1[index])
+    v = np.einsum("ij,ij->i", centre, t2[index])
+    h = np.einsum("ij,ij->i", centre, n[index])
+    basis = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=1)
+    gram = _group_sum((area[:, None, None] * basis[:, :, None] * basis[:, None, :]).reshape(-1, 36), index, p)
+    rhs = _group_sum(area[:, None] * basis * h[:, None], index, p)
+    gram = gram.reshape(-1, 6, 6)
+    # Scale-free regularisation keeps tiny or flat patches well posed.
+    gram += 1e-9 * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(6)
+    count = np.bincount(index, minlength=p)
+    ok = (count >= 12) & (length[:, 0] > 0)
+    lift = np.zeros(p)
+    if ok.any():
+        lift[ok] = np.linalg.solve(gram[ok], rhs[ok][:, :, None])[:, 0, 0]
+    return np.asarray(positions, dtype=np.float64) + lift[:, None] * n

@@ -86,3 +86,20 @@ def test_quadric_point_never_worse_than_centroid(tree):
     assert np.all(quadric_error(quads, q) <= quadric_error(quads, c) + 1e-12)
     assert np.all(quadric_error(quads, q) >= -1e-12)
     assert np.allclose(interpolate(c, q, 0.0), c) and np.allclose(interpolate(c, q, 1.0), q)
+
+
+def test_lift_puts_cap_centroids_back_on_the_sphere():
+    from fiedler.core import shapes
+    from fiedler.core.embedding import lift_to_surface, patch_centroids
+
+    v, f = shapes.icosphere(5)
+    c = v[f].mean(axis=1)
+    patch = (np.floor(np.arctan2(c[:, 1], c[:, 0]) * 4) + 16 * np.floor(c[:, 2] * 3)).astype(np.int64)
+    centroids = patch_centroids(v, f, patch)
+    lifted = lift_to_surface(v, f, patch, centroids)
+    before = np.abs(np.linalg.norm(centroids, axis=1) - 1.0)
+    after = np.abs(np.linalg.norm(lifted, axis=1) - 1.0)
+    # Disk-like patches land on the sphere; the ring-shaped ones round the poles have no
+    # surface point above their centroid and keep most of their offset.
+    assert np.median(after) < 0.05 * np.median(before)
+    assert (after <= before + 1e-12).mean() > 0.9

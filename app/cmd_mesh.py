@@ -19,7 +19,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the meshing sub-commands to the ``fiedler`` parser."""
     p = sub.add_parser("remesh", help="uniform dual mesh of one level of the tree",
                        description="Write the dual triangulation of the patches at one level of a Fiedler tree "
-                                   "(a mesh input is first built to --levels levels).")
+                                   "(a mesh input is first built to --levels levels). Where the level has a few "
+                                   "closed-ball violations, the patches involved are merged with their siblings "
+                                   "into their parents (reported; --no-repair keeps the plain level).")
     p.add_argument("input", metavar="TREE_OR_MESH", help="tree file (.npz) or mesh (.obj, .ply, .off, .stl)")
     p.add_argument("--level", type=int, required=True, help="tree level to mesh (2^level vertices)")
     p.add_argument("--alpha", type=float, default=0.0,
@@ -29,6 +31,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--clean", action=argparse.BooleanOptionalAction, default=None,
                    help="improve the triangles: edge flips and moving each vertex within its own patch (keeps "
                         "the topology; default: on for --alpha 0, off otherwise)")
+    p.add_argument("--repair", action=argparse.BooleanOptionalAction, default=True,
+                   help="where the level violates the closed-ball property, merge the patches involved (with "
+                        "their siblings) into their parents so the mesh is a manifold (default: on)")
+    p.add_argument("--strict-level", dest="repair", action="store_false",
+                   help="the plain level mesh, violations and all (same as --no-repair)")
     p.add_argument("-o", "--output", required=True, help="output mesh (.ply also keeps each vertex's patch)")
     p.add_argument("--json", action="store_true", help="print one JSON object with the mesh's statistics")
     p.set_defaults(func=_remesh)
@@ -75,7 +82,7 @@ def _write(path: str, mesh, vertices: np.ndarray, faces: np.ndarray) -> None:
     save_mesh(path, vertices, faces, vertex_data=vertex_data)
 
 
-def _finish(args: argparse.Namespace, tree, mesh, seconds: float, extra: dict) -> int:
+def _finish(args: argparse.Namespace, tree, mesh, seconds: float, extra: dict, note: str = "") -> int:
     vertices, faces = mesh.vertices, mesh.faces
     raw = mesh_quality(vertices, faces)
     result = {key: raw[key] for key in JSON_KEYS}
@@ -106,7 +113,8 @@ def _finish(args: argparse.Namespace, tree, mesh, seconds: float, extra: dict) -
         ok = "closed-ball property holds" if mesh.report.ok else f"{mesh.report.violations} closed-ball violations"
         print(f"wrote {args.output}: {result['V']} vertices, {result['F']} triangles, Euler {result['euler']}, "
               f"radius ratio mean {_fmt(result['rr_mean'])} min {_fmt(result['rr_min'])}, "
-              f"{_fmt(result['rr_good_pct'], 1)} % >= 0.5; {ok} ({seconds * 1000:.0f} ms)")
+              f"{_fmt(result['rr_good_pct'], 1)} % >= 0.5; {ok}{'; ' + note if note else ''} "
+              f"({seconds * 1000:.0f} ms)")
     return 0
 
 
@@ -115,7 +123,7 @@ def _fmt(value, digits: int = 3) -> str:
 
 
 def _remesh(args: argparse.Namespace) -> int:
-    from fiedler.core.dual import level_mesh
+    from fiedler.core.dual import uniform_mesh
 
     alpha = _check_alpha(args.alpha)
     if args.level < 0:
@@ -125,10 +133,12 @@ def _remesh(args: argparse.Namespace) -> int:
     if args.level > tree.levels:
         raise FiedlerError(f"{args.input}: level {args.level} is deeper than the tree's {tree.levels} levels")
     start = time.perf_counter()
-    mesh = level_mesh(tree, args.level, alpha=alpha)
+    # the clean-up is left to _finish, which reports the raw mesh beside the cleaned one
+    uniform = uniform_mesh(tree, args.level, repair=args.repair, clean=False, alpha=alpha)
     seconds = time.perf_counter() - start
-    return _finish(args, tree, mesh, seconds, {"level": args.level, "alpha": alpha, "load_seconds": load_seconds,
-                                         "repairs": repairs})
+    extra = {"level": args.level, "alpha": alpha, "load_seconds": load_seconds, "repairs": repairs,
+             "closed_ball_repair": dict(uniform.as_dict(), enabled=bool(args.repair), message=uniform.summary())}
+    return _finish(args, tree, uniform.mesh, seconds, extra, note=uniform.summary())
 
 
 def _decimate(args: argparse.Namespace) -> int:

@@ -1,8 +1,10 @@
 """Uniform dual meshes from the Fiedler tree beside Open3D's quadric decimation.
 
 For each mesh and level: the dual of the level's patches with vertices at the centres of
-mass (alpha = 0), raw, after edge flips only and after the full clean-up (``clean_dual``),
-and Open3D's ``simplify_quadric_decimation`` to the same number of triangles: V, F, radius
+mass (alpha = 0), raw with its closed-ball violations counted; the repaired and cleaned mesh
+of ``uniform_mesh`` (what ``fiedler remesh`` writes: patches in violations merged into their
+parents, then ``clean_dual``); and Open3D's ``simplify_quadric_decimation`` to the same number
+of triangles: V, F, radius
 ratio (mean / min / % >= 0.5), Euler characteristic, manifoldness and seconds. Also the
 time to extract one level's mesh from a built tree (cold: first call on a freshly loaded
 tree, including the half-edge structure, the candidate boundaries and the all-nodes
@@ -26,7 +28,7 @@ from _results import machine_line, write_section  # noqa: E402
 
 from fiedler.core.builder import build_tree  # noqa: E402
 from fiedler.core.decimate import decimate  # noqa: E402
-from fiedler.core.dual import clean_dual, closed_ball_levels, improve_by_flips, level_mesh  # noqa: E402
+from fiedler.core.dual import clean_dual, closed_ball_levels, level_mesh, uniform_mesh  # noqa: E402
 from fiedler.core.mesh_io import load_mesh  # noqa: E402
 from fiedler.core.quality import mesh_quality, topology  # noqa: E402
 from fiedler.core.tree import level_of  # noqa: E402
@@ -82,8 +84,18 @@ def main(names: list[str]) -> None:
         level_mesh(tree, levels[0])
         cold = time.perf_counter() - start
         cb = closed_ball_levels(tree)
+        first_repaired, merges = None, []
+        for j in range(tree.depth, -1, -1):
+            u = uniform_mesh(tree, j, clean=False)
+            if not u.mesh.report.ok:
+                break
+            first_repaired = j
+            if u.repaired:
+                merges.append(f"{j}: {u.merges}")
         notes.append(f"- {name}: input V={inp['V']}, euler {inp['euler']}; refined F={len(tree.faces)}; "
-                     f"first closed-ball level {cb.first_good_level}"
+                     f"first closed-ball level {cb.first_good_level}; first level from which every repaired level "
+                     f"mesh is closed-ball {first_repaired}"
+                     + (f" (vertices lost to the repair, by level: {', '.join(reversed(merges))})" if merges else "")
                      + (f"; tree built in {build_seconds:.1f} s" if build_seconds is not None else " (cached tree)"))
         for i, level in enumerate(levels):
             warm = []
@@ -98,22 +110,25 @@ def main(names: list[str]) -> None:
             extract.append(f"| {name} | {level} | {len(dual.vertices)} | {f'{cold * 1e3:.0f}' if i == 0 else '-'} | "
                            f"{seconds * 1e3:.0f} | {fast * 1e3:.0f} |")
             q = mesh_quality(dual.vertices, dual.faces)
-            ok = "" if dual.report.ok else f" ({dual.report.violations} violations)"
-            rows.append(_row(name, level, "Fiedler dual" + ok, q, seconds))
+            ok = "closed-ball ok" if dual.report.ok else f"{dual.report.violations} violations"
+            rows.append(_row(name, level, f"level dual, raw ({ok})", q, seconds))
             start = time.perf_counter()
-            cleaned, n_flips = improve_by_flips(dual.vertices, dual.faces) if dual.report.ok else (dual.faces, 0)
-            clean_seconds = time.perf_counter() - start
-            qc = mesh_quality(dual.vertices, cleaned)
-            rows.append(_row(name, level, f"Fiedler dual + {n_flips} flips", qc, seconds + clean_seconds))
-            start = time.perf_counter()
-            full, stats = clean_dual(tree, dual)
+            uniform = uniform_mesh(tree, level)
             full_seconds = time.perf_counter() - start
-            qf = mesh_quality(full.vertices, full.faces)
-            rows.append(_row(name, level, f"Fiedler dual + clean-up ({stats['flips']} flips, {stats['moved']} moved, "
-                                          f"{stats['repaired']} repaired)", qf, seconds + full_seconds))
+            qf = mesh_quality(uniform.mesh.vertices, uniform.mesh.faces)
+            if uniform.repaired:
+                what = f"repaired ({uniform.replaced} patches -> {len(uniform.merged_nodes)} parents)"
+            elif uniform.failed:
+                what = f"repair failed ({uniform.mesh.report.violations} violations kept)"
+            else:
+                what = "no repair needed"
+            stats = uniform.clean_stats
+            cleaned = (f" + clean-up ({stats['flips']} flips, {stats['moved']} moved, {stats['repaired']} repaired)"
+                       if stats is not None else ", not cleaned")
+            rows.append(_row(name, level, what + cleaned, qf, full_seconds))
             ov, of, o_seconds = _open3d(mesh.vertices, mesh.faces, q["F"])
             rows.append(_row(name, level, "Open3D QEM", mesh_quality(ov, of), o_seconds))
-            print(*rows[-4:], sep="\n", flush=True)
+            print(*rows[-3:], sep="\n", flush=True)
         if name in ("rocker-arm", "fertility"):
             for target in (1024, 4096):
                 for alpha in (0.0, 0.5):
@@ -149,11 +164,15 @@ def main(names: list[str]) -> None:
         "|---|---|---|---|---|---|---|---|---|---|---|",
         *dec_rows,
         "",
+        "Rows per level: the plain level dual (`level_mesh`, raw, with its closed-ball violations); the",
+        "mesh `fiedler remesh` writes (`uniform_mesh`: where the level has violations, every patch taking",
+        "part in one is merged with its sibling into their parent, again further up while needed, then the",
+        "clean-up; seconds = extraction + repair + clean-up); Open3D's QEM to the level's triangle count.",
         "Clean-up (`clean_dual`, opt-in in the library, default of `fiedler remesh` at alpha 0): flips, 3",
         "iterations of tangential smoothing with every vertex projected back onto its own patch (moves that",
         "would push a triangle below min(its radius ratio, 0.5) or turn it are reverted), flips, repair of",
         "the vertices of triangles still below 0.5 (best refined-triangle centroid of the patch), flips.",
-        "Meshes with closed-ball violations are left raw. Seconds = extraction + clean-up.",
+        "Meshes with closed-ball violations (a failed repair) are left raw.",
         "",
         "Extraction of one level's mesh from a built tree (ms): cold = first call on a freshly loaded tree",
         "(builds the half-edge structure, the candidate patch boundaries and every node's centroid), warm =",

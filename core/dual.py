@@ -38,6 +38,14 @@ order around each vertex, the level at which each is first cut, per-node face an
 counts), so a level costs operations on its own patch boundaries only. The optional clean-up
 (:func:`clean_dual`) flips edges and moves every dual vertex within its own patch.
 
+:func:`uniform_mesh` is the level mesh as ``fiedler remesh`` makes it: where a level has a few
+sporadic violations deep in the tree (e.g. two patches sharing two arcs, a patch that is
+not a disk), each patch taking part in one is merged with its sibling into their parent
+(again further up while the merged patch still takes part in one), so the dual of that
+nearly uniform antichain is a manifold with the input's Euler characteristic; the number of
+patches replaced and of vertices lost is reported. Where merging cannot help (coarse levels
+of a surface of higher genus) the plain level is kept, its violations counted.
+
 All steps are vectorised: half-edge twins from sorted edge keys; the boundary of every
 patch walked in lock-step (the next patch-boundary half-edge around each end vertex), its
 loops found by pointer doubling on that permutation and cut into arcs at the 0-cells;
@@ -1485,3 +1493,167 @@ def clean_dual(tree: FiedlerTree, mesh: DualMesh, iterations: int = 3) -> tuple[
     out = DualMesh(vertices=x, faces=tri, patch_ids=mesh.patch_ids, report=mesh.report, face_zero_cell=zc,
                    bad_patches=mesh.bad_patches)
     return out, {"flips": int(n1 + n2 + n3), "moved": int(moved), "repaired": int(repaired)}
+
+
+# ------------------------------------------------------------------ uniform meshes with repair
+@dataclass(frozen=True, eq=False)
+class UniformMesh:
+    """Result of :func:`uniform_mesh`: a level's dual mesh, repaired where the level violates the closed-ball property.
+
+    Attributes
+    ----------
+    mesh : DualMesh
+        The returned mesh (cleaned when asked and the closed-ball property holds).
+    level : int
+    level_report : ClosedBallReport
+        The plain level's closed-ball report (before any repair).
+    level_patches : int
+        Patches of the plain level.
+    repaired : bool
+        Whether ``mesh`` is the dual of a repaired (nearly uniform) antichain.
+    replaced : int
+        Patches of the level replaced by a coarser node (0 unless ``repaired``).
+    merges : int
+        Patches fewer than the level has: ``level_patches - len(mesh.patch_ids)``.
+    merged_nodes : (m,) int64
+        The coarser nodes of the repaired antichain that replace level patches (sorted).
+    bad_patches : int
+        Level patches that take part in a violation (``level_report`` is not ok iff > 0).
+    rounds : int
+        Repair rounds run (one per coarser step; 0 without a repair).
+    failed : bool
+        A repair was tried but the antichain still had violations after ``max_rounds``:
+        ``mesh`` is then the plain level's, with its violations counted.
+    clean_stats : dict | None
+        :func:`clean_dual`'s statistics when the clean-up ran.
+    """
+
+    mesh: DualMesh
+    level: int
+    level_report: ClosedBallReport
+    level_patches: int
+    repaired: bool = False
+    replaced: int = 0
+    merges: int = 0
+    merged_nodes: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    bad_patches: int = 0
+    rounds: int = 0
+    failed: bool = False
+    clean_stats: dict | None = None
+
+    def summary(self) -> str:
+        """One line describing the repair ("" when the level needed none)."""
+        if self.repaired:
+            return (f"repaired: {self.replaced} patches merged into their parents ({self.merges} vertices fewer) "
+                    f"to keep the closed-ball property")
+        if self.failed:
+            return (f"not repaired: merging the {self.bad_patches} violating patches into their parents did not "
+                    f"remove the violations; level {self.level} is left as it is")
+        return ""
+
+    def as_dict(self) -> dict:
+        """Plain dict for JSON reports."""
+        return {"level": self.level, "repaired": self.repaired, "replaced_patches": self.replaced,
+                "merges": self.merges, "merged_nodes": [int(k) for k in self.merged_nodes],
+                "level_patches": self.level_patches, "level_bad_patches": self.bad_patches,
+                "level_violations": self.level_report.violations, "rounds": self.rounds, "failed": self.failed,
+                "level_closed_ball": self.level_report.as_dict()}
+
+
+def coarsest_merged_ancestor(labels: np.ndarray, merged: np.ndarray) -> np.ndarray:
+    """Replace every label by its coarsest ancestor marked in ``merged`` (itself if none is).
+
+    Parameters
+    ----------
+    labels : (n,) int64
+        Heap labels.
+    merged : (n_nodes,) bool
+        Nodes whose whole subtree becomes one patch.
+
+    Returns
+    -------
+    (n,) int64
+    """
+    labels = np.asarray(labels, dtype=np.int64)
+    out = labels.copy()
+    if labels.size == 0:
+        return out
+    lv = level_of(labels)
+    for j in range(int(lv.max()) - 1, -1, -1):  # deep to shallow: the coarsest hit is written last
+        anc = ancestor_at(labels, j)
+        hit = (lv > j) & merged[anc]
+        out[hit] = anc[hit]
+    return out
+
+
+def uniform_mesh(tree: FiedlerTree, level: int, repair: bool = True, clean: bool = True, alpha: float = 0.0,
+                 max_rounds: int = 6) -> UniformMesh:
+    """Dual mesh of a level, with its sporadic closed-ball violations repaired by merging.
+
+    The plain level mesh (:func:`level_mesh`) is kept when the closed-ball property holds.
+    Otherwise every patch taking part in a violation (:attr:`DualMesh.bad_patches`) is
+    replaced, with its sibling (the sibling's whole subtree when it is split further), by
+    their parent, the dual of that nearly uniform antichain is built
+    (:func:`antichain_mesh`'s machinery) and checked again; patches of the new antichain that
+    still take part in a violation are merged into their own parents in turn, up to
+    ``max_rounds`` rounds. If that reaches an antichain without violations, its dual is a
+    manifold with the input's Euler characteristic and ``merges`` vertices fewer than the
+    level; if not (e.g. coarse levels of a surface of higher genus, where no nearby
+    antichain has the property), the plain level mesh is returned with its violations
+    counted and ``failed`` set. The clean-up (:func:`clean_dual`) runs only on a mesh without
+    violations.
+
+    Parameters
+    ----------
+    tree : FiedlerTree
+    level : int
+    repair : bool
+        False gives the plain level mesh, violations and all.
+    clean : bool
+        Apply :func:`clean_dual` to a mesh without violations.
+    alpha : float
+        Dual vertex positions, 0 (centroids) .. 1 (quadric points).
+    max_rounds : int
+        Merge rounds tried (each goes at most one level coarser).
+
+    Returns
+    -------
+    UniformMesh
+    """
+    level = int(level)
+    level_ids, tri, zc, report, bad = level_topology(tree, level, True)
+    mesh = _tree_mesh(tree, level_ids, tri, zc, report, bad, alpha, False)
+    result = dict(level=level, level_report=report, level_patches=int(level_ids.size),
+                  bad_patches=int(np.count_nonzero(bad)))
+    if not report.ok and repair:
+        merged = np.zeros(tree.n_nodes, dtype=bool)
+        split = np.asarray(tree.node_split)
+        face_index = np.searchsorted(level_ids, tree.labels_at(level))
+        culprits = level_ids[bad]
+        repaired = None
+        rounds = 0
+        for rounds in range(1, max(int(max_rounds), 1) + 1):
+            parents = unique_ints(culprits >> 1)
+            parents = parents[(parents >= 1) & ~merged[parents]]
+            parents = parents[split[parents]]
+            if parents.size == 0:
+                break
+            merged[parents] = True
+            mapped = coarsest_merged_ancestor(level_ids, merged)
+            patch_ids, tri, zc, rep, bad_now = antichain_topology(tree, mapped[face_index], True)
+            if rep.ok:
+                repaired = (mapped, _tree_mesh(tree, patch_ids, tri, zc, rep, bad_now, alpha, False))
+                break
+            culprits = patch_ids[bad_now]
+        if repaired is not None:
+            mapped, mesh = repaired
+            changed = mapped != level_ids
+            result.update(repaired=True, replaced=int(np.count_nonzero(changed)),
+                          merges=int(level_ids.size - mesh.patch_ids.size),
+                          merged_nodes=unique_ints(mapped[changed]), rounds=rounds)
+        else:
+            result.update(failed=True, rounds=rounds)
+    stats = None
+    if clean and mesh.report.ok:
+        mesh, stats = clean_dual(tree, mesh)
+    return UniformMesh(mesh=mesh, clean_stats=stats, **result)

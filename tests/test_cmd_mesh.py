@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -12,6 +13,7 @@ import pytest
 from fiedler.app.cli import main
 from fiedler.core import shapes
 from fiedler.core.builder import build_tree
+from fiedler.core.dual import ClosedBallReport
 from fiedler.core.mesh_io import load_mesh, save_mesh
 from fiedler.core.quality import mesh_quality
 from fiedler.core.treefile import save_tree
@@ -123,3 +125,57 @@ def test_remesh_cleans_by_default_at_alpha_zero_only(files, tmp_path, capsys):
     assert code == 0 and "raw" not in json.loads(stdout)
     code, stdout, _ = _run(capsys, "remesh", tree, "--level", 7, "--alpha", 0.5, "-o", tmp_path / "a.off", "--json")
     assert code == 0 and "raw" not in json.loads(stdout)
+
+
+@pytest.fixture(scope="module")
+def island_tree(tmp_path_factory):
+    """A tree file whose last level has a violation: one triangle deep inside leaf 33 relabelled 32."""
+    v, f = shapes.icosphere(4)
+    tree = build_tree(v, f, 5)
+    lab = np.array(tree.labels)
+    in_b = lab == 33
+    touches_other = np.zeros(len(tree.vertices), dtype=bool)
+    touches_other[tree.faces[~in_b].ravel()] = True
+    lab[np.flatnonzero(in_b & ~touches_other[tree.faces].any(axis=1))[0]] = 32
+    path = tmp_path_factory.mktemp("island") / "island.npz"
+    save_tree(path, dataclasses.replace(tree, labels=lab))
+    return path
+
+
+def test_remesh_repairs_sporadic_violations(island_tree, tmp_path, capsys):
+    out = tmp_path / "repaired.ply"
+    code, stdout, _ = _run(capsys, "remesh", island_tree, "--level", 5, "-o", out, "--json")
+    result = json.loads(stdout)
+    repair = result["closed_ball_repair"]
+    assert code == 0 and repair["repaired"] and repair["enabled"]
+    assert (repair["replaced_patches"], repair["merges"], repair["merged_nodes"]) == (2, 1, [16])
+    level = repair["level_closed_ball"]
+    assert not level["ok"] and level["non_disk_patches"] == 2 and level["closed_loops"] == 1
+    assert repair["level_violations"] == sum(level[k] for k in ClosedBallReport.VIOLATIONS)
+    assert "repaired: 2 patches merged into their parents" in repair["message"]
+    assert result["closed_ball"]["ok"] and result["manifold"] and result["nonmanifold_edges"] == 0
+    assert result["V"] == 2 ** 5 - 1 and result["euler"] == 2 and "raw" in result and "clean_skipped" not in result
+    written = load_mesh(out)
+    assert len(written.vertices) == 31 and mesh_quality(written.vertices, written.faces)["manifold"]
+    code, stdout, _ = _run(capsys, "remesh", island_tree, "--level", 5, "-o", tmp_path / "r.off")
+    assert code == 0 and "31 vertices" in stdout and "repaired: 2 patches merged into their parents" in stdout
+    assert "closed-ball property holds" in stdout
+
+
+@pytest.mark.parametrize("flag", ["--no-repair", "--strict-level"])
+def test_remesh_without_repair_keeps_the_level_and_counts_its_violations(island_tree, tmp_path, capsys, flag):
+    code, stdout, _ = _run(capsys, "remesh", island_tree, "--level", 5, flag, "-o", tmp_path / "s.off", "--json")
+    result = json.loads(stdout)
+    assert code == 0 and result["V"] == 32 and not result["closed_ball"]["ok"]
+    assert result["closed_ball"]["non_disk_patches"] == 2 and "clean_skipped" in result
+    assert not result["closed_ball_repair"]["repaired"] and not result["closed_ball_repair"]["enabled"]
+    n = result["closed_ball_repair"]["level_violations"]
+    code, stdout, _ = _run(capsys, "remesh", island_tree, "--level", 5, flag, "-o", tmp_path / "s.off")
+    assert code == 0 and f"{n} closed-ball violations" in stdout and "repaired" not in stdout
+
+
+def test_remesh_repair_without_clean_up(island_tree, tmp_path, capsys):
+    code, stdout, _ = _run(capsys, "remesh", island_tree, "--level", 5, "--no-clean", "-o", tmp_path / "n.off",
+                           "--json")
+    result = json.loads(stdout)
+    assert code == 0 and result["V"] == 31 and result["closed_ball"]["ok"] and "raw" not in result

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from functools import lru_cache
 
 import numpy as np
@@ -10,7 +11,7 @@ from scipy.spatial import cKDTree
 
 from fiedler.core import shapes
 from fiedler.core.builder import build_tree
-from fiedler.core.dual import HalfEdges, closed_ball_levels, dual_mesh, level_mesh
+from fiedler.core.dual import HalfEdges, closed_ball_levels, dual_mesh, level_mesh, uniform_mesh
 from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh_io import load_mesh
 from fiedler.core.quality import topology
@@ -449,3 +450,97 @@ def test_repair_moves_a_bad_vertex_within_its_patch_and_never_lowers_the_minimum
                                                   report=mesh.report))
     if before < 0.5:
         assert n >= 1 and after > before
+
+
+# ------------------------------------------------------------------ uniform meshes with repair
+@lru_cache(maxsize=None)
+def _fine_sphere_tree():
+    v, f = shapes.icosphere(4)
+    return build_tree(v, f, 5)
+
+
+def with_island(tree, a: int, b: int):
+    """The tree with one triangle deep inside leaf ``b`` relabelled ``a``: ``a`` gets a second piece, ``b`` a hole."""
+    lab = np.array(tree.labels)
+    in_b = lab == b
+    touches_other = np.zeros(len(tree.vertices), dtype=bool)
+    touches_other[tree.faces[~in_b].ravel()] = True
+    inside = np.flatnonzero(in_b & ~touches_other[tree.faces].any(axis=1))
+    lab[inside[0]] = a
+    return dataclasses.replace(tree, labels=lab)
+
+
+def _manifold_with_euler(mesh, euler):
+    t = topology(mesh.vertices, mesh.faces)
+    assert mesh.report.ok and t["manifold"] and t["nonmanifold_edges"] == 0, t
+    assert t["euler"] == euler
+    return t
+
+
+@pytest.mark.parametrize("a, b, merges, rounds, top", [(32, 33, 1, 1, 16), (32, 34, 3, 2, 8)])
+def test_uniform_mesh_repairs_a_violation_at_the_last_level(a, b, merges, rounds, top):
+    tree = with_island(_fine_sphere_tree(), a, b)
+    plain = level_mesh(tree, 5)
+    assert plain.report.non_disk_patches == 2 and set(plain.patch_ids[plain.bad_patches]) == {a, b}
+    for clean in (False, True):
+        u = uniform_mesh(tree, 5, clean=clean)
+        assert u.repaired and not u.failed and u.level_report == plain.report and u.bad_patches == 2
+        t = _manifold_with_euler(u.mesh, 2)
+        # siblings: one merge into the parent; cousins: their parents still hold the island, so one more round
+        assert (u.merges, u.rounds, list(u.merged_nodes)) == (merges, rounds, [top])
+        assert t["V"] == 2 ** 5 - u.merges == len(u.mesh.patch_ids)
+        assert u.replaced == merges + 1  # the level patches below ``top``
+        shift = 5 - (top.bit_length() - 1)
+        assert set(np.setdiff1d(plain.patch_ids, u.mesh.patch_ids)) == set(range(top << shift, (top + 1) << shift))
+        assert f"repaired: {u.replaced} patches merged into their parents" in u.summary()
+        assert (u.clean_stats is not None) == clean
+    strict = uniform_mesh(tree, 5, repair=False)
+    assert not strict.repaired and strict.merges == 0 and strict.mesh.report == plain.report
+    assert np.array_equal(strict.mesh.faces, plain.faces) and strict.clean_stats is None and strict.summary() == ""
+
+
+def test_uniform_mesh_without_violation_is_the_level_mesh():
+    tree = _fine_sphere_tree()
+    plain = level_mesh(tree, 5)
+    u = uniform_mesh(tree, 5, clean=False)
+    assert plain.report.ok and not u.repaired and not u.failed and (u.merges, u.replaced, u.rounds) == (0, 0, 0)
+    assert np.array_equal(u.mesh.faces, plain.faces) and np.array_equal(u.mesh.vertices, plain.vertices)
+    assert np.array_equal(u.mesh.patch_ids, plain.patch_ids) and u.summary() == ""
+    cleaned = uniform_mesh(tree, 5)
+    assert cleaned.clean_stats is not None and np.array_equal(cleaned.mesh.patch_ids, plain.patch_ids)
+    _manifold_with_euler(cleaned.mesh, 2)
+
+
+def test_uniform_mesh_keeps_the_level_where_merging_cannot_help():
+    tree = _tree("torus", 8)
+    plain = level_mesh(tree, 2)
+    assert not plain.report.ok
+    u = uniform_mesh(tree, 2, max_rounds=3)
+    assert u.failed and not u.repaired and u.merges == 0 and u.clean_stats is None
+    assert np.array_equal(u.mesh.faces, plain.faces) and u.mesh.report == plain.report
+    assert "not repaired" in u.summary()
+
+
+def test_uniform_mesh_repairs_real_trees_deep_down(shared_mesh):
+    """The bunny tree needs no repair from its first closed-ball level; an island at its deepest level is repaired."""
+    tree = _tree(str(shared_mesh("real", "bunny.off")), 9)
+    euler = topology(tree.input_vertices, tree.input_faces)["euler"]
+    levels = closed_ball_levels(tree)
+    for j in range(levels.first_good_level, tree.depth + 1):
+        assert not uniform_mesh(tree, j, clean=False).repaired
+    leaves = tree.nodes_at(9)
+    bad_tree = with_island(tree, int(leaves[0]), int(leaves[0]) ^ 1)
+    u = uniform_mesh(bad_tree, 9)
+    assert u.repaired and u.merges == 1
+    t = _manifold_with_euler(u.mesh, euler)
+    assert t["V"] == levels.reports[9].n_patches - 1
+
+
+def test_coarsest_merged_ancestor():
+    from fiedler.core.dual import coarsest_merged_ancestor
+
+    merged = np.zeros(32, dtype=bool)
+    merged[[2, 5, 13]] = True  # 13 lies below 6, which is not merged; 5 lies below 2
+    labels = np.array([8, 9, 10, 11, 12, 13, 26, 27, 7, 3, 1])
+    expected = np.array([2, 2, 2, 2, 12, 13, 13, 13, 7, 3, 1])
+    assert np.array_equal(coarsest_merged_ancestor(labels, merged), expected)

@@ -143,8 +143,10 @@ def compute_dual(tree: FiedlerTree, level: int, alpha: float = 0.0) -> DualResul
     dual = optional_module("dual")
     if dual is None or not hasattr(dual, "dual_mesh"):
         raise FiedlerError("the dual mesh is not available yet (fiedler.core.dual is missing)")
-    if hasattr(dual, "level_mesh"):
-        mesh = dual.level_mesh(tree, int(level), alpha=float(alpha), check_patches=False)
+    if hasattr(dual, "uniform_mesh"):
+        # The same mesh `fiedler remesh` writes (sporadic closed-ball violations repaired by
+        # merging), without its clean-up, which costs several times the extraction.
+        mesh = dual.uniform_mesh(tree, int(level), clean=False, alpha=float(alpha)).mesh
     else:
         labels = tree.labels_at(level)
         positions = None

@@ -113,7 +113,7 @@ def run_adaptive(args: argparse.Namespace) -> int:
         "faces": int(dual.faces.shape[0]),
         "patches_per_level": {int(j): int(n) for j, n in enumerate(np.bincount(result.levels())) if n},
         "deferred_merges": result.n_deferred, "unbalanced_merges": result.n_relaxed,
-        "quality": _quality_brief(q), "closed_ball": dual.report.as_dict() if hasattr(dual.report, "as_dict") else None,
+        "quality": _quality_brief(q), "closed_ball": dual.report.as_dict(),
     }
     if args.json:
         _print_json(summary)
@@ -227,12 +227,8 @@ def run_compare(args: argparse.Namespace) -> int:
 
 
 def _level_mesh(tree, level: int):
-    try:
-        from fiedler.core.dual import level_mesh
-    except ImportError:
-        from fiedler.core.dual import dual_mesh
+    from fiedler.core.dual import level_mesh
 
-        return dual_mesh(tree.vertices, tree.faces, tree.labels_at(level))
     return level_mesh(tree, level)
 
 

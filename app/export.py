@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fiedler.app.scene import LevelScene, optional_module
+from fiedler.app.scene import LevelScene
+from fiedler.core import mesh_io, treefile
 from fiedler.core.atomic import write_atomically as core_write_atomically
 from fiedler.core.errors import ExportError
 from fiedler.core.tree import level_of
@@ -41,9 +42,6 @@ def export_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray
                 face_data: dict[str, np.ndarray] | None = None) -> Path:
     """Save a triangle mesh (PLY/OBJ/OFF/STL by extension)."""
     _suffix(path, MESH_SUFFIXES, "a mesh")
-    mesh_io = optional_module("mesh_io")
-    if mesh_io is None:
-        raise ExportError(path, "mesh export is not available (fiedler.core.mesh_io is missing)")
     mesh_io.save_mesh(path, vertices, faces, face_data=face_data)
     return Path(path)
 
@@ -107,7 +105,4 @@ def export_wavelets(path: str | os.PathLike, scene: LevelScene) -> Path:
 
 def export_tree(path: str | os.PathLike, scene: LevelScene) -> Path:
     """Save the tree file (``.npz``, :func:`fiedler.core.treefile.save_tree`)."""
-    treefile = optional_module("treefile")
-    if treefile is None:
-        raise ExportError(path, "tree files are not available (fiedler.core.treefile is missing)")
-    return Path(treefile.save_tree(path, scene.tree) or path)
+    return treefile.save_tree(path, scene.tree)

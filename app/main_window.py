@@ -17,9 +17,10 @@ from qtpy import QtCore, QtGui, QtWidgets
 from superqt.utils import create_worker
 
 from fiedler.app import export, workers
-from fiedler.app.scene import COLOR_LABELS, COLOR_MODES, LevelScene, dual_available, optional_module
+from fiedler.app.scene import COLOR_LABELS, COLOR_MODES, LevelScene
 from fiedler.app.settings import Settings
 from fiedler.core.errors import FiedlerError
+from fiedler.resources import sample_mesh_path
 from fiedler.widgets.histogram import Histogram
 from fiedler.widgets.level_slider import LevelSlider
 from fiedler.widgets.mesh_view import MeshView
@@ -37,17 +38,9 @@ DUAL_CACHE = 24
 FOLLOW_LEVELS = 6
 
 
-def sample_input() -> tuple[str, np.ndarray | None, np.ndarray | None]:
-    """The bundled sample: (path, None, None), or a generated shape while none is bundled."""
-    try:
-        from fiedler.resources import sample_mesh_path  # type: ignore[attr-defined]
-
-        return str(sample_mesh_path()), None, None
-    except (ImportError, AttributeError, FileNotFoundError, FiedlerError):
-        from fiedler.core.shapes import ellipsoid
-
-        vertices, faces = ellipsoid(1.0, 0.75, 0.55, 4)
-        return "sample ellipsoid", vertices, faces
+def sample_input() -> str:
+    """Path of the bundled sample mesh."""
+    return str(sample_mesh_path())
 
 
 class Side:
@@ -244,7 +237,6 @@ class MainWindow(QtWidgets.QMainWindow):
         row.addWidget(self.compare_button, 1)
         row.addWidget(self.close_compare_button)
         form.addRow(row)
-        self.noise_box = box
         column.addWidget(box)
 
         # --- adaptive
@@ -270,7 +262,6 @@ class MainWindow(QtWidgets.QMainWindow):
         row.addWidget(self.adaptive_preview, 1)
         row.addWidget(self.adaptive_export)
         form.addRow(row)
-        self.adaptive_box = box
         column.addWidget(box)
         column.addStretch(1)
 
@@ -429,11 +420,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def open_sample(self) -> None:
         """Open the bundled sample mesh and build its tree."""
-        path, vertices, faces = sample_input()
-        if vertices is None:
-            self.open_mesh(path)
-        else:
-            self.set_mesh(vertices, faces, path)
+        self.open_mesh(sample_input())
 
     def set_mesh(self, vertices: np.ndarray, faces: np.ndarray, source: str, build: bool = True) -> None:
         """Make (vertices, faces) the current mesh (GUI thread)."""
@@ -669,8 +656,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # ---------------------------------------------------------------- duals
     def _schedule_duals(self) -> None:
-        if dual_available() or self.mode == "fiedler":
-            self._dual_timer.start()
+        self._dual_timer.start()
 
     def _request_fiedler(self) -> None:
         """Recompute the Fiedler vectors of the current level's patches (colour mode "fiedler")."""
@@ -706,8 +692,6 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _request_duals(self) -> None:
         self._request_fiedler()
-        if not dual_available():
-            return
         key = (self.level, self.alpha())
         for side in self._shown_sides():
             if side.adaptive is not None:
@@ -963,25 +947,14 @@ class MainWindow(QtWidgets.QMainWindow):
         has_mesh = side is not None and side.vertices is not None
         has_tree = side is not None and side.scene is not None
         self.build_button.setEnabled(has_mesh)
-        self.save_tree_action.setEnabled(has_tree and side.scene.final and optional_module("treefile") is not None)
+        self.save_tree_action.setEnabled(has_tree and side.scene.final)
         for key, action in self.export_actions.items():
             action.setEnabled(has_tree or key == "screenshot")
-        has_dual = dual_available()
-        self.dual_combo.setEnabled(has_dual)
-        self.alpha_slider.setEnabled(has_dual)
-        if not has_dual:
-            self.dual_combo.setToolTip("Not available yet: fiedler.core.dual is missing.")
-        noise_ok = optional_module("noise") is not None
-        self.compare_button.setEnabled(has_mesh and noise_ok)
+        self.compare_button.setEnabled(has_mesh)
         self.close_compare_button.setEnabled(self._comparing)
-        if not noise_ok:
-            self.noise_box.setToolTip("Not available yet: fiedler.core.noise is missing.")
-        adaptive_ok = optional_module("adaptive") is not None and has_dual
-        self.adaptive_preview.setEnabled(has_tree and adaptive_ok)
+        self.adaptive_preview.setEnabled(has_tree)
         self.adaptive_export.setEnabled(side is not None and side.adaptive is not None)
         self.export_actions["adaptive"].setEnabled(side is not None and side.adaptive is not None)
-        if not adaptive_ok:
-            self.adaptive_box.setToolTip("Not available yet: fiedler.core.adaptive is missing.")
 
     def _show_help(self) -> None:
         text = "<p>The <b>Fiedler tree</b> cuts the surface in two along the zero set of its Fiedler vector " \

@@ -8,12 +8,15 @@ only updates arrays in place. Both the window and ``fiedler render`` draw from i
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 
 import numpy as np
 
+from fiedler.core import dual, wavelets
+from fiedler.core.eigen import edge_fiedler
 from fiedler.core.errors import FiedlerError
+from fiedler.core.operators import stiffness_triplets
+from fiedler.core.quality import radius_ratio
 from fiedler.core.tree import FiedlerTree, level_of
 from fiedler.widgets.colors import node_colors
 
@@ -35,16 +38,6 @@ COLOR_LABELS = {
 }
 
 
-def optional_module(name: str):
-    """The module ``fiedler.core.<name>``, or None while it does not exist yet."""
-    try:
-        return importlib.import_module(f"fiedler.core.{name}")
-    except ModuleNotFoundError as error:
-        if error.name not in (f"fiedler.core.{name}",):
-            raise
-        return None
-
-
 def divergence_level(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """First level at which the branches of two different leaves are different nodes.
 
@@ -64,29 +57,6 @@ def divergence_level(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     x = a2 ^ b2
     top = level_of(np.maximum(x, 1))
     return np.where(x > 0, m - top, m)
-
-
-def radius_ratio(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Radius ratio ``2 r_in / r_circ`` of every triangle (1 for equilateral).
-
-    Uses :mod:`fiedler.core.quality` when it provides ``radius_ratio``.
-
-    Returns
-    -------
-    (m,) float64
-        In [0, 1]; 0 for degenerate triangles.
-    """
-    quality = optional_module("quality")
-    if quality is not None and hasattr(quality, "radius_ratio"):
-        return np.asarray(quality.radius_ratio(vertices, faces), dtype=np.float64)
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    a = np.linalg.norm(v[f[:, 1]] - v[f[:, 2]], axis=1)
-    b = np.linalg.norm(v[f[:, 2]] - v[f[:, 0]], axis=1)
-    c = np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1)
-    num = (b + c - a) * (c + a - b) * (a + b - c)
-    den = a * b * c
-    return np.clip(np.divide(num, den, out=np.zeros_like(den), where=den > 0), 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -128,32 +98,15 @@ class DualResult:
         }
 
 
-def dual_available() -> bool:
-    """Whether :mod:`fiedler.core.dual` has landed."""
-    dual = optional_module("dual")
-    return dual is not None and hasattr(dual, "dual_mesh")
-
-
 def compute_dual(tree: FiedlerTree, level: int, alpha: float = 0.0) -> DualResult:
     """The dual mesh of ``tree`` at ``level`` (worker-safe: numpy only).
 
     ``alpha`` moves each dual vertex from the patch's centre of mass (0) towards its
-    quadric-error vertex (1) when :mod:`fiedler.core.embedding` provides the positions.
+    quadric-error vertex (1).
     """
-    dual = optional_module("dual")
-    if dual is None or not hasattr(dual, "dual_mesh"):
-        raise FiedlerError("the dual mesh is not available yet (fiedler.core.dual is missing)")
-    if hasattr(dual, "uniform_mesh"):
-        # The same mesh `fiedler remesh` writes (sporadic closed-ball violations repaired by
-        # merging), without its clean-up, which costs several times the extraction.
-        mesh = dual.uniform_mesh(tree, int(level), clean=False, alpha=float(alpha)).mesh
-    else:
-        labels = tree.labels_at(level)
-        positions = None
-        embedding = optional_module("embedding")
-        if alpha > 0 and embedding is not None:
-            positions = embedding.patch_positions(tree.vertices, tree.faces, labels, alpha=alpha)
-        mesh = dual.dual_mesh(tree.vertices, tree.faces, labels, positions=positions)
+    # The same mesh `fiedler remesh` writes (sporadic closed-ball violations repaired by
+    # merging), without its clean-up, which costs several times the extraction.
+    mesh = dual.uniform_mesh(tree, int(level), clean=False, alpha=float(alpha)).mesh
     return dual_result(mesh, level, alpha)
 
 
@@ -161,12 +114,11 @@ def dual_result(mesh, level: int, alpha: float = 0.0) -> DualResult:
     """A :class:`DualResult` from a :class:`fiedler.core.dual.DualMesh`."""
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
-    report = getattr(mesh, "report", None)
-    violations = int(getattr(report, "violations", 0) or 0)
     return DualResult(
         level=int(level), alpha=float(alpha), vertices=vertices, faces=faces,
         patch_ids=np.asarray(mesh.patch_ids, dtype=np.int64),
-        quality=radius_ratio(vertices, faces) if faces.size else np.zeros(0), violations=violations,
+        quality=radius_ratio(vertices, faces) if faces.size else np.zeros(0),
+        violations=int(mesh.report.violations),
     )
 
 
@@ -183,9 +135,6 @@ def patch_fiedler_values(tree: FiedlerTree, level: int, seed: int = 0) -> np.nda
         Mean of the three corner values on every refined triangle, in [-1, 1]; NaN on the
         triangles of patches that are not split.
     """
-    from fiedler.core.eigen import edge_fiedler
-    from fiedler.core.operators import stiffness_triplets
-
     V = np.asarray(tree.vertices, dtype=np.float64)
     labels = tree.labels_at(level)
     out = np.full(labels.shape[0], np.nan)
@@ -334,9 +283,6 @@ class LevelScene:
     def coefficients(self):
         """Haar coefficients of the normals (:func:`fiedler.core.wavelets.normal_analysis`)."""
         if self._coefficients is None:
-            wavelets = optional_module("wavelets")
-            if wavelets is None:
-                raise FiedlerError("wavelet coefficients are not available (fiedler.core.wavelets is missing)")
             self._coefficients = wavelets.normal_analysis(self.tree)
             self._feature = np.asarray(wavelets.feature_measure(self._coefficients), dtype=np.float64)
         return self._coefficients

@@ -14,22 +14,20 @@ from pathlib import Path
 
 import numpy as np
 
-from fiedler.app.scene import DualResult, LevelScene, compute_dual, dual_result, optional_module
-from fiedler.core.errors import FiedlerError
+from fiedler.app.scene import DualResult, LevelScene, compute_dual, dual_result
+from fiedler.core import adaptive, builder, mesh_io, noise, treefile
 
 #: The generator used to build trees; tests may replace it (same contract as
 #: ``fiedler.core.builder.iter_build``). None means the core builder.
 ITER_BUILD: Callable | None = None
 
+#: Extensions of tree files; every other file is opened as a mesh.
+TREE_SUFFIXES = (".ftree", ".npz")
+
 
 def iter_build_function() -> Callable:
     """The tree builder generator in use."""
-    if ITER_BUILD is not None:
-        return ITER_BUILD
-    builder = optional_module("builder")
-    if builder is None:
-        raise FiedlerError("the tree builder is not available (fiedler.core.builder is missing)")
-    return builder.iter_build
+    return ITER_BUILD if ITER_BUILD is not None else builder.iter_build
 
 
 @dataclass(frozen=True)
@@ -54,10 +52,9 @@ def build_job(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 
             except StopIteration as stop:
                 tree = stop.value
                 break
-            snapshot = getattr(step, "tree", None)
             scene = None
-            if snapshot is not None:
-                scene = LevelScene(snapshot, built_levels=int(step.level) + 1, final=False)
+            if step.tree is not None:
+                scene = LevelScene(step.tree, built_levels=int(step.level) + 1, final=False)
             yield BuildStep(int(step.level), int(step.nodes_done), int(step.nodes_total),
                             float(step.fraction), scene)
     finally:
@@ -77,19 +74,13 @@ class LoadedInput:
 
 def load_mesh_job(path: str) -> LoadedInput:
     """Read a mesh with :func:`fiedler.core.mesh_io.load_mesh` (raises MeshError)."""
-    mesh_io = optional_module("mesh_io")
-    if mesh_io is None:
-        raise FiedlerError("loading meshes is not available (fiedler.core.mesh_io is missing)")
     mesh = mesh_io.load_mesh(path)
     return LoadedInput(str(path), np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64),
-                       tuple(getattr(mesh, "repairs", ()) or ()))
+                       tuple(mesh.repairs))
 
 
 def load_tree_job(path: str) -> LevelScene:
     """Read a tree file (raises TreeFileError) and prepare its scene."""
-    treefile = optional_module("treefile")
-    if treefile is None:
-        raise FiedlerError("tree files are not available (fiedler.core.treefile is missing)")
     return LevelScene(treefile.load_tree(path), final=True)
 
 
@@ -105,9 +96,6 @@ def fiedler_job(scene: LevelScene, level: int) -> np.ndarray:
 
 def noise_job(vertices: np.ndarray, faces: np.ndarray, amount: float, region: str, seed: int) -> np.ndarray:
     """Noisy copy of the vertices (:func:`fiedler.core.noise.add_noise`)."""
-    noise = optional_module("noise")
-    if noise is None:
-        raise FiedlerError("noise is not available (fiedler.core.noise is missing)")
     return np.asarray(noise.add_noise(vertices, faces, amount, region=region, seed=seed), dtype=np.float64)
 
 
@@ -123,9 +111,6 @@ class AdaptiveOutput:
 
 def adaptive_job(scene: LevelScene, n_vertices: int, by: str) -> AdaptiveOutput:
     """Feature- or quadric-driven adaptive mesh (:func:`fiedler.core.adaptive.adaptive_mesh`)."""
-    adaptive = optional_module("adaptive")
-    if adaptive is None:
-        raise FiedlerError("adaptive meshing is not available (fiedler.core.adaptive is missing)")
     result, mesh = adaptive.adaptive_mesh(scene.tree, int(n_vertices), by=by)
     return AdaptiveOutput(dual_result(mesh, level=-1), np.asarray(result.face_patch), by, int(n_vertices))
 
@@ -137,9 +122,4 @@ def export_job(func: Callable, *args) -> str:
 
 def file_kind(path: str | Path) -> str:
     """"tree" for tree files, "mesh" for mesh files (by extension)."""
-    suffix = Path(path).suffix.lower()
-    treefile = optional_module("treefile")
-    tree_suffixes = tuple(getattr(treefile, "SUFFIXES", ())) or (".ftree", ".npz")
-    if suffix in tree_suffixes or (treefile is not None and suffix == getattr(treefile, "SUFFIX", None)):
-        return "tree"
-    return "mesh"
+    return "tree" if Path(path).suffix.lower() in TREE_SUFFIXES else "mesh"

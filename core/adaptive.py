@@ -318,14 +318,11 @@ def _heap_key(value: float) -> float:
     return float(value) if np.isfinite(value) else float("inf")
 
 
-def tree_quadric_keys(tree: FiedlerTree, structure: PatchStructure | None = None) -> np.ndarray:
-    """Quadric merge keys: the meshing helper's (:func:`fiedler.core.decimate.merge_keys`,
-    the error at each node's quadric point made monotone up the tree) when that module
-    is installed, else :func:`quadric_keys`."""
-    try:
-        from fiedler.core.decimate import merge_keys
-    except ImportError:
-        return quadric_keys(tree, structure)
+def tree_quadric_keys(tree: FiedlerTree) -> np.ndarray:
+    """Quadric merge keys of :func:`fiedler.core.decimate.merge_keys` (the error at each
+    node's quadric point, made monotone up the tree), as used by ``fiedler decimate``."""
+    from fiedler.core.decimate import merge_keys
+
     return np.asarray(merge_keys(tree), dtype=np.float64)
 
 
@@ -339,10 +336,6 @@ def adaptive_mesh(tree: FiedlerTree, n_vertices: int, by: str = "feature", balan
     """
     key = tree_quadric_keys(tree) if by == "quadric" else None
     result = adaptive_patches(tree, n_vertices, by=by, key=key, balance=balance, min_level=min_level)
-    try:
-        from fiedler.core.dual import antichain_mesh
-    except ImportError:
-        from fiedler.core.dual import dual_mesh
+    from fiedler.core.dual import antichain_mesh
 
-        return result, dual_mesh(tree.vertices, tree.faces, result.face_patch)
     return result, antichain_mesh(tree, result.face_patch)

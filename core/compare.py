@@ -351,14 +351,9 @@ def measure_mesh(vertices: np.ndarray, faces: np.ndarray, clean_vertices: np.nda
 
 def fiedler_level_mesh(tree: FiedlerTree, level: int) -> tuple[np.ndarray, np.ndarray]:
     """Vertices and faces of the uniform dual mesh of ``tree`` at ``level``."""
-    try:
-        from fiedler.core.dual import level_mesh
-    except ImportError:
-        from fiedler.core.dual import dual_mesh
+    from fiedler.core.dual import level_mesh
 
-        dual = dual_mesh(tree.vertices, tree.faces, tree.labels_at(level))
-    else:
-        dual = level_mesh(tree, level)
+    dual = level_mesh(tree, level)
     return dual.vertices, dual.faces
 
 

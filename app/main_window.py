@@ -775,6 +775,8 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         info = side.scene.patch_info(face, self.level)
         self.patch_info.show_info(info, "Noisy" if key == "noisy" else "")
+        side.view.renderer.set_picked_face(face)
+        side.view.render()
         self.statusBar().showMessage(f"Patch {info['id']} at level {info['level']}: area {info['area']:.4g}", 5000)
 
     # ---------------------------------------------------------------- teaching mode

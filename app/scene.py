@@ -245,6 +245,20 @@ class LevelScene:
         count = int(np.searchsorted(self._edge_level, level, side="right"))
         return self._edges[:count]
 
+    def patch_outline(self, level: int, face: int) -> np.ndarray:
+        """(k, 2) int64: the boundary edges of the patch of ``level`` that holds triangle ``face``."""
+        labels = self.labels(level)
+        tri = self.faces[labels == labels[face]]
+        edges = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
+        key = edges[:, 0] * np.int64(self.vertices.shape[0]) + edges[:, 1]
+        order = np.argsort(key)
+        ks = key[order]
+        single = np.ones(len(ks), dtype=bool)
+        same = ks[1:] == ks[:-1]
+        single[1:] &= ~same
+        single[:-1] &= ~same
+        return edges[order[single]]
+
     def newest_edges(self, level: int) -> np.ndarray:
         """(k, 2) int64: the nodal lines cut when going from ``level - 1`` to ``level``."""
         level = self.clamp(level)

@@ -22,6 +22,7 @@ DUAL_MODES = {
 }
 LINE_COLOR = (0.08, 0.08, 0.1)
 NEW_LINE_COLOR = (1.0, 0.95, 0.2)
+PICK_COLOR = (1.0, 1.0, 1.0)
 DUAL_EDGE_COLOR = (0.1, 0.2, 0.45)
 
 
@@ -78,6 +79,9 @@ class SceneRenderer:
         self.lines_actor = None
         self.new_lines: pv.PolyData | None = None
         self.new_lines_actor = None
+        self.picked_face: int | None = None
+        self.picked_lines: pv.PolyData | None = None
+        self.picked_actor = None
         self.dual_actor = None
         self._rgb = None
         self._bar = vtk.vtkScalarBarActor()
@@ -101,12 +105,13 @@ class SceneRenderer:
     # ------------------------------------------------------------------ set up
     def clear(self) -> None:
         """Remove every actor of the current tree."""
-        for name in ("surface", "nodal", "nodal-new", "dual"):
+        for name in ("surface", "nodal", "nodal-new", "picked", "dual"):
             self.plotter.remove_actor(name, render=False)
         self.scene = None
         self.dual = None
-        self.surface = self.lines = self.new_lines = None
-        self.surface_actor = self.lines_actor = self.new_lines_actor = self.dual_actor = None
+        self.picked_face = None
+        self.surface = self.lines = self.new_lines = self.picked_lines = None
+        self.surface_actor = self.lines_actor = self.new_lines_actor = self.picked_actor = self.dual_actor = None
         self._bar.VisibilityOff()
 
     def set_scene(self, scene, level: int | None = None, reset_camera: bool = True) -> None:
@@ -140,6 +145,11 @@ class SceneRenderer:
             self.new_lines, color=NEW_LINE_COLOR, line_width=5, name="nodal-new", reset_camera=False,
             render=False, pickable=False, lighting=False,
         )
+        self.picked_lines = _line_mesh(scene.vertices)
+        self.picked_actor = self.plotter.add_mesh(
+            self.picked_lines, color=PICK_COLOR, line_width=4, name="picked", reset_camera=False,
+            render=False, pickable=False, lighting=False,
+        )
         self.update()
         if reset_camera and not keep_camera:
             self.default_camera()
@@ -171,6 +181,11 @@ class SceneRenderer:
 
     def set_lines_visible(self, visible: bool) -> None:
         self.show_lines = bool(visible)
+        self.update()
+
+    def set_picked_face(self, face: int | None) -> None:
+        """Outline the patch that holds refined triangle ``face`` (at every level shown); None clears."""
+        self.picked_face = None if face is None or face < 0 else int(face)
         self.update()
 
     def set_dual_mode(self, mode: str) -> None:
@@ -258,6 +273,11 @@ class SceneRenderer:
         self.new_lines.lines = _lines_array(newest if show_lines else np.zeros((0, 2), np.int64))
         self.lines_actor.SetVisibility(show_lines and edges.size > 0)
         self.new_lines_actor.SetVisibility(show_lines and newest.size > 0)
+        outline = np.zeros((0, 2), np.int64)
+        if self.picked_face is not None and self.picked_face < scene.faces.shape[0]:
+            outline = scene.patch_outline(level, self.picked_face)
+        self.picked_lines.lines = _lines_array(outline)
+        self.picked_actor.SetVisibility(outline.size > 0)
         if self.dual_actor is not None:
             visible = current and dual_mode != "hidden"
             self.dual_actor.SetVisibility(visible)

@@ -163,6 +163,15 @@ def test_picking_shows_patch(qtbot, built):
     assert info["id"] == scene.labels(3)[face]
     assert info["level"] == 3
     assert info["area"] == pytest.approx(float(scene.tree.node_area[info["id"]]))
+    # The picked patch is outlined, and the outline follows the level.
+    renderer = view.renderer
+    outline = renderer.picked_lines.lines.reshape(-1, 3)[:, 1:]
+    assert renderer.picked_actor.GetVisibility() and len(outline) > 0
+    inside = set(np.unique(scene.faces[scene.labels(3) == info["id"]]))
+    assert set(np.unique(outline)) <= inside
+    built.slider.set_value(1)
+    coarse = renderer.picked_lines.lines.reshape(-1, 3)[:, 1:]
+    assert set(np.unique(coarse)) <= set(np.unique(scene.faces[scene.labels(1) == scene.labels(1)[face]]))
 
 
 def test_play_steps_through_levels(qtbot, built):

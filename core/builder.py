@@ -63,7 +63,8 @@ class Progress:
     elapsed : float
         Seconds since the build started.
     tree : FiedlerTree or None
-        After each finished level: the tree of the levels done so far.
+        After each finished level: the tree of the levels done so far (when the
+        build was asked for snapshots).
     """
 
     level: int
@@ -100,7 +101,7 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
     -------
     FiedlerTree
     """
-    gen = iter_build(vertices, faces, levels, seed=seed, source=source)
+    gen = iter_build(vertices, faces, levels, seed=seed, source=source, snapshots=False)
     try:
         while True:
             step = next(gen)
@@ -114,8 +115,12 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
 
 
 def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
-               source: str = "") -> Generator[Progress, None, FiedlerTree]:
-    """Generator form of :func:`build_tree`: yields progress, returns the tree."""
+               source: str = "", snapshots: bool = True) -> Generator[Progress, None, FiedlerTree]:
+    """Generator form of :func:`build_tree`: yields progress, returns the tree.
+
+    With ``snapshots`` (the default) the progress of every finished level carries the
+    tree of the levels done so far (a copy of the refined mesh each time).
+    """
     V = np.ascontiguousarray(vertices, dtype=np.float64)
     F = np.ascontiguousarray(faces, dtype=np.int64)
     _check_input(V, F, levels)
@@ -139,7 +144,7 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
         state.level_seconds[level] = time.perf_counter() - t0
         done_work += 2.0 ** (0.35 * level)
         yield Progress(level, n_total, n_total, done_work / total_work, "level done",
-                       time.perf_counter() - start, tree=state.snapshot(level + 1))
+                       time.perf_counter() - start, tree=state.snapshot(level + 1) if snapshots else None)
     return state.snapshot(levels)
 
 

@@ -29,6 +29,7 @@ from scipy.sparse import coo_matrix
 
 from fiedler.core.arrays import unique_ints
 from fiedler.core.errors import FiedlerError
+from fiedler.core.operators import face_areas
 from fiedler.core.tree import FiedlerTree, ancestor_at, level_of
 
 __all__ = [
@@ -246,7 +247,7 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, n_samples: int, seed
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     rng = np.random.default_rng(seed)
-    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    area = face_areas(v, f)
     if n_samples <= 0 or area.sum() <= 0:
         return v.copy()
     tri = rng.choice(f.shape[0], size=n_samples, p=area / area.sum())

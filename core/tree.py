@@ -187,9 +187,9 @@ class FiedlerTree:
 
     def face_areas(self) -> np.ndarray:
         """Area of every refined triangle, (nf,) float64."""
-        v = self.vertices
-        f = self.faces
-        return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+        from fiedler.core.operators import face_areas
+
+        return face_areas(self.vertices, self.faces)
 
     @property
     def input_vertices(self) -> np.ndarray:

@@ -198,11 +198,9 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     -------
     (nf, 3) float64
     """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+    from fiedler.core.embedding import face_areas_normals
+
+    return face_areas_normals(vertices, faces)[1]
 
 
 def _leaf_means(tree: FiedlerTree, face_values: np.ndarray, structure: PatchStructure) -> np.ndarray:

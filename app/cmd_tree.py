@@ -67,8 +67,13 @@ def check_output_folder(path: str) -> None:
 
 
 def peak_rss_mb() -> float:
-    """Peak resident memory of this process so far, in MiB."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    """Peak resident memory of this process so far plus that of its helper process, in MiB.
+
+    The sum bounds the two processes' peak together from above (their peaks need not coincide).
+    """
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    helper = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return (own + helper) / 1024.0
 
 
 def _build(args: argparse.Namespace) -> int:

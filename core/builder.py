@@ -34,10 +34,11 @@ from scipy.sparse.csgraph import connected_components
 from threadpoolctl import ThreadpoolController
 
 from fiedler.core.cut import cut_mesh
-from fiedler.core.eigen import edge_fiedler
+from fiedler.core.eigen import SPLIT_MIN_ROWS, halved_fiedler
 from fiedler.core.errors import BuildCancelled, FiedlerError
 from fiedler.core.operators import corner_cotangents, stiffness_triplets
 from fiedler.core.tree import FiedlerTree, SplitKind, StopReason
+from fiedler.core.worker import SolveWorker
 
 MIN_FACES = 2
 NEAR_ZERO = 0.05
@@ -129,23 +130,29 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
     # machine, slows them by an order of magnitude. Limited during each step only.
     blas = ThreadpoolController()
     state = _State(V, F, levels, seed, source)
-    total_work = float(sum(2.0 ** (0.35 * j) for j in range(levels))) or 1.0
-    done_work = 0.0
-    for level in range(levels):
-        t0 = time.perf_counter()
-        candidates = state.candidates(level)
-        n_total = len(candidates)
-        yield Progress(level, 0, n_total, done_work / total_work, "solve", time.perf_counter() - start)
-        with blas.limit(limits=1, user_api="blas"):
-            plan = state.solve(level, candidates)
-        yield Progress(level, plan.n_solved, n_total, (done_work + 0.6 * 2.0 ** (0.35 * level)) / total_work,
-                       "cut", time.perf_counter() - start)
-        state.cut(level, plan)
-        state.level_seconds[level] = time.perf_counter() - t0
-        done_work += 2.0 ** (0.35 * level)
-        yield Progress(level, n_total, n_total, done_work / total_work, "level done",
-                       time.perf_counter() - start, tree=state.snapshot(level + 1) if snapshots else None)
-    return state.snapshot(levels)
+    # A helper process takes half of every big level's solves (same results without it).
+    state.worker = SolveWorker.start() if levels >= 2 and len(V) >= SPLIT_MIN_ROWS // 2 else None
+    try:
+        total_work = float(sum(2.0 ** (0.35 * j) for j in range(levels))) or 1.0
+        done_work = 0.0
+        for level in range(levels):
+            t0 = time.perf_counter()
+            candidates = state.candidates(level)
+            n_total = len(candidates)
+            yield Progress(level, 0, n_total, done_work / total_work, "solve", time.perf_counter() - start)
+            with blas.limit(limits=1, user_api="blas"):
+                plan = state.solve(level, candidates)
+            yield Progress(level, plan.n_solved, n_total, (done_work + 0.6 * 2.0 ** (0.35 * level)) / total_work,
+                           "cut", time.perf_counter() - start)
+            state.cut(level, plan)
+            state.level_seconds[level] = time.perf_counter() - t0
+            done_work += 2.0 ** (0.35 * level)
+            yield Progress(level, n_total, n_total, done_work / total_work, "level done",
+                           time.perf_counter() - start, tree=state.snapshot(level + 1) if snapshots else None)
+        return state.snapshot(levels)
+    finally:
+        if state.worker is not None:
+            state.worker.close()
 
 
 def _check_input(V: np.ndarray, F: np.ndarray, levels: int) -> None:
@@ -182,6 +189,7 @@ class _State:
         self.levels = int(levels)
         self.seed = int(seed)
         self.source = source
+        self.worker: SolveWorker | None = None
         self.labels = np.ones(len(F), dtype=np.int64)
         n = 1 << (self.levels + 1)
         self.area = np.zeros(n)
@@ -240,7 +248,8 @@ class _State:
             er, ec, ew, corner_mass = stiffness_triplets(self.V, Fa, corner_rows=rows,
                                                          cotangents=(self.face_cot[act], self.face_area[act]))
             mass = np.bincount(rows.ravel(), weights=np.repeat(corner_mass, 3), minlength=len(ukey))
-            sol = edge_fiedler(er, ec, ew, mass, ptr, self.V[vertex], seed=self.seed + 7919 * level)
+            sol = halved_fiedler(er, ec, ew, mass, ptr, self.V[vertex], seed=self.seed + 7919 * level,
+                                 worker=self.worker)
             labels_b = block_label[starts]
             self.eigenvalue[labels_b] = sol.eigenvalues
             values = sol.vectors.copy()

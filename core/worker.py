@@ -1,0 +1,195 @@
+"""A helper process that takes half of the solves of every level.
+
+The Fiedler vectors of one level are independent per patch, and the dense LAPACK
+calls that dominate the deep levels hold Python's GIL, so threads cannot share
+them out; a second process can. :class:`SolveWorker` starts
+``python -m fiedler.core.worker``, which imports the solver and then answers
+requests read from its standard input: a length-prefixed pickle of the name of a
+whitelisted core function and its keyword arguments (numpy arrays), answered by
+the pickled result on standard output.
+
+Nothing depends on the helper being there: when it cannot be started, or dies,
+the caller does the same computation itself, with the same inputs, so the
+results are bit for bit the same either way.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import struct
+import subprocess
+import sys
+import threading
+from collections.abc import Callable
+from typing import Any
+
+_HEADER = struct.Struct("<Q")
+_READY = "ready"
+
+
+class WorkerFailed(RuntimeError):
+    """The helper process died or answered with an error; do the work locally."""
+
+
+def _functions() -> dict[str, Callable[..., Any]]:
+    from fiedler.core.eigen import edge_fiedler
+
+    return {"edge_fiedler": edge_fiedler}
+
+
+def _write(stream, obj: object) -> None:
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    stream.write(_HEADER.pack(len(data)))
+    stream.write(data)
+    stream.flush()
+
+
+def _read(stream) -> object:
+    head = stream.read(_HEADER.size)
+    if len(head) < _HEADER.size:
+        raise EOFError("the helper process closed its pipe")
+    (size,) = _HEADER.unpack(head)
+    data = stream.read(size)
+    if len(data) < size:
+        raise EOFError("the helper process closed its pipe")
+    return pickle.loads(data)
+
+
+class _Pending:
+    """The answer to one request, read by a thread while the caller works."""
+
+    def __init__(self, worker: SolveWorker) -> None:
+        self._worker = worker
+        self._value: object = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._receive, daemon=True)
+        self._thread.start()
+
+    def _receive(self) -> None:
+        try:
+            status, value = self._worker._receive()
+            if status != "ok":
+                raise WorkerFailed(str(value))
+            self._value = value
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller
+            self._error = exc
+
+    def result(self) -> object:
+        """Wait for the answer; raises :class:`WorkerFailed` if there is none."""
+        self._thread.join()
+        if self._error is not None:
+            self._worker.close(kill=True)
+            raise WorkerFailed(str(self._error)) from self._error
+        return self._value
+
+
+class SolveWorker:
+    """One helper process; start it with :meth:`start`, stop it with :meth:`close`.
+
+    Requests are answered one at a time, in order.
+    """
+
+    def __init__(self, process: subprocess.Popen) -> None:
+        self._process = process
+        self._ready = False
+        self._lock = threading.Lock()
+
+    @classmethod
+    def start(cls) -> SolveWorker | None:
+        """Start a helper, or return None where processes are unavailable or disabled.
+
+        ``FIEDLER_WORKERS=0`` in the environment disables the helper.
+        """
+        if os.environ.get("FIEDLER_WORKERS", "1").strip() == "0":
+            return None
+        env = dict(os.environ)
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            env[var] = "1"
+        try:
+            process = subprocess.Popen([sys.executable, "-m", "fiedler.core.worker"], stdin=subprocess.PIPE,
+                                       stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env)
+        except OSError:
+            return None
+        return cls(process)
+
+    @property
+    def alive(self) -> bool:
+        """Whether the process is still running."""
+        return self._process.poll() is None
+
+    def submit(self, name: str, **kwargs: object) -> _Pending:
+        """Send one request; the returned object's ``result()`` waits for the answer.
+
+        Raises :class:`WorkerFailed` when the request cannot be sent.
+        """
+        try:
+            if not self._ready:
+                with self._lock:
+                    if _read(self._process.stdout) != _READY:
+                        raise WorkerFailed("the helper process did not start")
+                    self._ready = True
+            _write(self._process.stdin, (name, kwargs))
+        except (OSError, ValueError, EOFError, pickle.PickleError) as exc:
+            self.close(kill=True)
+            raise WorkerFailed(str(exc)) from exc
+        return _Pending(self)
+
+    def _receive(self) -> tuple[str, object]:
+        with self._lock:
+            answer = _read(self._process.stdout)
+        return answer  # type: ignore[return-value]
+
+    def close(self, kill: bool = False) -> None:
+        """Stop the process (idempotent); ``kill`` does not wait for it to finish a request."""
+        process = self._process
+        if process.poll() is None:
+            try:
+                if kill:
+                    raise OSError
+                process.stdin.close()
+                process.wait(timeout=2)
+            except (OSError, subprocess.TimeoutExpired):
+                process.kill()
+                process.wait()
+        for stream in (process.stdin, process.stdout):
+            try:
+                stream.close()
+            except OSError:
+                pass
+
+    def __enter__(self) -> SolveWorker:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            if self._process.poll() is None:
+                self._process.kill()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
+
+
+def serve() -> None:
+    """The helper's loop: answer requests until standard input closes."""
+    requests = sys.stdin.buffer
+    answers = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
+    # Anything printed by accident must not corrupt the answers.
+    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
+    functions = _functions()
+    _write(answers, _READY)
+    while True:
+        try:
+            name, kwargs = _read(requests)
+        except EOFError:
+            return
+        try:
+            _write(answers, ("ok", functions[name](**kwargs)))
+        except Exception as exc:  # noqa: BLE001 - reported to the caller, who redoes the work
+            _write(answers, ("error", f"{type(exc).__name__}: {exc}"))
+
+
+if __name__ == "__main__":
+    serve()

@@ -33,6 +33,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from threadpoolctl import ThreadpoolController
 
+from fiedler.core.arrays import unique_ints
 from fiedler.core.cut import cut_mesh
 from fiedler.core.eigen import SPLIT_MIN_ROWS, halved_fiedler
 from fiedler.core.errors import BuildCancelled, FiedlerError
@@ -239,7 +240,7 @@ class _State:
             pa = labels[act]
             nv = len(self.V)
             key = pa[:, None] * nv + Fa
-            ukey, rows = np.unique(key.ravel(), return_inverse=True)
+            ukey, rows = unique_ints(key, return_inverse=True)
             rows = rows.reshape(-1, 3)
             block_label = ukey // nv
             vertex = ukey % nv
@@ -392,7 +393,7 @@ def _face_pairs(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     a = F.ravel()
     b = F[:, [1, 2, 0]].ravel()
     key = np.minimum(a, b) * n + np.maximum(a, b)
-    order = np.argsort(key)
+    order = np.argsort(key, kind="stable")  # faster than the default on these partly ordered keys
     ks = key[order]
     same = np.flatnonzero(ks[1:] == ks[:-1])
     return order[same] // 3, order[same + 1] // 3

@@ -121,7 +121,7 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
     flagged[p_hi] = True
     maybe = np.flatnonzero(flagged[faces].sum(axis=1) >= 2)
     split_keys = unique_ints(p_lo * nv + p_hi)
-    hit = np.isin(_edge_keys(faces[maybe], nv), split_keys).any(axis=1)
+    hit = _contains(split_keys, _edge_keys(faces[maybe], nv)).any(axis=1)
     sub = maybe[hit]
     touched = np.zeros(nf, dtype=bool)
     touched[sub] = True
@@ -175,6 +175,12 @@ def _edge_keys(faces: np.ndarray, n: int) -> np.ndarray:
     return np.minimum(a, b) * n + np.maximum(a, b)
 
 
+def _contains(sorted_keys: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """Whether each of ``keys`` is in the sorted, non-empty array ``sorted_keys`` (same shape as ``keys``)."""
+    idx = np.minimum(np.searchsorted(sorted_keys, keys), len(sorted_keys) - 1)
+    return sorted_keys[idx] == keys
+
+
 def _corner_value(pf: np.ndarray, pvals: np.ndarray, vertex: np.ndarray) -> np.ndarray:
     """Value of the parent triangle's function at one of its corners (given by vertex id)."""
     match = pf == vertex[:, None]
@@ -187,7 +193,10 @@ def _split_round(F: np.ndarray, parent: np.ndarray, pu: np.ndarray, pw: np.ndarr
     pkey = pu * n + pw
     order = np.lexsort((ps, pkey))
     pu, pw, ps, pv, pkey = pu[order], pw[order], ps[order], pv[order], pkey[order]
-    ukeys, first = np.unique(pkey, return_index=True)
+    start = np.ones(len(pkey), dtype=bool)
+    start[1:] = pkey[1:] != pkey[:-1]
+    first = np.flatnonzero(start)
+    ukeys = pkey[first]
     # A fixed pseudo-random priority per edge decides which edge a triangle splits first.
     prio = (ukeys * np.int64(2654435761)) % np.int64(2147483647)
 

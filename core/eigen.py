@@ -183,7 +183,7 @@ def halved_fiedler(rows: np.ndarray, cols: np.ndarray, weights: np.ndarray, mass
     second = dict(rows=rows[upper] - cut, cols=cols[upper] - cut, weights=weights[upper], mass=mass[cut:],
                   ptr=ptr[b:] - cut, points=points[cut:], seed=seed + 1, **options)
     pending = None
-    if worker is not None and worker.alive:
+    if worker is not None and worker.ready:
         try:
             pending = worker.submit("edge_fiedler", **second)
         except WorkerFailed:

@@ -92,8 +92,20 @@ class SolveWorker:
 
     def __init__(self, process: subprocess.Popen) -> None:
         self._process = process
-        self._ready = False
         self._lock = threading.Lock()
+        self._ready = threading.Event()
+        self._settled = threading.Event()
+        threading.Thread(target=self._wait_ready, daemon=True).start()
+
+    def _wait_ready(self) -> None:
+        try:
+            with self._lock:
+                if _read(self._process.stdout) == _READY:
+                    self._ready.set()
+        except (OSError, ValueError, EOFError, pickle.PickleError):
+            pass
+        finally:
+            self._settled.set()
 
     @classmethod
     def start(cls) -> SolveWorker | None:
@@ -118,17 +130,26 @@ class SolveWorker:
         """Whether the process is still running."""
         return self._process.poll() is None
 
+    @property
+    def ready(self) -> bool:
+        """Whether the process has started and can take a request without a wait."""
+        return self._ready.is_set() and self.alive
+
+    def wait_ready(self, timeout: float | None = None) -> bool:
+        """Wait until the process is ready (or ``timeout`` seconds); returns :attr:`ready`."""
+        self._settled.wait(timeout)
+        return self.ready
+
     def submit(self, name: str, **kwargs: object) -> _Pending:
         """Send one request; the returned object's ``result()`` waits for the answer.
 
-        Raises :class:`WorkerFailed` when the request cannot be sent.
+        Raises :class:`WorkerFailed` when the request cannot be sent, or when the
+        process is not ready yet (still importing): the caller does the work itself
+        rather than wait.
         """
+        if not self._ready.is_set():
+            raise WorkerFailed("the helper process is not ready")
         try:
-            if not self._ready:
-                with self._lock:
-                    if _read(self._process.stdout) != _READY:
-                        raise WorkerFailed("the helper process did not start")
-                    self._ready = True
             _write(self._process.stdin, (name, kwargs))
         except (OSError, ValueError, EOFError, pickle.PickleError) as exc:
             self.close(kill=True)

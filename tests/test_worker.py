@@ -38,6 +38,7 @@ def worker():
     w = SolveWorker.start()
     if w is None:
         pytest.skip("helper processes are disabled here (FIEDLER_WORKERS=0)")
+    assert w.wait_ready(60), "the helper process did not start"
     yield w
     w.close()
 
@@ -46,7 +47,7 @@ def test_halves_with_and_without_the_helper_are_bit_identical(worker):
     args, parts = _problem()
     local = halved_fiedler(*args, seed=5)
     helped = halved_fiedler(*args, seed=5, worker=worker)
-    assert worker.alive
+    assert worker.ready
     assert _same(local, helped)
     assert local.ok.all()
     # Each block's answer is its own Fiedler pair.

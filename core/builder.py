@@ -310,7 +310,7 @@ class _State:
             new_labels[mask] = 2 * labels[mask] + grouped[mask]
 
         cut_ok = np.setdiff1d(plan.fiedler, empty)
-        self.pairs = _face_pairs(self.F, len(self.V))
+        self.pairs = _updated_pairs(self.pairs, parent, result.n_kept, self.F, len(self.V))
         comp = _components(self.pairs, new_labels)
         absorbed = _absorb_fragments(self.pairs, new_labels, self.face_area, cut_ok, comp)
         if absorbed is not new_labels:
@@ -397,6 +397,31 @@ def _face_pairs(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     ks = key[order]
     same = np.flatnonzero(ks[1:] == ks[:-1])
     return order[same] // 3, order[same + 1] // 3
+
+
+def _updated_pairs(pairs: tuple[np.ndarray, np.ndarray], parent: np.ndarray, n_kept: int, F: np.ndarray,
+                   n: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_face_pairs` of a cut mesh, from the pairs before the cut.
+
+    ``parent`` and ``n_kept`` are those of the cut (the first ``n_kept`` triangles of
+    ``F`` are old ones left as they were, in order). Pairs of two such triangles
+    carry over; the others are found among the new triangles and the old ones
+    that had a cut neighbour. The same pairs as a fresh :func:`_face_pairs`, in
+    another order.
+    """
+    f1, f2 = pairs
+    new_index = np.full(int(max(f1.max(initial=-1), f2.max(initial=-1), parent.max(initial=-1))) + 1, -1,
+                        dtype=np.int64)
+    new_index[parent[:n_kept]] = np.arange(n_kept)
+    g1, g2 = new_index[f1], new_index[f2]
+    both = (g1 >= 0) & (g2 >= 0)
+    # Old triangles next to a cut one (their shared edge was not split).
+    border = np.concatenate([g1[(g1 >= 0) & (g2 < 0)], g2[(g2 >= 0) & (g1 < 0)]])
+    local = np.concatenate([unique_ints(border), np.arange(n_kept, len(F))])
+    h1, h2 = _face_pairs(F[local], n)
+    h1, h2 = local[h1], local[h2]
+    fresh = (h1 >= n_kept) | (h2 >= n_kept)
+    return np.concatenate([g1[both], h1[fresh]]), np.concatenate([g2[both], h2[fresh]])
 
 
 def _components(pairs: tuple[np.ndarray, np.ndarray], labels: np.ndarray) -> np.ndarray:

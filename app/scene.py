@@ -13,9 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fiedler.core import dual, wavelets
-from fiedler.core.eigen import edge_fiedler
 from fiedler.core.errors import FiedlerError
-from fiedler.core.operators import stiffness_triplets
+from fiedler.core.patches import level_fiedler
 from fiedler.core.quality import radius_ratio
 from fiedler.core.tree import FiedlerTree, level_of
 from fiedler.widgets.colors import node_colors
@@ -126,7 +125,7 @@ def patch_fiedler_values(tree: FiedlerTree, level: int, seed: int = 0) -> np.nda
     """Fiedler vector of every patch of ``level`` that is split, recomputed on its refined triangles.
 
     Each patch is solved on its own copy of its vertices (free boundary), as the builder
-    does (:func:`fiedler.core.eigen.edge_fiedler` on cotangent weights), scaled to a
+    does (:func:`fiedler.core.patches.level_fiedler`, before the near-zero push), scaled to a
     largest absolute value of 1 and signed so that child ``2k`` is on the negative side.
 
     Returns
@@ -145,21 +144,11 @@ def patch_fiedler_values(tree: FiedlerTree, level: int, seed: int = 0) -> np.nda
     if act.size == 0:
         return out
     F = np.asarray(tree.faces, dtype=np.int64)[act]
-    pa = labels[act]
-    nv = V.shape[0]
-    ukey, rows = np.unique((pa[:, None] * nv + F).ravel(), return_inverse=True)
-    rows = rows.reshape(-1, 3)
-    block_label = ukey // nv
-    starts = np.flatnonzero(np.r_[True, block_label[1:] != block_label[:-1]])
-    ptr = np.r_[starts, ukey.size]
-    er, ec, ew, corner_mass = stiffness_triplets(V, F, corner_rows=rows)
-    mass = np.bincount(rows.ravel(), weights=np.repeat(corner_mass, 3), minlength=ukey.size)
-    mass = np.maximum(mass, 1e-12 * max(float(mass.max()), 1e-300))
-    solution = edge_fiedler(er, ec, ew, mass, ptr, V[ukey % nv], seed=seed + 7919 * int(level))
-    values = solution.vectors[rows].mean(axis=1)
-    block = np.searchsorted(starts, rows[:, 0], side="right") - 1
+    solution = level_fiedler(V, F, labels[act], seed=seed + 7919 * int(level), push=False)
+    values = solution.corner_values.mean(axis=1)
+    block = np.searchsorted(solution.labels, labels[act])
     even = (below[act] & 1) == 0
-    lean = np.bincount(block, weights=np.where(even, values, -values), minlength=starts.size)
+    lean = np.bincount(block, weights=np.where(even, values, -values), minlength=solution.labels.size)
     values = np.where(lean[block] > 0, -values, values)
     values[~solution.ok[block]] = np.nan
     out[act] = values

@@ -7,9 +7,8 @@ larger area of node ``k`` is ``2k``, the other ``2k + 1``.
 
 Details that keep the tree well defined:
 
-- Near-zero values: where a cut would pass within ``NEAR_ZERO`` of an edge's
-  length from a vertex, that vertex's value is pushed away from zero, keeping its
-  sign, by a seeded random factor (section 3.1), so cuts leave no slivers.
+- Near-zero values are pushed away from zero by a seeded random factor
+  (section 3.1; :mod:`fiedler.core.patches`), so cuts leave no slivers.
 - Fragments: when a cut leaves a child in several pieces, the pieces other than
   its largest are given to the sibling they touch, so children stay connected.
 - Disconnected patches (a mesh of several components, or a fragment that touches
@@ -35,14 +34,13 @@ from threadpoolctl import ThreadpoolController
 
 from fiedler.core.arrays import unique_ints
 from fiedler.core.cut import cut_mesh
-from fiedler.core.eigen import SPLIT_MIN_ROWS, halved_fiedler
 from fiedler.core.errors import BuildCancelled, FiedlerError
-from fiedler.core.operators import corner_cotangents, stiffness_triplets
+from fiedler.core.operators import corner_cotangents
+from fiedler.core.patches import SPLIT_MIN_FACES, level_fiedler
 from fiedler.core.tree import FiedlerTree, SplitKind, StopReason
 from fiedler.core.worker import SolveWorker
 
 MIN_FACES = 2
-NEAR_ZERO = 0.05
 MAX_LEVELS = 20
 
 
@@ -132,7 +130,7 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
     blas = ThreadpoolController()
     state = _State(V, F, levels, seed, source)
     # A helper process takes half of every big level's solves (same results without it).
-    state.worker = SolveWorker.start() if levels >= 2 and len(V) >= SPLIT_MIN_ROWS // 2 else None
+    state.worker = SolveWorker.start() if levels >= 2 and len(F) >= SPLIT_MIN_FACES // 4 else None
     try:
         total_work = float(sum(2.0 ** (0.35 * j) for j in range(levels))) or 1.0
         done_work = 0.0
@@ -191,6 +189,7 @@ class _State:
         self.seed = int(seed)
         self.source = source
         self.worker: SolveWorker | None = None
+        self.token = f"{id(self):x}-{time.perf_counter_ns():x}"
         self.labels = np.ones(len(F), dtype=np.int64)
         n = 1 << (self.levels + 1)
         self.area = np.zeros(n)
@@ -236,30 +235,14 @@ class _State:
             is_fiedler = np.zeros(2 * lo, dtype=bool)
             is_fiedler[fiedler] = True
             act = np.flatnonzero(at_level & is_fiedler[np.minimum(labels, 2 * lo - 1)])
-            Fa = self.F[act]
-            pa = labels[act]
-            nv = len(self.V)
-            key = pa[:, None] * nv + Fa
-            ukey, rows = unique_ints(key, return_inverse=True)
-            rows = rows.reshape(-1, 3)
-            block_label = ukey // nv
-            vertex = ukey % nv
-            starts = np.flatnonzero(np.r_[True, block_label[1:] != block_label[:-1]])
-            ptr = np.r_[starts, len(ukey)]
-            er, ec, ew, corner_mass = stiffness_triplets(self.V, Fa, corner_rows=rows,
-                                                         cotangents=(self.face_cot[act], self.face_area[act]))
-            mass = np.bincount(rows.ravel(), weights=np.repeat(corner_mass, 3), minlength=len(ukey))
-            sol = halved_fiedler(er, ec, ew, mass, ptr, self.V[vertex], seed=self.seed + 7919 * level,
-                                 worker=self.worker)
-            labels_b = block_label[starts]
-            self.eigenvalue[labels_b] = sol.eigenvalues
-            values = sol.vectors.copy()
+            sol = level_fiedler(self.V, self.F[act], labels[act], (self.face_cot[act], self.face_area[act]),
+                                seed=self.seed + 7919 * level, worker=self.worker, vertex_token=self.token)
+            self.eigenvalue[sol.labels] = sol.eigenvalues
             bad = ~sol.ok
             if bad.any():
-                self.reason[labels_b[bad]] = StopReason.SOLVER_FAILED
-                fiedler = np.setdiff1d(fiedler, labels_b[bad])
-            values = _push_from_zero(values, rows, np.random.default_rng([self.seed, level]))
-            corner_values[act] = values[rows]
+                self.reason[sol.labels[bad]] = StopReason.SOLVER_FAILED
+                fiedler = np.setdiff1d(fiedler, sol.labels[bad])
+            corner_values[act] = sol.corner_values
         return _Plan(fiedler, multi, corner_values, int(fiedler.size + multi.size))
 
     def cut(self, level: int, plan: _Plan) -> None:
@@ -347,45 +330,6 @@ class _State:
             level_seconds=self.level_seconds[:done_levels], seed=self.seed, source=self.source,
             n_input_vertices=self.n_input_vertices,
         )
-
-
-def _push_from_zero(values: np.ndarray, rows: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Move values away from zero where a cut would pass too close to a vertex.
-
-    Parameters
-    ----------
-    values : (n,) float64
-        Fiedler values per (patch, vertex) row.
-    rows : (m, 3) int64
-        Row of every corner of the patches' triangles.
-    rng : numpy.random.Generator
-        Source of the random factors (seeded by the caller).
-
-    Returns
-    -------
-    (n,) float64
-        Values with no zero, and with every crossed edge cut at least
-        ``NEAR_ZERO`` of its length away from both ends.
-    """
-    values = values.copy()
-    zero = values == 0
-    if zero.any():
-        values[zero] = rng.choice([-1.0, 1.0], size=int(zero.sum())) * 1e-12
-    for _ in range(3):
-        a = rows.ravel()
-        b = rows[:, [1, 2, 0]].ravel()
-        fa, fb = values[a], values[b]
-        crossing = (fa > 0) != (fb > 0)
-        t = np.abs(fa) / (np.abs(fa) + np.abs(fb))
-        close = crossing & (t < NEAR_ZERO)
-        if not close.any():
-            break
-        need = np.zeros(len(values))
-        np.maximum.at(need, a[close], np.abs(fb[close]) * NEAR_ZERO / (1.0 - NEAR_ZERO))
-        grow = np.flatnonzero(need > 0)
-        factor = rng.uniform(1.0, 1.5, size=grow.size)
-        values[grow] = np.sign(values[grow]) * np.maximum(np.abs(values[grow]), need[grow] * factor)
-    return values
 
 
 def _face_pairs(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -29,7 +29,6 @@ import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 
 from fiedler.core.ordering import nested_dissection
-from fiedler.core.worker import SolveWorker, WorkerFailed
 
 #: Largest block solved densely; larger ones go to the sparse iteration.
 DENSE_MAX = 192
@@ -38,8 +37,6 @@ _DENSE_SIZES = (4, 6, 8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48, 56, 64, 80, 96,
 #: ``dsyevr`` asked for the two smallest pairs only, block by block.
 _BATCH_MAX = 16
 _SUBSPACE = 4
-#: Problems with at least this many rows are solved as two halves of their blocks.
-SPLIT_MIN_ROWS = 4000
 
 
 @dataclass(frozen=True)
@@ -146,62 +143,6 @@ def edge_fiedler(rows: np.ndarray, cols: np.ndarray, weights: np.ndarray, mass: 
     vectors = vectors / scale[block_of_row]
     vectors[~good[block_of_row]] = 0.0
     return BlockSolution(vectors=vectors, eigenvalues=eigenvalues, ok=good, iterations=iterations)
-
-
-def halved_fiedler(rows: np.ndarray, cols: np.ndarray, weights: np.ndarray, mass: np.ndarray, ptr: np.ndarray,
-                   points: np.ndarray, seed: int = 0, worker: SolveWorker | None = None,
-                   **options: float) -> BlockSolution:
-    """:func:`edge_fiedler` in two halves of the blocks, the second one in a helper process.
-
-    The halves are cut at the block boundary nearest to half the rows, and each is
-    solved as its own problem (the second with ``seed + 1``). Where there is no
-    helper, or it fails, the second half is solved here: the result does not
-    depend on it. Problems smaller than ``SPLIT_MIN_ROWS`` rows, or of one block,
-    are solved whole.
-
-    Parameters
-    ----------
-    rows, cols, weights, mass, ptr, points, seed
-        As in :func:`edge_fiedler`.
-    worker : SolveWorker, optional
-        The helper process.
-    **options
-        ``dense_max``, ``tol``, ``max_iter`` of :func:`edge_fiedler`.
-
-    Returns
-    -------
-    BlockSolution
-    """
-    ptr = np.asarray(ptr, dtype=np.int64)
-    n, n_blocks = len(mass), len(ptr) - 1
-    if n < SPLIT_MIN_ROWS or n_blocks < 2:
-        return edge_fiedler(rows, cols, weights, mass, ptr, points, seed=seed, **options)
-    b = int(np.clip(np.searchsorted(ptr, n // 2), 1, n_blocks - 1))
-    cut = int(ptr[b])
-    lower = rows < cut
-    upper = ~lower
-    second = dict(rows=rows[upper] - cut, cols=cols[upper] - cut, weights=weights[upper], mass=mass[cut:],
-                  ptr=ptr[b:] - cut, points=points[cut:], seed=seed + 1, **options)
-    pending = None
-    if worker is not None and worker.ready:
-        try:
-            pending = worker.submit("edge_fiedler", **second)
-        except WorkerFailed:
-            pending = None
-    first = edge_fiedler(rows[lower], cols[lower], weights[lower], mass[:cut], ptr[: b + 1], points[:cut],
-                         seed=seed, **options)
-    other = None
-    if pending is not None:
-        try:
-            other = pending.result()
-        except WorkerFailed:
-            other = None
-    if not isinstance(other, BlockSolution):
-        other = edge_fiedler(**second)
-    return BlockSolution(vectors=np.concatenate([first.vectors, other.vectors]),
-                         eigenvalues=np.concatenate([first.eigenvalues, other.eigenvalues]),
-                         ok=np.concatenate([first.ok, other.ok]),
-                         iterations=max(first.iterations, other.iterations))
 
 
 def _solve_dense(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray, ptr: np.ndarray, sizes: np.ndarray,

@@ -33,9 +33,9 @@ class WorkerFailed(RuntimeError):
 
 
 def _functions() -> dict[str, Callable[..., Any]]:
-    from fiedler.core.eigen import edge_fiedler
+    from fiedler.core.patches import patch_fiedler_tail
 
-    return {"edge_fiedler": edge_fiedler}
+    return {"patch_fiedler_tail": patch_fiedler_tail}
 
 
 def _write(stream, obj: object) -> None:
@@ -92,6 +92,8 @@ class SolveWorker:
 
     def __init__(self, process: subprocess.Popen) -> None:
         self._process = process
+        #: Vertices already sent under each token (see :func:`fiedler.core.patches.level_fiedler`).
+        self.vertices_sent: dict[str, int] = {}
         self._lock = threading.Lock()
         self._ready = threading.Event()
         self._settled = threading.Event()

@@ -2,35 +2,26 @@
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 from fiedler.core import shapes
 from fiedler.core.builder import build_tree
-from fiedler.core.eigen import SPLIT_MIN_ROWS, BlockSolution, edge_fiedler, halved_fiedler
-from fiedler.core.operators import laplacian
+from fiedler.core.operators import corner_cotangents
+from fiedler.core.patches import SPLIT_MIN_FACES, PatchSolution, level_fiedler, patch_fiedler
 from fiedler.core.worker import SolveWorker, WorkerFailed
 
 
 def _problem():
-    """Blocks of mixed sizes (dense and sparse paths), at least SPLIT_MIN_ROWS rows in all."""
-    parts = [shapes.rectangle(2.0, 1.0, 70, 35), shapes.icosphere(4), shapes.rectangle(1.0, 1.0, 5, 5),
-             shapes.ellipsoid(2.0, 1.0, 0.8, 3), shapes.rectangle(3.0, 1.0, 12, 4)]
-    rows, cols, weights, mass, points, ptr = [], [], [], [], [], [0]
-    for v, f in parts:
-        L, m = laplacian(v, f)
-        upper = sp.triu(sp.coo_matrix(L), k=1)
-        rows.append(upper.row + ptr[-1]), cols.append(upper.col + ptr[-1]), weights.append(-upper.data)
-        mass.append(m), points.append(v), ptr.append(ptr[-1] + len(v))
-    cat = np.concatenate
-    args = (cat(rows).astype(np.int64), cat(cols).astype(np.int64), cat(weights), cat(mass), np.array(ptr),
-            cat(points))
-    assert len(args[3]) >= SPLIT_MIN_ROWS
-    return args, parts
+    """A sphere cut in eight patches by octant: enough triangles to be solved in two halves."""
+    v, f = shapes.icosphere(5)
+    c = v[f].mean(axis=1)
+    labels = 8 + (c[:, 0] > 0) * 4 + (c[:, 1] > 0) * 2 + (c[:, 2] > 0)
+    assert len(f) >= SPLIT_MIN_FACES
+    return v, f, labels.astype(np.int64)
 
 
-def _same(a: BlockSolution, b: BlockSolution) -> bool:
-    return (np.array_equal(a.vectors, b.vectors) and np.array_equal(a.eigenvalues, b.eigenvalues, equal_nan=True)
-            and np.array_equal(a.ok, b.ok))
+def _same(a: PatchSolution, b: PatchSolution) -> bool:
+    return (np.array_equal(a.labels, b.labels) and np.array_equal(a.corner_values, b.corner_values)
+            and np.array_equal(a.eigenvalues, b.eigenvalues, equal_nan=True) and np.array_equal(a.ok, b.ok))
 
 
 @pytest.fixture
@@ -44,52 +35,70 @@ def worker():
 
 
 def test_halves_with_and_without_the_helper_are_bit_identical(worker):
-    args, parts = _problem()
-    local = halved_fiedler(*args, seed=5)
-    helped = halved_fiedler(*args, seed=5, worker=worker)
+    v, f, labels = _problem()
+    local = level_fiedler(v, f, labels, seed=5)
+    helped = level_fiedler(v, f, labels, seed=5, worker=worker, vertex_token="t")
     assert worker.ready
     assert _same(local, helped)
-    assert local.ok.all()
-    # Each block's answer is its own Fiedler pair.
-    for i, (v, f) in enumerate(parts):
-        L, m = laplacian(v, f)
-        upper = sp.triu(sp.coo_matrix(L), k=1)
-        alone = edge_fiedler(upper.row.astype(np.int64), upper.col.astype(np.int64), -upper.data, m,
-                             np.array([0, len(v)]), v)
+    assert local.ok.all() and np.array_equal(local.labels, np.arange(8, 16))
+    # Each octant is a quarter-sphere-like disc: the same answer as solving it alone.
+    for i, k in enumerate(local.labels):
+        alone = patch_fiedler(v, f[labels == k], labels[labels == k])
         assert np.isclose(local.eigenvalues[i], alone.eigenvalues[0], rtol=1e-6)
+    # The helper keeps the vertices; the next request sends only the new ones.
+    grown = np.concatenate([v, v[:10] * 1.01])
+    assert worker.vertices_sent == {"t": len(v)}
+    again = level_fiedler(grown, f, labels, seed=5, worker=worker, vertex_token="t")
+    assert worker.vertices_sent == {"t": len(grown)} and _same(local, again)
 
 
 def test_a_dead_helper_is_replaced_by_local_work(worker):
-    args, _ = _problem()
-    local = halved_fiedler(*args, seed=2)
+    v, f, labels = _problem()
+    local = level_fiedler(v, f, labels, seed=2)
     worker._process.kill()
     worker._process.wait()
-    assert not worker.alive
-    assert _same(local, halved_fiedler(*args, seed=2, worker=worker))
+    assert not worker.ready
+    assert _same(local, level_fiedler(v, f, labels, seed=2, worker=worker))
 
 
 def test_a_helper_that_dies_mid_request_fails_cleanly(worker):
-    args, _ = _problem()
-    pending = worker.submit("edge_fiedler", rows=args[0], cols=args[1], weights=args[2], mass=args[3], ptr=args[4],
-                            points=args[5])
+    v, f, labels = _problem()
+    pending = worker.submit("patch_fiedler_tail", token="", start=0, tail=v, faces=f, labels=labels)
     worker._process.kill()
     with pytest.raises(WorkerFailed):
         pending.result()
     assert not worker.alive
 
 
-def test_an_unknown_request_is_answered_with_an_error(worker):
+def test_bad_requests_are_answered_with_an_error(worker):
     with pytest.raises(WorkerFailed, match="KeyError"):
         worker.submit("no such function").result()
+    w2 = SolveWorker.start()
+    assert w2.wait_ready(60)
+    with pytest.raises(WorkerFailed, match="holds 0 vertices"):
+        w2.submit("patch_fiedler_tail", token="x", start=5, tail=np.zeros((0, 3))).result()
+    w2.close()
 
 
-def test_tree_is_the_same_with_and_without_the_helper(monkeypatch):
-    v, f = shapes.torus(1.0, 0.4, 90, 40)
-    assert len(v) >= SPLIT_MIN_ROWS // 2
+def test_tree_is_the_same_with_and_without_the_helper(monkeypatch, worker):
+    v, f = shapes.torus(1.0, 0.4, 100, 44)
+    assert len(f) >= SPLIT_MIN_FACES
+    used = []
+    submit = worker.submit
+    monkeypatch.setattr(worker, "submit", lambda *a, **k: used.append(1) or submit(*a, **k))
+    monkeypatch.setattr(SolveWorker, "start", classmethod(lambda cls: worker))
     with_helper = build_tree(v, f, 7, seed=1)
+    assert used, "the helper took no part"
+    monkeypatch.undo()
     monkeypatch.setenv("FIEDLER_WORKERS", "0")
     assert SolveWorker.start() is None
     without = build_tree(v, f, 7, seed=1)
     assert np.array_equal(with_helper.labels, without.labels)
     assert np.array_equal(with_helper.vertices, without.vertices)
     assert np.array_equal(with_helper.node_eigenvalue, without.node_eigenvalue, equal_nan=True)
+
+
+def test_cotangents_given_or_not_give_the_same_answer():
+    v, f, labels = _problem()
+    cot = corner_cotangents(v, f)
+    assert _same(level_fiedler(v, f, labels, cot), level_fiedler(v, f, labels))

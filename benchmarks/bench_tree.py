@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -45,8 +46,8 @@ print(json.dumps({"assemble": t1 - t0, "factor": t2 - t1, "eigsh": t3 - t2, "sol
 """
 
 
-def run_json(cmd: list[str]) -> dict:
-    out = subprocess.run(cmd, capture_output=True, text=True)
+def run_json(cmd: list[str], env: dict | None = None) -> dict:
+    out = subprocess.run(cmd, capture_output=True, text=True, env=None if env is None else {**os.environ, **env})
     if out.returncode != 0:
         raise SystemExit(f"benchmark step failed: {' '.join(cmd)}\n{out.stderr}")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -82,31 +83,38 @@ def main() -> None:
         mesh = MESHES / name
         ref = run_json([sys.executable, "-c", REFERENCE, str(mesh)])
         tree_path = OUT / f"{Path(name).stem}-{levels}.npz"
-        build = run_json([sys.executable, "-m", "fiedler", "build", str(mesh), "--levels", str(levels),
-                          "-o", str(tree_path), "--json"])
+        cmd = [sys.executable, "-m", "fiedler", "build", str(mesh), "--levels", str(levels), "-o", str(tree_path),
+               "--json"]
+        single = run_json(cmd, env={"FIEDLER_WORKERS": "0"})
+        build = run_json(cmd)
         stats = tree_stats(tree_path)
         ratio = build["refined"]["F"] / build["input"]["F"]
         rows.append(
             f"| {name} | {build['input']['V']:,} | {levels} | {build['build_seconds']:.2f} | "
+            f"{single['build_seconds']:.2f} | "
             f"{ref['solve']:.2f} ({ref['factor']:.2f} + {ref['eigsh']:.2f}) | "
             f"{build['build_seconds'] / ref['solve']:.1f} | {build['peak_rss_mb']:.0f} | "
             f"{build['refined']['F']:,} ({ratio:.1f}x) | {stats['disconnected']}/{stats['leaves']} | "
             f"{stats['ratio_q'][0]:.2f} / {stats['ratio_q'][1]:.2f} / {stats['ratio_q'][2]:.2f} |")
         details.append(f"- {name}, seconds per level: " + ", ".join(f"{s:.2f}" for s in build["level_seconds"]))
+        details.append(f"- {name}, seconds per level, one process: "
+                       + ", ".join(f"{s:.2f}" for s in single["level_seconds"]))
         print(rows[-1], flush=True)
     text = "\n".join([
         "## Tree build (issue 2)",
         "",
         machine_line(),
         "",
-        "Build = `fiedler build --json` `build_seconds` (all levels, loading excluded); peak memory of that process.",
+        "Build = `fiedler build --json` `build_seconds` (all levels, loading excluded), with its helper process",
+        "(half of every level's solves); one process = the same with `FIEDLER_WORKERS=0` (bit-identical tree).",
+        "Peak MB = peak resident memory of the build process plus that of its helper.",
         "Reference = one plain whole-mesh Fiedler solve: `splu(L - sigma M)` then `eigsh(k=2, sigma, OPinv)`.",
         "Disconnected = leaves of the finished tree whose triangles form more than one piece.",
         "Child area ratio = smaller / larger child over all splits (5 %, median, 95 %).",
         "",
-        "| mesh | V | levels | build s | reference s (factor + eigsh) | build / reference | peak MB | "
+        "| mesh | V | levels | build s | one process s | reference s (factor + eigsh) | build / reference | peak MB | "
         "refined F (x input) | disconnected leaves | child area ratio |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
         *details,

@@ -296,7 +296,7 @@ class _State:
         self.pairs = _updated_pairs(self.pairs, parent, result.n_kept, self.F, len(self.V))
         comp = _components(self.pairs, new_labels)
         absorbed = _absorb_fragments(self.pairs, new_labels, self.face_area, cut_ok, comp)
-        if absorbed is not new_labels:
+        if absorbed is not new_labels and level + 1 < self.levels:  # the last level's are not used
             comp = _components(self.pairs, absorbed)
         new_labels = _larger_first(absorbed, self.face_area, cut_ok)
         self.labels = new_labels

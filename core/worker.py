@@ -24,6 +24,8 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 _HEADER = struct.Struct("<Q")
 _READY = "ready"
 
@@ -36,6 +38,17 @@ def _functions() -> dict[str, Callable[..., Any]]:
     from fiedler.core.patches import patch_fiedler_tail
 
     return {"patch_fiedler_tail": patch_fiedler_tail}
+
+
+def _warm_up() -> None:
+    """Run the dense and sparse solvers once on a small sphere (first calls pay for lazy set-up)."""
+    from fiedler.core.patches import patch_fiedler
+    from fiedler.core.shapes import icosphere
+
+    v, f = icosphere(3)
+    c = v[f].mean(axis=1)
+    patch_fiedler(v, f, 2 + (c[:, 0] > 0).astype(np.int64))
+    patch_fiedler(v, f, 8 + ((c[:, 0] > 0) * 4 + (c[:, 1] > 0) * 2 + (c[:, 2] > 0)).astype(np.int64))
 
 
 def _write(stream, obj: object) -> None:
@@ -163,8 +176,13 @@ class SolveWorker:
             answer = _read(self._process.stdout)
         return answer  # type: ignore[return-value]
 
-    def close(self, kill: bool = False) -> None:
-        """Stop the process (idempotent); ``kill`` does not wait for it to finish a request."""
+    def close(self, kill: bool = True) -> None:
+        """Stop the process (idempotent).
+
+        It holds nothing worth an orderly exit, so it is killed (its interpreter's
+        shutdown would cost the caller tens of milliseconds); ``kill=False`` closes
+        its input and waits for it instead.
+        """
         process = self._process
         if process.poll() is None:
             try:
@@ -202,6 +220,7 @@ def serve() -> None:
     # Anything printed by accident must not corrupt the answers.
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
     functions = _functions()
+    _warm_up()
     _write(answers, _READY)
     while True:
         try:

@@ -10,9 +10,10 @@ triangulation of the same surface.
 
 The refinement is done as rounds of edge splits: in a round every triangle splits at
 most one of its edges (``(a, b, c)`` split on ``ab`` at ``p`` gives ``(a, p, c)`` and
-``(p, b, c)``, keeping the orientation), so a triangle crossed on two edges ends up as
-the 1 + 2 split, and an edge crossed by the zero sets of both patches on its sides
-gets both points, in order along the edge.
+``(p, b, c)``, keeping the orientation). A triangle splits at the two points of its own
+cut first, so a crossed triangle ends up as the 1 + 2 split with the zero set on an
+edge, however many points of neighbouring patches its edges also carry; an edge
+crossed by the zero sets of both patches on its sides gets both points, in order.
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fiedler.core.arrays import unique_ints
 
 
 @dataclass(frozen=True)
@@ -109,36 +109,48 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
     first = np.ones(len(uniq), dtype=bool)
     first[1:] = (key_s[1:] != key_s[:-1]) | ((pk_s[1:] != pk_s[:-1]) & (tc_s[1:] != tc_s[:-1]))
     sel = uniq[first]
-    p_lo, p_hi, p_t = lo[sel], hi[sel], tc[sel]
-    new_ids = nv + np.arange(len(sel), dtype=np.int64)
+    point_of = np.empty(len(fi), dtype=np.int64)
+    point_of[uniq] = np.cumsum(first) - 1
+    # Points numbered by edge, then by parameter along the edge (from its lower vertex).
+    by_edge = np.lexsort((tc[sel], key[sel]))
+    sel = sel[by_edge]
+    rank = np.empty(len(sel), dtype=np.int64)
+    rank[by_edge] = np.arange(len(sel))
+    point_of = rank[point_of]
+    p_lo, p_hi, p_t, p_key = lo[sel], hi[sel], tc[sel], key[sel]
     new_vertices = vertices[p_lo] + p_t[:, None] * (vertices[p_hi] - vertices[p_lo])
     all_vertices = np.concatenate([vertices, new_vertices])
-    nv_total = len(all_vertices)
+    edge_first = np.flatnonzero(np.r_[True, p_key[1:] != p_key[:-1]])
+    split_keys = p_key[edge_first]
+    edge_count = np.diff(np.r_[edge_first, len(p_key)])
 
     # Work only on the triangles that touch a split edge (both ends flagged, then exact keys).
     flagged = np.zeros(nv, dtype=bool)
     flagged[p_lo] = True
     flagged[p_hi] = True
     maybe = np.flatnonzero(flagged[faces].sum(axis=1) >= 2)
-    split_keys = unique_ints(p_lo * nv + p_hi)
-    hit = _contains(split_keys, _edge_keys(faces[maybe], nv)).any(axis=1)
+    ek = _edge_keys(faces[maybe], nv)
+    slot_edge = np.minimum(np.searchsorted(split_keys, ek), len(split_keys) - 1)
+    on_split = split_keys[slot_edge] == ek
+    hit = on_split.any(axis=1)
     sub = maybe[hit]
     touched = np.zeros(nf, dtype=bool)
     touched[sub] = True
     F = faces[sub].copy()
     parent = sub.copy()
-
-    # Pending points: current sub-edge (u < w), parameter along u -> w, vertex id.
-    pu, pw, ps, pv = p_lo.copy(), p_hi.copy(), p_t.copy(), new_ids
-    done_faces, done_parent = [], []
-    while pu.size:
-        F, parent, pu, pw, ps, pv, final = _split_round(F, parent, pu, pw, ps, pv, nv_total)
-        # A triangle with no pending edge can never get one: set it aside.
-        done_faces.append(F[final])
-        done_parent.append(parent[final])
-        F, parent = F[~final], parent[~final]
-    F = np.concatenate(done_faces + [F])
-    parent = np.concatenate(done_parent + [parent])
+    # Per edge slot of every triangle (slot i runs from corner i to corner i + 1): the split
+    # edge it lies on, the range of that edge's points still on it, whether it runs
+    # along the edge's parameter, and the position of the point of the triangle's own cut.
+    E = np.where(on_split[hit], slot_edge[hit], -1)
+    R0 = np.zeros_like(E)
+    R1 = np.where(E >= 0, edge_count[np.maximum(E, 0)], 0)
+    FW = F < F[:, [1, 2, 0]]
+    own = np.full(E.shape, -1, dtype=np.int64)
+    row_of = np.full(nf, -1, dtype=np.int64)
+    row_of[sub] = np.arange(len(sub))
+    r_own = row_of[fi]
+    own[r_own, ci] = point_of - edge_first[E[r_own, ci]]
+    F, parent = _refine(F, parent, E, R0, R1, FW, own, nv + edge_first)
 
     untouched = np.flatnonzero(~touched)
     new_faces = np.concatenate([faces[untouched], F])
@@ -175,75 +187,75 @@ def _edge_keys(faces: np.ndarray, n: int) -> np.ndarray:
     return np.minimum(a, b) * n + np.maximum(a, b)
 
 
-def _contains(sorted_keys: np.ndarray, keys: np.ndarray) -> np.ndarray:
-    """Whether each of ``keys`` is in the sorted, non-empty array ``sorted_keys`` (same shape as ``keys``)."""
-    idx = np.minimum(np.searchsorted(sorted_keys, keys), len(sorted_keys) - 1)
-    return sorted_keys[idx] == keys
-
-
 def _corner_value(pf: np.ndarray, pvals: np.ndarray, vertex: np.ndarray) -> np.ndarray:
     """Value of the parent triangle's function at one of its corners (given by vertex id)."""
     match = pf == vertex[:, None]
     return np.where(match, pvals, 0.0).sum(axis=1)
 
 
-def _split_round(F: np.ndarray, parent: np.ndarray, pu: np.ndarray, pw: np.ndarray, ps: np.ndarray,
-                 pv: np.ndarray, n: int):
-    """Split, in every triangle, at most one edge that still has pending points."""
-    pkey = pu * n + pw
-    order = np.lexsort((ps, pkey))
-    pu, pw, ps, pv, pkey = pu[order], pw[order], ps[order], pv[order], pkey[order]
-    start = np.ones(len(pkey), dtype=bool)
-    start[1:] = pkey[1:] != pkey[:-1]
-    first = np.flatnonzero(start)
-    ukeys = pkey[first]
-    # A fixed pseudo-random priority per edge decides which edge a triangle splits first.
-    prio = (ukeys * np.int64(2654435761)) % np.int64(2147483647)
+def _refine(F: np.ndarray, parent: np.ndarray, E: np.ndarray, R0: np.ndarray, R1: np.ndarray, FW: np.ndarray,
+            own: np.ndarray, edge_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Split every triangle at all the points on its edges, one edge split per round.
 
-    ek = _edge_keys(F, n)
-    idx = np.searchsorted(ukeys, ek)
-    idx_c = np.minimum(idx, len(ukeys) - 1)
-    pending = ukeys[idx_c] == ek
-    score = np.where(pending, prio[idx_c], -1)
-    pick = np.argmax(score, axis=1)
-    has = score[np.arange(len(F)), pick] >= 0
-    picked_edge = idx_c[np.arange(len(F)), pick]
-    # An edge is split this round only if every triangle containing it picked it.
-    containing = np.bincount(idx_c[pending], minlength=len(ukeys))
-    picking = np.bincount(picked_edge[has], minlength=len(ukeys))
-    chosen = (containing == picking) & (containing > 0)
-    go = has & chosen[picked_edge]
+    A triangle splits first at the points of its own cut (so that the segment of its
+    zero set between them becomes an edge), then at the others, middle first. Each
+    point is one vertex shared by the triangles on both sides of its edge, so the
+    result is conforming whatever order each triangle takes.
 
-    rows = np.flatnonzero(go)
-    c = pick[rows]
-    e = picked_edge[rows]
-    a = F[rows, c]
-    b = F[rows, (c + 1) % 3]
-    cc = F[rows, (c + 2) % 3]
-    p = pv[first[e]]
-    keep = ~go
-    F_new = np.concatenate([F[keep], np.stack([a, p, cc], 1), np.stack([p, b, cc], 1)])
-    parent_new = np.concatenate([parent[keep], parent[rows], parent[rows]])
-    final = np.concatenate([~has[keep], np.zeros(2 * len(rows), dtype=bool)])
+    Parameters
+    ----------
+    F : (m, 3) int64
+        The triangles to refine.
+    parent : (m,) int64
+        Old triangle of each.
+    E, R0, R1 : (m, 3) int64
+        Per edge slot: split edge (-1: none) and the range ``[R0, R1)`` of its points.
+    FW : (m, 3) bool
+        Whether the slot runs in the direction of increasing edge parameter.
+    own : (m, 3) int64
+        Position of the triangle's own cut point on the slot's edge, or -1.
+    edge_base : (k,) int64
+        Vertex id of the first point of every split edge (points are consecutive).
 
-    # Drop the used points; the others on a split edge move to the sub-edge beyond the point.
-    used = np.zeros(len(pkey), dtype=bool)
-    used_first = first[np.flatnonzero(chosen)]
-    used[used_first] = True
-    edge_of_point = np.searchsorted(ukeys, pkey)
-    moved = chosen[edge_of_point] & ~used
-    if moved.any():
-        s0 = ps[first[edge_of_point[moved]]]
-        p_id = pv[first[edge_of_point[moved]]]
-        w = pw[moved]
-        s_rel = (ps[moved] - s0) / (1.0 - s0)
-        lo_new = np.minimum(p_id, w)
-        hi_new = np.maximum(p_id, w)
-        ps = ps.copy()
-        pu = pu.copy()
-        pw = pw.copy()
-        ps[moved] = np.where(p_id < w, s_rel, 1.0 - s_rel)
-        pu[moved] = lo_new
-        pw[moved] = hi_new
-    keep_p = ~used
-    return F_new, parent_new, pu[keep_p], pw[keep_p], ps[keep_p], pv[keep_p], final
+    Returns
+    -------
+    faces : (m', 3) int64
+    parent : (m',) int64
+    """
+    done_faces, done_parent = [], []
+    nxt, prv = np.array([1, 2, 0]), np.array([2, 0, 1])
+    while len(F):
+        pending = R1 > R0
+        busy = pending.any(axis=1)
+        done_faces.append(F[~busy])
+        done_parent.append(parent[~busy])
+        F, parent, E, R0, R1, FW, own = (x[busy] for x in (F, parent, E, R0, R1, FW, own))
+        pending = pending[busy]
+        if not len(F):
+            break
+        m = np.arange(len(F))
+        has_own = own >= 0
+        k = np.where(has_own.any(axis=1), np.argmax(has_own, axis=1), np.argmax(pending, axis=1))
+        k1, k2 = nxt[k], prv[k]
+        e, r0, r1, fw, j_own = E[m, k], R0[m, k], R1[m, k], FW[m, k], own[m, k]
+        j = np.where(j_own >= 0, j_own, (r0 + r1) // 2)
+        p = edge_base[e] + j
+        x, y, z = F[m, k], F[m, k1], F[m, k2]
+        # (x, y, z) split at p on x -> y gives (x, p, z) and (p, y, z), same orientation.
+        xp0, xp1 = np.where(fw, r0, j + 1), np.where(fw, j, r1)
+        py0, py1 = np.where(fw, j + 1, r0), np.where(fw, r1, j)
+        none = np.full(len(F), -1, dtype=np.int64)
+        zero = np.zeros(len(F), dtype=np.int64)
+        false = np.zeros(len(F), dtype=bool)
+
+        def slots(*cols):
+            return np.stack(cols, axis=1)
+
+        F = np.concatenate([slots(x, p, z), slots(p, y, z)])
+        parent = np.concatenate([parent, parent])
+        E = np.concatenate([slots(e, none, E[m, k2]), slots(e, E[m, k1], none)])
+        R0 = np.concatenate([slots(xp0, zero, R0[m, k2]), slots(py0, R0[m, k1], zero)])
+        R1 = np.concatenate([slots(xp1, zero, R1[m, k2]), slots(py1, R1[m, k1], zero)])
+        FW = np.concatenate([slots(fw, false, FW[m, k2]), slots(fw, FW[m, k1], false)])
+        own = np.concatenate([slots(none, none, own[m, k2]), slots(none, own[m, k1], none)])
+    return np.concatenate(done_faces), np.concatenate(done_parent)

@@ -77,3 +77,59 @@ def test_two_zero_sets_on_one_shared_edge():
     assert np.isclose(triangle_areas(res.vertices, res.faces).sum(), 2.0)
     on_border = np.isclose(res.vertices[len(v):, 0], 1.0)
     assert on_border.sum() == 2  # y = 0.3 and y = 0.2 on the border line x = 1
+
+
+def _straddling(v, f, corner, active, res):
+    """Refined triangles whose parent's function takes both signs on their corners."""
+    new = np.arange(res.n_kept, len(res.faces))
+    par = res.parent[new]
+    keep = active[par]
+    new, par = new[keep], par[keep]
+    P = v[f[par]]
+    e1, e2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
+    n = np.cross(e1, e2)
+    nn = (n * n).sum(axis=1)
+    values = []
+    for c in range(3):
+        x = res.vertices[res.faces[new, c]] - P[:, 0]
+        b1 = (np.cross(x, e2) * n).sum(axis=1) / nn
+        b2 = (np.cross(e1, x) * n).sum(axis=1) / nn
+        values.append((1 - b1 - b2) * corner[par, 0] + b1 * corner[par, 1] + b2 * corner[par, 2])
+    values = np.stack(values, axis=1)
+    tol = 1e-9 * np.abs(corner[par]).max(axis=1)
+    return int(((values.min(axis=1) < -tol) & (values.max(axis=1) > tol)).sum()), len(new)
+
+
+def test_every_patch_is_cut_exactly_on_its_zero_set_next_to_other_patches_cuts():
+    # Eight patches, each cut by its own plane: triangles on patch borders also carry the
+    # neighbours' points, and must still be split along their own zero set first.
+    v, f = shapes.icosphere(4)
+    c = v[f].mean(axis=1)
+    patch = (c[:, 0] > 0) * 4 + (c[:, 1] > 0) * 2 + (c[:, 2] > 0)
+    rng = np.random.default_rng(3)
+    normals = rng.normal(size=(8, 3))
+    offsets = rng.uniform(-0.2, 0.2, size=8)
+    corner = np.einsum("fkj,fj->fk", v[f], normals[patch]) - offsets[patch][:, None]
+    corner[corner == 0] = 1e-9
+    active = np.ones(len(f), dtype=bool)
+    res = cut_mesh(v, f, patch, corner, active)
+    straddling, n_new = _straddling(v, f, corner, active, res)
+    assert n_new > 400 and straddling == 0
+    _, counts = edge_valence(res.faces)
+    assert (counts == 2).all() and oriented_consistently(res.faces)
+    assert np.isclose(triangle_areas(res.vertices, res.faces).sum(), triangle_areas(v, f).sum(), rtol=1e-12)
+
+
+def test_triangle_with_points_on_all_three_edges_keeps_its_own_segment_as_an_edge():
+    # Triangle 0 is crossed on edges 01 and 12; its neighbour across edge 20 (another patch)
+    # puts a point on that edge too.
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 1, 0]], dtype=float)
+    f = np.array([[0, 1, 2], [0, 2, 3]])
+    corner = np.array([[1.0, -1.0, 1.0], [1.0, -0.5, 0.7]])  # triangle 1: 0 -> 2 crossed
+    res = cut_mesh(v, f, np.array([1, 2]), corner, np.array([True, True]))
+    straddling, _ = _straddling(v, f, corner, np.array([True, True]), res)
+    assert straddling == 0
+    own = res.vertices[len(v):]
+    p, q = [i + len(v) for i, x in enumerate(own) if np.isclose(x[1], 0) or np.isclose(x[0] + x[1], 1)][:2]
+    edges = {tuple(sorted(e)) for t in res.faces for e in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0]))}
+    assert (min(p, q), max(p, q)) in edges

@@ -16,6 +16,7 @@ from fiedler.core.errors import ExportError, FiedlerError
 from fiedler.core.mesh_io import load_mesh, save_mesh
 from fiedler.core.tree import FiedlerTree
 from fiedler.core.treefile import load_tree, save_tree
+from fiedler.core.worker import SolveWorker
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -79,12 +80,20 @@ def peak_rss_mb() -> float:
 def _build(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     check_output_folder(args.output)
-    mesh = load_mesh(args.mesh)
+    # The helper process imports its solvers while the mesh is read.
+    worker = SolveWorker.start() if args.levels >= 2 else None
+    try:
+        mesh = load_mesh(args.mesh)
+    except BaseException:
+        if worker is not None:
+            worker.close()
+        raise
     if not args.json:
         for line in mesh.repairs:
             print(f"fiedler build: {args.mesh}: {line}", file=sys.stderr)
     bar = None if args.json else _ProgressBar()
-    tree = build_tree(mesh.vertices, mesh.faces, args.levels, seed=args.seed, progress=bar, source=str(args.mesh))
+    tree = build_tree(mesh.vertices, mesh.faces, args.levels, seed=args.seed, progress=bar, source=str(args.mesh),
+                      worker=worker)
     if bar is not None:
         bar.finish()
     build_seconds = float(np.sum(tree.level_seconds))

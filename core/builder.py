@@ -78,7 +78,8 @@ class Progress:
 
 def build_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
                progress: Callable[[Progress], object] | None = None,
-               cancel: Callable[[], bool] | None = None, source: str = "") -> FiedlerTree:
+               cancel: Callable[[], bool] | None = None, source: str = "",
+               worker: SolveWorker | None = None) -> FiedlerTree:
     """Build the Fiedler tree of a mesh to ``levels`` levels.
 
     Parameters
@@ -96,12 +97,15 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
         Polled between steps; when it returns True the build raises :class:`BuildCancelled`.
     source : str
         Name of the input, stored in the tree.
+    worker : SolveWorker, optional
+        A helper process started ahead (say, before the mesh was read), used and then
+        closed; by default one is started when the mesh is large enough to gain.
 
     Returns
     -------
     FiedlerTree
     """
-    gen = iter_build(vertices, faces, levels, seed=seed, source=source, snapshots=False)
+    gen = iter_build(vertices, faces, levels, seed=seed, source=source, snapshots=False, worker=worker)
     try:
         while True:
             step = next(gen)
@@ -115,7 +119,8 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
 
 
 def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
-               source: str = "", snapshots: bool = True) -> Generator[Progress, None, FiedlerTree]:
+               source: str = "", snapshots: bool = True,
+               worker: SolveWorker | None = None) -> Generator[Progress, None, FiedlerTree]:
     """Generator form of :func:`build_tree`: yields progress, returns the tree.
 
     With ``snapshots`` (the default) the progress of every finished level carries the
@@ -123,14 +128,21 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
     """
     V = np.ascontiguousarray(vertices, dtype=np.float64)
     F = np.ascontiguousarray(faces, dtype=np.int64)
-    _check_input(V, F, levels)
+    try:
+        _check_input(V, F, levels)
+    except FiedlerError:
+        if worker is not None:
+            worker.close()
+        raise
     start = time.perf_counter()
     # Thousands of tiny LAPACK calls: a multi-threaded BLAS only spins and, on a busy
     # machine, slows them by an order of magnitude. Limited during each step only.
     blas = ThreadpoolController()
     state = _State(V, F, levels, seed, source)
     # A helper process takes half of every big level's solves (same results without it).
-    state.worker = SolveWorker.start() if levels >= 2 and len(F) >= SPLIT_MIN_FACES // 4 else None
+    if worker is None and levels >= 2 and len(F) >= SPLIT_MIN_FACES // 4:
+        worker = SolveWorker.start()
+    state.worker = worker
     try:
         total_work = float(sum(2.0 ** (0.35 * j) for j in range(levels))) or 1.0
         done_work = 0.0

@@ -75,6 +75,7 @@ def tree_stats(path: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="rocker-arm only")
+    parser.add_argument("--repeat", type=int, default=2, help="builds per mesh and mode; the fastest is kept")
     args = parser.parse_args()
     OUT.mkdir(exist_ok=True)
     cases = CASES[:1] if args.quick else CASES
@@ -85,8 +86,9 @@ def main() -> None:
         tree_path = OUT / f"{Path(name).stem}-{levels}.npz"
         cmd = [sys.executable, "-m", "fiedler", "build", str(mesh), "--levels", str(levels), "-o", str(tree_path),
                "--json"]
-        single = run_json(cmd, env={"FIEDLER_WORKERS": "0"})
-        build = run_json(cmd)
+        single = min((run_json(cmd, env={"FIEDLER_WORKERS": "0"}) for _ in range(args.repeat)),
+                     key=lambda b: b["build_seconds"])
+        build = min((run_json(cmd) for _ in range(args.repeat)), key=lambda b: b["build_seconds"])
         stats = tree_stats(tree_path)
         ratio = build["refined"]["F"] / build["input"]["F"]
         rows.append(
@@ -105,7 +107,8 @@ def main() -> None:
         "",
         machine_line(),
         "",
-        "Build = `fiedler build --json` `build_seconds` (all levels, loading excluded), with its helper process",
+        "Build = fastest of two `fiedler build --json` runs, `build_seconds` (all levels, loading excluded; this",
+        "virtual machine's timings vary by 10-20 % from run to run), with its helper process",
         "(half of every level's solves); one process = the same with `FIEDLER_WORKERS=0` (bit-identical tree).",
         "Peak MB = peak resident memory of the build process plus that of its helper.",
         "Reference = one plain whole-mesh Fiedler solve: `splu(L - sigma M)` then `eigsh(k=2, sigma, OPinv)`.",

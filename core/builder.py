@@ -1,9 +1,11 @@
 """Build the Fiedler tree of a surface, one whole level at a time (paper, section 3.1).
 
-Every level solves the Fiedler vectors of all its patches together
-(:mod:`fiedler.core.eigen`), cuts all of them along their zero sets in one
-vectorised pass (:mod:`fiedler.core.cut`) and relabels the triangles: the child of
-larger area of node ``k`` is ``2k``, the other ``2k + 1``.
+Every level solves the Fiedler vectors of all its patches together, in two halves,
+the second one in a helper process when there is one (:mod:`fiedler.core.patches`,
+:mod:`fiedler.core.worker`; the tree is the same without it), cuts all of them
+along their zero sets in one vectorised pass (:mod:`fiedler.core.cut`) and
+relabels the triangles: the child of larger area of node ``k`` is ``2k``, the
+other ``2k + 1``.
 
 Details that keep the tree well defined:
 

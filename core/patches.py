@@ -100,8 +100,8 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
                   worker: SolveWorker | None = None, vertex_token: str = "") -> PatchSolution:
     """:func:`patch_fiedler` of a level's patches, in two halves.
 
-    The halves are the patches below and from a label chosen so that each has
-    about half the triangles; the first is solved with seeds derived from
+    The halves are the patches below and from the label that best halves the
+    triangles; the first is solved with seeds derived from
     ``(seed, 0)``, the second from ``(seed, 1)``. With a ready ``worker``, the
     second half is solved there while this process solves the first.
 
@@ -133,7 +133,8 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     seeds = [_seeds(seed, 0, push), _seeds(seed, 1, push)]
     if m < SPLIT_MIN_FACES or len(present) < 2:
         return patch_fiedler(vertices, F, labels, cot, seed=seeds[0][0], push_seed=seeds[0][1])
-    split = int(np.clip(np.searchsorted(np.cumsum(counts), m // 2), 1, len(present) - 1))
+    # The patch boundary closest to half the triangles.
+    split = 1 + int(np.argmin(np.abs(np.cumsum(counts)[:-1] - m / 2)))
     upper = index >= split
     lower = ~upper
     part = {"faces": F[upper], "labels": labels[upper], "seed": seeds[1][0], "push_seed": seeds[1][1],

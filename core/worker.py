@@ -207,8 +207,7 @@ class SolveWorker:
 
     def __del__(self) -> None:
         try:
-            if self._process.poll() is None:
-                self._process.kill()
+            self.close()
         except Exception:  # noqa: BLE001 - interpreter shutdown
             pass
 

@@ -102,3 +102,16 @@ def test_cotangents_given_or_not_give_the_same_answer():
     v, f, labels = _problem()
     cot = corner_cotangents(v, f)
     assert _same(level_fiedler(v, f, labels, cot), level_fiedler(v, f, labels))
+
+
+def test_a_helper_dropped_without_close_is_stopped():
+    w = SolveWorker.start()
+    if w is None:
+        pytest.skip("helper processes are disabled here (FIEDLER_WORKERS=0)")
+    assert w.wait_ready(60)  # until then its start-up thread holds it
+    process = w._process
+    del w
+    import gc
+
+    gc.collect()
+    assert process.poll() is not None

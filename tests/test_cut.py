@@ -4,7 +4,7 @@ import numpy as np
 
 from fiedler.core import shapes
 from fiedler.core.cut import cut_mesh
-from meshcheck import edge_valence, euler_characteristic, oriented_consistently, triangle_areas
+from meshcheck import edge_valence, euler_characteristic, oriented_consistently, straddling_triangles, triangle_areas
 
 
 def _plane_cut(v, f, normal, offset=0.0, patch=None, active=None):
@@ -79,27 +79,6 @@ def test_two_zero_sets_on_one_shared_edge():
     assert on_border.sum() == 2  # y = 0.3 and y = 0.2 on the border line x = 1
 
 
-def _straddling(v, f, corner, active, res):
-    """Refined triangles whose parent's function takes both signs on their corners."""
-    new = np.arange(res.n_kept, len(res.faces))
-    par = res.parent[new]
-    keep = active[par]
-    new, par = new[keep], par[keep]
-    P = v[f[par]]
-    e1, e2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
-    n = np.cross(e1, e2)
-    nn = (n * n).sum(axis=1)
-    values = []
-    for c in range(3):
-        x = res.vertices[res.faces[new, c]] - P[:, 0]
-        b1 = (np.cross(x, e2) * n).sum(axis=1) / nn
-        b2 = (np.cross(e1, x) * n).sum(axis=1) / nn
-        values.append((1 - b1 - b2) * corner[par, 0] + b1 * corner[par, 1] + b2 * corner[par, 2])
-    values = np.stack(values, axis=1)
-    tol = 1e-9 * np.abs(corner[par]).max(axis=1)
-    return int(((values.min(axis=1) < -tol) & (values.max(axis=1) > tol)).sum()), len(new)
-
-
 def test_every_patch_is_cut_exactly_on_its_zero_set_next_to_other_patches_cuts():
     # Eight patches, each cut by its own plane: triangles on patch borders also carry the
     # neighbours' points, and must still be split along their own zero set first.
@@ -113,7 +92,7 @@ def test_every_patch_is_cut_exactly_on_its_zero_set_next_to_other_patches_cuts()
     corner[corner == 0] = 1e-9
     active = np.ones(len(f), dtype=bool)
     res = cut_mesh(v, f, patch, corner, active)
-    straddling, n_new = _straddling(v, f, corner, active, res)
+    straddling, n_new = straddling_triangles(v, f, corner, active, res)
     assert n_new > 400 and straddling == 0
     _, counts = edge_valence(res.faces)
     assert (counts == 2).all() and oriented_consistently(res.faces)
@@ -127,7 +106,7 @@ def test_triangle_with_points_on_all_three_edges_keeps_its_own_segment_as_an_edg
     f = np.array([[0, 1, 2], [0, 2, 3]])
     corner = np.array([[1.0, -1.0, 1.0], [1.0, -0.5, 0.7]])  # triangle 1: 0 -> 2 crossed
     res = cut_mesh(v, f, np.array([1, 2]), corner, np.array([True, True]))
-    straddling, _ = _straddling(v, f, corner, np.array([True, True]), res)
+    straddling, _ = straddling_triangles(v, f, corner, np.array([True, True]), res)
     assert straddling == 0
     own = res.vertices[len(v):]
     p, q = [i + len(v) for i, x in enumerate(own) if np.isclose(x[1], 0) or np.isclose(x[0] + x[1], 1)][:2]

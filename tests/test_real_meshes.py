@@ -5,7 +5,7 @@ import pytest
 
 from fiedler.core.builder import _components, _face_pairs, build_tree
 from fiedler.core.mesh_io import load_mesh
-from meshcheck import edge_valence, euler_characteristic, oriented_consistently, triangle_areas
+from meshcheck import edge_valence, euler_characteristic, oriented_consistently, straddling_triangles, triangle_areas
 
 CASES = [("bunny.off", 9), ("fertility.off", 9), ("camelhead.off", 8), ("spot.obj", 8)]
 
@@ -61,3 +61,23 @@ def test_children_have_similar_areas(built, record_property):
     record_property("child_area_ratio_q10_q50_q90", np.round(q, 3).tolist())
     assert (ratio <= 1.0).all()
     assert q[1] > 0.6 and q[0] > 0.3
+
+
+def test_every_level_is_cut_exactly_on_the_zero_sets(monkeypatch):
+    from conftest import shared_mesh_path
+
+    import fiedler.core.builder as builder
+
+    cut = builder.cut_mesh
+    found = []
+
+    def checked(vertices, faces, patch, corner_values, active):
+        res = cut(vertices, faces, patch, corner_values, active)
+        found.append(straddling_triangles(vertices, faces, corner_values, active, res))
+        return res
+
+    monkeypatch.setattr(builder, "cut_mesh", checked)
+    mesh = load_mesh(shared_mesh_path("real", "spot.obj"))
+    build_tree(mesh.vertices, mesh.faces, 8)
+    assert len(found) == 8 and sum(n for _, n in found) > 10_000
+    assert [s for s, _ in found] == [0] * 8

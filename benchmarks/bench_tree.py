@@ -114,6 +114,7 @@ def main() -> None:
         "Reference = one plain whole-mesh Fiedler solve: `splu(L - sigma M)` then `eigsh(k=2, sigma, OPinv)`.",
         "Disconnected = leaves of the finished tree whose triangles form more than one piece.",
         "Child area ratio = smaller / larger child over all splits (5 %, median, 95 %).",
+        "First version (one process, edge-split rounds without own-points-first): 2.69 / 13.98 / 44.2 s.",
         "",
         "| mesh | V | levels | build s | one process s | reference s (factor + eigsh) | build / reference | peak MB | "
         "refined F (x input) | disconnected leaves | child area ratio |",

@@ -115,3 +115,35 @@ def test_a_helper_dropped_without_close_is_stopped():
 
     gc.collect()
     assert process.poll() is not None
+
+
+def test_a_build_whose_helper_dies_half_way_gives_the_same_tree(monkeypatch, worker):
+    v, f = shapes.torus(1.0, 0.4, 100, 44)
+    submit = worker.submit
+    calls = []
+
+    def submit_then_die(*a, **k):
+        pending = submit(*a, **k)
+        calls.append(1)
+        if len(calls) == 2:
+            worker._process.kill()
+        return pending
+
+    monkeypatch.setattr(worker, "submit", submit_then_die)
+    broken = build_tree(v, f, 7, seed=4, worker=worker)
+    assert len(calls) == 2 and not worker.alive
+    monkeypatch.setenv("FIEDLER_WORKERS", "0")
+    local = build_tree(v, f, 7, seed=4)
+    assert np.array_equal(broken.labels, local.labels)
+    assert np.array_equal(broken.vertices, local.vertices)
+    assert np.array_equal(broken.faces, local.faces)
+
+
+def test_a_cancelled_build_stops_its_helper(worker):
+    from fiedler.core.errors import BuildCancelled
+
+    v, f = shapes.torus(1.0, 0.4, 100, 44)
+    steps = []
+    with pytest.raises(BuildCancelled):
+        build_tree(v, f, 7, worker=worker, progress=steps.append, cancel=lambda: len(steps) > 4)
+    assert not worker.alive

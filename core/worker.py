@@ -51,6 +51,13 @@ def _warm_up() -> None:
     patch_fiedler(v, f, 8 + ((c[:, 0] > 0) * 4 + (c[:, 1] > 0) * 2 + (c[:, 2] > 0)).astype(np.int64))
 
 
+def _usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def _write(stream, obj: object) -> None:
     data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
     stream.write(_HEADER.pack(len(data)))
@@ -124,11 +131,11 @@ class SolveWorker:
 
     @classmethod
     def start(cls) -> SolveWorker | None:
-        """Start a helper, or return None where processes are unavailable or disabled.
+        """Start a helper, or return None where processes are unavailable, disabled or useless.
 
-        ``FIEDLER_WORKERS=0`` in the environment disables the helper.
+        ``FIEDLER_WORKERS=0`` in the environment disables the helper; so does a single CPU.
         """
-        if os.environ.get("FIEDLER_WORKERS", "1").strip() == "0":
+        if os.environ.get("FIEDLER_WORKERS", "1").strip() == "0" or _usable_cpus() < 2:
             return None
         env = dict(os.environ)
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):

@@ -147,3 +147,10 @@ def test_a_cancelled_build_stops_its_helper(worker):
     with pytest.raises(BuildCancelled):
         build_tree(v, f, 7, worker=worker, progress=steps.append, cancel=lambda: len(steps) > 4)
     assert not worker.alive
+
+
+def test_no_helper_on_a_single_cpu(monkeypatch):
+    import os
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    assert SolveWorker.start() is None

@@ -132,20 +132,15 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
     F = np.ascontiguousarray(faces, dtype=np.int64)
     try:
         _check_input(V, F, levels)
-    except FiedlerError:
-        if worker is not None:
-            worker.close()
-        raise
-    start = time.perf_counter()
-    # Thousands of tiny LAPACK calls: a multi-threaded BLAS only spins and, on a busy
-    # machine, slows them by an order of magnitude. Limited during each step only.
-    blas = ThreadpoolController()
-    state = _State(V, F, levels, seed, source)
-    # A helper process takes half of every big level's solves (same results without it).
-    if worker is None and levels >= 2 and len(F) >= SPLIT_MIN_FACES // 4:
-        worker = SolveWorker.start()
-    state.worker = worker
-    try:
+        start = time.perf_counter()
+        # Thousands of tiny LAPACK calls: a multi-threaded BLAS only spins and, on a busy
+        # machine, slows them by an order of magnitude. Limited during each step only.
+        blas = ThreadpoolController()
+        state = _State(V, F, levels, seed, source)
+        # A helper process takes half of every big level's solves (same results without it).
+        if worker is None and levels >= 2 and len(F) >= SPLIT_MIN_FACES // 4:
+            worker = SolveWorker.start()
+        state.worker = worker
         total_work = float(sum(2.0 ** (0.35 * j) for j in range(levels))) or 1.0
         done_work = 0.0
         for level in range(levels):
@@ -164,8 +159,8 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
                            time.perf_counter() - start, tree=state.snapshot(level + 1) if snapshots else None)
         return state.snapshot(levels)
     finally:
-        if state.worker is not None:
-            state.worker.close()
+        if worker is not None:
+            worker.close()
 
 
 def _check_input(V: np.ndarray, F: np.ndarray, levels: int) -> None:

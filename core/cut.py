@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 
 
-
 @dataclass(frozen=True)
 class CutResult:
     """The refined mesh of one level's cuts.
@@ -193,6 +192,11 @@ def _corner_value(pf: np.ndarray, pvals: np.ndarray, vertex: np.ndarray) -> np.n
     return np.where(match, pvals, 0.0).sum(axis=1)
 
 
+def _columns(*cols: np.ndarray) -> np.ndarray:
+    """The 1-d arrays ``cols`` side by side, shape (m, len(cols))."""
+    return np.stack(cols, axis=1)
+
+
 def _refine(F: np.ndarray, parent: np.ndarray, E: np.ndarray, R0: np.ndarray, R1: np.ndarray, FW: np.ndarray,
             own: np.ndarray, edge_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Split every triangle at all the points on its edges, one edge split per round.
@@ -247,15 +251,11 @@ def _refine(F: np.ndarray, parent: np.ndarray, E: np.ndarray, R0: np.ndarray, R1
         none = np.full(len(F), -1, dtype=np.int64)
         zero = np.zeros(len(F), dtype=np.int64)
         false = np.zeros(len(F), dtype=bool)
-
-        def slots(*cols):
-            return np.stack(cols, axis=1)
-
-        F = np.concatenate([slots(x, p, z), slots(p, y, z)])
+        F = np.concatenate([_columns(x, p, z), _columns(p, y, z)])
         parent = np.concatenate([parent, parent])
-        E = np.concatenate([slots(e, none, E[m, k2]), slots(e, E[m, k1], none)])
-        R0 = np.concatenate([slots(xp0, zero, R0[m, k2]), slots(py0, R0[m, k1], zero)])
-        R1 = np.concatenate([slots(xp1, zero, R1[m, k2]), slots(py1, R1[m, k1], zero)])
-        FW = np.concatenate([slots(fw, false, FW[m, k2]), slots(fw, FW[m, k1], false)])
-        own = np.concatenate([slots(none, none, own[m, k2]), slots(none, own[m, k1], none)])
+        E = np.concatenate([_columns(e, none, E[m, k2]), _columns(e, E[m, k1], none)])
+        R0 = np.concatenate([_columns(xp0, zero, R0[m, k2]), _columns(py0, R0[m, k1], zero)])
+        R1 = np.concatenate([_columns(xp1, zero, R1[m, k2]), _columns(py1, R1[m, k1], zero)])
+        FW = np.concatenate([_columns(fw, false, FW[m, k2]), _columns(fw, FW[m, k1], false)])
+        own = np.concatenate([_columns(none, none, own[m, k2]), _columns(none, own[m, k1], none)])
     return np.concatenate(done_faces), np.concatenate(done_parent)

@@ -127,18 +127,17 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     """
     labels = np.asarray(labels, dtype=np.int64)
     F = np.asarray(faces, dtype=np.int64)
-    cot = cotangents
     m = len(F)
     present, index, counts = unique_ints(labels, return_inverse=True, return_counts=True)
     seeds = [_seeds(seed, 0, push), _seeds(seed, 1, push)]
     if m < SPLIT_MIN_FACES or len(present) < 2:
-        return patch_fiedler(vertices, F, labels, cot, seed=seeds[0][0], push_seed=seeds[0][1])
+        return patch_fiedler(vertices, F, labels, cotangents, seed=seeds[0][0], push_seed=seeds[0][1])
     # The patch boundary closest to half the triangles.
     split = 1 + int(np.argmin(np.abs(np.cumsum(counts)[:-1] - m / 2)))
     upper = index >= split
     lower = ~upper
     part = {"faces": F[upper], "labels": labels[upper], "seed": seeds[1][0], "push_seed": seeds[1][1],
-            "cotangents": None if cot is None else (cot[0][upper], cot[1][upper])}
+            "cotangents": _rows(cotangents, upper)}
     pending = None
     if worker is not None and worker.ready:
         try:
@@ -149,9 +148,8 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
                 worker.vertices_sent = {vertex_token: len(vertices)}
         except WorkerFailed:
             pending = None
-    first = patch_fiedler(vertices, F[lower], labels[lower],
-                          None if cot is None else (cot[0][lower], cot[1][lower]),
-                          seed=seeds[0][0], push_seed=seeds[0][1])
+    first = patch_fiedler(vertices, F[lower], labels[lower], _rows(cotangents, lower), seed=seeds[0][0],
+                          push_seed=seeds[0][1])
     second = None
     if pending is not None:
         try:
@@ -188,6 +186,10 @@ def patch_fiedler_tail(token: str, start: int, tail: np.ndarray, **kwargs: objec
     if token:
         _HELPER_VERTICES[token] = vertices
     return patch_fiedler(vertices, **kwargs)
+
+
+def _rows(cotangents: tuple[np.ndarray, np.ndarray] | None, mask: np.ndarray):
+    return None if cotangents is None else (cotangents[0][mask], cotangents[1][mask])
 
 
 def _seeds(seed: int, half: int, push: bool) -> tuple[int, tuple[int, ...] | None]:

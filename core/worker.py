@@ -99,7 +99,7 @@ class _Pending:
         """Wait for the answer; raises :class:`WorkerFailed` if there is none."""
         self._thread.join()
         if self._error is not None:
-            self._worker.close(kill=True)
+            self._worker.close()
             raise WorkerFailed(str(self._error)) from self._error
         return self._value
 
@@ -174,7 +174,7 @@ class SolveWorker:
         try:
             _write(self._process.stdin, (name, kwargs))
         except (OSError, ValueError, EOFError, pickle.PickleError) as exc:
-            self.close(kill=True)
+            self.close()
             raise WorkerFailed(str(exc)) from exc
         return _Pending(self)
 
@@ -183,23 +183,16 @@ class SolveWorker:
             answer = _read(self._process.stdout)
         return answer  # type: ignore[return-value]
 
-    def close(self, kill: bool = True) -> None:
+    def close(self) -> None:
         """Stop the process (idempotent).
 
-        It holds nothing worth an orderly exit, so it is killed (its interpreter's
-        shutdown would cost the caller tens of milliseconds); ``kill=False`` closes
-        its input and waits for it instead.
+        It holds nothing worth an orderly exit, so it is killed: its interpreter's
+        shutdown would cost the caller tens of milliseconds.
         """
         process = self._process
         if process.poll() is None:
-            try:
-                if kill:
-                    raise OSError
-                process.stdin.close()
-                process.wait(timeout=2)
-            except (OSError, subprocess.TimeoutExpired):
-                process.kill()
-                process.wait()
+            process.kill()
+            process.wait()
         for stream in (process.stdin, process.stdout):
             try:
                 stream.close()

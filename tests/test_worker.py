@@ -1,10 +1,14 @@
 """The helper process that takes half of a level's solves: same results with it, without it, or when it fails."""
 
+import gc
+import os
+
 import numpy as np
 import pytest
 
 from fiedler.core import shapes
 from fiedler.core.builder import build_tree
+from fiedler.core.errors import BuildCancelled
 from fiedler.core.operators import corner_cotangents
 from fiedler.core.patches import SPLIT_MIN_FACES, PatchSolution, level_fiedler, patch_fiedler
 from fiedler.core.worker import SolveWorker, WorkerFailed
@@ -111,8 +115,6 @@ def test_a_helper_dropped_without_close_is_stopped():
     assert w.wait_ready(60)  # until then its start-up thread holds it
     process = w._process
     del w
-    import gc
-
     gc.collect()
     assert process.poll() is not None
 
@@ -140,8 +142,6 @@ def test_a_build_whose_helper_dies_half_way_gives_the_same_tree(monkeypatch, wor
 
 
 def test_a_cancelled_build_stops_its_helper(worker):
-    from fiedler.core.errors import BuildCancelled
-
     v, f = shapes.torus(1.0, 0.4, 100, 44)
     steps = []
     with pytest.raises(BuildCancelled):
@@ -150,7 +150,5 @@ def test_a_cancelled_build_stops_its_helper(worker):
 
 
 def test_no_helper_on_a_single_cpu(monkeypatch):
-    import os
-
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
     assert SolveWorker.start() is None

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fiedler.core.atomic import write_atomically
+from fiedler.core.formats.atomic import write_atomically
 from fiedler.core.errors import ExportError, FiedlerError
 
 TREE_SUFFIX = ".npz"
@@ -28,7 +28,7 @@ def _say(text: str) -> None:
 
 def load_mesh_arrays(path: str) -> tuple[np.ndarray, np.ndarray]:
     """Vertices and faces of a mesh file (repaired by the loader)."""
-    from fiedler.core.mesh_io import load_mesh
+    from fiedler.core.formats.loading import load_mesh
 
     mesh = load_mesh(path)
     return mesh.vertices, mesh.faces
@@ -42,10 +42,10 @@ def load_or_build(path: str, levels: int | None, seed: int = 0, quiet: bool = Fa
     FiedlerTree
     """
     if Path(path).suffix.lower() == TREE_SUFFIX:
-        from fiedler.core.treefile import load_tree
+        from fiedler.core.tree.treefile import load_tree
 
         return load_tree(path)
-    from fiedler.core.builder import build_tree
+    from fiedler.core.tree.builder import build_tree
 
     vertices, faces = load_mesh_arrays(path)
     levels = DEFAULT_LEVELS if levels is None else int(levels)
@@ -59,7 +59,7 @@ def load_or_build(path: str, levels: int | None, seed: int = 0, quiet: bool = Fa
 def save_mesh_output(path: str, vertices: np.ndarray, faces: np.ndarray,
                      vertex_data: dict[str, np.ndarray] | None = None) -> None:
     """Write a mesh (atomically); per-vertex properties only go into PLY files."""
-    from fiedler.core.mesh_io import save_mesh
+    from fiedler.core.formats.loading import save_mesh
 
     if Path(path).suffix.lower() != ".ply":
         vertex_data = None
@@ -93,8 +93,8 @@ def _quality_brief(q: dict) -> dict:
 
 # ------------------------------------------------------------------ adaptive
 def run_adaptive(args: argparse.Namespace) -> int:
-    from fiedler.core.adaptive import adaptive_mesh
-    from fiedler.core.quality import mesh_quality
+    from fiedler.core.analysis.adaptive import adaptive_mesh
+    from fiedler.core.mesh.quality import mesh_quality
 
     if args.vertices < 4:
         raise FiedlerError(f"--vertices must be at least 4, not {args.vertices}")
@@ -125,7 +125,7 @@ def run_adaptive(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------ wavelets
 def run_wavelets(args: argparse.Namespace) -> int:
-    from fiedler.core import wavelets as W
+    from fiedler.core.analysis import wavelets as W
 
     tree = load_or_build(args.input, args.levels, args.seed)
     structure = W.patch_structure(tree)
@@ -163,7 +163,7 @@ def run_wavelets(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------ noise
 def run_noise(args: argparse.Namespace) -> int:
-    from fiedler.core.noise import add_noise, noise_region
+    from fiedler.core.analysis.noise import add_noise, noise_region
 
     vertices, faces = load_mesh_arrays(args.input)
     noisy = add_noise(vertices, faces, args.amount, region=args.region, seed=args.seed)
@@ -176,8 +176,8 @@ def run_noise(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------ compare
 def run_compare(args: argparse.Namespace) -> int:
-    from fiedler.core.compare import mesh_independence
-    from fiedler.core.quality import mesh_quality
+    from fiedler.core.evaluation.compare import mesh_independence
+    from fiedler.core.mesh.quality import mesh_quality
 
     if args.levels < 1:
         raise FiedlerError(f"--levels must be >= 1, not {args.levels}")
@@ -187,8 +187,8 @@ def run_compare(args: argparse.Namespace) -> int:
     if args.mesh_b is not None:
         tree_b = load_or_build(args.mesh_b, args.levels, args.seed, quiet=args.json)
     else:
-        from fiedler.core.builder import build_tree
-        from fiedler.core.compare import second_meshing
+        from fiedler.core.tree.builder import build_tree
+        from fiedler.core.evaluation.compare import second_meshing
 
         v2, f2 = second_meshing(tree_a.input_vertices, tree_a.input_faces, mode=args.remesh, seed=args.seed)
         args.mesh_b = f"{args.mesh_a} ({args.remesh} remesh, seed {args.seed})"
@@ -227,7 +227,7 @@ def run_compare(args: argparse.Namespace) -> int:
 
 
 def _level_mesh(tree, level: int):
-    from fiedler.core.dual import level_mesh
+    from fiedler.core.dual.complex import level_mesh
 
     return level_mesh(tree, level)
 
@@ -235,9 +235,9 @@ def _level_mesh(tree, level: int):
 # ------------------------------------------------------------------ registration
 def register(subparsers) -> None:
     """Add ``adaptive``, ``wavelets``, ``noise`` and ``compare`` to the ``fiedler`` command."""
-    from fiedler.core.adaptive import METHODS
-    from fiedler.core.compare import REMESH_MODES
-    from fiedler.core.noise import REGIONS
+    from fiedler.core.analysis.adaptive import METHODS
+    from fiedler.core.evaluation.compare import REMESH_MODES
+    from fiedler.core.analysis.noise import REGIONS
 
     p = subparsers.add_parser("adaptive", help="feature-sensitive or quadric-error mesh with N vertices",
                               description="Merge tree patches greedily down to N and write their dual mesh.")

@@ -9,8 +9,8 @@ import time
 import numpy as np
 
 from fiedler.core.errors import FiedlerError
-from fiedler.core.mesh_io import load_mesh, save_mesh
-from fiedler.core.quality import mesh_quality
+from fiedler.core.formats.loading import load_mesh, save_mesh
+from fiedler.core.mesh.quality import mesh_quality
 
 JSON_KEYS = ("V", "F", "rr_mean", "rr_min", "rr_good_pct", "euler", "nonmanifold_edges")
 
@@ -93,7 +93,7 @@ def _finish(args: argparse.Namespace, tree, mesh, seconds: float, extra: dict, n
         result["flips"] = 0
         result["clean_skipped"] = "the closed-ball property does not hold: the dual is left raw"
     elif clean:
-        from fiedler.core.dual import clean_dual
+        from fiedler.core.dual.complex import clean_dual
 
         t0 = time.perf_counter()
         mesh, stats = clean_dual(tree, mesh)
@@ -123,7 +123,7 @@ def _fmt(value, digits: int = 3) -> str:
 
 
 def _remesh(args: argparse.Namespace) -> int:
-    from fiedler.core.dual import uniform_mesh
+    from fiedler.core.dual.complex import uniform_mesh
 
     alpha = _check_alpha(args.alpha)
     if args.level < 0:
@@ -142,7 +142,7 @@ def _remesh(args: argparse.Namespace) -> int:
 
 
 def _decimate(args: argparse.Namespace) -> int:
-    from fiedler.core.decimate import decimate
+    from fiedler.core.analysis.decimate import decimate
 
     alpha = _check_alpha(args.alpha)
     if args.vertices < 4:

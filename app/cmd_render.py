@@ -41,11 +41,11 @@ def load_scene(path: str, levels: int) -> LevelScene:
     from fiedler.app.workers import file_kind
 
     if file_kind(path) == "tree":
-        from fiedler.core.treefile import load_tree
+        from fiedler.core.tree.treefile import load_tree
 
         return LevelScene(load_tree(path))
-    from fiedler.core.builder import build_tree
-    from fiedler.core.mesh_io import load_mesh
+    from fiedler.core.tree.builder import build_tree
+    from fiedler.core.formats.loading import load_mesh
 
     mesh = load_mesh(path)
     return LevelScene(build_tree(mesh.vertices, mesh.faces, levels, source=str(path)))

@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
-from fiedler.core.builder import MAX_LEVELS, Progress, build_tree
+from fiedler.core.tree.builder import MAX_LEVELS, Progress, build_tree
 from fiedler.core.errors import ExportError, FiedlerError
-from fiedler.core.mesh_io import load_mesh, save_mesh
-from fiedler.core.tree import FiedlerTree
-from fiedler.core.treefile import load_tree, save_tree
-from fiedler.core.worker import SolveWorker
+from fiedler.core.formats.loading import load_mesh, save_mesh
+from fiedler.core.tree.tree import FiedlerTree
+from fiedler.core.tree.treefile import load_tree, save_tree
+from fiedler.core.tree.worker import SolveWorker
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -1,7 +1,7 @@
 """Writing the viewer's outputs, every file atomically (temp file in the folder + ``os.replace``).
 
-Meshes go through :func:`fiedler.core.mesh_io.save_mesh` (PLY, OBJ, OFF, STL), tree
-files through :func:`fiedler.core.treefile.save_tree`; patch labels (CSV) and wavelet
+Meshes go through :func:`fiedler.core.formats.loading.save_mesh` (PLY, OBJ, OFF, STL), tree
+files through :func:`fiedler.core.tree.treefile.save_tree`; patch labels (CSV) and wavelet
 coefficients (NPZ / CSV) are written here. Errors are raised as ExportError.
 """
 
@@ -14,10 +14,11 @@ from pathlib import Path
 import numpy as np
 
 from fiedler.app.scene import LevelScene
-from fiedler.core import mesh_io, treefile
-from fiedler.core.atomic import write_atomically as core_write_atomically
+from fiedler.core.formats import loading as mesh_io
+from fiedler.core.tree import treefile
+from fiedler.core.formats.atomic import write_atomically as core_write_atomically
 from fiedler.core.errors import ExportError
-from fiedler.core.tree import level_of
+from fiedler.core.tree.tree import level_of
 
 MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl")
 LABEL_SUFFIXES = (".ply", ".csv")
@@ -104,5 +105,5 @@ def export_wavelets(path: str | os.PathLike, scene: LevelScene) -> Path:
 
 
 def export_tree(path: str | os.PathLike, scene: LevelScene) -> Path:
-    """Save the tree file (``.npz``, :func:`fiedler.core.treefile.save_tree`)."""
+    """Save the tree file (``.npz``, :func:`fiedler.core.tree.treefile.save_tree`)."""
     return treefile.save_tree(path, scene.tree)

@@ -12,11 +12,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fiedler.core import dual, wavelets
+from fiedler.core.dual import complex as dual
+
+from fiedler.core.analysis import wavelets
 from fiedler.core.errors import FiedlerError
-from fiedler.core.patches import level_fiedler
-from fiedler.core.quality import radius_ratio
-from fiedler.core.tree import FiedlerTree, level_of
+from fiedler.core.tree.patches import level_fiedler
+from fiedler.core.mesh.quality import radius_ratio
+from fiedler.core.tree.tree import FiedlerTree, level_of, level_seed
 from fiedler.widgets.colors import node_colors
 
 #: Colour modes, in menu order, with the one sentence a tooltip shows for each.
@@ -110,7 +112,7 @@ def compute_dual(tree: FiedlerTree, level: int, alpha: float = 0.0) -> DualResul
 
 
 def dual_result(mesh, level: int, alpha: float = 0.0) -> DualResult:
-    """A :class:`DualResult` from a :class:`fiedler.core.dual.DualMesh`."""
+    """A :class:`DualResult` from a :class:`fiedler.core.dual.complex.DualMesh`."""
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
     return DualResult(
@@ -125,7 +127,7 @@ def patch_fiedler_values(tree: FiedlerTree, level: int, seed: int = 0) -> np.nda
     """Fiedler vector of every patch of ``level`` that is split, recomputed on its refined triangles.
 
     Each patch is solved on its own copy of its vertices (free boundary), as the builder
-    does (:func:`fiedler.core.patches.level_fiedler`, before the near-zero push), scaled to a
+    does (:func:`fiedler.core.tree.patches.level_fiedler`, before the near-zero push), scaled to a
     largest absolute value of 1 and signed so that child ``2k`` is on the negative side.
 
     Returns
@@ -144,7 +146,7 @@ def patch_fiedler_values(tree: FiedlerTree, level: int, seed: int = 0) -> np.nda
     if act.size == 0:
         return out
     F = np.asarray(tree.faces, dtype=np.int64)[act]
-    solution = level_fiedler(V, F, labels[act], seed=seed + 7919 * int(level), push=False)
+    solution = level_fiedler(V, F, labels[act], seed=level_seed(seed, level), push=False)
     values = solution.corner_values.mean(axis=1)
     block = np.searchsorted(solution.labels, labels[act])
     even = (below[act] & 1) == 0
@@ -284,7 +286,7 @@ class LevelScene:
         return patch_fiedler_values(self.tree, self.clamp(level), seed=int(self.tree.seed))
 
     def coefficients(self):
-        """Haar coefficients of the normals (:func:`fiedler.core.wavelets.normal_analysis`)."""
+        """Haar coefficients of the normals (:func:`fiedler.core.analysis.wavelets.normal_analysis`)."""
         if self._coefficients is None:
             self._coefficients = wavelets.normal_analysis(self.tree)
             self._feature = np.asarray(wavelets.feature_measure(self._coefficients), dtype=np.float64)

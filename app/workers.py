@@ -15,10 +15,14 @@ from pathlib import Path
 import numpy as np
 
 from fiedler.app.scene import DualResult, LevelScene, compute_dual, dual_result
-from fiedler.core import adaptive, builder, mesh_io, noise, treefile
+from fiedler.core.analysis import adaptive
+from fiedler.core.tree import builder
+from fiedler.core.formats import loading as mesh_io
+from fiedler.core.analysis import noise
+from fiedler.core.tree import treefile
 
 #: The generator used to build trees; tests may replace it (same contract as
-#: ``fiedler.core.builder.iter_build``). None means the core builder.
+#: ``fiedler.core.tree.builder.iter_build``). None means the core builder.
 ITER_BUILD: Callable | None = None
 
 #: Extensions of tree files; every other file is opened as a mesh.
@@ -73,7 +77,7 @@ class LoadedInput:
 
 
 def load_mesh_job(path: str) -> LoadedInput:
-    """Read a mesh with :func:`fiedler.core.mesh_io.load_mesh` (raises MeshError)."""
+    """Read a mesh with :func:`fiedler.core.formats.loading.load_mesh` (raises MeshError)."""
     mesh = mesh_io.load_mesh(path)
     return LoadedInput(str(path), np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64),
                        tuple(mesh.repairs))
@@ -95,7 +99,7 @@ def fiedler_job(scene: LevelScene, level: int) -> np.ndarray:
 
 
 def noise_job(vertices: np.ndarray, faces: np.ndarray, amount: float, region: str, seed: int) -> np.ndarray:
-    """Noisy copy of the vertices (:func:`fiedler.core.noise.add_noise`)."""
+    """Noisy copy of the vertices (:func:`fiedler.core.analysis.noise.add_noise`)."""
     return np.asarray(noise.add_noise(vertices, faces, amount, region=region, seed=seed), dtype=np.float64)
 
 
@@ -110,7 +114,7 @@ class AdaptiveOutput:
 
 
 def adaptive_job(scene: LevelScene, n_vertices: int, by: str) -> AdaptiveOutput:
-    """Feature- or quadric-driven adaptive mesh (:func:`fiedler.core.adaptive.adaptive_mesh`)."""
+    """Feature- or quadric-driven adaptive mesh (:func:`fiedler.core.analysis.adaptive.adaptive_mesh`)."""
     result, mesh = adaptive.adaptive_mesh(scene.tree, int(n_vertices), by=by)
     return AdaptiveOutput(dual_result(mesh, level=-1), np.asarray(result.face_patch), by, int(n_vertices))
 

@@ -25,14 +25,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from _results import machine_line, write_section  # noqa: E402
 
-from fiedler.core import compare as C  # noqa: E402
-from fiedler.core.adaptive import adaptive_mesh  # noqa: E402
-from fiedler.core.builder import build_tree  # noqa: E402
-from fiedler.core.mesh_io import load_mesh  # noqa: E402
-from fiedler.core.embedding import lift_to_surface  # noqa: E402
-from fiedler.core.noise import add_noise  # noqa: E402
-from fiedler.core.quality import mesh_quality  # noqa: E402
-from fiedler.core.wavelets import feature_measure, normal_analysis  # noqa: E402
+from fiedler.core.evaluation import compare as C  # noqa: E402
+from fiedler.core.analysis.adaptive import adaptive_mesh  # noqa: E402
+from fiedler.core.tree.builder import build_tree  # noqa: E402
+from fiedler.core.formats.loading import load_mesh  # noqa: E402
+from fiedler.core.dual.embedding import lift_to_surface  # noqa: E402
+from fiedler.core.analysis.noise import add_noise  # noqa: E402
+from fiedler.core.mesh.quality import mesh_quality  # noqa: E402
+from fiedler.core.analysis.wavelets import feature_measure, normal_analysis  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 MESHES = Path(os.environ.get("FIEDLER_SHARED_MESHES", REPO.parent / "shared" / "meshes")) / "real"
@@ -50,7 +50,7 @@ def cached_tree(name: str, vertices: np.ndarray, faces: np.ndarray, levels: int,
     from fiedler.core.errors import FiedlerError
 
     try:
-        from fiedler.core.treefile import load_tree, save_tree
+        from fiedler.core.tree.treefile import load_tree, save_tree
     except ImportError:
         load_tree = save_tree = None
     path = OUT / f"{name}-L{levels}-s{seed}.tree.npz"
@@ -102,7 +102,7 @@ def bench_adaptive(rows: list[str]) -> None:
              "| mesh | method | target | vertices | error % | rr mean | rr min | % >= 0.5 | area ratio top 10 % | "
              "deferred / forced | seconds |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    from fiedler.core.dual import level_mesh
+    from fiedler.core.dual.complex import level_mesh
 
     for name, target, levels in (("rocker-arm", 4000, 13), ("armadillo", 8000, 14)):
         mesh = load_mesh(MESHES / f"{name}.obj")

@@ -26,13 +26,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from _results import machine_line, write_section  # noqa: E402
 
-from fiedler.core.builder import build_tree  # noqa: E402
-from fiedler.core.decimate import decimate  # noqa: E402
-from fiedler.core.dual import clean_dual, closed_ball_levels, level_mesh, uniform_mesh  # noqa: E402
-from fiedler.core.mesh_io import load_mesh  # noqa: E402
-from fiedler.core.quality import mesh_quality, topology  # noqa: E402
-from fiedler.core.tree import level_of  # noqa: E402
-from fiedler.core.treefile import load_tree, save_tree  # noqa: E402
+from fiedler.core.tree.builder import build_tree  # noqa: E402
+from fiedler.core.analysis.decimate import decimate  # noqa: E402
+from fiedler.core.dual.complex import clean_dual, closed_ball_levels, level_mesh, uniform_mesh  # noqa: E402
+from fiedler.core.formats.loading import load_mesh  # noqa: E402
+from fiedler.core.mesh.quality import mesh_quality, topology  # noqa: E402
+from fiedler.core.tree.tree import level_of  # noqa: E402
+from fiedler.core.tree.treefile import load_tree, save_tree  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "meshes" / "real"
 OUT = Path(__file__).with_name("out")

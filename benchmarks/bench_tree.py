@@ -27,8 +27,8 @@ CASES = [("rocker-arm.obj", 13), ("armadillo.obj", 15), ("igea.ply", 16)]
 REFERENCE = r"""
 import sys, time, json
 import numpy as np, scipy.sparse as sp, scipy.sparse.linalg as spla
-from fiedler.core.mesh_io import load_mesh
-from fiedler.core.operators import laplacian
+from fiedler.core.formats.loading import load_mesh
+from fiedler.core.mesh.operators import laplacian
 mesh = load_mesh(sys.argv[1])
 t0 = time.perf_counter()
 L, mass = laplacian(mesh.vertices, mesh.faces)
@@ -54,8 +54,8 @@ def run_json(cmd: list[str], env: dict | None = None) -> dict:
 
 
 def tree_stats(path: Path) -> dict:
-    from fiedler.core.builder import _components, _face_pairs
-    from fiedler.core.treefile import load_tree
+    from fiedler.core.tree.builder import _components, _face_pairs
+    from fiedler.core.tree.treefile import load_tree
 
     tree = load_tree(path)
     comp = _components(_face_pairs(tree.faces, len(tree.vertices)), tree.labels)

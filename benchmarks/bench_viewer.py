@@ -29,12 +29,12 @@ SIZE = (1000, 800)
 
 
 def armadillo_tree():
-    from fiedler.core.treefile import load_tree, save_tree
+    from fiedler.core.tree.treefile import load_tree, save_tree
 
     if CACHE.exists():
         return load_tree(CACHE), None
-    from fiedler.core.builder import build_tree
-    from fiedler.core.mesh_io import load_mesh
+    from fiedler.core.tree.builder import build_tree
+    from fiedler.core.formats.loading import load_mesh
 
     mesh = load_mesh(MESH)
     start = time.perf_counter()

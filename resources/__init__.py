@@ -1,7 +1,7 @@
 """Files shipped with Fiedler Tree Studio: the sample mesh, and the accessor for them.
 
 The sample mesh ``sample.ply`` is made by the project's own code
-(:func:`fiedler.core.shapes.bumpy_torus`); ``python -m fiedler.resources`` writes
+(:func:`fiedler.core.mesh.shapes.bumpy_torus`); ``python -m fiedler.resources`` writes
 it again, and a test checks that the shipped file is what that code makes.
 """
 
@@ -35,8 +35,8 @@ def sample_mesh_path() -> Path:
 
 def write_sample_mesh(path: Path | None = None) -> Path:
     """Generate the sample mesh with the project's code and write it (``sample.ply`` by default)."""
-    from fiedler.core.mesh_io import save_mesh
-    from fiedler.core.shapes import bumpy_torus
+    from fiedler.core.formats.loading import save_mesh
+    from fiedler.core.mesh.shapes import bumpy_torus
 
     target = _HERE / SAMPLE_MESH if path is None else Path(path)
     save_mesh(target, *bumpy_torus())

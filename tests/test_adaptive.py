@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fiedler.core import adaptive as A
-from fiedler.core.builder import build_tree
+from fiedler.core.analysis import adaptive as A
+from fiedler.core.tree.builder import build_tree
 from fiedler.core.errors import FiedlerError
-from fiedler.core.shapes import rectangle, torus
-from fiedler.core.tree import FiedlerTree, level_of
+from fiedler.core.mesh.shapes import rectangle, torus
+from fiedler.core.tree.tree import FiedlerTree, level_of
 
 
 @pytest.fixture(scope="module")
@@ -123,7 +123,7 @@ def test_errors(ring):
 
 @pytest.mark.parametrize("by", A.METHODS)
 def test_dual_mesh_has_target_vertices(ring, by):
-    from fiedler.core.quality import mesh_quality
+    from fiedler.core.mesh.quality import mesh_quality
 
     result, dual = A.adaptive_mesh(ring, 150, by=by)
     assert abs(dual.vertices.shape[0] - 150) <= 1.5
@@ -139,8 +139,8 @@ def test_deterministic(ring):
 
 
 def test_adaptive_on_a_shared_mesh(shared_mesh):
-    from fiedler.core.mesh_io import load_mesh
-    from fiedler.core.quality import mesh_quality
+    from fiedler.core.formats.loading import load_mesh
+    from fiedler.core.mesh.quality import mesh_quality
 
     mesh = load_mesh(shared_mesh("real", "spot.obj"))
     tree = build_tree(mesh.vertices, mesh.faces, 10)

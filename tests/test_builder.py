@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from fiedler.core import shapes
-from fiedler.core.builder import build_tree, iter_build
+from fiedler.core.mesh import shapes
+from fiedler.core.tree.builder import build_tree, iter_build
 from fiedler.core.errors import BuildCancelled, FiedlerError
-from fiedler.core.tree import SplitKind, StopReason, ancestor_at, level_of
+from fiedler.core.tree.tree import SplitKind, StopReason, ancestor_at, level_of
 from meshcheck import edge_valence, euler_characteristic, oriented_consistently, triangle_areas
 
 
@@ -90,7 +90,7 @@ def test_same_seed_same_tree_and_other_seed_runs():
 def test_torus_children_are_connected_and_balanced():
     v, f = shapes.torus(1.0, 0.35, 64, 20)
     t = build_tree(v, f, 6)
-    from fiedler.core.builder import _components, _face_pairs
+    from fiedler.core.tree.builder import _components, _face_pairs
     comp = _components(_face_pairs(t.faces, len(t.vertices)), t.labels)
     per_patch = np.array([len(np.unique(comp[t.labels == k])) for k in np.unique(t.labels)])
     assert (per_patch == 1).mean() >= 0.95
@@ -160,7 +160,7 @@ def test_bad_input_is_refused():
 
 
 def test_too_many_levels_is_refused_before_any_work():
-    from fiedler.core.builder import MAX_LEVELS
+    from fiedler.core.tree.builder import MAX_LEVELS
 
     v, f = shapes.icosphere(1)
     with pytest.raises(FiedlerError, match="between 0 and"):

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from fiedler.app.cli import main
-from fiedler.core.mesh_io import load_mesh, save_mesh
-from fiedler.core.shapes import ellipsoid, torus
+from fiedler.core.formats.loading import load_mesh, save_mesh
+from fiedler.core.mesh.shapes import ellipsoid, torus
 
 
 @pytest.fixture
@@ -50,8 +50,8 @@ def test_adaptive_from_mesh(ring_path, tmp_path, capsys):
 
 
 def test_adaptive_from_tree_file(ring_path, tmp_path, capsys):
-    from fiedler.core.builder import build_tree
-    from fiedler.core.treefile import save_tree
+    from fiedler.core.tree.builder import build_tree
+    from fiedler.core.tree.treefile import save_tree
 
     tree_path = tmp_path / "ring.npz"
     save_tree(tree_path, build_tree(*torus(1.0, 0.35, 40, 16), 7))
@@ -80,7 +80,7 @@ def test_wavelets_command(ring_path, tmp_path):
 
 
 def test_compare_command(egg_path, tmp_path, capsys):
-    from fiedler.core.compare import second_meshing
+    from fiedler.core.evaluation.compare import second_meshing
 
     clean = load_mesh(egg_path)
     other = tmp_path / "egg2.ply"

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fiedler.core import compare as C
-from fiedler.core.builder import build_tree
+from fiedler.core.evaluation import compare as C
+from fiedler.core.tree.builder import build_tree
 from fiedler.core.errors import FiedlerError
-from fiedler.core.noise import mean_edge_length
-from fiedler.core.quality import mesh_quality
-from fiedler.core.shapes import ellipsoid, icosphere, rectangle, torus
+from fiedler.core.analysis.noise import mean_edge_length
+from fiedler.core.mesh.quality import mesh_quality
+from fiedler.core.mesh.shapes import ellipsoid, icosphere, rectangle, torus
 
 
 @pytest.fixture(scope="module")
@@ -148,7 +148,7 @@ def test_qem_simplify_hits_the_count():
 
 
 def test_roughness_grows_with_noise():
-    from fiedler.core.noise import add_noise
+    from fiedler.core.analysis.noise import add_noise
 
     v, f = icosphere(4)
     smooth = C.normal_roughness(v, f)
@@ -159,7 +159,7 @@ def test_roughness_grows_with_noise():
 
 
 def test_noise_robustness_report():
-    from fiedler.core.noise import add_noise
+    from fiedler.core.analysis.noise import add_noise
 
     v, f = icosphere(4)
     noisy = add_noise(v, f, 0.5, seed=0)

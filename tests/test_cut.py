@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from fiedler.core import shapes
-from fiedler.core.cut import cut_mesh
+from fiedler.core.mesh import shapes
+from fiedler.core.tree.cut import cut_mesh
 from meshcheck import edge_valence, euler_characteristic, oriented_consistently, straddling_triangles, triangle_areas
 
 

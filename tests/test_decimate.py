@@ -7,12 +7,12 @@ import heapq
 import numpy as np
 import pytest
 
-from fiedler.core import shapes
-from fiedler.core.builder import build_tree
-from fiedler.core.decimate import decimate, merge_keys, select_antichain
-from fiedler.core.dual import closed_ball_levels
-from fiedler.core.quality import topology
-from fiedler.core.tree import level_of
+from fiedler.core.mesh import shapes
+from fiedler.core.tree.builder import build_tree
+from fiedler.core.analysis.decimate import decimate, merge_keys, select_antichain
+from fiedler.core.dual.complex import closed_ball_levels
+from fiedler.core.mesh.quality import topology
+from fiedler.core.tree.tree import level_of
 
 
 @pytest.fixture(scope="module")

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from fiedler.core import shapes
-from fiedler.core.builder import build_tree
-from fiedler.core.dual import HalfEdges, closed_ball_levels, dual_mesh, level_mesh, uniform_mesh
+from fiedler.core.mesh import shapes
+from fiedler.core.tree.builder import build_tree
+from fiedler.core.dual.complex import HalfEdges, closed_ball_levels, dual_mesh, level_mesh, uniform_mesh
 from fiedler.core.errors import FiedlerError
-from fiedler.core.mesh_io import load_mesh
-from fiedler.core.quality import topology
+from fiedler.core.formats.loading import load_mesh
+from fiedler.core.mesh.quality import topology
 
 
 def _centroids(v, f):
@@ -286,8 +286,8 @@ def test_arcs_agree_with_a_graph_reference_on_random_labellings(rng, n_seeds, op
 
 
 def test_flips_fix_a_bad_diagonal_and_keep_topology():
-    from fiedler.core.dual import improve_by_flips
-    from fiedler.core.quality import radius_ratio
+    from fiedler.core.dual.complex import improve_by_flips
+    from fiedler.core.mesh.quality import radius_ratio
 
     # a flat rhombus split along its long diagonal, inside a ring so both ends keep valence > 3
     v = np.array([[-2.0, 0, 0], [2.0, 0, 0], [0, 0.6, 0], [0, -0.6, 0],
@@ -304,8 +304,8 @@ def test_flips_fix_a_bad_diagonal_and_keep_topology():
 
 
 def test_flips_on_a_tree_dual_never_lower_the_worst_triangle(shared_mesh):
-    from fiedler.core.dual import improve_by_flips
-    from fiedler.core.quality import mesh_quality
+    from fiedler.core.dual.complex import improve_by_flips
+    from fiedler.core.mesh.quality import mesh_quality
 
     tree = _tree(str(shared_mesh("real", "bunny.off")), 9)
     mesh = level_mesh(tree, 9)
@@ -331,7 +331,7 @@ def _same_topology(a, b):
 
 @pytest.mark.parametrize("name, levels", [("sphere", 7), ("torus", 8), ("camelhead.off", 8)])
 def test_fast_level_extraction_matches_the_generic_one(shared_mesh, name, levels):
-    from fiedler.core.dual import antichain_topology, dual_topology, level_topology, tree_boundaries
+    from fiedler.core.dual.complex import antichain_topology, dual_topology, level_topology, tree_boundaries
 
     path = name if name in ("sphere", "torus") else str(shared_mesh("real", name))
     tree = _tree(path, levels)
@@ -342,7 +342,7 @@ def test_fast_level_extraction_matches_the_generic_one(shared_mesh, name, levels
         _same_topology(level_topology(tree, j), ref)
         _same_topology(antichain_topology(tree, labels), ref)
     # an antichain of mixed levels: coarse under node 2, fine under node 3
-    from fiedler.core.tree import ancestor_at
+    from fiedler.core.tree.tree import ancestor_at
 
     leaf = np.asarray(tree.labels)
     mixed = np.where(ancestor_at(leaf, 1) == 2, ancestor_at(leaf, 3), ancestor_at(leaf, levels - 1))
@@ -352,7 +352,7 @@ def test_fast_level_extraction_matches_the_generic_one(shared_mesh, name, levels
 
 
 def test_fast_path_falls_back_on_several_components():
-    from fiedler.core.dual import dual_topology, level_topology, tree_boundaries
+    from fiedler.core.dual.complex import dual_topology, level_topology, tree_boundaries
 
     v, f = shapes.icosphere(2)
     v2 = np.vstack([v, v + [3.0, 0, 0]])
@@ -365,7 +365,7 @@ def test_fast_path_falls_back_on_several_components():
 
 # ------------------------------------------------------------------ moving vertices within their patches
 def test_closest_points_on_triangles_beat_dense_samples(rng):
-    from fiedler.core.dual import closest_points_on_triangles
+    from fiedler.core.dual.complex import closest_points_on_triangles
 
     a, b, c = (rng.normal(size=(200, 3)) for _ in range(3))
     q = rng.normal(scale=2.0, size=(200, 3))
@@ -388,7 +388,7 @@ def test_closest_points_on_triangles_beat_dense_samples(rng):
 
 def _on_own_patch(tree, mesh, raw=None, tol=1e-9):
     """Every vertex (every moved one, given the raw mesh) lies on its own patch's refined triangles."""
-    from fiedler.core.dual import project_to_patches
+    from fiedler.core.dual.complex import project_to_patches
 
     back = project_to_patches(tree, mesh.patch_ids, mesh.vertices)
     scale = np.ptp(tree.vertices, axis=0).max()
@@ -401,8 +401,8 @@ def _on_own_patch(tree, mesh, raw=None, tol=1e-9):
 @pytest.mark.parametrize("name, levels, level", [("sphere", 7, 6), ("torus", 8, 8), ("bunny.off", 9, 9),
                                                  ("camelhead.off", 8, 8)])
 def test_clean_up_keeps_vertices_in_their_patches_and_the_topology(shared_mesh, name, levels, level):
-    from fiedler.core.dual import clean_dual, smooth_in_patches
-    from fiedler.core.quality import mesh_quality
+    from fiedler.core.dual.complex import clean_dual, smooth_in_patches
+    from fiedler.core.mesh.quality import mesh_quality
 
     path = name if name in ("sphere", "torus") else str(shared_mesh("real", name))
     tree = _tree(path, levels)
@@ -429,14 +429,14 @@ def test_clean_up_keeps_vertices_in_their_patches_and_the_topology(shared_mesh, 
 
 
 def test_repair_moves_a_bad_vertex_within_its_patch_and_never_lowers_the_minimum():
-    from fiedler.core.dual import repair_worst
-    from fiedler.core.quality import radius_ratio
+    from fiedler.core.dual.complex import repair_worst
+    from fiedler.core.mesh.quality import radius_ratio
 
     tree = _tree("sphere", 7)
     mesh = level_mesh(tree, 6)
     x = mesh.vertices.copy()
     # push one vertex towards a neighbour, inside its own patch (its patch's closest point to there)
-    from fiedler.core.dual import project_to_patches
+    from fiedler.core.dual.complex import project_to_patches
 
     v0, v1 = mesh.faces[0, 0], mesh.faces[0, 1]
     target = x.copy()
@@ -538,7 +538,7 @@ def test_uniform_mesh_repairs_real_trees_deep_down(shared_mesh):
 
 
 def test_coarsest_merged_ancestor():
-    from fiedler.core.dual import coarsest_merged_ancestor
+    from fiedler.core.dual.complex import coarsest_merged_ancestor
 
     merged = np.zeros(32, dtype=bool)
     merged[[2, 5, 13]] = True  # 13 lies below 6, which is not merged; 5 lies below 2

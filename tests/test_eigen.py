@@ -4,9 +4,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from fiedler.core import shapes
-from fiedler.core.eigen import block_fiedler
-from fiedler.core.operators import laplacian
+from fiedler.core.mesh import shapes
+from fiedler.core.tree.eigen import block_fiedler
+from fiedler.core.mesh.operators import laplacian
 
 
 def _solve(v, f, **kw):

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from fiedler.core.errors import MeshError
-from fiedler.core.mesh_io import load_mesh, save_mesh
-from fiedler.core.shapes import icosphere
+from fiedler.core.formats.loading import load_mesh, save_mesh
+from fiedler.core.mesh.shapes import icosphere
 
 # --------------------------------------------------------------------------- shared faulty meshes
 

@@ -1,4 +1,4 @@
-"""Reading, repairing and writing meshes: fiedler.core.mesh_io on small hand-made files and the shared real meshes."""
+"""Reading, repairing and writing meshes: fiedler.core.formats.loading on small hand-made files and the shared real meshes."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fiedler.core import mesh_io
+from fiedler.core.formats import loading as mesh_io
 from fiedler.core.errors import ExportError, MeshError
-from fiedler.core.mesh_io import LoadedMesh, load_mesh, read_ply_face_property, save_mesh
-from fiedler.core.readers import decode_tristrips, fan_triangulate
-from fiedler.core.shapes import icosphere, rectangle, torus
+from fiedler.core.formats.loading import LoadedMesh, load_mesh, read_ply_face_property, save_mesh
+from fiedler.core.formats.readers import decode_tristrips, fan_triangulate
+from fiedler.core.mesh.shapes import icosphere, rectangle, torus
 
 # --------------------------------------------------------------------------- helpers
 

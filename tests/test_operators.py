@@ -3,8 +3,8 @@
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from fiedler.core import shapes
-from fiedler.core.operators import face_areas, laplacian
+from fiedler.core.mesh import shapes
+from fiedler.core.mesh.operators import face_areas, laplacian
 
 
 def test_laplacian_symmetric_rows_sum_to_zero_and_psd():

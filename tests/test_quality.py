@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from fiedler.core import shapes
-from fiedler.core.arrays import row_keys, unique_ints
-from fiedler.core.quality import mesh_quality, min_angle, radius_ratio, topology
+from fiedler.core.mesh import shapes
+from fiedler.core.mesh.arrays import row_keys, unique_ints
+from fiedler.core.mesh.quality import mesh_quality, min_angle, radius_ratio, topology
 
 
 def test_radius_ratio_analytic_values():

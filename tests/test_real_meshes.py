@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from fiedler.core.builder import _components, _face_pairs, build_tree
-from fiedler.core.mesh_io import load_mesh
+from fiedler.core.tree.builder import _components, _face_pairs, build_tree
+from fiedler.core.formats.loading import load_mesh
 from meshcheck import edge_valence, euler_characteristic, oriented_consistently, straddling_triangles, triangle_areas
 
 CASES = [("bunny.off", 9), ("fertility.off", 9), ("camelhead.off", 8), ("spot.obj", 8)]
@@ -66,7 +66,7 @@ def test_children_have_similar_areas(built, record_property):
 def test_every_level_is_cut_exactly_on_the_zero_sets(monkeypatch):
     from conftest import shared_mesh_path
 
-    import fiedler.core.builder as builder
+    import fiedler.core.tree.builder as builder
 
     cut = builder.cut_mesh
     found = []

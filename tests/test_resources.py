@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from fiedler.core.mesh_io import load_mesh
-from fiedler.core.shapes import bumpy_torus
+from fiedler.core.formats.loading import load_mesh
+from fiedler.core.mesh.shapes import bumpy_torus
 from fiedler.resources import resource_path, sample_mesh_path, write_sample_mesh
 
 

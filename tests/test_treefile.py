@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from fiedler.core import shapes
-from fiedler.core.builder import build_tree
+from fiedler.core.mesh import shapes
+from fiedler.core.tree.builder import build_tree
 from fiedler.core.errors import ExportError, TreeFileError
-from fiedler.core.treefile import load_tree, save_tree
+from fiedler.core.tree.treefile import load_tree, save_tree
 
 ARRAYS = ("vertices", "faces", "labels", "input_faces", "node_area", "node_eigenvalue", "node_nodal_length",
           "node_split", "node_split_kind", "node_reason")

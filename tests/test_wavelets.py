@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fiedler.core import wavelets as W
-from fiedler.core.shapes import ellipsoid, icosphere
-from fiedler.core.tree import FiedlerTree, level_of
+from fiedler.core.analysis import wavelets as W
+from fiedler.core.mesh.shapes import ellipsoid, icosphere
+from fiedler.core.tree.tree import FiedlerTree, level_of
 
 
 def bisection_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, min_faces: int = 1,
@@ -156,7 +156,7 @@ def test_feature_measure_of_sphere_normals():
 
 
 def test_flat_surface_has_no_normal_features():
-    from fiedler.core.shapes import rectangle
+    from fiedler.core.mesh.shapes import rectangle
     v, f = rectangle(2.0, 1.0, 12, 8)
     tree = bisection_tree(v, f, levels=4)
     feature = W.feature_measure(W.normal_analysis(tree))
@@ -183,8 +183,8 @@ def test_bad_signal_length(tree):
 
 
 def test_real_tree_reconstruction_and_areas(rng):
-    from fiedler.core.builder import build_tree
-    from fiedler.core.shapes import torus
+    from fiedler.core.tree.builder import build_tree
+    from fiedler.core.mesh.shapes import torus
 
     tree = build_tree(*torus(1.0, 0.35, 40, 16), 7)
     structure = W.patch_structure(tree)

@@ -6,12 +6,12 @@ import os
 import numpy as np
 import pytest
 
-from fiedler.core import shapes
-from fiedler.core.builder import build_tree
+from fiedler.core.mesh import shapes
+from fiedler.core.tree.builder import build_tree
 from fiedler.core.errors import BuildCancelled
-from fiedler.core.operators import corner_cotangents
-from fiedler.core.patches import SPLIT_MIN_FACES, PatchSolution, level_fiedler, patch_fiedler
-from fiedler.core.worker import SolveWorker, WorkerFailed
+from fiedler.core.mesh.operators import corner_cotangents
+from fiedler.core.tree.patches import SPLIT_MIN_FACES, PatchSolution, level_fiedler, patch_fiedler
+from fiedler.core.tree.worker import SolveWorker, WorkerFailed
 
 
 def _problem():

@@ -85,7 +85,7 @@ def settings(tmp_path):
 @pytest.fixture
 def small_mesh():
     """A small closed surface: (642, 3) float64 vertices, (1280, 3) int64 faces."""
-    from fiedler.core.shapes import ellipsoid
+    from fiedler.core.mesh.shapes import ellipsoid
 
     return ellipsoid(1.0, 0.7, 0.5, 3)
 

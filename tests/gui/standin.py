@@ -1,6 +1,6 @@
 """Small stand-ins for core modules that may not exist yet (used by the GUI tests only).
 
-``iter_build`` mimics the contract of ``fiedler.core.builder.iter_build``: it yields
+``iter_build`` mimics the contract of ``fiedler.core.tree.builder.iter_build``: it yields
 progress objects (level, nodes_done, nodes_total, fraction, tree) and returns the final
 FiedlerTree; patches are split at the median of their principal axis (no refinement).
 """
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fiedler.core.tree import FiedlerTree, SplitKind, StopReason
+from fiedler.core.tree.tree import FiedlerTree, SplitKind, StopReason
 
 
 @dataclass

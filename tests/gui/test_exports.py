@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from qtpy import QtGui
 
-from fiedler.core.mesh_io import load_mesh, read_ply_face_property
-from fiedler.core.treefile import load_tree
+from fiedler.core.formats.loading import load_mesh, read_ply_face_property
+from fiedler.core.tree.treefile import load_tree
 
 pytestmark = pytest.mark.gui
 

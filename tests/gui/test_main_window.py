@@ -209,7 +209,7 @@ def test_noisy_comparison(qtbot, built):
 
 def test_settings_persist(qtbot, built, settings, tmp_path):
     from fiedler.app.main_window import MainWindow
-    from fiedler.core.mesh_io import save_mesh
+    from fiedler.core.formats.loading import save_mesh
 
     path = tmp_path / "small.off"
     original = built.sides["original"]
@@ -233,8 +233,8 @@ def test_settings_persist(qtbot, built, settings, tmp_path):
 
 
 def test_drop_opens_file(qtbot, built, tmp_path):
-    from fiedler.core.mesh_io import save_mesh
-    from fiedler.core.shapes import icosphere
+    from fiedler.core.formats.loading import save_mesh
+    from fiedler.core.mesh.shapes import icosphere
 
     path = tmp_path / "ball.ply"
     save_mesh(path, *icosphere(2))
@@ -267,7 +267,7 @@ def test_fiedler_vectors_recomputed(qtbot, built):
 
 
 def test_new_mesh_replaces_running_build(qtbot, window, small_mesh, standin, monkeypatch):
-    from fiedler.core.shapes import icosphere
+    from fiedler.core.mesh.shapes import icosphere
 
     def slow(vertices, faces, levels, seed=0, source=""):
         return standin.iter_build(vertices, faces, levels, seed=seed, source=source, delay=0.03)

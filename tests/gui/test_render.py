@@ -51,8 +51,8 @@ def signature(pixels: np.ndarray) -> dict:
 
 @pytest.fixture(scope="module")
 def tree():
-    from fiedler.core.builder import build_tree
-    from fiedler.core.shapes import ellipsoid
+    from fiedler.core.tree.builder import build_tree
+    from fiedler.core.mesh.shapes import ellipsoid
 
     return build_tree(*ellipsoid(1.0, 0.7, 0.5, 3), levels=3, source="ellipsoid")
 
@@ -85,7 +85,7 @@ def test_render_modes_differ(tree, tmp_path):
 
 
 def test_render_command(tree, tmp_path, capsys):
-    from fiedler.core.treefile import save_tree
+    from fiedler.core.tree.treefile import save_tree
 
     tree_path = tmp_path / "t.npz"
     save_tree(tree_path, tree)
@@ -100,8 +100,8 @@ def test_render_command(tree, tmp_path, capsys):
 
 
 def test_render_command_builds_from_mesh(tmp_path, capsys):
-    from fiedler.core.mesh_io import save_mesh
-    from fiedler.core.shapes import icosphere
+    from fiedler.core.formats.loading import save_mesh
+    from fiedler.core.mesh.shapes import icosphere
 
     mesh = tmp_path / "ball.off"
     save_mesh(mesh, *icosphere(2))

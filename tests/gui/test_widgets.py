@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fiedler.app.scene import LevelScene, divergence_level
-from fiedler.core.tree import level_of
+from fiedler.core.tree.tree import level_of
 from fiedler.widgets.colors import colormap_table, map_values, node_colors
 
 pytestmark = pytest.mark.gui
@@ -51,7 +51,7 @@ def test_colormap_and_nan():
 
 
 def test_scene_nodal_edges_bound_patches(small_mesh):
-    from fiedler.core.builder import build_tree
+    from fiedler.core.tree.builder import build_tree
 
     tree = build_tree(*small_mesh, levels=4)
     scene = LevelScene(tree)

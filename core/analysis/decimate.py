@@ -16,7 +16,7 @@ selection one vectorised pass: the keys are made monotone bottom-up
 closed under taking children, so it is exactly what the queue would pop.
 
 Nodes that take part in a closed-ball violation at their own level (see
-:func:`fiedler.core.dual.closed_ball_levels`) are never left as patches: their key is that
+:func:`fiedler.core.dual.complex.closed_ball_levels`) are never left as patches: their key is that
 of their nearest good ancestor, so they are merged only together with it. If the mixed
 antichain still has violations, its offending merged patches are barred too and the
 selection is redone.
@@ -28,9 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fiedler.core.dual import DualMesh, antichain_mesh, closed_ball_levels
-from fiedler.core.embedding import node_centroids, node_quadrics, quadric_error, quadric_points
-from fiedler.core.tree import FiedlerTree, level_of
+from fiedler.core.dual.complex import DualMesh, antichain_mesh, closed_ball_levels
+from fiedler.core.dual.embedding import node_centroids, node_quadrics, quadric_error, quadric_points
+from fiedler.core.tree.tree import FiedlerTree, level_of
 
 
 @dataclass(frozen=True, eq=False)

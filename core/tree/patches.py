@@ -2,9 +2,9 @@
 
 Each patch gets its own copy of its vertices (free boundary on its border), the
 cotangent Laplacian and lumped mass of its triangles, and its Fiedler vector
-from :func:`fiedler.core.eigen.edge_fiedler`. :func:`level_fiedler` splits a
+from :func:`fiedler.core.tree.eigen.edge_fiedler`. :func:`level_fiedler` splits a
 level's patches in two halves of similar size and gives the second to a helper
-process (:mod:`fiedler.core.worker`) when there is one; each half is a problem
+process (:mod:`fiedler.core.tree.worker`) when there is one; each half is a problem
 of its own, with its own seeds, so the answer is the same with or without the
 helper.
 
@@ -19,10 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fiedler.core.arrays import unique_ints
-from fiedler.core.eigen import edge_fiedler
-from fiedler.core.operators import stiffness_triplets
-from fiedler.core.worker import SolveWorker, WorkerFailed
+from fiedler.core.mesh.arrays import unique_ints
+from fiedler.core.tree.eigen import edge_fiedler
+from fiedler.core.mesh.operators import stiffness_triplets
+from fiedler.core.tree.worker import SolveWorker, WorkerFailed
 
 NEAR_ZERO = 0.05
 #: Levels whose patches have at least this many triangles in all are solved as two halves.
@@ -65,7 +65,7 @@ def patch_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     labels : (m,) int64
         Patch of every triangle.
     cotangents : ((m, 3) float64, (m,) float64), optional
-        :func:`fiedler.core.operators.corner_cotangents` of ``faces``, when known.
+        :func:`fiedler.core.mesh.operators.corner_cotangents` of ``faces``, when known.
     seed : int
         Seed of the solver's random start vector.
     push_seed : tuple of int, optional

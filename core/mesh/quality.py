@@ -12,7 +12,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from fiedler.core.arrays import row_keys, unique_ints
+from fiedler.core.mesh.arrays import row_keys, unique_ints
 
 GOOD_RADIUS_RATIO = 0.5
 HISTOGRAM_BINS = 20

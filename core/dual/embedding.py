@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from fiedler.core.arrays import unique_labels
-from fiedler.core.tree import FiedlerTree, level_of
+from fiedler.core.mesh.arrays import unique_labels
+from fiedler.core.tree.tree import FiedlerTree, level_of
 
 #: Eigenvalues of a quadric's 3x3 matrix below ``RCOND`` times its largest are ignored.
 RCOND = 1e-3

@@ -10,7 +10,7 @@ taken cheapest first:
   detail of the triangle normals at ``k`` (section 5);
 * ``by="quadric"``: the key is the quadric error of ``k``'s patch (section 4.1, 2): the
   area-weighted sum of squared distances of its triangles' planes to a point; that of
-  :mod:`fiedler.core.decimate` when installed (see :func:`tree_quadric_keys`), else
+  :mod:`fiedler.core.analysis.decimate` when installed (see :func:`tree_quadric_keys`), else
   :func:`quadric_keys` at the centre of mass.
 
 To avoid high-valence vertices, the paper forbids merging into ``k`` while a child of a
@@ -28,10 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fiedler.core.arrays import unique_ints
+from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.errors import FiedlerError
-from fiedler.core.tree import FiedlerTree, level_of
-from fiedler.core.wavelets import (
+from fiedler.core.tree.tree import FiedlerTree, level_of
+from fiedler.core.analysis.wavelets import (
     PatchStructure,
     face_normals,
     feature_measure,
@@ -319,9 +319,9 @@ def _heap_key(value: float) -> float:
 
 
 def tree_quadric_keys(tree: FiedlerTree) -> np.ndarray:
-    """Quadric merge keys of :func:`fiedler.core.decimate.merge_keys` (the error at each
+    """Quadric merge keys of :func:`fiedler.core.analysis.decimate.merge_keys` (the error at each
     node's quadric point, made monotone up the tree), as used by ``fiedler decimate``."""
-    from fiedler.core.decimate import merge_keys
+    from fiedler.core.analysis.decimate import merge_keys
 
     return np.asarray(merge_keys(tree), dtype=np.float64)
 
@@ -336,6 +336,6 @@ def adaptive_mesh(tree: FiedlerTree, n_vertices: int, by: str = "feature", balan
     """
     key = tree_quadric_keys(tree) if by == "quadric" else None
     result = adaptive_patches(tree, n_vertices, by=by, key=key, balance=balance, min_level=min_level)
-    from fiedler.core.dual import antichain_mesh
+    from fiedler.core.dual.complex import antichain_mesh
 
     return result, antichain_mesh(tree, result.face_patch)

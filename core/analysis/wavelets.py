@@ -27,9 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fiedler.core.arrays import unique_ints
+from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.errors import FiedlerError
-from fiedler.core.tree import FiedlerTree, level_of
+from fiedler.core.tree.tree import FiedlerTree, level_of
 
 __all__ = [
     "HaarCoefficients",
@@ -198,7 +198,7 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     -------
     (nf, 3) float64
     """
-    from fiedler.core.embedding import face_areas_normals
+    from fiedler.core.dual.embedding import face_areas_normals
 
     return face_areas_normals(vertices, faces)[1]
 

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fiedler.core.atomic import write_atomically
+from fiedler.core.formats.atomic import write_atomically
 from fiedler.core.errors import TreeFileError
-from fiedler.core.tree import FiedlerTree, level_of
+from fiedler.core.tree.tree import FiedlerTree, level_of
 
 FORMAT = "fiedler-tree"
 VERSION = 1

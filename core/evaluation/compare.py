@@ -27,10 +27,10 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_matrix
 
-from fiedler.core.arrays import unique_ints
+from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.errors import FiedlerError
-from fiedler.core.operators import face_areas
-from fiedler.core.tree import FiedlerTree, ancestor_at, level_of
+from fiedler.core.mesh.operators import face_areas
+from fiedler.core.tree.tree import FiedlerTree, ancestor_at, level_of
 
 __all__ = [
     "closest_triangles",
@@ -339,11 +339,11 @@ def measure_mesh(vertices: np.ndarray, faces: np.ndarray, clean_vertices: np.nda
     Returns
     -------
     dict
-        ``vertices``, ``faces``, ``quality`` (:func:`fiedler.core.quality.mesh_quality`),
+        ``vertices``, ``faces``, ``quality`` (:func:`fiedler.core.mesh.quality.mesh_quality`),
         ``roughness`` (:func:`normal_roughness`, degrees) and ``distance``
         (:func:`surface_distance` to the clean surface).
     """
-    from fiedler.core.quality import mesh_quality
+    from fiedler.core.mesh.quality import mesh_quality
 
     return {"vertices": int(np.asarray(vertices).shape[0]), "faces": int(np.asarray(faces).shape[0]),
             "quality": mesh_quality(vertices, faces), "roughness": normal_roughness(vertices, faces),
@@ -352,7 +352,7 @@ def measure_mesh(vertices: np.ndarray, faces: np.ndarray, clean_vertices: np.nda
 
 def fiedler_level_mesh(tree: FiedlerTree, level: int) -> tuple[np.ndarray, np.ndarray]:
     """Vertices and faces of the uniform dual mesh of ``tree`` at ``level``."""
-    from fiedler.core.dual import level_mesh
+    from fiedler.core.dual.complex import level_mesh
 
     dual = level_mesh(tree, level)
     return dual.vertices, dual.faces
@@ -375,12 +375,12 @@ def noise_robustness(clean_vertices: np.ndarray, clean_faces: np.ndarray, noisy_
     dict
         ``fiedler`` (centroid embedding), ``fiedler_lifted`` (the same mesh with its
         vertices lifted onto a quadratic fitted to each patch,
-        :func:`fiedler.core.embedding.lift_to_surface`) and ``qem`` (QEM to the Fiedler
+        :func:`fiedler.core.dual.embedding.lift_to_surface`) and ``qem`` (QEM to the Fiedler
         mesh's vertex count), each a :func:`measure_mesh` dict; ``noisy`` the same for
         the noisy input itself; ``level``.
     """
     fv, ff = fiedler_level_mesh(noisy_tree, level)
-    from fiedler.core.embedding import lift_to_surface
+    from fiedler.core.dual.embedding import lift_to_surface
 
     lv = lift_to_surface(noisy_tree.vertices, noisy_tree.faces, noisy_tree.labels_at(level), fv)
     qv, qf = qem_simplify(noisy_tree.input_vertices, noisy_tree.input_faces, fv.shape[0])
@@ -545,7 +545,7 @@ def relax_on_surface(vertices: np.ndarray, faces: np.ndarray, surface_vertices: 
     """
     from scipy.sparse import csr_matrix
 
-    from fiedler.core.noise import vertex_normals
+    from fiedler.core.analysis.noise import vertex_normals
 
     v = np.array(vertices, dtype=np.float64)
     f = np.array(faces, dtype=np.int64)
@@ -583,7 +583,7 @@ def axis_child_swaps(tree: FiedlerTree) -> np.ndarray:
     (n_nodes,) bool
         True where the children ``2k`` and ``2k+1`` should trade labels.
     """
-    from fiedler.core.wavelets import patch_structure
+    from fiedler.core.analysis.wavelets import patch_structure
 
     s = patch_structure(tree)
     v = np.asarray(tree.vertices, dtype=np.float64)
@@ -666,7 +666,7 @@ def outward_child_swaps(tree: FiedlerTree) -> np.ndarray:
     (n_nodes,) bool
         True where the children ``2k`` and ``2k+1`` should trade labels.
     """
-    from fiedler.core.wavelets import patch_structure, position_analysis
+    from fiedler.core.analysis.wavelets import patch_structure, position_analysis
 
     s = patch_structure(tree)
     swap = axis_child_swaps(tree)

@@ -1,8 +1,8 @@
 """Reading and writing triangle meshes: OBJ, OFF, PLY and STL.
 
 :func:`load_mesh` reads a file with the project's own numpy parsers
-(:mod:`fiedler.core.readers`), checks it, applies safe repairs
-(:mod:`fiedler.core.repair`) and returns a :class:`LoadedMesh` that the Fiedler
+(:mod:`fiedler.core.formats.readers`), checks it, applies safe repairs
+(:mod:`fiedler.core.formats.repair`) and returns a :class:`LoadedMesh` that the Fiedler
 tree builder can use as it is: a manifold, consistently oriented triangle
 surface. :func:`save_mesh` writes (vertices, faces) and optional per-face and
 per-vertex properties, atomically.
@@ -37,7 +37,7 @@ index are named, as the file counts them), non-manifold edges (an edge shared
 by more than two triangles; their number is given), a non-orientable surface.
 
 Repaired, each repair reported as one line in ``LoadedMesh.repairs`` (see
-:mod:`fiedler.core.repair` for the order): exactly duplicated vertices merged,
+:mod:`fiedler.core.formats.repair` for the order): exactly duplicated vertices merged,
 faces with a repeated vertex or exactly zero area dropped, duplicated faces
 dropped, unreferenced vertices dropped, non-manifold vertices split (one copy
 per fan of triangles; the geometry does not change), orientation made
@@ -72,11 +72,13 @@ from pathlib import Path
 
 import numpy as np
 
-from fiedler.core import readers, writers
-from fiedler.core.arrays import unique_ints
-from fiedler.core.atomic import write_atomically
+from fiedler.core.formats import readers
+
+from fiedler.core.formats import writers
+from fiedler.core.mesh.arrays import unique_ints
+from fiedler.core.formats.atomic import write_atomically
 from fiedler.core.errors import ExportError, MeshError
-from fiedler.core.repair import repair, validate
+from fiedler.core.formats.repair import repair, validate
 
 __all__ = ["LoadedMesh", "load_mesh", "save_mesh", "read_ply_face_property", "READ_FORMATS", "WRITE_FORMATS"]
 

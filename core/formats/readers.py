@@ -2,7 +2,7 @@
 
 Each ``read_*`` function turns the bytes of one file into a :class:`RawMesh`: the
 vertices and the polygons exactly as the file states them, polygons already
-fan-triangulated, nothing validated or repaired yet (see :mod:`fiedler.core.repair`).
+fan-triangulated, nothing validated or repaired yet (see :mod:`fiedler.core.formats.repair`).
 The parsers read the whole file at once and convert numbers with numpy (no
 per-number Python ``float()`` calls); only rare irregular layouts (PLY elements
 whose list lengths vary, OFF files that do not put one record on a line) fall
@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fiedler.core.errors import MeshError
-from fiedler.core.repair import unique_rows
+from fiedler.core.formats.repair import unique_rows
 
 __all__ = ["RawMesh", "read_obj", "read_off", "read_ply", "read_stl", "fan_triangulate", "decode_tristrips"]
 

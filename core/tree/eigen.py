@@ -14,7 +14,7 @@ Two solvers share the work, chosen per block size:
   factorisation of ``L + delta M`` for all of them, a block of start vectors
   made of the centred coordinate functions (a good guess for the first
   eigenfunctions of a surface patch) and a seeded random one, rows ordered by a
-  geometric nested dissection (:mod:`fiedler.core.ordering`), the constant
+  geometric nested dissection (:mod:`fiedler.core.tree.ordering`), the constant
   removed M-orthogonally, and a Rayleigh-Ritz step per block, all vectorised
   over blocks.
 """
@@ -28,7 +28,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 
-from fiedler.core.ordering import nested_dissection
+from fiedler.core.tree.ordering import nested_dissection
 
 #: Largest block solved densely; larger ones go to the sparse iteration.
 DENSE_MAX = 192

@@ -63,10 +63,10 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from fiedler.core.embedding import node_positions, patch_centroids
+from fiedler.core.dual.embedding import node_positions, patch_centroids
 from fiedler.core.errors import FiedlerError
-from fiedler.core.arrays import row_keys, unique_ints, unique_labels
-from fiedler.core.tree import FiedlerTree, ancestor_at, level_of
+from fiedler.core.mesh.arrays import row_keys, unique_ints, unique_labels
+from fiedler.core.tree.tree import FiedlerTree, ancestor_at, level_of
 
 
 @dataclass(frozen=True)
@@ -847,7 +847,7 @@ class TreeBoundaries:
     """
 
     def __init__(self, tree: FiedlerTree, he: HalfEdges) -> None:
-        from fiedler.core.embedding import sum_up_tree
+        from fiedler.core.dual.embedding import sum_up_tree
 
         leaf = np.asarray(tree.labels, dtype=np.int64)
         hl = np.repeat(leaf, 3)
@@ -1061,7 +1061,7 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         The new triangles (same count and orientation).
     n_flips : int
     """
-    from fiedler.core.quality import radius_ratio
+    from fiedler.core.mesh.quality import radius_ratio
 
     v = np.asarray(vertices, dtype=np.float64)
     f = np.array(faces, dtype=np.int64, copy=True).reshape(-1, 3)
@@ -1144,7 +1144,7 @@ def tree_normals(tree: FiedlerTree) -> np.ndarray:
     """Area-weighted normal sum of every node's patch, (n_nodes, 3) float64, computed once per tree."""
     out = _NORMALS.get(tree)
     if out is None:
-        from fiedler.core.embedding import face_areas_normals, sum_up_tree
+        from fiedler.core.dual.embedding import face_areas_normals, sum_up_tree
 
         area, n = face_areas_normals(tree.vertices, tree.faces)
         leaf = np.asarray(tree.labels)
@@ -1286,7 +1286,7 @@ def smooth_in_patches(tree: FiedlerTree, mesh: DualMesh, iterations: int = 3, st
     n_moved : int
         Vertices that moved at least once.
     """
-    from fiedler.core.quality import radius_ratio
+    from fiedler.core.mesh.quality import radius_ratio
 
     x = np.array(mesh.vertices, dtype=np.float64, copy=True)
     f = np.asarray(mesh.faces, dtype=np.int64)
@@ -1376,7 +1376,7 @@ def repair_worst(tree: FiedlerTree, patch_ids: np.ndarray, vertices: np.ndarray,
     vertices : (p, 3) float64
     n_moves : int
     """
-    from fiedler.core.quality import radius_ratio
+    from fiedler.core.mesh.quality import radius_ratio
 
     x = np.array(vertices, dtype=np.float64, copy=True)
     f = np.asarray(faces, dtype=np.int64)

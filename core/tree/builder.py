@@ -1,16 +1,16 @@
 """Build the Fiedler tree of a surface, one whole level at a time (paper, section 3.1).
 
 Every level solves the Fiedler vectors of all its patches together, in two halves,
-the second one in a helper process when there is one (:mod:`fiedler.core.patches`,
-:mod:`fiedler.core.worker`; the tree is the same without it), cuts all of them
-along their zero sets in one vectorised pass (:mod:`fiedler.core.cut`) and
+the second one in a helper process when there is one (:mod:`fiedler.core.tree.patches`,
+:mod:`fiedler.core.tree.worker`; the tree is the same without it), cuts all of them
+along their zero sets in one vectorised pass (:mod:`fiedler.core.tree.cut`) and
 relabels the triangles: the child of larger area of node ``k`` is ``2k``, the
 other ``2k + 1``.
 
 Details that keep the tree well defined:
 
 - Near-zero values are pushed away from zero by a seeded random factor
-  (section 3.1; :mod:`fiedler.core.patches`), so cuts leave no slivers.
+  (section 3.1; :mod:`fiedler.core.tree.patches`), so cuts leave no slivers.
 - Fragments: when a cut leaves a child in several pieces, the pieces other than
   its largest are given to the sibling they touch, so children stay connected.
 - Disconnected patches (a mesh of several components, or a fragment that touches
@@ -34,13 +34,13 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from threadpoolctl import ThreadpoolController
 
-from fiedler.core.arrays import unique_ints
-from fiedler.core.cut import cut_mesh
+from fiedler.core.mesh.arrays import unique_ints
+from fiedler.core.tree.cut import cut_mesh
 from fiedler.core.errors import BuildCancelled, FiedlerError
-from fiedler.core.operators import corner_cotangents
-from fiedler.core.patches import SPLIT_MIN_FACES, level_fiedler
-from fiedler.core.tree import FiedlerTree, SplitKind, StopReason
-from fiedler.core.worker import SolveWorker
+from fiedler.core.mesh.operators import corner_cotangents
+from fiedler.core.tree.patches import SPLIT_MIN_FACES, level_fiedler
+from fiedler.core.tree.tree import FiedlerTree, SplitKind, StopReason, level_seed
+from fiedler.core.tree.worker import SolveWorker
 
 MIN_FACES = 2
 MAX_LEVELS = 20
@@ -245,7 +245,7 @@ class _State:
             is_fiedler[fiedler] = True
             act = np.flatnonzero(at_level & is_fiedler[np.minimum(labels, 2 * lo - 1)])
             sol = level_fiedler(self.V, self.F[act], labels[act], (self.face_cot[act], self.face_area[act]),
-                                seed=self.seed + 7919 * level, worker=self.worker, vertex_token=self.token)
+                                seed=level_seed(self.seed, level), worker=self.worker, vertex_token=self.token)
             self.eigenvalue[sol.labels] = sol.eigenvalues
             bad = ~sol.ok
             if bad.any():

@@ -1,6 +1,6 @@
 """Writers of the mesh file formats, each producing the whole file as bytes.
 
-:func:`fiedler.core.mesh_io.save_mesh` chooses one by extension and writes its
+:func:`fiedler.core.formats.loading.save_mesh` chooses one by extension and writes its
 bytes atomically. Numbers are written so that reading them back gives the same
 float64 values (binary doubles in PLY, ``%.17g`` in OBJ and OFF); STL stores float32.
 """

@@ -73,6 +73,54 @@ def ancestor_at(labels: np.ndarray, level: int) -> np.ndarray:
     return labels >> shift
 
 
+def bit_length(x: np.ndarray) -> np.ndarray:
+    """Number of bits of each non-negative integer below 2**53 (0 for 0), (n,) int64."""
+    return np.frexp(np.asarray(x, dtype=np.float64))[1].astype(np.int64)
+
+
+def common_ancestor(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Label of the deepest common ancestor of the nodes ``a[i]`` and ``b[i]``, (n,) int64."""
+    a = np.asarray(a, dtype=np.int64)
+    b = np.asarray(b, dtype=np.int64)
+    da, db = level_of(a), level_of(b)
+    a = a >> np.maximum(da - db, 0)
+    b = b >> np.maximum(db - da, 0)
+    return a >> bit_length(a ^ b)
+
+
+def sum_up_tree(leaf_values: np.ndarray) -> np.ndarray:
+    """Add every node's values into its parent, from the deepest level up.
+
+    Parameters
+    ----------
+    leaf_values : (n_nodes,) or (n_nodes, k) float64
+        Values indexed by heap label (row 0 unused), non-zero only where a triangle's
+        finest label is; ``n_nodes`` a power of two.
+
+    Returns
+    -------
+    (n_nodes,) or (n_nodes, k) float64
+        Row ``k`` is the sum over the whole subtree of node ``k``.
+    """
+    acc = np.array(leaf_values, dtype=np.float64, copy=True)
+    n = acc.shape[0]
+    top = int(level_of(np.array([max(n - 1, 1)]))[0])
+    for level in range(top, 0, -1):
+        lo, hi = 1 << level, min(1 << (level + 1), n)
+        child = acc[lo:hi]
+        acc[lo >> 1:hi >> 1] += child[0::2] + child[1::2]
+    return acc
+
+
+def level_seed(seed: int, level: int) -> int:
+    """Seed of the near-zero perturbation at one level of a build seeded with ``seed``.
+
+    The builder and anything that recomputes a level's Fiedler vectors (the viewer's
+    Fiedler colouring) use this, so both draw the same random numbers.
+    """
+    return int(seed) + 7919 * int(level)
+
+
 @dataclass(frozen=True, eq=False)
 class FiedlerTree:
     """A built Fiedler tree (immutable: every array is read-only).
@@ -187,7 +235,7 @@ class FiedlerTree:
 
     def face_areas(self) -> np.ndarray:
         """Area of every refined triangle, (nf,) float64."""
-        from fiedler.core.operators import face_areas
+        from fiedler.core.mesh.operators import face_areas
 
         return face_areas(self.vertices, self.faces)
 

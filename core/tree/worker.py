@@ -3,7 +3,7 @@
 The Fiedler vectors of one level are independent per patch, and the dense LAPACK
 calls that dominate the deep levels hold Python's GIL, so threads cannot share
 them out; a second process can. :class:`SolveWorker` starts
-``python -m fiedler.core.worker``, which imports the solver and then answers
+``python -m fiedler.core.tree.worker``, which imports the solver and then answers
 requests read from its standard input: a length-prefixed pickle of the name of a
 whitelisted core function and its keyword arguments (numpy arrays), answered by
 the pickled result on standard output.
@@ -35,15 +35,15 @@ class WorkerFailed(RuntimeError):
 
 
 def _functions() -> dict[str, Callable[..., Any]]:
-    from fiedler.core.patches import patch_fiedler_tail
+    from fiedler.core.tree.patches import patch_fiedler_tail
 
     return {"patch_fiedler_tail": patch_fiedler_tail}
 
 
 def _warm_up() -> None:
     """Run the dense and sparse solvers once on a small sphere (first calls pay for lazy set-up)."""
-    from fiedler.core.patches import patch_fiedler
-    from fiedler.core.shapes import icosphere
+    from fiedler.core.tree.patches import patch_fiedler
+    from fiedler.core.mesh.shapes import icosphere
 
     v, f = icosphere(3)
     c = v[f].mean(axis=1)
@@ -112,7 +112,7 @@ class SolveWorker:
 
     def __init__(self, process: subprocess.Popen) -> None:
         self._process = process
-        #: Vertices already sent under each token (see :func:`fiedler.core.patches.level_fiedler`).
+        #: Vertices already sent under each token (see :func:`fiedler.core.tree.patches.level_fiedler`).
         self.vertices_sent: dict[str, int] = {}
         self._lock = threading.Lock()
         self._ready = threading.Event()
@@ -141,7 +141,7 @@ class SolveWorker:
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             env[var] = "1"
         try:
-            process = subprocess.Popen([sys.executable, "-m", "fiedler.core.worker"], stdin=subprocess.PIPE,
+            process = subprocess.Popen([sys.executable, "-m", "fiedler.core.tree.worker"], stdin=subprocess.PIPE,
                                        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env)
         except OSError:
             return None

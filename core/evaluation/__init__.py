@@ -1,0 +1,1 @@
+"""Measurements of the paper's claims: mesh independence, noise robustness, child order."""

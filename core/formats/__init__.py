@@ -1,0 +1,1 @@
+"""Mesh files: one parser per format, writers, validation and repair, atomic writes."""

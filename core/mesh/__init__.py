@@ -1,0 +1,1 @@
+"""Geometry and topology of triangle meshes: primitives, operators, quality, test shapes."""

@@ -1,0 +1,129 @@
+"""Per-triangle geometry: cross products, areas, normals, side lengths, radius ratio, angles.
+
+The one home of these quantities: every other module calls them and none recomputes a
+normal or an area inline. Inputs are ``vertices`` ``(n, 3) float64`` and ``faces``
+``(m, 3) int64``; outputs are per triangle, in the order of ``faces``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "AreasNormals", "face_cross", "face_areas", "face_normals", "face_areas_normals",
+    "vertex_normals", "edge_lengths", "radius_ratio", "angles",
+]
+
+
+class AreasNormals(NamedTuple):
+    """Area and unit normal of every triangle."""
+
+    areas: np.ndarray  #: (m,) float64
+    normals: np.ndarray  #: (m, 3) float64, zero rows for degenerate triangles
+
+
+def face_cross(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """``(p1 - p0) x (p2 - p0)`` of every triangle: twice its area times its unit normal.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64
+
+    Returns
+    -------
+    (m, 3) float64
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    p0 = v[f[:, 0]]
+    e1, e2 = v[f[:, 1]] - p0, v[f[:, 2]] - p0
+    cross = np.empty_like(e1)  # np.cross is several times slower on long arrays
+    cross[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+    cross[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+    cross[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    return cross
+
+
+def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area of every triangle, (m,) float64."""
+    cross = face_cross(vertices, faces)
+    return 0.5 * np.sqrt(np.einsum("ij,ij->i", cross, cross))
+
+
+def face_areas_normals(vertices: np.ndarray, faces: np.ndarray) -> AreasNormals:
+    """Area and unit normal of every triangle (:class:`AreasNormals`)."""
+    cross = face_cross(vertices, faces)
+    norm = np.sqrt(np.einsum("ij,ij->i", cross, cross))
+    normals = np.divide(cross, norm[:, None], out=np.zeros_like(cross), where=norm[:, None] > 0)
+    return AreasNormals(0.5 * norm, normals)
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit normal of every triangle, (m, 3) float64 (zero rows for degenerate triangles)."""
+    return face_areas_normals(vertices, faces).normals
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted unit normal at every vertex, (n, 3) float64 (zero where no triangle is).
+
+    Each vertex gets the sum of the cross products of its triangles (area-weighted
+    normals), normalised.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    cross = face_cross(v, f)
+    acc = np.zeros((v.shape[0], 3), dtype=np.float64)
+    for i in range(3):
+        np.add.at(acc, f[:, i], cross)
+    norm = np.linalg.norm(acc, axis=1)
+    return np.divide(acc, norm[:, None], out=np.zeros_like(acc), where=norm[:, None] > 0)
+
+
+def edge_lengths(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Length of the side opposite every corner, (m, 3) float64."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    return np.stack([
+        np.linalg.norm(p2 - p1, axis=1),
+        np.linalg.norm(p0 - p2, axis=1),
+        np.linalg.norm(p1 - p0, axis=1),
+    ], axis=1)
+
+
+def radius_ratio(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Radius ratio ``2 r / R`` of every triangle (inradius over circumradius, times two).
+
+    Uses ``2 r / R = (b + c - a)(c + a - b)(a + b - c) / (a b c)`` for the side lengths
+    ``a, b, c``.
+
+    Returns
+    -------
+    (m,) float64
+        In ``[0, 1]``: 1 for an equilateral triangle, 0 for one with a zero-length side.
+    """
+    lengths = edge_lengths(vertices, faces)
+    a, b, c = lengths[:, 0], lengths[:, 1], lengths[:, 2]
+    num = np.clip(b + c - a, 0.0, None) * np.clip(c + a - b, 0.0, None) * np.clip(a + b - c, 0.0, None)
+    den = a * b * c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rr = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+    return np.clip(rr, 0.0, 1.0)
+
+
+def angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Interior angles of every triangle in radians, (m, 3) float64 (0 at degenerate corners).
+
+    Column ``i`` is the angle at corner ``i``.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    out = np.empty((f.shape[0], 3), dtype=np.float64)
+    for i in range(3):
+        e1 = v[f[:, (i + 1) % 3]] - v[f[:, i]]
+        e2 = v[f[:, (i + 2) % 3]] - v[f[:, i]]
+        out[:, i] = np.arctan2(np.linalg.norm(np.cross(e1, e2), axis=1), np.einsum("ij,ij->i", e1, e2))
+    return out

@@ -76,6 +76,7 @@ from fiedler.core.formats import readers
 
 from fiedler.core.formats import writers
 from fiedler.core.mesh.arrays import unique_ints
+from fiedler.core.mesh.topology import face_edge_keys
 from fiedler.core.formats.atomic import write_atomically
 from fiedler.core.errors import ExportError, MeshError
 from fiedler.core.formats.repair import repair, validate
@@ -131,8 +132,7 @@ class LoadedMesh:
     @property
     def n_edges(self) -> int:
         """Number of distinct edges."""
-        e = np.sort(np.concatenate([self.faces[:, [0, 1]], self.faces[:, [1, 2]], self.faces[:, [2, 0]]]), axis=1)
-        return len(unique_ints(e[:, 0] * np.int64(len(self.vertices)) + e[:, 1]))
+        return len(unique_ints(face_edge_keys(self.faces, len(self.vertices))))
 
     @property
     def euler_characteristic(self) -> int:

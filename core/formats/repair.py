@@ -25,9 +25,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import breadth_first_order, connected_components
+from scipy.sparse.csgraph import breadth_first_order
 
 from fiedler.core.errors import MeshError
+from fiedler.core.mesh.geometry import face_cross
+from fiedler.core.mesh.topology import components, edge_keys
 
 __all__ = ["RepairResult", "validate", "repair", "edge_topology", "unique_rows"]
 
@@ -132,7 +134,7 @@ def edge_topology(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.nd
     """
     tails = faces.T.reshape(-1)
     heads = np.roll(faces, -1, axis=1).T.reshape(-1)
-    key = np.minimum(tails, heads) * np.int64(n_vertices) + np.maximum(tails, heads)
+    key = edge_keys(tails, heads, n_vertices)
     order = np.argsort(key, kind="stable")
     sorted_key = key[order]
     new = np.ones(len(key), dtype=bool)
@@ -212,9 +214,8 @@ def repair(vertices: np.ndarray, faces: np.ndarray, path: str) -> RepairResult:
     if repeated.any():
         repairs.append(f"dropped {_plural(int(repeated.sum()), 'face')} with a repeated vertex (zero area)")
         faces, face_index = faces[~repeated], face_index[~repeated]
-    p = vertices[faces]
     with np.errstate(all="ignore"):  # huge coordinates may overflow: not zero area then
-        flat = np.all(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]) == 0.0, axis=1)
+        flat = np.all(face_cross(vertices, faces) == 0.0, axis=1)
     if flat.any():
         repairs.append(f"dropped {_plural(int(flat.sum()), 'zero-area face')} (collinear corners)")
         faces, face_index = faces[~flat], face_index[~flat]
@@ -258,8 +259,8 @@ def repair(vertices: np.ndarray, faces: np.ndarray, path: str) -> RepairResult:
     # 6. non-manifold vertices: corners of one vertex joined across shared edges form its fans
     a = np.concatenate([h1, next_corner(h1)])
     b = np.concatenate([np.where(same_dir, h2, next_corner(h2)), np.where(same_dir, next_corner(h2), h2)])
-    corner_graph = sp.coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(3 * m, 3 * m))
-    n_fans, fan = connected_components(corner_graph, directed=False)
+    fan = components(3 * m, a, b)
+    n_fans = int(fan.max()) + 1
     if n_fans > n:
         fan_vertex = np.empty(n_fans, dtype=np.int64)
         fan_vertex[fan] = corner_vertex
@@ -284,7 +285,8 @@ def repair(vertices: np.ndarray, faces: np.ndarray, path: str) -> RepairResult:
     # 7. components and orientation
     f1, f2 = h1 % m, h2 % m
     face_graph = sp.coo_matrix((np.ones(len(f1), dtype=np.int8), (f1, f2)), shape=(m, m)).tocsr()
-    n_components, component = connected_components(face_graph, directed=False)
+    component = components(m, f1, f2)
+    n_components = int(component.max()) + 1
     parity = _orientation_parity(face_graph, component, n_components, f1, f2, same_dir)
     wrong = (parity[f1] ^ parity[f2]) != same_dir
     if wrong.any():
@@ -308,8 +310,7 @@ def repair(vertices: np.ndarray, faces: np.ndarray, path: str) -> RepairResult:
     heads = np.roll(faces, -1, axis=1).T.reshape(-1)[boundary]
     n_loops = 0
     if len(tails):
-        loop_graph = sp.coo_matrix((np.ones(len(tails), dtype=np.int8), (tails, heads)), shape=(n, n))
-        _, loop = connected_components(loop_graph, directed=False)
+        loop = components(n, tails, heads)
         n_loops = len(np.unique(loop[tails]))
     if n_components > 1:
         repairs.append(f"{n_components} connected components")
@@ -335,9 +336,9 @@ def _orientation_parity(face_graph: sp.csr_matrix, component: np.ndarray, n_comp
     _, pred = breadth_first_order(graph, m, directed=False, return_predecessors=True)
     parent = pred[:m].astype(np.int64)
     # relative parity on the tree edge (parent, f): look the pair up among the interior edges
-    keys = np.minimum(f1, f2) * np.int64(m + 1) + np.maximum(f1, f2)
+    keys = edge_keys(f1, f2, m + 1)  # the interior edges as pairs of faces
     sort = np.argsort(keys, kind="stable")
-    tree_key = np.minimum(parent, np.arange(m)) * np.int64(m + 1) + np.maximum(parent, np.arange(m))
+    tree_key = edge_keys(parent, np.arange(m), m + 1)
     at = np.clip(np.searchsorted(keys[sort], tree_key), 0, max(len(keys) - 1, 0))
     parity = np.zeros(m + 1, dtype=np.int64)
     if len(keys):

@@ -11,6 +11,8 @@ import io
 
 import numpy as np
 
+from fiedler.core.mesh.geometry import face_normals
+
 __all__ = ["ply_bytes", "obj_bytes", "off_bytes", "stl_bytes", "PLY_TYPE_NAMES"]
 
 #: numpy dtype kind+size -> PLY type name
@@ -114,9 +116,7 @@ def off_bytes(vertices: np.ndarray, faces: np.ndarray) -> bytes:
 def stl_bytes(vertices: np.ndarray, faces: np.ndarray) -> bytes:
     """Binary STL: 80-byte header, count, then normal + 3 corners (float32) per triangle."""
     p = np.asarray(vertices, dtype=np.float64)[faces]
-    normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    length = np.linalg.norm(normal, axis=1, keepdims=True)
-    normal = np.divide(normal, length, out=np.zeros_like(normal), where=length > 0)
+    normal = face_normals(vertices, faces)
     record = np.zeros(len(faces), dtype=[("normal", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")])
     record["normal"] = normal
     record["v"] = p

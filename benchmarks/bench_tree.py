@@ -54,11 +54,11 @@ def run_json(cmd: list[str], env: dict | None = None) -> dict:
 
 
 def tree_stats(path: Path) -> dict:
-    from fiedler.core.tree.builder import _components, _face_pairs
+    from fiedler.core.mesh.topology import face_components
     from fiedler.core.tree.treefile import load_tree
 
     tree = load_tree(path)
-    comp = _components(_face_pairs(tree.faces, len(tree.vertices)), tree.labels)
+    comp = face_components(tree.faces, len(tree.vertices), tree.labels)
     key = np.unique(tree.labels * len(tree.faces) + comp)
     pieces = np.bincount(key // len(tree.faces))
     leaves = np.unique(tree.labels)

@@ -90,8 +90,8 @@ def test_same_seed_same_tree_and_other_seed_runs():
 def test_torus_children_are_connected_and_balanced():
     v, f = shapes.torus(1.0, 0.35, 64, 20)
     t = build_tree(v, f, 6)
-    from fiedler.core.tree.builder import _components, _face_pairs
-    comp = _components(_face_pairs(t.faces, len(t.vertices)), t.labels)
+    from fiedler.core.mesh.topology import face_components
+    comp = face_components(t.faces, len(t.vertices), t.labels)
     per_patch = np.array([len(np.unique(comp[t.labels == k])) for k in np.unique(t.labels)])
     assert (per_patch == 1).mean() >= 0.95
     split = np.flatnonzero(t.node_split)

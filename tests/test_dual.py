@@ -287,7 +287,7 @@ def test_arcs_agree_with_a_graph_reference_on_random_labellings(rng, n_seeds, op
 
 def test_flips_fix_a_bad_diagonal_and_keep_topology():
     from fiedler.core.dual.complex import improve_by_flips
-    from fiedler.core.mesh.quality import radius_ratio
+    from fiedler.core.mesh.geometry import radius_ratio
 
     # a flat rhombus split along its long diagonal, inside a ring so both ends keep valence > 3
     v = np.array([[-2.0, 0, 0], [2.0, 0, 0], [0, 0.6, 0], [0, -0.6, 0],
@@ -430,7 +430,7 @@ def test_clean_up_keeps_vertices_in_their_patches_and_the_topology(shared_mesh, 
 
 def test_repair_moves_a_bad_vertex_within_its_patch_and_never_lowers_the_minimum():
     from fiedler.core.dual.complex import repair_worst
-    from fiedler.core.mesh.quality import radius_ratio
+    from fiedler.core.mesh.geometry import radius_ratio
 
     tree = _tree("sphere", 7)
     mesh = level_mesh(tree, 6)

@@ -4,7 +4,8 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from fiedler.core.mesh import shapes
-from fiedler.core.mesh.operators import face_areas, laplacian
+from fiedler.core.mesh.geometry import face_areas
+from fiedler.core.mesh.operators import laplacian
 
 
 def test_laplacian_symmetric_rows_sum_to_zero_and_psd():

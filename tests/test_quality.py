@@ -9,7 +9,8 @@ import pytest
 
 from fiedler.core.mesh import shapes
 from fiedler.core.mesh.arrays import row_keys, unique_ints
-from fiedler.core.mesh.quality import mesh_quality, min_angle, radius_ratio, topology
+from fiedler.core.mesh.geometry import radius_ratio
+from fiedler.core.mesh.quality import mesh_quality, min_angle, topology
 
 
 def test_radius_ratio_analytic_values():

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from fiedler.core.tree.builder import _components, _face_pairs, build_tree
+from fiedler.core.mesh.topology import face_components
+from fiedler.core.tree.builder import build_tree
 from fiedler.core.formats.loading import load_mesh
 from meshcheck import edge_valence, euler_characteristic, oriented_consistently, straddling_triangles, triangle_areas
 
@@ -45,7 +46,7 @@ def test_labels_consistent_and_patches_connected(built, record_property):
         up = tree.labels_at(level - 1)
         deeper = lab != up
         assert np.array_equal(lab[deeper] // 2, up[deeper])
-    comp = _components(_face_pairs(tree.faces, len(tree.vertices)), tree.labels)
+    comp = face_components(tree.faces, len(tree.vertices), tree.labels)
     leaves = np.unique(tree.labels)
     pieces = np.bincount(np.unique(np.stack([tree.labels, comp], 1), axis=0)[:, 0], minlength=leaves.max() + 1)[leaves]
     disconnected = int((pieces > 1).sum())

@@ -30,10 +30,10 @@ import numpy as np
 
 from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.errors import FiedlerError
+from fiedler.core.mesh.geometry import face_normals
 from fiedler.core.tree.tree import FiedlerTree, level_of
 from fiedler.core.analysis.wavelets import (
     PatchStructure,
-    face_normals,
     feature_measure,
     normal_analysis,
     patch_structure,

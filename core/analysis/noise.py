@@ -14,48 +14,22 @@ from __future__ import annotations
 import numpy as np
 
 from fiedler.core.errors import FiedlerError
+from fiedler.core.mesh.arrays import unique_ints
+from fiedler.core.mesh.geometry import face_areas, vertex_normals
+from fiedler.core.mesh.topology import face_edge_keys
 
-__all__ = ["REGIONS", "vertex_normals", "mean_edge_length", "principal_axis", "noise_region", "add_noise"]
+__all__ = ["REGIONS", "mean_edge_length", "principal_axis", "noise_region", "add_noise"]
 
 REGIONS = ("all", "half")
 
 
-def _face_cross(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    return np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals ((0, 0, 1) for isolated vertices).
-
-    Parameters
-    ----------
-    vertices : (n, 3) float64
-    faces : (m, 3) int64
-
-    Returns
-    -------
-    (n, 3) float64
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    cross = _face_cross(v, f)
-    n = np.zeros_like(v)
-    for corner in range(3):
-        np.add.at(n, f[:, corner], cross)
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    out = np.tile([0.0, 0.0, 1.0], (v.shape[0], 1))
-    good = length[:, 0] > 0
-    out[good] = n[good] / length[good]
-    return out
-
-
 def mean_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Mean length of the unique edges of a mesh."""
-    f = np.asarray(faces, dtype=np.int64)
-    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    edges = np.unique(edges, axis=0)
     v = np.asarray(vertices, dtype=np.float64)
-    return float(np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1).mean()) if edges.size else 0.0
+    n = v.shape[0]
+    keys = unique_ints(face_edge_keys(faces, n))  # sorted like the (min, max) rows
+    a, b = keys // max(n, 1), keys % max(n, 1)
+    return float(np.linalg.norm(v[a] - v[b], axis=1).mean()) if keys.size else 0.0
 
 
 def principal_axis(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -73,7 +47,7 @@ def principal_axis(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray,
     """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
-    area = 0.5 * np.linalg.norm(_face_cross(v, f), axis=1)
+    area = face_areas(v, f)
     centres = v[f].mean(axis=1)
     weight = area / area.sum() if area.sum() > 0 else np.full(area.shape, 1.0 / max(area.size, 1))
     centroid = weight @ centres
@@ -141,6 +115,7 @@ def add_noise(vertices: np.ndarray, faces: np.ndarray, amount: float, region: st
     angle = rng.uniform(0.0, max_angle, size=n)
     shift = rng.uniform(-amount * h, amount * h, size=n)
     normal = vertex_normals(v, f)
+    normal[~normal.any(axis=1)] = (0.0, 0.0, 1.0)  # no triangle, or normals that cancel: turn about z
     axis = raw_axis - np.einsum("ij,ij->i", raw_axis, normal)[:, None] * normal
     length = np.linalg.norm(axis, axis=1, keepdims=True)
     axis = np.divide(axis, length, out=np.zeros_like(axis), where=length > 1e-12)

@@ -29,12 +29,12 @@ import numpy as np
 
 from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.errors import FiedlerError
-from fiedler.core.tree.tree import FiedlerTree, level_of
+from fiedler.core.mesh.geometry import face_normals
+from fiedler.core.tree.tree import FiedlerTree, sum_up_tree
 
 __all__ = [
     "HaarCoefficients",
     "face_signal",
-    "face_normals",
     "haar_analysis",
     "haar_synthesis",
     "smoothed",
@@ -75,7 +75,14 @@ class PatchStructure:
 
 
 def patch_structure(tree: FiedlerTree) -> PatchStructure:
-    """Nodes, split nodes and patch areas of ``tree``, derived from its leaf labels.
+    """Nodes, split nodes and patch areas of ``tree``.
+
+    Which labels are nodes and which were split are the tree's own arrays
+    (``tree.node_exists``, ``tree.node_split``). The areas are the sums of the refined
+    triangle areas up the tree (:func:`~fiedler.core.tree.tree.sum_up_tree`), not
+    ``tree.node_area``: that records each patch's area when it was made, before deeper
+    cuts refined its triangles, so it equals the sum of its children's only to rounding,
+    while the transform needs ``|g_k| = |g_2k| + |g_2k+1|`` exactly.
 
     Returns
     -------
@@ -87,25 +94,10 @@ def patch_structure(tree: FiedlerTree) -> PatchStructure:
         raise FiedlerError("the tree has no triangles to analyse")
     if labels.min() < 1 or labels.max() >= n_nodes:
         raise FiedlerError("the tree's triangle labels are outside its node range")
-    exists = np.zeros(n_nodes, dtype=bool)
-    exists[labels] = True
-    split = np.zeros(n_nodes, dtype=bool)
-    depth = int(level_of(labels).max())
-    for level in range(depth, 0, -1):
-        lo, hi = 1 << level, min(1 << (level + 1), n_nodes)
-        parent = (lo + np.flatnonzero(exists[lo:hi])) >> 1
-        exists[parent] = True
-        split[parent] = True
-    # Bottom-up sums, so that a node's area is exactly the sum of its children's.
-    summed = np.bincount(labels, weights=tree.face_areas(), minlength=n_nodes)
-    for level in range(depth - 1, -1, -1):
-        lo, hi = 1 << level, min(1 << (level + 1), n_nodes)
-        nodes = lo + np.flatnonzero(split[lo:hi])
-        summed[nodes] = _get(summed, 2 * nodes) + _get(summed, 2 * nodes + 1)
+    summed = sum_up_tree(np.bincount(labels, weights=tree.face_areas(), minlength=n_nodes))
     summed.setflags(write=False)
-    exists.setflags(write=False)
-    split.setflags(write=False)
-    return PatchStructure(n_nodes=n_nodes, area=summed, exists=exists, split=split, depth=depth)
+    return PatchStructure(n_nodes=n_nodes, area=summed, exists=tree.node_exists, split=tree.node_split,
+                          depth=tree.depth)
 
 
 def _get(array: np.ndarray, index: np.ndarray) -> np.ndarray:
@@ -189,18 +181,6 @@ def face_signal(tree: FiedlerTree, values: np.ndarray, where: str = "auto") -> n
         return values[tree.faces].mean(axis=1)
     raise FiedlerError(
         f"a signal of length {n} matches neither the {nf} triangles nor the {nv} vertices of the tree")
-
-
-def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Unit normal of every triangle ((0, 0, 0) for degenerate ones).
-
-    Returns
-    -------
-    (nf, 3) float64
-    """
-    from fiedler.core.dual.embedding import face_areas_normals
-
-    return face_areas_normals(vertices, faces)[1]
 
 
 def _leaf_means(tree: FiedlerTree, face_values: np.ndarray, structure: PatchStructure) -> np.ndarray:

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["unique_ints", "unique_labels", "row_keys"]
+
 
 def unique_ints(values: np.ndarray, return_inverse: bool = False, return_counts: bool = False):
     """Sorted unique values of an integer array, by sorting (much faster than ``np.unique``'s hash path).

@@ -12,26 +12,18 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from fiedler.core.mesh.geometry import face_cross
 
-def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area of every triangle.
+__all__ = ["corner_cotangents", "stiffness_triplets", "laplacian"]
+
+
+def corner_cotangents(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cotangent of the angle at every triangle corner, and the triangle areas.
 
     Parameters
     ----------
     vertices : (n, 3) float64
     faces : (m, 3) int64
-
-    Returns
-    -------
-    (m,) float64
-    """
-    p = vertices[faces]
-    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    return 0.5 * np.sqrt(np.einsum("ij,ij->i", n, n))
-
-
-def corner_cotangents(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Cotangent of the angle at every triangle corner, and the triangle areas.
 
     Returns
     -------
@@ -43,7 +35,7 @@ def corner_cotangents(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
     e0 = p[:, 2] - p[:, 1]  # opposite corner 0
     e1 = p[:, 0] - p[:, 2]
     e2 = p[:, 1] - p[:, 0]
-    n = np.cross(e2, -e1)
+    n = face_cross(vertices, faces)  # = e2 x -e1, bit for bit
     double_area = np.sqrt(np.einsum("ij,ij->i", n, n))
     safe = np.where(double_area > 0, double_area, 1.0)
     cot = np.stack([

@@ -2,82 +2,24 @@
 
 The radius ratio of a triangle is ``2 * inradius / circumradius``: 1 for an equilateral
 triangle, 0 for a degenerate one. A triangle is "good" when its radius ratio is at
-least 0.5 (the paper's Table 1).
-
+least 0.5 (the paper's Table 1). The per-triangle measures themselves
+(:func:`~fiedler.core.mesh.geometry.radius_ratio`, :func:`~fiedler.core.mesh.geometry.angles`)
+live in :mod:`fiedler.core.mesh.geometry`; this module turns them into statistics.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from fiedler.core.mesh.arrays import row_keys, unique_ints
+from fiedler.core.mesh.geometry import angles, face_cross, radius_ratio
+from fiedler.core.mesh.topology import components as vertex_components
+from fiedler.core.mesh.topology import directed_keys, edge_keys, half_edges
+
+__all__ = ["GOOD_RADIUS_RATIO", "HISTOGRAM_BINS", "min_angle", "topology", "mesh_quality"]
 
 GOOD_RADIUS_RATIO = 0.5
 HISTOGRAM_BINS = 20
-
-
-def edge_lengths(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Side lengths of every triangle.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float64
-    faces : (m, 3) int64
-
-    Returns
-    -------
-    (m, 3) float64
-        Column ``i`` is the length of the side opposite corner ``i``.
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    return np.stack([
-        np.linalg.norm(p2 - p1, axis=1),
-        np.linalg.norm(p0 - p2, axis=1),
-        np.linalg.norm(p1 - p0, axis=1),
-    ], axis=1)
-
-
-def radius_ratio(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Radius ratio ``2 r / R`` of every triangle.
-
-    Uses ``2 r / R = (b + c - a)(c + a - b)(a + b - c) / (a b c)`` for the side lengths
-    ``a, b, c``.
-
-    Returns
-    -------
-    (m,) float64
-        In ``[0, 1]``; 0 for triangles with a zero-length side.
-    """
-    lengths = edge_lengths(vertices, faces)
-    a, b, c = lengths[:, 0], lengths[:, 1], lengths[:, 2]
-    num = np.clip(b + c - a, 0.0, None) * np.clip(c + a - b, 0.0, None) * np.clip(a + b - c, 0.0, None)
-    den = a * b * c
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rr = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
-    return np.clip(rr, 0.0, 1.0)
-
-
-def angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Interior angles of every triangle, in radians.
-
-    Returns
-    -------
-    (m, 3) float64
-        Column ``i`` is the angle at corner ``i`` (0 for degenerate corners).
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    out = np.empty((f.shape[0], 3), dtype=np.float64)
-    for i in range(3):
-        p = v[f[:, i]]
-        e1 = v[f[:, (i + 1) % 3]] - p
-        e2 = v[f[:, (i + 2) % 3]] - p
-        out[:, i] = np.arctan2(np.linalg.norm(np.cross(e1, e2), axis=1), np.einsum("ij,ij->i", e1, e2))
-    return out
 
 
 def min_angle(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -99,12 +41,11 @@ def _edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         non-manifold).
     """
     f = np.asarray(faces, dtype=np.int64)
-    src = f.reshape(-1)
-    dst = f[:, [1, 2, 0]].reshape(-1)
+    src, dst = half_edges(f)
     n = int(f.max(initial=-1)) + 1
-    keys, counts = unique_ints(np.minimum(src, dst) * n + np.maximum(src, dst), return_counts=True)
+    keys, counts = unique_ints(edge_keys(src, dst, n), return_counts=True)
     edges = np.stack([keys // max(n, 1), keys % max(n, 1)], axis=1)
-    directed = unique_ints(src * n + dst, return_counts=True)[1]
+    directed = unique_ints(directed_keys(src, dst, n), return_counts=True)[1]
     return edges, counts, int(np.count_nonzero(directed > 1))
 
 
@@ -134,14 +75,12 @@ def topology(vertices: np.ndarray, faces: np.ndarray) -> dict:
     if m:
         edges, counts, same_dir = _edges(f)
         repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
-        cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-        area2 = np.linalg.norm(cross, axis=1)
+        area2 = np.linalg.norm(face_cross(v, f), axis=1)
         scale = float(np.ptp(v, axis=0).max()) if n else 0.0
         degenerate = repeated | (area2 <= 1e-14 * scale * scale)
         dup = m - unique_ints(row_keys(np.sort(f, axis=1))).size
         used = unique_ints(f)
-        graph = coo_matrix((np.ones(edges.shape[0]), (edges[:, 0], edges[:, 1])), shape=(n, n))
-        labels = connected_components(graph, directed=False)[1]
+        labels = vertex_components(n, edges[:, 0], edges[:, 1])
         components = int(unique_ints(labels[used]).size)
         isolated = n - used.size
     else:

@@ -30,17 +30,18 @@ from collections.abc import Callable, Generator
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 from threadpoolctl import ThreadpoolController
 
 from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.tree.cut import cut_mesh
 from fiedler.core.errors import BuildCancelled, FiedlerError
 from fiedler.core.mesh.operators import corner_cotangents
+from fiedler.core.mesh.topology import face_components, face_pairs
 from fiedler.core.tree.patches import SPLIT_MIN_FACES, level_fiedler
 from fiedler.core.tree.tree import FiedlerTree, SplitKind, StopReason, level_seed
 from fiedler.core.tree.worker import SolveWorker
+
+__all__ = ["MIN_FACES", "MAX_LEVELS", "Progress", "build_tree", "iter_build"]
 
 MIN_FACES = 2
 MAX_LEVELS = 20
@@ -211,8 +212,8 @@ class _State:
         self.face_cot, self.face_area = corner_cotangents(V, F)
         self.area[1] = self.face_area.sum()
         self.reason[1] = StopReason.MAX_LEVEL if self.levels == 0 else StopReason.NONE
-        self.pairs = _face_pairs(F, len(V))
-        self.component = _components(self.pairs, self.labels)
+        self.pairs = face_pairs(F, len(V))
+        self.component = face_components(F, len(V), self.labels, self.pairs)
 
     # ----------------------------------------------------------------- levels
     def candidates(self, level: int) -> np.ndarray:
@@ -303,10 +304,10 @@ class _State:
 
         cut_ok = np.setdiff1d(plan.fiedler, empty)
         self.pairs = _updated_pairs(self.pairs, parent, result.n_kept, self.F, len(self.V))
-        comp = _components(self.pairs, new_labels)
+        comp = face_components(self.F, len(self.V), new_labels, self.pairs)
         absorbed = _absorb_fragments(self.pairs, new_labels, self.face_area, cut_ok, comp)
         if absorbed is not new_labels and level + 1 < self.levels:  # the last level's are not used
-            comp = _components(self.pairs, absorbed)
+            comp = face_components(self.F, len(self.V), absorbed, self.pairs)
         new_labels = _larger_first(absorbed, self.face_area, cut_ok)
         self.labels = new_labels
         self.component = comp
@@ -341,25 +342,14 @@ class _State:
         )
 
 
-def _face_pairs(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs of triangles sharing an edge (each interior edge once)."""
-    a = F.ravel()
-    b = F[:, [1, 2, 0]].ravel()
-    key = np.minimum(a, b) * n + np.maximum(a, b)
-    order = np.argsort(key, kind="stable")  # faster than the default on these partly ordered keys
-    ks = key[order]
-    same = np.flatnonzero(ks[1:] == ks[:-1])
-    return order[same] // 3, order[same + 1] // 3
-
-
 def _updated_pairs(pairs: tuple[np.ndarray, np.ndarray], parent: np.ndarray, n_kept: int, F: np.ndarray,
                    n: int) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_face_pairs` of a cut mesh, from the pairs before the cut.
+    """:func:`~fiedler.core.mesh.topology.face_pairs` of a cut mesh, from the pairs before the cut.
 
     ``parent`` and ``n_kept`` are those of the cut (the first ``n_kept`` triangles of
     ``F`` are old ones left as they were, in order). Pairs of two such triangles
     carry over; the others are found among the new triangles and the old ones
-    that had a cut neighbour. The same pairs as a fresh :func:`_face_pairs`, in
+    that had a cut neighbour. The same pairs as a fresh ``face_pairs``, in
     another order.
     """
     f1, f2 = pairs
@@ -371,20 +361,10 @@ def _updated_pairs(pairs: tuple[np.ndarray, np.ndarray], parent: np.ndarray, n_k
     # Old triangles next to a cut one (their shared edge was not split).
     border = np.concatenate([g1[(g1 >= 0) & (g2 < 0)], g2[(g2 >= 0) & (g1 < 0)]])
     local = np.concatenate([unique_ints(border), np.arange(n_kept, len(F))])
-    h1, h2 = _face_pairs(F[local], n)
+    h1, h2 = face_pairs(F[local], n)
     h1, h2 = local[h1], local[h2]
     fresh = (h1 >= n_kept) | (h2 >= n_kept)
     return np.concatenate([g1[both], h1[fresh]]), np.concatenate([g2[both], h2[fresh]])
-
-
-def _components(pairs: tuple[np.ndarray, np.ndarray], labels: np.ndarray) -> np.ndarray:
-    """Connected component of every triangle within its own patch, (m,) int64."""
-    f1, f2 = pairs
-    keep = labels[f1] == labels[f2]
-    m = len(labels)
-    graph = sp.coo_matrix((np.ones(int(keep.sum()), dtype=np.int8), (f1[keep], f2[keep])), shape=(m, m))
-    _, comp = connected_components(graph, directed=False)
-    return comp.astype(np.int64)
 
 
 def _group_components(labels: np.ndarray, comp: np.ndarray, area: np.ndarray, nodes: np.ndarray) -> np.ndarray:

@@ -22,6 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fiedler.core.mesh.topology import edge_keys, face_edge_keys
+
+__all__ = ["CutResult", "cut_mesh"]
+
 
 @dataclass(frozen=True)
 class CutResult:
@@ -101,7 +105,7 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
     chord[fi[order][::2]] = np.linalg.norm(pairs[:, 0] - pairs[:, 1], axis=1)
 
     # One new vertex per (edge, patch); equal parameters from two patches are merged too.
-    key = lo * nv + hi
+    key = edge_keys(a, b, nv)
     pk = patch[fi]
     uniq = np.lexsort((tc, pk, key))
     key_s, pk_s, tc_s = key[uniq], pk[uniq], tc[uniq]
@@ -128,7 +132,7 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
     flagged[p_lo] = True
     flagged[p_hi] = True
     maybe = np.flatnonzero(flagged[faces].sum(axis=1) >= 2)
-    ek = _edge_keys(faces[maybe], nv)
+    ek = face_edge_keys(faces[maybe], nv)
     slot_edge = np.minimum(np.searchsorted(split_keys, ek), len(split_keys) - 1)
     on_split = split_keys[slot_edge] == ek
     hit = on_split.any(axis=1)
@@ -177,13 +181,6 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
 def _side_of(active: np.ndarray, pos: np.ndarray) -> np.ndarray:
     side = np.where(pos.all(axis=1), 1, -1)
     return np.where(active, side, 0).astype(np.int8)
-
-
-def _edge_keys(faces: np.ndarray, n: int) -> np.ndarray:
-    """(m, 3) int64 key ``min * n + max`` of edge i (corner i to i+1) of every triangle."""
-    a = faces
-    b = faces[:, [1, 2, 0]]
-    return np.minimum(a, b) * n + np.maximum(a, b)
 
 
 def _corner_value(pf: np.ndarray, pvals: np.ndarray, vertex: np.ndarray) -> np.ndarray:

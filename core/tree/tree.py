@@ -13,6 +13,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fiedler.core.mesh.geometry import face_areas
+
+__all__ = [
+    "StopReason", "SplitKind", "FiedlerTree", "level_of", "ancestor_at", "bit_length", "common_ancestor",
+    "sum_up_tree", "level_seed",
+]
+
 
 class StopReason(enum.IntEnum):
     """Why a node was not split (``NONE`` for nodes that were split)."""
@@ -173,6 +180,9 @@ class FiedlerTree:
     seed: int = 0
     source: str = ""
     n_input_vertices: int = field(default=0)
+    #: Derived data computed once per tree (half-edges, boundaries, positions, normals of the
+    #: dual meshes), owned by the tree so it lives and dies with it; not part of its value.
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in (
@@ -235,8 +245,6 @@ class FiedlerTree:
 
     def face_areas(self) -> np.ndarray:
         """Area of every refined triangle, (nf,) float64."""
-        from fiedler.core.mesh.operators import face_areas
-
         return face_areas(self.vertices, self.faces)
 
     @property

@@ -11,7 +11,7 @@ import argparse
 import os
 from pathlib import Path
 
-from fiedler.app.scene import COLOR_MODES, LevelScene, compute_dual
+from fiedler.widgets.model.scene import COLOR_MODES, LevelScene, compute_dual
 from fiedler.core.errors import ExportError, FiedlerError
 
 DEFAULT_SIZE = (1200, 900)

@@ -13,12 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-from fiedler.app.scene import LevelScene
-from fiedler.core.formats import loading as mesh_io
-from fiedler.core.tree import treefile
-from fiedler.core.formats.atomic import write_atomically as core_write_atomically
 from fiedler.core.errors import ExportError
+from fiedler.core.formats import loading as mesh_io
+from fiedler.core.formats.atomic import write_atomically as core_write_atomically
+from fiedler.core.tree import treefile
 from fiedler.core.tree.tree import level_of
+from fiedler.widgets.model.scene import LevelScene
 
 MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl")
 LABEL_SUFFIXES = (".ply", ".csv")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,13 +18,13 @@ from qtpy import QtCore, QtGui, QtWidgets
 from superqt.utils import create_worker
 
 from fiedler.app import export, workers
-from fiedler.app.scene import COLOR_LABELS, COLOR_MODES, LevelScene
 from fiedler.app.settings import Settings
 from fiedler.core.errors import FiedlerError
 from fiedler.resources import sample_mesh_path
 from fiedler.widgets.histogram import Histogram
 from fiedler.widgets.level_slider import LevelSlider
 from fiedler.widgets.mesh_view import MeshView
+from fiedler.widgets.model.scene import COLOR_LABELS, COLOR_MODES, LevelScene
 from fiedler.widgets.progress import BuildProgress
 from fiedler.widgets.scene_renderer import DUAL_MODES
 from fiedler.widgets.stats_panel import PatchInfo, StatsPanel
@@ -866,8 +867,6 @@ class MainWindow(QtWidgets.QMainWindow):
             if side.scene is not scene:
                 return
             mesh = output.mesh
-            from dataclasses import replace
-
             side.adaptive = output
             side.view.renderer.set_dual(replace(mesh, level=side.view.renderer.level))
             side.view.renderer.set_dual_mode("alone")

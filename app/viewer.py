@@ -7,16 +7,18 @@ from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 from collections.abc import Sequence
+
+from fiedler.core.errors import FiedlerError
+
+# Qt is imported inside the functions: `fiedler-viewer --help` and argument errors answer
+# without loading it.
 
 
 def install_excepthook(window) -> None:
     """Show an unexpected error of a GUI-thread slot in a dialog (traceback on stderr) and keep going."""
-    import traceback
-
     from qtpy import QtWidgets
-
-    from fiedler.core.errors import FiedlerError
 
     def hook(kind, error, tb) -> None:
         if issubclass(kind, KeyboardInterrupt):

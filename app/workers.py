@@ -14,12 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fiedler.app.scene import DualResult, LevelScene, compute_dual, dual_result
-from fiedler.core.analysis import adaptive
-from fiedler.core.tree import builder
+from fiedler.core.analysis import adaptive, noise
 from fiedler.core.formats import loading as mesh_io
-from fiedler.core.analysis import noise
-from fiedler.core.tree import treefile
+from fiedler.core.tree import builder, treefile
+from fiedler.widgets.model.scene import DualResult, LevelScene, compute_dual, dual_result
 
 #: The generator used to build trees; tests may replace it (same contract as
 #: ``fiedler.core.tree.builder.iter_build``). None means the core builder.

@@ -96,7 +96,7 @@ def gl_renderer() -> str:
 def main() -> None:
     import pyvista as pv
 
-    from fiedler.app.scene import LevelScene
+    from fiedler.widgets.model.scene import LevelScene
 
     tree, build_seconds = armadillo_tree()
     start = time.perf_counter()

@@ -7,9 +7,9 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import vtk
 from pyvistaqt import QtInteractor
 from qtpy import QtCore, QtWidgets
+from vtkmodules.vtkRenderingCore import vtkCamera, vtkCellPicker, vtkCoordinate
 
 from fiedler.core.errors import ExportError
 from fiedler.widgets.scene_renderer import SceneRenderer
@@ -69,7 +69,7 @@ class MeshView(QtWidgets.QWidget):
         self.plotter.set_background(BACKGROUND, top=BACKGROUND_TOP)
         layout.addWidget(self.plotter.interactor, 1)
         self.renderer = SceneRenderer(self.plotter)
-        self._picker = vtk.vtkCellPicker()
+        self._picker = vtkCellPicker()
         self._picker.SetTolerance(0.0005)
         self._press: tuple[int, int] | None = None
         self.plotter.iren.add_observer("LeftButtonPressEvent", self._on_press)
@@ -126,7 +126,7 @@ class MeshView(QtWidgets.QWidget):
 
     def display_position(self, point: np.ndarray) -> tuple[int, int]:
         """Display coordinates of a world point (for tests and tools)."""
-        coordinate = vtk.vtkCoordinate()
+        coordinate = vtkCoordinate()
         coordinate.SetCoordinateSystemToWorld()
         coordinate.SetValue(*map(float, point))
         x, y = coordinate.GetComputedDisplayValue(self.plotter.renderer)
@@ -152,7 +152,7 @@ class MeshView(QtWidgets.QWidget):
             if self in other._linked:
                 other._linked.remove(self)
             if not other._closed:
-                copy = vtk.vtkCamera()
+                copy = vtkCamera()
                 copy.DeepCopy(camera)
                 other.plotter.renderer.SetActiveCamera(copy)
         self._linked = []

@@ -1,4 +1,4 @@
-"""Draw a :class:`fiedler.app.scene.LevelScene` into any pyvista plotter.
+"""Draw a :class:`fiedler.widgets.model.scene.LevelScene` into any pyvista plotter.
 
 The same class fills the window's ``QtInteractor`` and the off-screen ``Plotter`` of
 ``fiedler render``. It owns three actors made once per tree: the refined surface (one
@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 import pyvista as pv
-import vtk
+from vtkmodules.vtkCommonCore import vtkLookupTable
+from vtkmodules.vtkRenderingAnnotation import vtkScalarBarActor
 
-from fiedler.widgets.colors import PLAIN, colormap_table, map_values, side_colors
+from fiedler.widgets.model.colors import PLAIN, colormap_table, map_values, side_colors
 
 DUAL_MODES = {
     "hidden": "The dual mesh of the current level is not drawn.",
@@ -44,9 +45,9 @@ def _line_mesh(vertices: np.ndarray) -> pv.PolyData:
     return mesh
 
 
-def _lookup_table(name: str, lo: float, hi: float) -> vtk.vtkLookupTable:
+def _lookup_table(name: str, lo: float, hi: float) -> vtkLookupTable:
     table = colormap_table(name)
-    lut = vtk.vtkLookupTable()
+    lut = vtkLookupTable()
     lut.SetNumberOfTableValues(table.shape[0])
     for i, (r, g, b) in enumerate(table.astype(float) / 255.0):
         lut.SetTableValue(i, r, g, b, 1.0)
@@ -84,7 +85,7 @@ class SceneRenderer:
         self.picked_actor = None
         self.dual_actor = None
         self._rgb = None
-        self._bar = vtk.vtkScalarBarActor()
+        self._bar = vtkScalarBarActor()
         self._bar.SetNumberOfLabels(5)
         self._bar.SetVerticalTitleSeparation(14)
         self._bar.SetLabelFormat("%.2g")
@@ -193,7 +194,7 @@ class SceneRenderer:
         self.update()
 
     def set_dual(self, dual) -> None:
-        """Install a :class:`fiedler.app.scene.DualResult` (new actor: it changes with the level)."""
+        """Install a :class:`fiedler.widgets.model.scene.DualResult` (new actor: it changes with the level)."""
         self.plotter.remove_actor("dual", render=False)
         self.dual_actor = None
         self.dual = dual
@@ -235,12 +236,9 @@ class SceneRenderer:
         if mode == "patches":
             rgb = scene.patch_rgb(level)
         elif mode == "details":
-            try:
-                lo, hi = scene.detail_range(level)
-                rgb = map_values(scene.detail_values(level), lo, hi, "details")
-                bar = ("normal detail", "details", lo, hi)
-            except Exception:  # wavelets missing: plain shading instead
-                rgb = None
+            lo, hi = scene.detail_range(level)
+            rgb = map_values(scene.detail_values(level), lo, hi, "details")
+            bar = ("normal detail", "details", lo, hi)
         elif mode == "fiedler":
             values = scene.fiedler_values(level)
             if values is None:  # until the worker's vector arrives: the sign sides of the next split

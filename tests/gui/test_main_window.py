@@ -7,8 +7,8 @@ import pytest
 from qtpy import QtCore, QtGui
 
 from fiedler.app import workers
-from fiedler.app.scene import COLOR_MODES
-from fiedler.widgets.colors import PLAIN
+from fiedler.widgets.model.colors import PLAIN
+from fiedler.widgets.model.scene import COLOR_MODES
 
 from .conftest import face_rgb, wait_build
 

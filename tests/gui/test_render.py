@@ -16,7 +16,7 @@ import pytest
 
 from fiedler.app.cli import main as cli_main
 from fiedler.app.cmd_render import render_scene
-from fiedler.app.scene import LevelScene
+from fiedler.widgets.model.scene import LevelScene
 
 pytestmark = pytest.mark.gui
 

@@ -8,9 +8,9 @@ import sys
 import numpy as np
 import pytest
 
-from fiedler.app.scene import LevelScene, divergence_level
 from fiedler.core.tree.tree import level_of
-from fiedler.widgets.colors import colormap_table, map_values, node_colors
+from fiedler.widgets.model.colors import colormap_table, map_values, node_colors
+from fiedler.widgets.model.scene import LevelScene, divergence_level
 
 pytestmark = pytest.mark.gui
 

@@ -12,14 +12,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fiedler.core.dual import complex as dual
-
 from fiedler.core.analysis import wavelets
+from fiedler.core.dual import complex as dual
 from fiedler.core.errors import FiedlerError
+from fiedler.core.mesh.geometry import radius_ratio
+from fiedler.core.mesh.topology import edge_keys
 from fiedler.core.tree.patches import level_fiedler
-from fiedler.core.mesh.quality import radius_ratio
-from fiedler.core.tree.tree import FiedlerTree, level_of, level_seed
-from fiedler.widgets.colors import node_colors
+from fiedler.core.tree.tree import FiedlerTree, common_ancestor, level_of, level_seed
+from fiedler.widgets.model.colors import node_colors
 
 #: Colour modes, in menu order, with the one sentence a tooltip shows for each.
 COLOR_MODES = {
@@ -52,12 +52,7 @@ def divergence_level(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     (n,) int64
         The level of the nodal line that separates them.
     """
-    la, lb = level_of(a), level_of(b)
-    m = np.minimum(la, lb)
-    a2, b2 = a >> (la - m), b >> (lb - m)
-    x = a2 ^ b2
-    top = level_of(np.maximum(x, 1))
-    return np.where(x > 0, m - top, m)
+    return level_of(common_ancestor(a, b)) + 1
 
 
 @dataclass(frozen=True)
@@ -191,7 +186,7 @@ class LevelScene:
         e = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1).reshape(-1, 2)
         e.sort(axis=1)
         face_of = np.repeat(np.arange(nf, dtype=np.int64), 3)
-        key = e[:, 0] * np.int64(self.tree.vertices.shape[0]) + e[:, 1]
+        key = edge_keys(e[:, 0], e[:, 1], self.tree.vertices.shape[0])
         order = np.argsort(key, kind="stable")
         same = key[order[1:]] == key[order[:-1]]
         i, j = order[:-1][same], order[1:][same]
@@ -241,7 +236,7 @@ class LevelScene:
         labels = self.labels(level)
         tri = self.faces[labels == labels[face]]
         edges = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
-        key = edges[:, 0] * np.int64(self.vertices.shape[0]) + edges[:, 1]
+        key = edge_keys(edges[:, 0], edges[:, 1], self.vertices.shape[0])
         order = np.argsort(key)
         ks = key[order]
         single = np.ones(len(ks), dtype=bool)

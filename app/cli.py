@@ -1,64 +1,134 @@
 """The ``fiedler`` command line: one sub-command per task, errors as one line on stderr.
 
 Each group of sub-commands lives in its own module (``cmd_*.py`` beside this one) that
-defines ``register(subparsers)``; every sub-command sets ``func(args) -> int``.
+defines ``register(subparsers)``; every sub-command sets ``func(args) -> int``. Building
+the parser imports none of numpy, scipy or the core (``fiedler --help`` is fast): the
+command functions import what they need. Conventions (exit codes, ``--json``,
+``-q``, ``--levels``) are in :mod:`fiedler.app.cmd_common`.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
+import os
 import sys
 from collections.abc import Sequence
 
+from fiedler.app import cmd_analysis, cmd_mesh, cmd_render, cmd_tree
+from fiedler.app.cmd_common import UsageError, current_step, reset_steps
 from fiedler.core.errors import FiedlerError
 
-COMMAND_MODULES = (
-    "fiedler.app.cmd_tree",
-    "fiedler.app.cmd_mesh",
-    "fiedler.app.cmd_analysis",
-    "fiedler.app.cmd_render",
-)
+COMMAND_MODULES = (cmd_tree, cmd_mesh, cmd_analysis, cmd_render)
+DISTRIBUTION = "fiedler-tree-studio"
+
+EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line (``fiedler build: error: ...``) with exit code 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def version() -> str:
+    """The installed version of the distribution (``importlib.metadata``)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as _version
+
+    try:
+        return _version(DISTRIBUTION)
+    except PackageNotFoundError:
+        from fiedler import __version__
+
+        return f"{__version__} (not installed)"
+
+
+class _Version(argparse.Action):
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings=option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"fiedler {version()}")
+        parser.exit()
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every sub-command that is installed."""
-    parser = argparse.ArgumentParser(
+    """The argument parser with every sub-command."""
+    parser = _Parser(
         prog="fiedler",
         description="Multiscale surface analysis with the Fiedler tree.",
+        epilog="Exit codes: 0 success, 1 error while running (bad file, out of memory), 2 usage error. "
+               "Errors are one line on stderr naming the file. -q/--quiet silences the progress bar "
+               "(shown on a terminal only); --json prints one JSON object.",
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    parser.add_argument("--version", action=_Version, help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as error:
-            if error.name != name:
-                raise
-            continue
-        module.register(sub)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no notes on stderr")
+    for module in COMMAND_MODULES:
+        module.register(sub, [common])
     return parser
 
 
+def _say_error(command: str, text: str) -> None:
+    print(f"fiedler {command}: error: {' '.join(str(text).split())}", file=sys.stderr)
+
+
+def _where() -> str:
+    step = current_step()
+    if step is None:
+        return ""
+    what, path = step
+    return f"{path}: " if path else ""
+
+
+def _while() -> str:
+    step = current_step()
+    return f" while {step[0]}" if step else ""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the process exit code."""
+    """Run the command line; returns the process exit code (0, 1 runtime error, 2 usage error)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as stop:
+        return int(stop.code or 0) if not isinstance(stop.code, str) else EXIT_USAGE
+    reset_steps()
+    command = args.command
     try:
         return int(args.func(args) or 0)
+    except UsageError as error:
+        _say_error(command, f"{error} (see 'fiedler {command} --help')")
+        return EXIT_USAGE
     except FiedlerError as error:
-        print(f"fiedler {args.command}: error: {error}", file=sys.stderr)
-        return 2
+        _say_error(command, str(error))
+        return EXIT_RUNTIME
     except KeyboardInterrupt:
-        print(f"fiedler {args.command}: interrupted", file=sys.stderr)
-        return 130
+        print(f"fiedler {command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except MemoryError:
-        print(f"fiedler {args.command}: error: out of memory", file=sys.stderr)
-        return 2
+        _say_error(command, f"{_where()}out of memory{_while()}")
+        return EXIT_RUNTIME
     except OSError as error:
-        where = f"{error.filename}: " if getattr(error, "filename", None) else ""
-        print(f"fiedler {args.command}: error: {where}{error.strerror or error}", file=sys.stderr)
-        return 2
+        where = f"{error.filename}: " if getattr(error, "filename", None) else _where()
+        _say_error(command, f"{where}{error.strerror or error}{_while()}")
+        return EXIT_RUNTIME
+    except Exception as error:  # noqa: BLE001 - the promise is one line, never a traceback
+        text = str(error)
+        if "MALLOC" in text.upper() or "out of memory" in text.lower():
+            _say_error(command, f"{_where()}out of memory{_while()}")
+            return EXIT_RUNTIME
+        if os.environ.get("FIEDLER_DEBUG"):
+            raise
+        first = text.splitlines()[0][:200] if text else ""
+        _say_error(command, f"{_where()}failed{_while()}: {type(error).__name__}"
+                            f"{': ' + first if first else ''} (FIEDLER_DEBUG=1 shows the traceback)")
+        return EXIT_RUNTIME
+    finally:
+        reset_steps()
 
 
 if __name__ == "__main__":

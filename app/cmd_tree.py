@@ -3,68 +3,42 @@
 from __future__ import annotations
 
 import argparse
-import json
 import resource
 import sys
 import time
-from pathlib import Path
 
-import numpy as np
-
-from fiedler.core.tree.builder import MAX_LEVELS, Progress, build_tree
-from fiedler.core.errors import ExportError, FiedlerError
-from fiedler.core.formats.loading import load_mesh, save_mesh
-from fiedler.core.tree.tree import FiedlerTree
-from fiedler.core.tree.treefile import load_tree, save_tree
-from fiedler.core.tree.worker import SolveWorker
+from fiedler.app.cmd_common import (DEFAULT_LEVELS, ProgressBar, add_json, add_seed, at_least,
+                                    build, c_output_captured, check_outputs, levels_type, print_json, step)
+from fiedler.core.errors import FiedlerError
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser] = ()) -> None:
     """Add the tree sub-commands to the ``fiedler`` parser."""
-    p = sub.add_parser("build", help="build the Fiedler tree of a mesh and save it",
+    p = sub.add_parser("build", help="build the Fiedler tree of a mesh and save it", parents=list(parents),
                        description="Build the Fiedler tree of a mesh to a number of levels and save it as a tree file.")
     p.add_argument("mesh", help="input mesh (.obj, .ply, .off, .stl)")
-    p.add_argument("--levels", type=int, required=True, help=f"levels below the root (0 to {MAX_LEVELS})")
-    p.add_argument("--seed", type=int, default=0, help="seed of the near-zero perturbation (default 0)")
+    p.add_argument("--levels", type=levels_type, default=DEFAULT_LEVELS, metavar="N",
+                   help=f"levels below the root (0 to 20, default {DEFAULT_LEVELS})")
+    add_seed(p, "seed of the near-zero perturbation")
     p.add_argument("-o", "--output", required=True, help="tree file to write (.npz)")
-    p.add_argument("--json", action="store_true", help="print one JSON object with sizes and timings")
+    add_json(p)
     p.set_defaults(func=_build)
 
     p = sub.add_parser("labels", help="write the refined mesh with each triangle's patch at a level",
+                       parents=list(parents),
                        description="Write the refined mesh as PLY with an integer face property 'patch' holding "
                                    "each triangle's heap label at the level.")
     p.add_argument("tree", help="tree file (.npz)")
-    p.add_argument("--level", type=int, required=True, help="level to label at")
+    p.add_argument("--level", type=at_least(0), required=True, help="level to label at")
     p.add_argument("-o", "--output", required=True, help="output mesh (.ply keeps the 'patch' property)")
+    add_json(p)
     p.set_defaults(func=_labels)
 
-    p = sub.add_parser("info", help="summarise a tree file",
+    p = sub.add_parser("info", help="summarise a tree file", parents=list(parents),
                        description="Levels, patches per level, area balance of the splits and timings of a tree.")
     p.add_argument("tree", help="tree file (.npz)")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_json(p)
     p.set_defaults(func=_info)
-
-
-def load_tree_or_mesh(path: str, levels: int, seed: int = 0, quiet: bool = True) -> tuple[FiedlerTree, list[str]]:
-    """A tree from a tree file, or built from a mesh file to ``levels`` levels.
-
-    Returns the tree and the loader's repair messages (empty for a tree file).
-    """
-    if path.lower().endswith(".npz"):
-        return load_tree(path), []
-    mesh = load_mesh(path)
-    report = None if quiet else _ProgressBar()
-    tree = build_tree(mesh.vertices, mesh.faces, levels, seed=seed, progress=report, source=str(path))
-    if report is not None:
-        report.finish()
-    return tree, list(mesh.repairs)
-
-
-def check_output_folder(path: str) -> None:
-    """Refuse, before any long work, an output whose folder does not exist."""
-    folder = Path(path).expanduser().resolve().parent
-    if not folder.is_dir():
-        raise ExportError(path, f"folder {folder} does not exist")
 
 
 def peak_rss_mb() -> float:
@@ -78,26 +52,33 @@ def peak_rss_mb() -> float:
 
 
 def _build(args: argparse.Namespace) -> int:
+    check_outputs([args.output], [args.mesh], {args.output: (".npz",)})
+    from fiedler.core.formats.loading import load_mesh
+    from fiedler.core.tree.treefile import save_tree
+    from fiedler.core.tree.worker import SolveWorker
+
     start = time.perf_counter()
-    check_output_folder(args.output)
     # The helper process imports its solvers while the mesh is read.
-    worker = SolveWorker.start() if args.levels >= 2 else None
+    with c_output_captured():
+        worker = SolveWorker.start() if args.levels >= 2 else None
     try:
-        mesh = load_mesh(args.mesh)
+        with step("reading the mesh", args.mesh):
+            mesh = load_mesh(args.mesh)
     except BaseException:
         if worker is not None:
             worker.close()
         raise
-    if not args.json:
+    if not args.json and not args.quiet:
         for line in mesh.repairs:
             print(f"fiedler build: {args.mesh}: {line}", file=sys.stderr)
-    bar = None if args.json else _ProgressBar()
-    tree = build_tree(mesh.vertices, mesh.faces, args.levels, seed=args.seed, progress=bar, source=str(args.mesh),
-                      worker=worker)
-    if bar is not None:
+    bar = ProgressBar.for_args(args)
+    try:
+        tree = build(mesh.vertices, mesh.faces, args.levels, args.seed, args.mesh, bar, worker=worker)
+    finally:
         bar.finish()
-    build_seconds = float(np.sum(tree.level_seconds))
-    save_tree(args.output, tree)
+    build_seconds = float(sum(float(s) for s in tree.level_seconds))
+    with step("writing the tree file", args.output):
+        save_tree(args.output, tree)
     result = {
         "input": {"V": int(tree.n_input_vertices), "F": int(len(tree.input_faces))},
         "refined": {"V": int(len(tree.vertices)), "F": int(len(tree.faces))},
@@ -111,7 +92,7 @@ def _build(args: argparse.Namespace) -> int:
         "output": str(args.output),
     }
     if args.json:
-        print(json.dumps(result))
+        print_json(result)
     else:
         print(f"{args.mesh}: {result['input']['V']} vertices, {result['input']['F']} triangles -> "
               f"{tree.levels} levels, refined mesh {result['refined']['V']} vertices, {result['refined']['F']} "
@@ -120,20 +101,36 @@ def _build(args: argparse.Namespace) -> int:
 
 
 def _labels(args: argparse.Namespace) -> int:
-    tree = load_tree(args.tree)
+    check_outputs([args.output], [args.tree])
+    import numpy as np
+
+    from fiedler.core.formats.loading import save_mesh
+    from fiedler.core.tree.treefile import load_tree
+
+    with step("reading the tree file", args.tree):
+        tree = load_tree(args.tree)
     if not 0 <= args.level <= tree.levels:
         raise FiedlerError(f"{args.tree}: level {args.level} is outside the tree (levels 0 to {tree.levels})")
     patch = tree.labels_at(args.level)
-    save_mesh(args.output, tree.vertices, tree.faces, face_data={"patch": patch.astype(np.int32)})
-    print(f"wrote {args.output}: {len(tree.faces)} triangles in {len(tree.patches_at(args.level))} patches at level {args.level}")
+    with step("writing the labelled mesh", args.output):
+        save_mesh(args.output, tree.vertices, tree.faces, face_data={"patch": patch.astype(np.int32)})
+    patches = len(tree.patches_at(args.level))
+    if args.json:
+        print_json({"input": str(args.tree), "output": str(args.output), "level": args.level,
+                    "V": int(len(tree.vertices)), "F": int(len(tree.faces)), "patches": patches})
+    else:
+        print(f"wrote {args.output}: {len(tree.faces)} triangles in {patches} patches at level {args.level}")
     return 0
 
 
 def _info(args: argparse.Namespace) -> int:
-    tree = load_tree(args.tree)
+    from fiedler.core.tree.treefile import load_tree
+
+    with step("reading the tree file", args.tree):
+        tree = load_tree(args.tree)
     summary = tree.summary()
     if args.json:
-        print(json.dumps(summary))
+        print_json(summary)
         return 0
     print(f"{args.tree}: tree of {summary['source'] or 'a mesh'}")
     print(f"  input   {summary['input']['V']} vertices, {summary['input']['F']} triangles")
@@ -146,30 +143,3 @@ def _info(args: argparse.Namespace) -> int:
         sec = "-" if row["seconds"] is None else f"{row['seconds']:.3f}"
         print(f"  {row['level']:5d}  {row['patches']:7d}  {row['split']:5d}  {bal:>19}  {sec:>7}")
     return 0
-
-
-class _ProgressBar:
-    """A one-line progress bar on stderr, fed with builder :class:`Progress` steps."""
-
-    def __init__(self) -> None:
-        self.tty = sys.stderr.isatty()
-        self.last = -1.0
-
-    def __call__(self, step: Progress) -> None:
-        if not self.tty and step.stage != "level done":
-            return
-        width = 30
-        filled = int(round(width * step.fraction))
-        text = (f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * step.fraction:5.1f}%  level {step.level + 1}"
-                f"  {step.nodes_done}/{step.nodes_total} nodes  {step.elapsed:6.1f} s")
-        if self.tty:
-            sys.stderr.write(text)
-        else:
-            sys.stderr.write(text.lstrip("\r") + "\n")
-        sys.stderr.flush()
-
-    def finish(self) -> None:
-        if self.tty:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
-

@@ -104,15 +104,15 @@ def test_compare_with_a_remesh(egg_path, capsys):
 
 
 def test_errors_are_one_line(ring_path, tmp_path, capsys):
-    assert main(["noise", str(tmp_path / "missing.obj"), "--amount", "0.1", "-o", str(tmp_path / "x.obj")]) == 2
+    assert main(["noise", str(tmp_path / "missing.obj"), "--amount", "0.1", "-o", str(tmp_path / "x.obj")]) == 1
     err = capsys.readouterr().err
     assert err.startswith("fiedler noise: error:") and err.count("\n") == 1
     assert main(["noise", str(ring_path), "--amount", "-1", "-o", str(tmp_path / "x.obj")]) == 2
     assert "amount" in capsys.readouterr().err
     code = main(["adaptive", str(ring_path), "--vertices", "5000", "--levels", "4", "-o", str(tmp_path / "a.ply")])
-    assert code == 2 and "leaf patches" in capsys.readouterr().err
+    assert code == 1 and "leaf patches" in capsys.readouterr().err
     code = main(["wavelets", str(ring_path), "--levels", "3", "-o", str(tmp_path / "nofolder" / "w.npz")])
-    assert code == 2 and "does not exist" in capsys.readouterr().err
+    assert code == 1 and "does not exist" in capsys.readouterr().err
     code = main(["wavelets", str(ring_path), "--levels", "3", "-o", str(tmp_path / "w.txt")])
     assert code == 2 and ".npz" in capsys.readouterr().err
     assert not list(tmp_path.glob("*.tmp"))

@@ -94,7 +94,7 @@ def test_render_command(tree, tmp_path, capsys):
                      "--size", "200", "150", "-o", str(out)])
     assert code == 0 and "wrote" in capsys.readouterr().out
     assert read_png(out).shape == (150, 200, 3)
-    assert cli_main(["render", str(tree_path), "--level", "9", "-o", str(tmp_path / "x.png")]) == 2
+    assert cli_main(["render", str(tree_path), "--level", "9", "-o", str(tmp_path / "x.png")]) == 1
     assert "level 9" in capsys.readouterr().err
     assert not (tmp_path / "x.png").exists()
 
@@ -109,4 +109,4 @@ def test_render_command_builds_from_mesh(tmp_path, capsys):
     assert cli_main(["render", str(mesh), "--level", "2", "--color", "quality", "-o", str(out),
                      "--size", "160", "120"]) == 0
     assert read_png(out).shape == (120, 160, 3)
-    assert cli_main(["render", str(tmp_path / "missing.obj"), "-o", str(out)]) == 2
+    assert cli_main(["render", str(tmp_path / "missing.obj"), "-o", str(out)]) == 1

@@ -12,7 +12,7 @@ import pytest
 from fiedler.core.formats import loading as mesh_io
 from fiedler.core.errors import ExportError, MeshError
 from fiedler.core.formats.loading import LoadedMesh, load_mesh, read_ply_face_property, save_mesh
-from fiedler.core.formats.readers import decode_tristrips, fan_triangulate
+from fiedler.core.formats.common import decode_tristrips, fan_triangulate
 from fiedler.core.mesh.shapes import icosphere, rectangle, torus
 
 # --------------------------------------------------------------------------- helpers

@@ -1,7 +1,7 @@
 """Reading and writing triangle meshes: OBJ, OFF, PLY and STL.
 
 :func:`load_mesh` reads a file with the project's own numpy parsers
-(:mod:`fiedler.core.formats.readers`), checks it, applies safe repairs
+(one module per format: :mod:`~fiedler.core.formats.obj`, ``off``, ``ply``, ``stl``), checks it, applies safe repairs
 (:mod:`fiedler.core.formats.repair`) and returns a :class:`LoadedMesh` that the Fiedler
 tree builder can use as it is: a manifold, consistently oriented triangle
 surface. :func:`save_mesh` writes (vertices, faces) and optional per-face and
@@ -72,9 +72,11 @@ from pathlib import Path
 
 import numpy as np
 
-from fiedler.core.formats import readers
-
 from fiedler.core.formats import writers
+from fiedler.core.formats.obj import read_obj
+from fiedler.core.formats.off import read_off
+from fiedler.core.formats.ply import read_ply
+from fiedler.core.formats.stl import read_stl
 from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.topology import face_edge_keys
 from fiedler.core.formats.atomic import write_atomically
@@ -83,8 +85,7 @@ from fiedler.core.formats.repair import repair, validate
 
 __all__ = ["LoadedMesh", "load_mesh", "save_mesh", "read_ply_face_property", "READ_FORMATS", "WRITE_FORMATS"]
 
-READ_FORMATS = {".obj": readers.read_obj, ".off": readers.read_off, ".ply": readers.read_ply,
-                ".stl": readers.read_stl}
+READ_FORMATS = {".obj": read_obj, ".off": read_off, ".ply": read_ply, ".stl": read_stl}
 WRITE_FORMATS = (".ply", ".obj", ".off", ".stl")
 
 

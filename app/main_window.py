@@ -298,7 +298,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.patch_info = PatchInfo()
         column.addWidget(self.patch_info)
         column.addStretch(1)
-        self.stats_dock = self._add_dock("Statistics", "statistics", panel, QtCore.Qt.DockWidgetArea.RightDockWidgetArea)
+        self.stats_dock = self._add_dock("Statistics", "statistics", panel,
+                                         QtCore.Qt.DockWidgetArea.RightDockWidgetArea)
 
     def _build_menus(self) -> None:
         bar = self.menuBar()

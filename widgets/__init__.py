@@ -10,7 +10,8 @@ import sys
 
 QT_API = "pyside6"
 
-if "qtpy" in sys.modules and sys.modules["qtpy"].API != QT_API:
-    raise ImportError(f"fiedler.widgets needs PySide6, but QtPy was already imported with {sys.modules['qtpy'].API_NAME}")
+_qtpy = sys.modules.get("qtpy")
+if _qtpy is not None and _qtpy.API != QT_API:
+    raise ImportError(f"fiedler.widgets needs PySide6, but QtPy was already imported with {_qtpy.API_NAME}")
 os.environ["QT_API"] = QT_API
 os.environ["FORCE_QT_API"] = "1"  # fail if PySide6 is missing rather than fall back to another binding

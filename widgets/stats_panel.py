@@ -35,7 +35,7 @@ class StatsPanel(QtWidgets.QWidget):
         self.grid.setVerticalSpacing(3)
         self.headers: list[QtWidgets.QLabel] = []
         self.cells: dict[tuple[str, int], QtWidgets.QLabel] = {}
-        for row, (key, text, tip) in enumerate(ROWS, start=1):
+        for row, (_key, text, tip) in enumerate(ROWS, start=1):
             name = QtWidgets.QLabel(text)
             name.setToolTip(tip)
             self.grid.addWidget(name, row, 0)

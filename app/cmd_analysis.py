@@ -95,8 +95,9 @@ def run_adaptive(args: argparse.Namespace) -> int:
         raise FiedlerError(f"{args.input}: the tree has only {leaves} leaf patches, fewer than the {args.vertices} "
                            "vertices asked for; build it with more levels")
     with step(f"meshing to {args.vertices} vertices", args.input):
-        result, dual = adaptive_mesh(tree, args.vertices, by=args.by, balance=not args.no_balance,
-                                     min_level=args.min_level)
+        dual = adaptive_mesh(tree, args.vertices, by=args.by, balance=not args.no_balance,
+                             min_level=args.min_level)
+    result = dual.details
     save_mesh_output(args.output, dual.vertices, dual.faces, {"patch": dual.patch_ids.astype(np.int32)})
     q = mesh_quality(dual.vertices, dual.faces)
     summary = {
@@ -193,7 +194,7 @@ def run_compare(args: argparse.Namespace) -> int:
 
     if (args.mesh_b is None) == (args.remesh is None):
         raise UsageError("give either MESH_B or --remesh MODE (a second meshing of MESH_A), not both")
-    from fiedler.core.evaluation.compare import mesh_independence
+    from fiedler.core.evaluation.independence import mesh_independence
     from fiedler.core.mesh.quality import mesh_quality
 
     levels = tree_levels(args)
@@ -205,7 +206,7 @@ def run_compare(args: argparse.Namespace) -> int:
         if args.mesh_b is not None:
             tree_b = _tree(args, args.mesh_b, levels, bar, 0.4, 0.8)
         else:
-            from fiedler.core.evaluation.compare import second_meshing
+            from fiedler.core.dual.relax import second_meshing
 
             bar.update(0.4, f"{args.remesh} remesh of {args.mesh_a}")
             with step(f"making the {args.remesh} remesh", args.mesh_a):
@@ -251,7 +252,7 @@ def run_compare(args: argparse.Namespace) -> int:
 
 
 def _level_mesh(tree, level: int):
-    from fiedler.core.dual.complex import level_mesh
+    from fiedler.core.dual.extraction import level_mesh
 
     return level_mesh(tree, level)
 

@@ -100,7 +100,7 @@ def _finish(args: argparse.Namespace, tree, mesh, seconds: float, extra: dict, n
         result["flips"] = 0
         result["clean_skipped"] = "the closed-ball property does not hold: the dual is left raw"
     elif clean:
-        from fiedler.core.dual.complex import clean_dual
+        from fiedler.core.dual.cleanup import clean_dual
 
         t0 = time.perf_counter()
         with step("cleaning the mesh", args.input):
@@ -133,7 +133,7 @@ def _fmt(value, digits: int = 3) -> str:
 
 def _remesh(args: argparse.Namespace) -> int:
     check_outputs([args.output], [args.input], {args.output: MESH_SUFFIXES})
-    from fiedler.core.dual.complex import uniform_mesh
+    from fiedler.core.dual.uniform import uniform_mesh
 
     tree, repairs, load_seconds = _tree(args, tree_levels(args, args.level))
     if args.level > tree.levels:
@@ -144,8 +144,9 @@ def _remesh(args: argparse.Namespace) -> int:
         uniform = uniform_mesh(tree, args.level, repair=args.repair, clean=False, alpha=args.alpha)
     seconds = time.perf_counter() - start
     extra = {"level": args.level, "alpha": args.alpha, "load_seconds": load_seconds, "repairs": repairs,
-             "closed_ball_repair": dict(uniform.as_dict(), enabled=bool(args.repair), message=uniform.summary())}
-    return _finish(args, tree, uniform.mesh, seconds, extra, note=uniform.summary())
+             "closed_ball_repair": dict(uniform.details.as_dict(), enabled=bool(args.repair),
+                                       message=uniform.details.summary())}
+    return _finish(args, tree, uniform, seconds, extra, note=uniform.details.summary())
 
 
 def _decimate(args: argparse.Namespace) -> int:
@@ -161,9 +162,9 @@ def _decimate(args: argparse.Namespace) -> int:
     with step(f"decimating to {args.vertices} vertices", args.input):
         result = decimate(tree, args.vertices, alpha=args.alpha)
     seconds = time.perf_counter() - start
-    return _finish(args, tree, result.mesh, seconds, {"target": args.vertices, "alpha": args.alpha,
-                                                      "min_level": result.min_level,
-                                                      "load_seconds": load_seconds, "repairs": repairs})
+    return _finish(args, tree, result, seconds, {"target": args.vertices, "alpha": args.alpha,
+                                                 "min_level": result.details.min_level,
+                                                 "load_seconds": load_seconds, "repairs": repairs})
 
 
 def _count_leaves(tree) -> int:

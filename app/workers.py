@@ -113,8 +113,8 @@ class AdaptiveOutput:
 
 def adaptive_job(scene: LevelScene, n_vertices: int, by: str) -> AdaptiveOutput:
     """Feature- or quadric-driven adaptive mesh (:func:`fiedler.core.analysis.adaptive.adaptive_mesh`)."""
-    result, mesh = adaptive.adaptive_mesh(scene.tree, int(n_vertices), by=by)
-    return AdaptiveOutput(dual_result(mesh, level=-1), np.asarray(result.face_patch), by, int(n_vertices))
+    mesh = adaptive.adaptive_mesh(scene.tree, int(n_vertices), by=by)
+    return AdaptiveOutput(dual_result(mesh, level=-1), np.asarray(mesh.details.face_patch), by, int(n_vertices))
 
 
 def export_job(func: Callable, *args) -> str:

@@ -25,7 +25,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from _results import machine_line, write_section  # noqa: E402
 
-from fiedler.core.evaluation import compare as C  # noqa: E402
+from fiedler.core.dual import relax  # noqa: E402
+from fiedler.core.evaluation import independence, robustness  # noqa: E402
 from fiedler.core.analysis.adaptive import adaptive_mesh  # noqa: E402
 from fiedler.core.tree.builder import build_tree  # noqa: E402
 from fiedler.core.formats.loading import load_mesh  # noqa: E402
@@ -102,7 +103,7 @@ def bench_adaptive(rows: list[str]) -> None:
              "| mesh | method | target | vertices | error % | rr mean | rr min | % >= 0.5 | area ratio top 10 % | "
              "deferred / forced | seconds |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    from fiedler.core.dual.complex import level_mesh
+    from fiedler.core.dual.extraction import level_mesh
 
     for name, target, levels in (("rocker-arm", 4000, 13), ("armadillo", 8000, 14)):
         mesh = load_mesh(MESHES / f"{name}.obj")
@@ -116,7 +117,8 @@ def bench_adaptive(rows: list[str]) -> None:
                     f"{q['rr_min']:.3f} | {q['rr_good_pct']:.1f} | {ratio:.2f} | – | – |")
         for by in ("feature", "quadric"):
             start = time.perf_counter()
-            result, dual = adaptive_mesh(tree, target, by=by)
+            dual = adaptive_mesh(tree, target, by=by)
+            result = dual.details
             seconds = time.perf_counter() - start
             q = mesh_quality(dual.vertices, dual.faces)
             n = dual.vertices.shape[0]
@@ -145,9 +147,9 @@ def bench_independence(rows: list[str]) -> None:
              "direct, outward order |",
              "|---|---|---|---|---|---|---|---|"]
     for mode in ("refine", "coarsen", "relax"):
-        v2, f2 = C.second_meshing(mesh.vertices, mesh.faces, mode=mode, seed=1)
+        v2, f2 = relax.second_meshing(mesh.vertices, mesh.faces, mode=mode, seed=1)
         tree_b, _ = cached_tree(f"armadillo-{mode}", v2, f2, 10)
-        for r in C.mesh_independence(tree_a, tree_b, [4, 6, 8, 10]):
+        for r in independence.mesh_independence(tree_a, tree_b, [4, 6, 8, 10]):
             rows.append(f"| {mode} | {v2.shape[0]} | {r['level']} | {r['patches_a']} / {r['patches_b']} | "
                         f"{100 * r['direct']:.1f} % | {100 * r['matched']:.1f} % | {100 * r['hierarchical']:.1f} % | "
                         f"{100 * r['direct_outward']:.1f} % |")
@@ -176,18 +178,18 @@ def bench_noise(rows: list[str]) -> None:
                 f"{1e3 * d['hausdorff'] / diag:.2f} |")
 
     clean_tree, _ = cached_tree("armadillo", v, f, 14)
-    fv, ff = C.fiedler_level_mesh(clean_tree, 12)
-    qv, qf = C.qem_simplify(v, f, fv.shape[0])
-    rows.append(row("clean", "input", C.measure_mesh(v, f, v, f, n_samples=50_000)))
+    fv, ff = robustness.fiedler_level_mesh(clean_tree, 12)
+    qv, qf = relax.qem_simplify(v, f, fv.shape[0])
+    rows.append(row("clean", "input", robustness.measure_mesh(v, f, v, f, n_samples=50_000)))
     lv = lift_to_surface(clean_tree.vertices, clean_tree.faces, clean_tree.labels_at(12), fv)
-    rows.append(row("clean", "Fiedler level 12", C.measure_mesh(fv, ff, v, f)))
-    rows.append(row("clean", "Fiedler level 12, lifted", C.measure_mesh(lv, ff, v, f)))
-    rows.append(row("clean", "Open3D QEM", C.measure_mesh(qv, qf, v, f)))
+    rows.append(row("clean", "Fiedler level 12", robustness.measure_mesh(fv, ff, v, f)))
+    rows.append(row("clean", "Fiedler level 12, lifted", robustness.measure_mesh(lv, ff, v, f)))
+    rows.append(row("clean", "Open3D QEM", robustness.measure_mesh(qv, qf, v, f)))
     log("\n".join(rows[-4:]))
     for region in ("all", "half"):
         noisy = add_noise(v, f, 0.5, region=region, seed=0)
         tree, _ = cached_tree(f"armadillo-noise{region}-0.5", noisy, f, 12)
-        report = C.noise_robustness(v, f, tree, 12, n_samples=200_000)
+        report = robustness.noise_robustness(v, f, tree, 12, n_samples=200_000)
         rows.append(row(f"noise {region}", "noisy input", report["noisy"]))
         rows.append(row(f"noise {region}", "Fiedler level 12", report["fiedler"]))
         rows.append(row(f"noise {region}", "Fiedler level 12, lifted", report["fiedler_lifted"]))

@@ -28,7 +28,9 @@ from _results import machine_line, write_section  # noqa: E402
 
 from fiedler.core.tree.builder import build_tree  # noqa: E402
 from fiedler.core.analysis.decimate import decimate  # noqa: E402
-from fiedler.core.dual.complex import clean_dual, closed_ball_levels, level_mesh, uniform_mesh  # noqa: E402
+from fiedler.core.dual.cleanup import clean_dual  # noqa: E402
+from fiedler.core.dual.extraction import closed_ball_levels, level_mesh  # noqa: E402
+from fiedler.core.dual.uniform import uniform_mesh  # noqa: E402
 from fiedler.core.formats.loading import load_mesh  # noqa: E402
 from fiedler.core.mesh.quality import mesh_quality, topology  # noqa: E402
 from fiedler.core.tree.tree import level_of  # noqa: E402
@@ -87,11 +89,11 @@ def main(names: list[str]) -> None:
         first_repaired, merges = None, []
         for j in range(tree.depth, -1, -1):
             u = uniform_mesh(tree, j, clean=False)
-            if not u.mesh.report.ok:
+            if not u.report.ok:
                 break
             first_repaired = j
-            if u.repaired:
-                merges.append(f"{j}: {u.merges}")
+            if u.details.repaired:
+                merges.append(f"{j}: {u.details.merges}")
         notes.append(f"- {name}: input V={inp['V']}, euler {inp['euler']}; refined F={len(tree.faces)}; "
                      f"first closed-ball level {cb.first_good_level}; first level from which every repaired level "
                      f"mesh is closed-ball {first_repaired}"
@@ -115,14 +117,15 @@ def main(names: list[str]) -> None:
             start = time.perf_counter()
             uniform = uniform_mesh(tree, level)
             full_seconds = time.perf_counter() - start
-            qf = mesh_quality(uniform.mesh.vertices, uniform.mesh.faces)
-            if uniform.repaired:
-                what = f"repaired ({uniform.replaced} patches -> {len(uniform.merged_nodes)} parents)"
-            elif uniform.failed:
-                what = f"repair failed ({uniform.mesh.report.violations} violations kept)"
+            qf = mesh_quality(uniform.vertices, uniform.faces)
+            repair = uniform.details
+            if repair.repaired:
+                what = f"repaired ({repair.replaced} patches -> {len(repair.merged_nodes)} parents)"
+            elif repair.failed:
+                what = f"repair failed ({uniform.report.violations} violations kept)"
             else:
                 what = "no repair needed"
-            stats = uniform.clean_stats
+            stats = repair.clean_stats
             cleaned = (f" + clean-up ({stats['flips']} flips, {stats['moved']} moved, {stats['repaired']} repaired)"
                        if stats is not None else ", not cleaned")
             rows.append(_row(name, level, what + cleaned, qf, full_seconds))
@@ -135,15 +138,15 @@ def main(names: list[str]) -> None:
                     start = time.perf_counter()
                     result = decimate(tree, target, alpha=alpha)
                     seconds = time.perf_counter() - start
-                    q = mesh_quality(result.mesh.vertices, result.mesh.faces)
-                    ok = "" if result.mesh.report.ok else f", {result.mesh.report.violations} violations"
-                    lv = level_of(result.nodes)
+                    q = mesh_quality(result.vertices, result.faces)
+                    ok = "" if result.report.ok else f", {result.report.violations} violations"
+                    lv = level_of(result.details.nodes)
                     dec_rows.append(_row(name, f"{lv.min()}-{lv.max()}", f"decimate N={target}, alpha={alpha}{ok}", q,
                                          seconds))
                     print(dec_rows[-1], flush=True)
                     if alpha == 0.0:
                         start = time.perf_counter()
-                        full, _ = clean_dual(tree, result.mesh)
+                        full, _ = clean_dual(tree, result)
                         clean_seconds = time.perf_counter() - start
                         dec_rows.append(_row(name, f"{lv.min()}-{lv.max()}", f"decimate N={target}, alpha=0.0 + clean-up",
                                              mesh_quality(full.vertices, full.faces), seconds + clean_seconds))

@@ -125,7 +125,7 @@ def test_errors(ring):
 def test_dual_mesh_has_target_vertices(ring, by):
     from fiedler.core.mesh.quality import mesh_quality
 
-    result, dual = A.adaptive_mesh(ring, 150, by=by)
+    dual = A.adaptive_mesh(ring, 150, by=by)
     assert abs(dual.vertices.shape[0] - 150) <= 1.5
     q = mesh_quality(dual.vertices, dual.faces)
     assert q["manifold"] and q["euler"] == 0
@@ -145,7 +145,7 @@ def test_adaptive_on_a_shared_mesh(shared_mesh):
     mesh = load_mesh(shared_mesh("real", "spot.obj"))
     tree = build_tree(mesh.vertices, mesh.faces, 10)
     for by in A.METHODS:
-        result, dual = A.adaptive_mesh(tree, 500, by=by)
+        dual = A.adaptive_mesh(tree, 500, by=by)
         q = mesh_quality(dual.vertices, dual.faces)
         assert dual.vertices.shape[0] == 500
         assert q["manifold"] and q["euler"] == mesh.euler_characteristic

@@ -80,7 +80,7 @@ def test_wavelets_command(ring_path, tmp_path):
 
 
 def test_compare_command(egg_path, tmp_path, capsys):
-    from fiedler.core.evaluation.compare import second_meshing
+    from fiedler.core.dual.relax import second_meshing
 
     clean = load_mesh(egg_path)
     other = tmp_path / "egg2.ply"

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fiedler.core.evaluation import compare as C
+from fiedler.core.dual import relax
+from fiedler.core.evaluation import child_order, independence, robustness
+from fiedler.core.mesh import geometry
 from fiedler.core.tree.builder import build_tree
 from fiedler.core.errors import FiedlerError
 from fiedler.core.analysis.noise import mean_edge_length
@@ -32,7 +34,7 @@ def delaunay_violations(v: np.ndarray, f: np.ndarray) -> int:
     pos = np.minimum(pos, key.size - 1)
     twin = np.where(key[order][pos] == b * nv + a, order[pos], -1)
     inner = np.flatnonzero((twin >= 0) & (a < b))
-    angle = C._angle(v[c[inner]], v[a[inner]], v[b[inner]]) + C._angle(v[c[twin[inner]]], v[b[inner]], v[a[inner]])
+    angle = relax._angle(v[c[inner]], v[a[inner]], v[b[inner]]) + relax._angle(v[c[twin[inner]]], v[b[inner]], v[a[inner]])
     return int(np.count_nonzero(angle > np.pi + 1e-9))
 
 
@@ -40,33 +42,33 @@ def test_agreements_forgive_swapped_siblings(rng):
     area = rng.random(400) + 0.1
     leaf_a = 8 + rng.integers(0, 8, size=400)          # level 3
     swapped = leaf_a ^ 1                                 # every sibling pair swapped
-    assert C.direct_agreement(leaf_a, leaf_a, area) == pytest.approx(1.0)
-    assert C.direct_agreement(leaf_a, swapped, area) == 0.0
-    assert C.matched_agreement(leaf_a, swapped, area) == pytest.approx(1.0)
-    hier = C.hierarchical_agreement(leaf_a, swapped, area, 3)
+    assert independence.direct_agreement(leaf_a, leaf_a, area) == pytest.approx(1.0)
+    assert independence.direct_agreement(leaf_a, swapped, area) == 0.0
+    assert independence.matched_agreement(leaf_a, swapped, area) == pytest.approx(1.0)
+    hier = independence.hierarchical_agreement(leaf_a, swapped, area, 3)
     np.testing.assert_allclose(hier, 1.0)
     # Swapping whole subtrees at level 1 only is also forgiven top-down.
     swap_top = leaf_a ^ 4
-    np.testing.assert_allclose(C.hierarchical_agreement(leaf_a, swap_top, area, 3), 1.0)
-    assert C.direct_agreement(leaf_a >> 2, swap_top >> 2, area) == 0.0
+    np.testing.assert_allclose(independence.hierarchical_agreement(leaf_a, swap_top, area, 3), 1.0)
+    assert independence.direct_agreement(leaf_a >> 2, swap_top >> 2, area) == 0.0
 
 
 def test_matched_is_one_to_one():
     area = np.ones(4)
     a = np.array([2, 2, 3, 3])
     b = np.array([2, 2, 2, 2])  # B has one patch covering both of A's
-    assert C.matched_agreement(a, b, area) == pytest.approx(0.5)
+    assert independence.matched_agreement(a, b, area) == pytest.approx(0.5)
 
 
 def test_closest_triangles_of_centroids(ring):
     v, f = ring
-    tri, closest = C.closest_triangles(v[f].mean(axis=1), v, f)
+    tri, closest = geometry.closest_triangles(v[f].mean(axis=1), v, f)
     assert np.array_equal(tri, np.arange(f.shape[0]))
     np.testing.assert_allclose(closest, v[f].mean(axis=1), atol=1e-6)
 
 
 def test_tree_agrees_with_itself(ring_tree):
-    rows = C.mesh_independence(ring_tree, ring_tree, [1, 3, 6])
+    rows = independence.mesh_independence(ring_tree, ring_tree, [1, 3, 6])
     for row in rows:
         for name in ("direct", "matched", "hierarchical"):
             assert row[name] == pytest.approx(1.0)
@@ -74,21 +76,21 @@ def test_tree_agrees_with_itself(ring_tree):
 
 def test_second_meshing_refine(ring):
     v, f = ring
-    v2, f2 = C.second_meshing(v, f, mode="refine", seed=5)
+    v2, f2 = relax.second_meshing(v, f, mode="refine", seed=5)
     assert v2.shape[0] == pytest.approx(v.shape[0] + f.shape[0] / 2, rel=0.1)
     q = mesh_quality(v2, f2)
     assert q["manifold"] and q["euler"] == 0 and q["components"] == 1
     assert np.array_equal(v2[: v.shape[0]], v)
-    d = C.surface_distance(v2, f2, v, f, n_samples=20_000)
+    d = robustness.surface_distance(v2, f2, v, f, n_samples=20_000)
     assert d["hausdorff"] < 0.05 * mean_edge_length(v, f)
 
 
 def test_independence_of_two_meshings():
     # Distinct semi-axes: no symmetric eigenvalue multiplicity (a torus of revolution has one).
     v, f = ellipsoid(3.0, 1.7, 1.0, subdivisions=3)
-    v2, f2 = C.second_meshing(v, f, mode="refine", seed=5)
+    v2, f2 = relax.second_meshing(v, f, mode="refine", seed=5)
     tree, tree2 = build_tree(v, f, 5), build_tree(v2, f2, 5)
-    rows = {r["level"]: r for r in C.mesh_independence(tree, tree2)}
+    rows = {r["level"]: r for r in independence.mesh_independence(tree, tree2)}
     assert set(rows) == {1, 2, 3, 4, 5}
     for level, row in rows.items():
         assert row["matched"] > 0.95
@@ -99,22 +101,22 @@ def test_independence_of_two_meshings():
 
 def test_second_meshing_coarsen(ring):
     v, f = ring
-    v2, f2 = C.second_meshing(v, f, mode="coarsen", seed=1)
+    v2, f2 = relax.second_meshing(v, f, mode="coarsen", seed=1)
     assert abs(v2.shape[0] - v.shape[0] // 2) <= 0.02 * v.shape[0]
     assert mesh_quality(v2, f2)["manifold"]
 
 
 def test_second_meshing_relax(ring):
     v, f = ring
-    v2, f2 = C.second_meshing(v, f, mode="relax", seed=1)
+    v2, f2 = relax.second_meshing(v, f, mode="relax", seed=1)
     assert abs(v2.shape[0] - v.shape[0] // 2) <= 0.02 * v.shape[0]
     q = mesh_quality(v2, f2)
     assert q["manifold"] and q["euler"] == 0
-    assert q["rr_mean"] > mesh_quality(*C.second_meshing(v, f, mode="coarsen", seed=1))["rr_mean"]
-    closest = C.closest_triangles(v2, v, f)[1]
+    assert q["rr_mean"] > mesh_quality(*relax.second_meshing(v, f, mode="coarsen", seed=1))["rr_mean"]
+    closest = geometry.closest_triangles(v2, v, f)[1]
     np.testing.assert_allclose(v2, closest, atol=1e-6)  # every vertex on the input surface
     with pytest.raises(FiedlerError, match="remeshing mode"):
-        C.second_meshing(v, f, mode="loop")
+        relax.second_meshing(v, f, mode="loop")
 
 
 def test_flips_make_a_flat_mesh_delaunay(rng):
@@ -122,7 +124,7 @@ def test_flips_make_a_flat_mesh_delaunay(rng):
     interior = (v[:, 0] > 0) & (v[:, 0] < 1) & (v[:, 1] > 0) & (v[:, 1] < 1)
     v[interior, :2] += rng.uniform(-0.03, 0.03, size=(int(interior.sum()), 2))
     before = delaunay_violations(v, f)
-    f2, flips = C.delaunay_flips(v, f, seed=0, max_rounds=200)
+    f2, flips = relax.delaunay_flips(v, f, seed=0, max_rounds=200)
     assert before > 0 and flips >= before
     assert delaunay_violations(v, f2) == 0
     q = mesh_quality(v, f2)
@@ -133,16 +135,16 @@ def test_flips_make_a_flat_mesh_delaunay(rng):
 
 def test_surface_distance_of_a_scaled_sphere():
     v, f = icosphere(3)
-    d = C.surface_distance(v * 1.01, f, v, f, n_samples=20_000)
+    d = robustness.surface_distance(v * 1.01, f, v, f, n_samples=20_000)
     assert 0.005 < d["mean"] < 0.011
     assert d["hausdorff"] < 0.02
-    same = C.surface_distance(v, f, v, f, n_samples=5_000)
+    same = robustness.surface_distance(v, f, v, f, n_samples=5_000)
     assert same["hausdorff"] < 1e-5
 
 
 def test_qem_simplify_hits_the_count():
     v, f = icosphere(4)
-    qv, qf = C.qem_simplify(v, f, 500)
+    qv, qf = relax.qem_simplify(v, f, 500)
     assert abs(qv.shape[0] - 500) <= 5
     assert qf.shape[0] == 2 * qv.shape[0] - 4
 
@@ -151,11 +153,11 @@ def test_roughness_grows_with_noise():
     from fiedler.core.analysis.noise import add_noise
 
     v, f = icosphere(4)
-    smooth = C.normal_roughness(v, f)
+    smooth = robustness.normal_roughness(v, f)
     assert 0 < smooth < 5
-    assert C.normal_roughness(add_noise(v, f, 0.5, seed=0), f) > 2 * smooth
+    assert robustness.normal_roughness(add_noise(v, f, 0.5, seed=0), f) > 2 * smooth
     flat_v, flat_f = rectangle(1.0, 1.0, 5, 5)
-    assert C.normal_roughness(flat_v, flat_f) == pytest.approx(0.0, abs=1e-6)
+    assert robustness.normal_roughness(flat_v, flat_f) == pytest.approx(0.0, abs=1e-6)
 
 
 def test_noise_robustness_report():
@@ -164,7 +166,7 @@ def test_noise_robustness_report():
     v, f = icosphere(4)
     noisy = add_noise(v, f, 0.5, seed=0)
     tree = build_tree(noisy, f, 7)
-    report = C.noise_robustness(v, f, tree, 7, n_samples=20_000)
+    report = robustness.noise_robustness(v, f, tree, 7, n_samples=20_000)
     assert report["fiedler"]["vertices"] == 128
     assert report["noisy"]["vertices"] == v.shape[0]
     for name in ("fiedler", "qem"):
@@ -172,25 +174,25 @@ def test_noise_robustness_report():
         assert 0 < report[name]["distance"]["mean"] < 0.1
         assert report[name]["quality"]["rr_mean"] > 0
     # The Fiedler mesh smooths the noise out: no rougher than a 128-vertex mesh of the clean sphere.
-    clean = C.fiedler_level_mesh(build_tree(v, f, 7), 7)
-    assert report["fiedler"]["roughness"] < 1.2 * C.normal_roughness(*clean)
+    clean = robustness.fiedler_level_mesh(build_tree(v, f, 7), 7)
+    assert report["fiedler"]["roughness"] < 1.2 * robustness.normal_roughness(*clean)
 
 
 def test_reorder_labels():
     labels = np.array([8, 9, 10, 11, 12, 13, 7, 3 * 2 + 1])  # leaves at levels 3 and 2
     swap = np.zeros(16, dtype=bool)
-    assert np.array_equal(C.reorder_labels(labels, swap), labels)
+    assert np.array_equal(child_order.reorder_labels(labels, swap), labels)
     swap[1] = True  # trade the two halves of the surface
     expected = np.array([12, 13, 14, 15, 8, 9, 5, 5])
-    assert np.array_equal(C.reorder_labels(labels, swap), expected)
+    assert np.array_equal(child_order.reorder_labels(labels, swap), expected)
     swap[:] = False
     swap[4] = True  # trade 8 and 9 only
-    assert np.array_equal(C.reorder_labels(labels, swap), [9, 8, 10, 11, 12, 13, 7, 7])
+    assert np.array_equal(child_order.reorder_labels(labels, swap), [9, 8, 10, 11, 12, 13, 7, 7])
 
 
 def test_outward_order_is_a_relabelling(ring_tree):
-    swap = C.outward_child_swaps(ring_tree)
-    new = C.reorder_labels(ring_tree.labels, swap)
+    swap = child_order.outward_child_swaps(ring_tree)
+    new = child_order.reorder_labels(ring_tree.labels, swap)
     area = ring_tree.face_areas()
     for level in (1, 3, 6):
         old_l, new_l = ring_tree.labels_at(level), new >> np.maximum(0, 6 - level)
@@ -198,12 +200,12 @@ def test_outward_order_is_a_relabelling(ring_tree):
         pairs = np.unique(np.stack([old_l, new_l], 1), axis=0)
         assert pairs.shape[0] == np.unique(old_l).size == np.unique(new_l).size
         assert np.isclose(np.bincount(old_l, weights=area).max(), np.bincount(new_l, weights=area).max())
-    row = C.mesh_independence(ring_tree, ring_tree, [5])[0]
+    row = independence.mesh_independence(ring_tree, ring_tree, [5])[0]
     assert row["direct_outward"] == pytest.approx(1.0)
 
 
 def test_matching_is_skipped_for_too_many_patches(ring_tree, monkeypatch):
-    monkeypatch.setattr(C, "MAX_MATCH_PATCHES", 10)
-    rows = {r["level"]: r for r in C.mesh_independence(ring_tree, ring_tree, [3, 4])}
+    monkeypatch.setattr(independence, "MAX_MATCH_PATCHES", 10)
+    rows = {r["level"]: r for r in independence.mesh_independence(ring_tree, ring_tree, [3, 4])}
     assert rows[3]["matched"] == pytest.approx(1.0)
     assert rows[4]["matched"] is None and rows[4]["direct"] == pytest.approx(1.0)

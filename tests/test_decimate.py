@@ -10,7 +10,7 @@ import pytest
 from fiedler.core.mesh import shapes
 from fiedler.core.tree.builder import build_tree
 from fiedler.core.analysis.decimate import decimate, merge_keys, select_antichain
-from fiedler.core.dual.complex import closed_ball_levels
+from fiedler.core.dual.extraction import closed_ball_levels
 from fiedler.core.mesh.quality import topology
 from fiedler.core.tree.tree import level_of
 
@@ -60,16 +60,16 @@ def test_vectorised_selection_equals_the_priority_queue(tree, n):
 @pytest.mark.parametrize("target", [12, 60, 150])
 def test_decimated_mesh_is_a_valid_antichain_and_manifold(tree, target):
     result = decimate(tree, target)
-    assert result.nodes.size == result.mesh.vertices.shape[0]
-    assert target - 6 <= result.nodes.size <= target
+    assert result.details.nodes.size == result.vertices.shape[0]
+    assert target - 6 <= result.details.nodes.size <= target
     # every patch is an ancestor (or the leaf) of each of its triangles' leaves
-    lv = level_of(result.face_patch)
-    assert np.array_equal(tree.labels >> (level_of(tree.labels) - lv), result.face_patch)
-    assert result.mesh.report.ok
-    t = topology(result.mesh.vertices, result.mesh.faces)
+    lv = level_of(result.details.face_patch)
+    assert np.array_equal(tree.labels >> (level_of(tree.labels) - lv), result.details.face_patch)
+    assert result.report.ok
+    t = topology(result.vertices, result.faces)
     assert t["manifold"] and t["euler"] == 2
     bad = closed_ball_levels(tree).bad_nodes
-    assert not bad[result.nodes].any()
+    assert not bad[result.details.nodes].any()
 
 
 def test_bad_nodes_are_merged_only_with_a_good_ancestor(tree):
@@ -85,11 +85,11 @@ def test_bad_nodes_are_merged_only_with_a_good_ancestor(tree):
 
 def test_targets_outside_the_reachable_range(tree):
     leaves = np.unique(tree.labels).size
-    assert decimate(tree, 10 * leaves).nodes.size == leaves
+    assert decimate(tree, 10 * leaves).details.nodes.size == leaves
     coarse = decimate(tree, 4)
-    assert coarse.mesh.report.ok and coarse.nodes.size >= 4
-    assert decimate(tree, 100, min_level=6).nodes.size == 100
-    assert level_of(decimate(tree, 100, min_level=6).nodes).min() >= 6
+    assert coarse.report.ok and coarse.details.nodes.size >= 4
+    assert decimate(tree, 100, min_level=6).details.nodes.size == 100
+    assert level_of(decimate(tree, 100, min_level=6).details.nodes).min() >= 6
     with pytest.raises(ValueError):
         decimate(tree, 0)
 
@@ -100,7 +100,7 @@ def test_flat_regions_merge_first():
     v = np.clip(v * 1.6, -1.0, 1.0)
     box = build_tree(v, f, 7)
     result = decimate(box, 60, min_level=3)
-    nodes = result.nodes
+    nodes = result.details.nodes
     deep = level_of(nodes)
     assert deep.max() > deep.min()  # adaptive: mixed levels
     key = merge_keys(box)
@@ -108,13 +108,13 @@ def test_flat_regions_merge_first():
     parents = np.unique(nodes[nodes > 1] >> 1)
     candidates = parents[np.isin(2 * parents, nodes) & np.isin(2 * parents + 1, nodes) & (level_of(parents) >= 3)]
     assert candidates.size
-    assert result.max_error <= key[candidates].min()
-    assert np.isclose(result.max_error, key[nodes[box.node_split[nodes]]].max())
+    assert result.details.max_error <= key[candidates].min()
+    assert np.isclose(result.details.max_error, key[nodes[box.node_split[nodes]]].max())
 
 
 def test_alpha_moves_vertices_towards_features(tree):
     a0 = decimate(tree, 120, alpha=0.0)
     a1 = decimate(tree, 120, alpha=1.0)
-    assert np.array_equal(a0.face_patch, a1.face_patch)
-    assert np.array_equal(a0.mesh.faces, a1.mesh.faces)
-    assert not np.allclose(a0.mesh.vertices, a1.mesh.vertices)
+    assert np.array_equal(a0.details.face_patch, a1.details.face_patch)
+    assert np.array_equal(a0.faces, a1.faces)
+    assert not np.allclose(a0.vertices, a1.vertices)

@@ -11,7 +11,9 @@ from scipy.spatial import cKDTree
 
 from fiedler.core.mesh import shapes
 from fiedler.core.tree.builder import build_tree
-from fiedler.core.dual.complex import HalfEdges, closed_ball_levels, dual_mesh, level_mesh, uniform_mesh
+from fiedler.core.dual.complex import HalfEdges, dual_mesh
+from fiedler.core.dual.extraction import closed_ball_levels, level_mesh
+from fiedler.core.dual.uniform import uniform_mesh
 from fiedler.core.errors import FiedlerError
 from fiedler.core.formats.loading import load_mesh
 from fiedler.core.mesh.quality import topology
@@ -286,7 +288,7 @@ def test_arcs_agree_with_a_graph_reference_on_random_labellings(rng, n_seeds, op
 
 
 def test_flips_fix_a_bad_diagonal_and_keep_topology():
-    from fiedler.core.dual.complex import improve_by_flips
+    from fiedler.core.dual.cleanup import improve_by_flips
     from fiedler.core.mesh.geometry import radius_ratio
 
     # a flat rhombus split along its long diagonal, inside a ring so both ends keep valence > 3
@@ -304,7 +306,7 @@ def test_flips_fix_a_bad_diagonal_and_keep_topology():
 
 
 def test_flips_on_a_tree_dual_never_lower_the_worst_triangle(shared_mesh):
-    from fiedler.core.dual.complex import improve_by_flips
+    from fiedler.core.dual.cleanup import improve_by_flips
     from fiedler.core.mesh.quality import mesh_quality
 
     tree = _tree(str(shared_mesh("real", "bunny.off")), 9)
@@ -331,7 +333,8 @@ def _same_topology(a, b):
 
 @pytest.mark.parametrize("name, levels", [("sphere", 7), ("torus", 8), ("camelhead.off", 8)])
 def test_fast_level_extraction_matches_the_generic_one(shared_mesh, name, levels):
-    from fiedler.core.dual.complex import antichain_topology, dual_topology, level_topology, tree_boundaries
+    from fiedler.core.dual.complex import dual_topology
+    from fiedler.core.dual.extraction import antichain_topology, level_topology, tree_boundaries
 
     path = name if name in ("sphere", "torus") else str(shared_mesh("real", name))
     tree = _tree(path, levels)
@@ -352,7 +355,8 @@ def test_fast_level_extraction_matches_the_generic_one(shared_mesh, name, levels
 
 
 def test_fast_path_falls_back_on_several_components():
-    from fiedler.core.dual.complex import dual_topology, level_topology, tree_boundaries
+    from fiedler.core.dual.complex import dual_topology
+    from fiedler.core.dual.extraction import level_topology, tree_boundaries
 
     v, f = shapes.icosphere(2)
     v2 = np.vstack([v, v + [3.0, 0, 0]])
@@ -365,7 +369,7 @@ def test_fast_path_falls_back_on_several_components():
 
 # ------------------------------------------------------------------ moving vertices within their patches
 def test_closest_points_on_triangles_beat_dense_samples(rng):
-    from fiedler.core.dual.complex import closest_points_on_triangles
+    from fiedler.core.mesh.geometry import closest_points_on_triangles
 
     a, b, c = (rng.normal(size=(200, 3)) for _ in range(3))
     q = rng.normal(scale=2.0, size=(200, 3))
@@ -388,7 +392,7 @@ def test_closest_points_on_triangles_beat_dense_samples(rng):
 
 def _on_own_patch(tree, mesh, raw=None, tol=1e-9):
     """Every vertex (every moved one, given the raw mesh) lies on its own patch's refined triangles."""
-    from fiedler.core.dual.complex import project_to_patches
+    from fiedler.core.dual.cleanup import project_to_patches
 
     back = project_to_patches(tree, mesh.patch_ids, mesh.vertices)
     scale = np.ptp(tree.vertices, axis=0).max()
@@ -401,7 +405,7 @@ def _on_own_patch(tree, mesh, raw=None, tol=1e-9):
 @pytest.mark.parametrize("name, levels, level", [("sphere", 7, 6), ("torus", 8, 8), ("bunny.off", 9, 9),
                                                  ("camelhead.off", 8, 8)])
 def test_clean_up_keeps_vertices_in_their_patches_and_the_topology(shared_mesh, name, levels, level):
-    from fiedler.core.dual.complex import clean_dual, smooth_in_patches
+    from fiedler.core.dual.cleanup import clean_dual, smooth_in_patches
     from fiedler.core.mesh.quality import mesh_quality
 
     path = name if name in ("sphere", "torus") else str(shared_mesh("real", name))
@@ -429,14 +433,14 @@ def test_clean_up_keeps_vertices_in_their_patches_and_the_topology(shared_mesh, 
 
 
 def test_repair_moves_a_bad_vertex_within_its_patch_and_never_lowers_the_minimum():
-    from fiedler.core.dual.complex import repair_worst
+    from fiedler.core.dual.cleanup import repair_worst
     from fiedler.core.mesh.geometry import radius_ratio
 
     tree = _tree("sphere", 7)
     mesh = level_mesh(tree, 6)
     x = mesh.vertices.copy()
     # push one vertex towards a neighbour, inside its own patch (its patch's closest point to there)
-    from fiedler.core.dual.complex import project_to_patches
+    from fiedler.core.dual.cleanup import project_to_patches
 
     v0, v1 = mesh.faces[0, 0], mesh.faces[0, 1]
     target = x.copy()
@@ -485,31 +489,31 @@ def test_uniform_mesh_repairs_a_violation_at_the_last_level(a, b, merges, rounds
     assert plain.report.non_disk_patches == 2 and set(plain.patch_ids[plain.bad_patches]) == {a, b}
     for clean in (False, True):
         u = uniform_mesh(tree, 5, clean=clean)
-        assert u.repaired and not u.failed and u.level_report == plain.report and u.bad_patches == 2
-        t = _manifold_with_euler(u.mesh, 2)
+        assert u.details.repaired and not u.details.failed and u.details.level_report == plain.report and u.details.bad_patches == 2
+        t = _manifold_with_euler(u, 2)
         # siblings: one merge into the parent; cousins: their parents still hold the island, so one more round
-        assert (u.merges, u.rounds, list(u.merged_nodes)) == (merges, rounds, [top])
-        assert t["V"] == 2 ** 5 - u.merges == len(u.mesh.patch_ids)
-        assert u.replaced == merges + 1  # the level patches below ``top``
+        assert (u.details.merges, u.details.rounds, list(u.details.merged_nodes)) == (merges, rounds, [top])
+        assert t["V"] == 2 ** 5 - u.details.merges == len(u.patch_ids)
+        assert u.details.replaced == merges + 1  # the level patches below ``top``
         shift = 5 - (top.bit_length() - 1)
-        assert set(np.setdiff1d(plain.patch_ids, u.mesh.patch_ids)) == set(range(top << shift, (top + 1) << shift))
-        assert f"repaired: {u.replaced} patches merged into their parents" in u.summary()
-        assert (u.clean_stats is not None) == clean
+        assert set(np.setdiff1d(plain.patch_ids, u.patch_ids)) == set(range(top << shift, (top + 1) << shift))
+        assert f"repaired: {u.details.replaced} patches merged into their parents" in u.details.summary()
+        assert (u.details.clean_stats is not None) == clean
     strict = uniform_mesh(tree, 5, repair=False)
-    assert not strict.repaired and strict.merges == 0 and strict.mesh.report == plain.report
-    assert np.array_equal(strict.mesh.faces, plain.faces) and strict.clean_stats is None and strict.summary() == ""
+    assert not strict.details.repaired and strict.details.merges == 0 and strict.report == plain.report
+    assert np.array_equal(strict.faces, plain.faces) and strict.details.clean_stats is None and strict.details.summary() == ""
 
 
 def test_uniform_mesh_without_violation_is_the_level_mesh():
     tree = _fine_sphere_tree()
     plain = level_mesh(tree, 5)
     u = uniform_mesh(tree, 5, clean=False)
-    assert plain.report.ok and not u.repaired and not u.failed and (u.merges, u.replaced, u.rounds) == (0, 0, 0)
-    assert np.array_equal(u.mesh.faces, plain.faces) and np.array_equal(u.mesh.vertices, plain.vertices)
-    assert np.array_equal(u.mesh.patch_ids, plain.patch_ids) and u.summary() == ""
+    assert plain.report.ok and not u.details.repaired and not u.details.failed and (u.details.merges, u.details.replaced, u.details.rounds) == (0, 0, 0)
+    assert np.array_equal(u.faces, plain.faces) and np.array_equal(u.vertices, plain.vertices)
+    assert np.array_equal(u.patch_ids, plain.patch_ids) and u.details.summary() == ""
     cleaned = uniform_mesh(tree, 5)
-    assert cleaned.clean_stats is not None and np.array_equal(cleaned.mesh.patch_ids, plain.patch_ids)
-    _manifold_with_euler(cleaned.mesh, 2)
+    assert cleaned.details.clean_stats is not None and np.array_equal(cleaned.patch_ids, plain.patch_ids)
+    _manifold_with_euler(cleaned, 2)
 
 
 def test_uniform_mesh_keeps_the_level_where_merging_cannot_help():
@@ -517,9 +521,9 @@ def test_uniform_mesh_keeps_the_level_where_merging_cannot_help():
     plain = level_mesh(tree, 2)
     assert not plain.report.ok
     u = uniform_mesh(tree, 2, max_rounds=3)
-    assert u.failed and not u.repaired and u.merges == 0 and u.clean_stats is None
-    assert np.array_equal(u.mesh.faces, plain.faces) and u.mesh.report == plain.report
-    assert "not repaired" in u.summary()
+    assert u.details.failed and not u.details.repaired and u.details.merges == 0 and u.details.clean_stats is None
+    assert np.array_equal(u.faces, plain.faces) and u.report == plain.report
+    assert "not repaired" in u.details.summary()
 
 
 def test_uniform_mesh_repairs_real_trees_deep_down(shared_mesh):
@@ -528,17 +532,17 @@ def test_uniform_mesh_repairs_real_trees_deep_down(shared_mesh):
     euler = topology(tree.input_vertices, tree.input_faces)["euler"]
     levels = closed_ball_levels(tree)
     for j in range(levels.first_good_level, tree.depth + 1):
-        assert not uniform_mesh(tree, j, clean=False).repaired
+        assert not uniform_mesh(tree, j, clean=False).details.repaired
     leaves = tree.nodes_at(9)
     bad_tree = with_island(tree, int(leaves[0]), int(leaves[0]) ^ 1)
     u = uniform_mesh(bad_tree, 9)
-    assert u.repaired and u.merges == 1
-    t = _manifold_with_euler(u.mesh, euler)
+    assert u.details.repaired and u.details.merges == 1
+    t = _manifold_with_euler(u, euler)
     assert t["V"] == levels.reports[9].n_patches - 1
 
 
 def test_coarsest_merged_ancestor():
-    from fiedler.core.dual.complex import coarsest_merged_ancestor
+    from fiedler.core.dual.uniform import coarsest_merged_ancestor
 
     merged = np.zeros(32, dtype=bool)
     merged[[2, 5, 13]] = True  # 13 lies below 6, which is not merged; 5 lies below 2

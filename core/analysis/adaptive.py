@@ -9,9 +9,10 @@ taken cheapest first:
 * ``by="feature"``: the key is the feature measure ``||d_k||``, the norm of the Haar
   detail of the triangle normals at ``k`` (section 5);
 * ``by="quadric"``: the key is the quadric error of ``k``'s patch (section 4.1, 2): the
-  area-weighted sum of squared distances of its triangles' planes to a point; that of
-  :mod:`fiedler.core.analysis.decimate` when installed (see :func:`tree_quadric_keys`), else
-  :func:`quadric_keys` at the centre of mass.
+  area-weighted sum of squared distances of its triangles' planes to its quadric point,
+  made monotone up the tree, exactly as ``fiedler decimate`` ranks merges
+  (:func:`tree_quadric_keys`). There is one quadric encoding, the rows of
+  :func:`fiedler.core.dual.embedding.face_quadrics`.
 
 To avoid high-valence vertices, the paper forbids merging into ``k`` while a child of a
 neighbour of ``k`` still exists. We read this as a 2:1 balance rule: after the merge,
@@ -28,17 +29,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fiedler.core.mesh.arrays import unique_ints
+from fiedler.core.analysis.decimate import merge_keys
+from fiedler.core.analysis.wavelets import PatchStructure, feature_measure, normal_analysis, patch_structure
+from fiedler.core.dual.embedding import node_centroids, node_quadrics, quadric_error
+from fiedler.core.dual.extraction import antichain_mesh
+from fiedler.core.dual.result import MeshResult
 from fiedler.core.errors import FiedlerError
-from fiedler.core.mesh.geometry import face_normals
-from fiedler.core.tree.tree import FiedlerTree, level_of
-from fiedler.core.analysis.wavelets import (
-    PatchStructure,
-    feature_measure,
-    normal_analysis,
-    patch_structure,
-    position_analysis,
-)
+from fiedler.core.mesh.arrays import unique_ints
+from fiedler.core.mesh.topology import face_pairs
+from fiedler.core.tree.tree import FiedlerTree, ancestor_at, level_of
 
 __all__ = ["AdaptiveResult", "adaptive_patches", "feature_keys", "quadric_keys", "tree_quadric_keys",
            "patch_adjacency", "antichain_labels", "adaptive_mesh"]
@@ -48,7 +47,7 @@ METHODS = ("feature", "quadric")
 
 @dataclass(frozen=True, eq=False)
 class AdaptiveResult:
-    """An antichain of the tree chosen for a target vertex count.
+    """An antichain of the tree chosen for a target vertex count (the ``details`` of :func:`adaptive_mesh`'s result).
 
     Attributes
     ----------
@@ -99,43 +98,25 @@ def feature_keys(tree: FiedlerTree, structure: PatchStructure | None = None) -> 
 def quadric_keys(tree: FiedlerTree, structure: PatchStructure | None = None) -> np.ndarray:
     """Quadric error of every node's patch at its centre of mass.
 
-    The quadric of a triangle with unit normal ``n`` through ``p`` is
-    ``area * q q^T`` with ``q = (n, -n.p)``; a node's quadric is the sum over its
-    triangles, computed for the leaves and summed up the tree.
+    The quadric of a triangle is that of :func:`fiedler.core.dual.embedding.face_quadrics`
+    (``area`` times the plane's squared distance); a node's quadric is the sum over its
+    triangles.
+
+    Parameters
+    ----------
+    tree : FiedlerTree
+    structure : PatchStructure, optional
+        Unused; kept so both key functions take the same arguments.
 
     Returns
     -------
     (n_nodes,) float64
-        ``[c, 1] Q_k [c, 1]^T`` for every node (NaN for non-nodes).
+        The error at the node's area-weighted centroid, >= 0 (NaN for non-nodes).
     """
-    s = structure if structure is not None else patch_structure(tree)
-    v = np.asarray(tree.vertices, dtype=np.float64)
-    f = np.asarray(tree.faces, dtype=np.int64)
-    normal = face_normals(v, f)
-    q = np.concatenate([normal, -np.einsum("ij,ij->i", normal, v[f[:, 0]])[:, None]], axis=1)
-    weighted = q * tree.face_areas()[:, None]
-    rows, cols = np.triu_indices(4)
-    entries = weighted[:, rows] * q[:, cols]
-    labels = np.asarray(tree.labels, dtype=np.int64)
-    quadric = np.stack([np.bincount(labels, weights=entries[:, i], minlength=s.n_nodes)
-                        for i in range(entries.shape[1])], axis=1)
-    for level in range(s.depth - 1, -1, -1):
-        lo, hi = 1 << level, min(1 << (level + 1), s.n_nodes)
-        nodes = lo + np.flatnonzero(s.split[lo:hi])
-        left, right = 2 * nodes, 2 * nodes + 1
-        total = np.zeros((nodes.size, quadric.shape[1]))
-        for child in (left, right):
-            inside = child < s.n_nodes
-            total[inside] += quadric[child[inside]]
-        quadric[nodes] = total
-    full = np.zeros((s.n_nodes, 4, 4))
-    full[:, rows, cols] = quadric
-    full[:, cols, rows] = quadric
-    centre = position_analysis(tree, structure=s).scaling
-    h = np.concatenate([np.nan_to_num(centre), np.ones((s.n_nodes, 1))], axis=1)
-    error = np.einsum("ni,nij,nj->n", h, full, h)
-    error = np.maximum(error, 0.0)
-    error[~s.exists] = np.nan
+    centroids = node_centroids(tree)
+    exists = np.isfinite(centroids).all(axis=1)
+    error = np.full(tree.n_nodes, np.nan)
+    error[exists] = np.maximum(quadric_error(node_quadrics(tree)[exists], centroids[exists]), 0.0)
     return error
 
 
@@ -152,16 +133,10 @@ def patch_adjacency(faces: np.ndarray, face_patch: np.ndarray) -> np.ndarray:
     (m, 2) int64
         Unique pairs ``(a, b)`` with ``a < b``, sorted.
     """
-    faces = np.asarray(faces, dtype=np.int64)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     face_patch = np.asarray(face_patch, dtype=np.int64)
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    owner = np.tile(np.arange(faces.shape[0]), 3)
-    edges.sort(axis=1)
-    order = np.lexsort((edges[:, 1], edges[:, 0]))
-    edges, owner = edges[order], owner[order]
-    same = np.all(edges[1:] == edges[:-1], axis=1)
-    a = face_patch[owner[:-1][same]]
-    b = face_patch[owner[1:][same]]
+    first, second = face_pairs(faces, int(faces.max(initial=-1)) + 1)
+    a, b = face_patch[first], face_patch[second]
     pairs = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
     if pairs.size == 0:
@@ -185,15 +160,12 @@ def antichain_labels(labels: np.ndarray, alive: np.ndarray) -> np.ndarray:
     """
     labels = np.asarray(labels, dtype=np.int64)
     out = np.zeros_like(labels)
-    todo = np.ones(labels.shape, dtype=bool)
-    current = labels.copy()
-    while np.any(todo):
-        hit = todo & alive[current]
-        out[hit] = current[hit]
-        todo &= ~hit
-        if np.any(todo & (current <= 1)):
-            raise FiedlerError("the chosen patches do not cover the surface")
-        current = np.where(todo, current >> 1, current)
+    for level in range(int(level_of(labels).max(initial=0)), -1, -1):  # the deepest alive ancestor wins
+        anc = ancestor_at(labels, level)
+        hit = (out == 0) & alive[anc]
+        out[hit] = anc[hit]
+    if np.any(out == 0):
+        raise FiedlerError("the chosen patches do not cover the surface")
     return out
 
 
@@ -207,6 +179,7 @@ def adaptive_patches(tree: FiedlerTree, n_vertices: int, by: str = "feature",
     n_vertices : int
         Target number of patches, hence of dual vertices.
     by : {"feature", "quadric"}
+        Merge keys :func:`feature_keys` or :func:`tree_quadric_keys`.
     key : (n_nodes,) float64, optional
         Own merge keys (lowest merged first), instead of ``by``'s.
     balance : bool
@@ -233,7 +206,7 @@ def adaptive_patches(tree: FiedlerTree, n_vertices: int, by: str = "feature",
             f"the tree has only {leaves.size} leaf patches, fewer than the {n_vertices} vertices asked for; "
             "build it with more levels")
     if key is None:
-        key = feature_keys(tree, s) if by == "feature" else quadric_keys(tree, s)
+        key = feature_keys(tree, s) if by == "feature" else tree_quadric_keys(tree)
     key = np.asarray(key, dtype=np.float64)
     n_nodes = s.n_nodes
     alive = np.zeros(n_nodes, dtype=bool)
@@ -320,22 +293,19 @@ def _heap_key(value: float) -> float:
 
 def tree_quadric_keys(tree: FiedlerTree) -> np.ndarray:
     """Quadric merge keys of :func:`fiedler.core.analysis.decimate.merge_keys` (the error at each
-    node's quadric point, made monotone up the tree), as used by ``fiedler decimate``."""
-    from fiedler.core.analysis.decimate import merge_keys
-
+    node's quadric point, made monotone up the tree), as used by ``fiedler decimate``, (n_nodes,) float64."""
     return np.asarray(merge_keys(tree), dtype=np.float64)
 
 
 def adaptive_mesh(tree: FiedlerTree, n_vertices: int, by: str = "feature", balance: bool = True,
-                  min_level: int = 0):
-    """The adaptive antichain and its dual mesh (vertices at the patch centres of mass).
+                  min_level: int = 0) -> MeshResult:
+    """The adaptive antichain (:func:`adaptive_patches`) and its dual mesh (vertices at the patch centres of mass).
 
     Returns
     -------
-    (AdaptiveResult, DualMesh)
+    MeshResult
+        ``kind="adaptive"``, ``target = n_vertices``; ``details`` is the :class:`AdaptiveResult`.
     """
-    key = tree_quadric_keys(tree) if by == "quadric" else None
-    result = adaptive_patches(tree, n_vertices, by=by, key=key, balance=balance, min_level=min_level)
-    from fiedler.core.dual.complex import antichain_mesh
-
-    return result, antichain_mesh(tree, result.face_patch)
+    result = adaptive_patches(tree, n_vertices, by=by, balance=balance, min_level=min_level)
+    mesh = antichain_mesh(tree, result.face_patch)
+    return MeshResult.from_dual(mesh, kind="adaptive", target=int(n_vertices), details=result)

@@ -16,7 +16,7 @@ selection one vectorised pass: the keys are made monotone bottom-up
 closed under taking children, so it is exactly what the queue would pop.
 
 Nodes that take part in a closed-ball violation at their own level (see
-:func:`fiedler.core.dual.complex.closed_ball_levels`) are never left as patches: their key is that
+:func:`fiedler.core.dual.extraction.closed_ball_levels`) are never left as patches: their key is that
 of their nearest good ancestor, so they are merged only together with it. If the mixed
 antichain still has violations, its offending merged patches are barred too and the
 selection is redone.
@@ -28,22 +28,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fiedler.core.dual.complex import DualMesh, antichain_mesh, closed_ball_levels
 from fiedler.core.dual.embedding import node_centroids, node_quadrics, quadric_error, quadric_points
+from fiedler.core.dual.extraction import antichain_mesh, closed_ball_levels
+from fiedler.core.dual.result import MeshResult
 from fiedler.core.tree.tree import FiedlerTree, level_of
+
+__all__ = ["Decimation", "merge_keys", "select_antichain", "decimate"]
 
 
 @dataclass(frozen=True, eq=False)
 class Decimation:
-    """Result of :func:`decimate`.
+    """How :func:`decimate` chose its antichain: its :attr:`~fiedler.core.dual.result.MeshResult.details`.
 
     Attributes
     ----------
     face_patch : (nf,) int64
         Heap label of every refined triangle's patch (the antichain).
     nodes : (p,) int64
-        The antichain's node labels, sorted (equal to ``mesh.patch_ids``).
-    mesh : DualMesh
+        The antichain's node labels, sorted (equal to the result's ``patch_ids``).
     min_level : int
         The coarsest level a patch was allowed to be at.
     max_error : float
@@ -52,7 +54,6 @@ class Decimation:
 
     face_patch: np.ndarray
     nodes: np.ndarray
-    mesh: DualMesh
     min_level: int
     max_error: float
 
@@ -168,7 +169,7 @@ def select_antichain(tree: FiedlerTree, n_patches: int, min_level: int = 0, poin
 
 
 def decimate(tree: FiedlerTree, n_vertices: int, alpha: float = 0.0, min_level: int = 0,
-             point: str = "quadric", max_rounds: int = 4) -> Decimation:
+             point: str = "quadric", max_rounds: int = 4) -> MeshResult:
     """Quadric-error mesh of a tree with (about) ``n_vertices`` vertices.
 
     Nodes that take part in a closed-ball violation at their own level are never left as
@@ -191,7 +192,8 @@ def decimate(tree: FiedlerTree, n_vertices: int, alpha: float = 0.0, min_level: 
 
     Returns
     -------
-    Decimation
+    MeshResult
+        ``kind="decimate"``, ``target = n_vertices``; ``details`` is the :class:`Decimation`.
     """
     if int(n_vertices) < 1:
         raise ValueError("n_vertices must be at least 1")
@@ -204,5 +206,5 @@ def decimate(tree: FiedlerTree, n_vertices: int, alpha: float = 0.0, min_level: 
         if mesh.report.ok or culprits.size == 0:
             break
         bad[culprits] = True
-    return Decimation(face_patch=face_patch, nodes=mesh.patch_ids, mesh=mesh, min_level=int(min_level),
-                      max_error=max_error)
+    details = Decimation(face_patch=face_patch, nodes=mesh.patch_ids, min_level=int(min_level), max_error=max_error)
+    return MeshResult.from_dual(mesh, kind="decimate", target=int(n_vertices), details=details)

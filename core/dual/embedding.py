@@ -22,34 +22,17 @@ from __future__ import annotations
 import numpy as np
 
 from fiedler.core.mesh.arrays import unique_labels
-from fiedler.core.tree.tree import FiedlerTree, level_of
+from fiedler.core.mesh.geometry import face_areas_normals
+from fiedler.core.tree.tree import FiedlerTree, sum_up_tree
+
+__all__ = ["RCOND", "face_moments", "face_quadrics", "quadric_matrices", "quadric_error", "quadric_points",
+           "interpolate", "patch_centroids", "patch_quadrics", "patch_positions", "node_moments", "node_centroids",
+           "node_quadrics", "node_positions", "lift_to_surface"]
 
 #: Eigenvalues of a quadric's 3x3 matrix below ``RCOND`` times its largest are ignored.
 RCOND = 1e-3
 
 _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-
-
-def face_areas_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Area and unit normal of every triangle.
-
-    Returns
-    -------
-    areas : (m,) float64
-    normals : (m, 3) float64
-        Zero rows for degenerate triangles.
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    p0 = v[f[:, 0]]
-    e1, e2 = v[f[:, 1]] - p0, v[f[:, 2]] - p0
-    cross = np.empty_like(e1)  # np.cross is several times slower on long arrays
-    cross[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
-    cross[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
-    cross[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    norm = np.sqrt(np.einsum("ij,ij->i", cross, cross))
-    normals = np.divide(cross, norm[:, None], out=np.zeros_like(cross), where=norm[:, None] > 0)
-    return 0.5 * norm, normals
 
 
 def face_moments(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -219,30 +202,6 @@ def patch_positions(vertices: np.ndarray, faces: np.ndarray, face_patch: np.ndar
 
 
 # ------------------------------------------------------------------ every node of a tree
-def sum_up_tree(leaf_values: np.ndarray) -> np.ndarray:
-    """Add every node's values into its parent, from the deepest level up.
-
-    Parameters
-    ----------
-    leaf_values : (n_nodes, k) float64
-        Values indexed by heap label (row 0 unused), non-zero only where a triangle's
-        finest label is; ``n_nodes`` a power of two.
-
-    Returns
-    -------
-    (n_nodes, k) float64
-        Row ``k`` is the sum over the whole subtree of node ``k``.
-    """
-    acc = np.array(leaf_values, dtype=np.float64, copy=True)
-    n = acc.shape[0]
-    top = int(level_of(np.array([max(n - 1, 1)]))[0])
-    for level in range(top, 0, -1):
-        lo, hi = 1 << level, min(1 << (level + 1), n)
-        child = acc[lo:hi]
-        acc[lo >> 1:hi >> 1] += child[0::2] + child[1::2]
-    return acc
-
-
 def node_moments(tree: FiedlerTree) -> np.ndarray:
     """Area and first moments of every node, (n_nodes, 4) float64, in linear time."""
     leaves = _group_sum(face_moments(tree.vertices, tree.faces), np.asarray(tree.labels), tree.n_nodes)

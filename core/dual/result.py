@@ -28,7 +28,14 @@ class MeshResult:
     report : object
         The closed-ball report of the patch complex (:class:`~fiedler.core.dual.complex.ClosedBallReport`).
     details : object
-        The kind's own record (the uniform repair, the decimation, the adaptive selection).
+        The kind's own record: :class:`~fiedler.core.dual.uniform.UniformRepair`,
+        :class:`~fiedler.core.analysis.decimate.Decimation` or
+        :class:`~fiedler.core.analysis.adaptive.AdaptiveResult`.
+    face_zero_cell : (t,) int64
+        The refined-mesh vertex (0-cell) each triangle comes from (-1 where the clean-up
+        changed it).
+    bad_patches : (p,) bool
+        Patches taking part in a closed-ball violation.
     """
 
     vertices: np.ndarray
@@ -39,6 +46,14 @@ class MeshResult:
     report: object = None
     details: object = None
     face_zero_cell: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    bad_patches: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+    @classmethod
+    def from_dual(cls, mesh, kind: str, target: int, details: object = None) -> MeshResult:
+        """The result for a :class:`~fiedler.core.dual.complex.DualMesh` (same arrays, not copied)."""
+        return cls(vertices=mesh.vertices, faces=mesh.faces, patch_ids=mesh.patch_ids, kind=kind, target=int(target),
+                   report=mesh.report, details=details, face_zero_cell=mesh.face_zero_cell,
+                   bad_patches=mesh.bad_patches)
 
     @property
     def n_vertices(self) -> int:

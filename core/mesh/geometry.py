@@ -1,4 +1,4 @@
-"""Per-triangle geometry: cross products, areas, normals, side lengths, radius ratio, angles.
+"""Per-triangle geometry: cross products, areas, normals, side lengths, radius ratio, angles, closest points.
 
 The one home of these quantities: every other module calls them and none recomputes a
 normal or an area inline. Inputs are ``vertices`` ``(n, 3) float64`` and ``faces``
@@ -11,9 +11,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from fiedler.core.errors import FiedlerError
+
 __all__ = [
     "AreasNormals", "face_cross", "face_areas", "face_normals", "face_areas_normals",
-    "vertex_normals", "edge_lengths", "radius_ratio", "angles",
+    "vertex_normals", "edge_lengths", "radius_ratio", "angles", "closest_points_on_triangles",
+    "closest_triangles",
 ]
 
 
@@ -127,3 +130,85 @@ def angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
         e2 = v[f[:, (i + 2) % 3]] - v[f[:, i]]
         out[:, i] = np.arctan2(np.linalg.norm(np.cross(e1, e2), axis=1), np.einsum("ij,ij->i", e1, e2))
     return out
+
+
+def closest_points_on_triangles(points: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Closest point of every triangle ``(a, b, c)`` to its point (Ericson's region tests, vectorised).
+
+    Parameters
+    ----------
+    points, a, b, c : (m, 3) float64
+
+    Returns
+    -------
+    (m, 3) float64
+    """
+    def dot(x, y):
+        return np.einsum("ij,ij->i", x, y)
+
+    ab, ac = b - a, c - a
+    ap, bp, cp = points - a, points - b, points - c
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v = np.where(denom != 0, vb / np.where(denom != 0, denom, 1.0), 0.0)
+        w = np.where(denom != 0, vc / np.where(denom != 0, denom, 1.0), 0.0)
+        out = a + ab * v[:, None] + ac * w[:, None]
+        # edges and corners, lowest priority first (later assignments win, as Ericson's early returns)
+        e_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+        t = (d4 - d3) / np.where(e_bc, (d4 - d3) + (d5 - d6), 1.0)
+        out[e_bc] = (b + (c - b) * t[:, None])[e_bc]
+        e_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+        t = d2 / np.where(e_ac, d2 - d6, 1.0)
+        out[e_ac] = (a + ac * t[:, None])[e_ac]
+        in_c = (d6 >= 0) & (d5 <= d6)
+        out[in_c] = c[in_c]
+        e_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+        t = d1 / np.where(e_ab, d1 - d3, 1.0)
+        out[e_ab] = (a + ab * t[:, None])[e_ab]
+        in_b = (d3 >= 0) & (d4 <= d3)
+        out[in_b] = b[in_b]
+        in_a = (d1 <= 0) & (d2 <= 0)
+        out[in_a] = a[in_a]
+    bad = ~np.isfinite(out).all(axis=1)
+    out[bad] = a[bad]
+    return out
+
+
+def _open3d_scene(vertices: np.ndarray, faces: np.ndarray):
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, dtype=np.float32)),
+                        o3d.core.Tensor(np.ascontiguousarray(faces, dtype=np.uint32)))
+    return scene
+
+
+def closest_triangles(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Closest point on a triangle mesh to every query point (Open3D's ray-casting scene, one thread).
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    vertices : (nv, 3) float64
+    faces : (nf, 3) int64
+
+    Returns
+    -------
+    triangle : (n,) int64
+        Index of the closest triangle.
+    closest : (n, 3) float64
+        The closest point (single precision accuracy).
+    """
+    import open3d as o3d
+
+    if np.asarray(faces).shape[0] == 0:
+        raise FiedlerError("cannot find closest points on a mesh without triangles")
+    scene = _open3d_scene(vertices, faces)
+    query = o3d.core.Tensor(np.ascontiguousarray(points, dtype=np.float32))
+    answer = scene.compute_closest_points(query, nthreads=1)
+    return answer["primitive_ids"].numpy().astype(np.int64), answer["points"].numpy().astype(np.float64)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fiedler.core.analysis import wavelets
-from fiedler.core.dual import complex as dual
+from fiedler.core.dual import uniform as dual
 from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.geometry import radius_ratio
 from fiedler.core.mesh.topology import edge_keys
@@ -102,7 +102,7 @@ def compute_dual(tree: FiedlerTree, level: int, alpha: float = 0.0) -> DualResul
     """
     # The same mesh `fiedler remesh` writes (sporadic closed-ball violations repaired by
     # merging), without its clean-up, which costs several times the extraction.
-    mesh = dual.uniform_mesh(tree, int(level), clean=False, alpha=float(alpha)).mesh
+    mesh = dual.uniform_mesh(tree, int(level), clean=False, alpha=float(alpha))
     return dual_result(mesh, level, alpha)
 
 

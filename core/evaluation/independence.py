@@ -24,12 +24,13 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_matrix
 
+from fiedler.core.dual.relax import REMESH_MODES  # the second meshings to compare with, re-exported
 from fiedler.core.errors import FiedlerError
 from fiedler.core.evaluation.child_order import outward_child_swaps, reorder_labels
 from fiedler.core.mesh.geometry import closest_triangles
 from fiedler.core.tree.tree import FiedlerTree, ancestor_at, level_of
 
-__all__ = ["MAX_MATCH_PATCHES", "transfer_faces", "direct_agreement", "matched_agreement", "hierarchical_agreement",
+__all__ = ["MAX_MATCH_PATCHES", "REMESH_MODES", "transfer_faces", "direct_agreement", "matched_agreement", "hierarchical_agreement",
            "mesh_independence"]
 
 MAX_MATCH_PATCHES = 5000  # a dense overlap matrix of 5000 x 5000 is 200 MB

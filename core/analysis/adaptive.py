@@ -28,9 +28,13 @@ import heapq
 from dataclasses import dataclass
 
 import numpy as np
-
 from fiedler.core.analysis.decimate import merge_keys
-from fiedler.core.analysis.wavelets import PatchStructure, feature_measure, normal_analysis, patch_structure
+from fiedler.core.analysis.wavelets import (
+    PatchStructure,
+    feature_measure,
+    normal_analysis,
+    patch_structure,
+)
 from fiedler.core.dual.embedding import node_centroids, node_quadrics, quadric_error
 from fiedler.core.dual.extraction import antichain_mesh
 from fiedler.core.dual.result import MeshResult

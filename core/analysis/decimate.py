@@ -27,8 +27,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from fiedler.core.dual.embedding import node_centroids, node_quadrics, quadric_error, quadric_points
+from fiedler.core.dual.embedding import (
+    node_centroids,
+    node_quadrics,
+    quadric_error,
+    quadric_points,
+)
 from fiedler.core.dual.extraction import antichain_mesh, closed_ball_levels
 from fiedler.core.dual.result import MeshResult
 from fiedler.core.tree.tree import FiedlerTree, level_of

@@ -14,12 +14,23 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from fiedler.core.dual.boundary import Boundary, next_in_face, rotate_to
 from fiedler.core.dual.cleanup import clean_dual
-from fiedler.core.dual.complex import DualMesh, HalfEdges, Topology, cell_complex, dual_topology
+from fiedler.core.dual.complex import (
+    DualMesh,
+    HalfEdges,
+    Topology,
+    cell_complex,
+    dual_topology,
+)
 from fiedler.core.dual.embedding import node_positions
-from fiedler.core.tree.tree import FiedlerTree, ancestor_at, common_ancestor, level_of, sum_up_tree
+from fiedler.core.tree.tree import (
+    FiedlerTree,
+    ancestor_at,
+    common_ancestor,
+    level_of,
+    sum_up_tree,
+)
 
 __all__ = ["LevelsReport", "TreeBoundaries", "tree_halfedges", "tree_positions", "tree_boundaries",
            "antichain_topology", "level_topology", "antichain_mesh", "level_mesh", "tree_mesh", "closed_ball_levels"]

@@ -15,7 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from fiedler.core.dual.cleanup import clean_dual
 from fiedler.core.dual.complex import ClosedBallReport
 from fiedler.core.dual.extraction import antichain_topology, level_topology, tree_mesh

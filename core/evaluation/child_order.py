@@ -9,7 +9,6 @@ agreement of :mod:`fiedler.core.evaluation.independence` measures how well they 
 from __future__ import annotations
 
 import numpy as np
-
 from fiedler.core.analysis.wavelets import patch_structure, position_analysis
 from fiedler.core.tree.tree import FiedlerTree, level_of, sum_up_tree
 

@@ -21,14 +21,15 @@ order for the builder. A second meshing to compare with is made by
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
-from scipy.sparse import coo_matrix
-
-from fiedler.core.dual.relax import REMESH_MODES  # the second meshings to compare with, re-exported
+from fiedler.core.dual.relax import (
+    REMESH_MODES,  # the second meshings to compare with, re-exported
+)
 from fiedler.core.errors import FiedlerError
 from fiedler.core.evaluation.child_order import outward_child_swaps, reorder_labels
 from fiedler.core.mesh.geometry import closest_triangles
 from fiedler.core.tree.tree import FiedlerTree, ancestor_at, level_of
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import coo_matrix
 
 __all__ = ["MAX_MATCH_PATCHES", "REMESH_MODES", "transfer_faces", "direct_agreement", "matched_agreement", "hierarchical_agreement",
            "mesh_independence"]

@@ -8,7 +8,6 @@ and back for the Hausdorff distance. Vertices are ``(n, 3) float64``, triangles 
 from __future__ import annotations
 
 import numpy as np
-
 from fiedler.core.dual.embedding import lift_to_surface
 from fiedler.core.dual.extraction import level_mesh
 from fiedler.core.dual.relax import qem_simplify

@@ -99,13 +99,19 @@ class MeshView(QtWidgets.QWidget):
             self.plotter.render()
 
     # ------------------------------------------------------------------ picking
-    def _on_press(self, iren, _event) -> None:
-        self._press = tuple(iren.GetEventPosition())
+    # pyvista passes the observers the interactor *style*, which has no event position:
+    # read it from the render window interactor itself (see the viewer platform facts).
+    def _event_position(self) -> tuple[int, int]:
+        x, y = self.plotter.iren.interactor.GetEventPosition()
+        return int(x), int(y)
 
-    def _on_release(self, iren, _event) -> None:
+    def _on_press(self, _style, _event) -> None:
+        self._press = self._event_position()
+
+    def _on_release(self, _style, _event) -> None:
         if self._press is None:
             return
-        x, y = iren.GetEventPosition()
+        x, y = self._event_position()
         x0, y0 = self._press
         self._press = None
         if abs(x - x0) + abs(y - y0) <= 3:

@@ -29,6 +29,14 @@ def _standin():
     return module
 
 
+def _load(name: str, file: str):
+    spec = importlib.util.spec_from_file_location(name, HERE / file)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture(scope="session")
 def standin():
     """Stand-in builder of tests/gui/standin.py (slow on purpose with ``delay=``)."""
@@ -141,3 +149,43 @@ def built(qtbot, window, small_mesh):
 
 def face_rgb(view) -> np.ndarray:
     return np.asarray(view.renderer.surface.cell_data["rgb"]).copy()
+
+
+def qt_point(view, point) -> "QtCore.QPoint":
+    """The Qt widget position (on ``view.plotter.interactor``) where world ``point`` is drawn.
+
+    Projected with ``vtkCoordinate`` (world -> display), then VTK's bottom-up display y is
+    flipped to Qt's top-down widget y, the way ``QVTKRenderWindowInteractor`` flips it back.
+    """
+    from qtpy import QtCore
+    from vtkmodules.vtkRenderingCore import vtkCoordinate
+
+    coordinate = vtkCoordinate()
+    coordinate.SetCoordinateSystemToWorld()
+    coordinate.SetValue(*map(float, point))
+    x, y = coordinate.GetComputedDoubleDisplayValue(view.plotter.renderer)
+    height = view.plotter.render_window.GetSize()[1]
+    ratio = view.plotter.interactor.devicePixelRatioF()
+    return QtCore.QPoint(round(x / ratio), round((height - 1 - y) / ratio))
+
+
+def front_face(view, scene) -> int:
+    """The refined triangle nearest the camera among those facing it (what a click on its
+    centroid must hit on a convex surface), computed from the geometry alone."""
+    camera = view.plotter.renderer.GetActiveCamera()
+    eye = np.asarray(camera.GetPosition())
+    v, f = np.asarray(scene.vertices), np.asarray(scene.faces)
+    centroids = v[f].mean(axis=1)
+    normals = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    to_eye = eye - centroids
+    facing = np.einsum("ij,ij->i", normals, to_eye) > 0
+    distance = np.where(facing, np.linalg.norm(to_eye, axis=1), np.inf)
+    return int(np.argmin(distance))
+
+
+def click(qtbot, widget, pos, button=None) -> None:
+    """A real mouse click (press, then release) at ``pos`` of ``widget``."""
+    from qtpy import QtCore
+
+    button = QtCore.Qt.MouseButton.LeftButton if button is None else button
+    qtbot.mouseClick(widget, button, QtCore.Qt.KeyboardModifier.NoModifier, pos)

@@ -151,29 +151,6 @@ def test_worker_exception_is_shown(qtbot, built, monkeypatch):
     assert wait_build(qtbot, built, start=built.build_button.click) == "done"
 
 
-def test_picking_shows_patch(qtbot, built):
-    built.slider.set_value(3)
-    view = built.view_a
-    scene = built.sides["original"].scene
-    center = np.asarray(view.plotter.renderer.GetCenter(), dtype=int)  # display centre of the view
-    with qtbot.waitSignal(view.facePicked, timeout=5000) as blocker:
-        face = view.pick_at(int(center[0]), int(center[1]))
-    assert face >= 0 and blocker.args == [face]
-    info = built.patch_info.info
-    assert info["id"] == scene.labels(3)[face]
-    assert info["level"] == 3
-    assert info["area"] == pytest.approx(float(scene.tree.node_area[info["id"]]))
-    # The picked patch is outlined, and the outline follows the level.
-    renderer = view.renderer
-    outline = renderer.picked_lines.lines.reshape(-1, 3)[:, 1:]
-    assert renderer.picked_actor.GetVisibility() and len(outline) > 0
-    inside = set(np.unique(scene.faces[scene.labels(3) == info["id"]]))
-    assert set(np.unique(outline)) <= inside
-    built.slider.set_value(1)
-    coarse = renderer.picked_lines.lines.reshape(-1, 3)[:, 1:]
-    assert set(np.unique(coarse)) <= set(np.unique(scene.faces[scene.labels(1) == scene.labels(1)[face]]))
-
-
 def test_play_steps_through_levels(qtbot, built):
     built.slider.set_value(0)
     built._play_timer.setInterval(30)

@@ -1,0 +1,54 @@
+"""The viewer driven through real input events: mouse clicks on the VTK render widget,
+key presses on the window, menus through their shortcuts. No handler is called directly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from .conftest import click, front_face, qt_point
+
+pytestmark = pytest.mark.gui
+
+
+def test_click_picks_the_patch_under_the_mouse(qtbot, built):
+    built.slider.set_value(3)
+    view = built.view_a
+    scene = built.sides["original"].scene
+    widget = view.plotter.interactor
+    qtbot.waitExposed(widget)
+    view.render()
+    face = front_face(view, scene)
+    centroid = np.asarray(scene.vertices)[np.asarray(scene.faces)[face]].mean(axis=0)
+    with qtbot.waitSignal(view.facePicked, timeout=5000) as blocker:
+        click(qtbot, widget, qt_point(view, centroid))
+    assert blocker.args == [face]
+    expected = int(scene.labels(3)[face])
+    info = built.patch_info.info
+    assert info["id"] == expected and info["level"] == 3
+    assert info["area"] == pytest.approx(float(scene.tree.node_area[expected]))
+    assert f"{expected}" in built.patch_info.text()
+    # The picked patch is outlined, and the outline follows the level.
+    renderer = view.renderer
+    outline = renderer.picked_lines.lines.reshape(-1, 3)[:, 1:]
+    assert renderer.picked_actor.GetVisibility() and len(outline) > 0
+    inside = set(np.unique(scene.faces[scene.labels(3) == expected]))
+    assert set(np.unique(outline)) <= inside
+    built.slider.set_value(1)
+    coarse = renderer.picked_lines.lines.reshape(-1, 3)[:, 1:]
+    assert set(np.unique(coarse)) <= set(np.unique(scene.faces[scene.labels(1) == scene.labels(1)[face]]))
+
+
+def test_drag_does_not_pick(qtbot, built):
+    from qtpy import QtCore
+
+    view = built.view_a
+    widget = view.plotter.interactor
+    qtbot.waitExposed(widget)
+    centre = QtCore.QPoint(widget.width() // 2, widget.height() // 2)
+    picked = []
+    view.facePicked.connect(picked.append)
+    qtbot.mousePress(widget, QtCore.Qt.MouseButton.LeftButton, pos=centre)
+    qtbot.mouseMove(widget, centre + QtCore.QPoint(40, 25))
+    qtbot.mouseRelease(widget, QtCore.Qt.MouseButton.LeftButton, pos=centre + QtCore.QPoint(40, 25))
+    assert picked == [] and built.patch_info.info is None

@@ -37,6 +37,10 @@ def _load(name: str, file: str):
     return module
 
 
+#: Any exception inside a Qt slot or a VTK observer fails the test (tests/gui/callback_guard.py).
+callback_guard = _load("fiedler_gui_callback_guard", "callback_guard.py").callback_guard
+
+
 @pytest.fixture(scope="session")
 def standin():
     """Stand-in builder of tests/gui/standin.py (slow on purpose with ``delay=``)."""

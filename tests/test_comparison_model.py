@@ -64,7 +64,7 @@ def test_numbers_equal_fiedler_compare_json(pair, comp):
     out = json.loads(run_cli("compare", pair[0], pair[1], "--levels", str(LEVELS), "--json", "-q").stdout)
     mine = comp.as_dict()
     assert [r["level"] for r in mine["compare"]] == [r["level"] for r in out["levels"]] == list(range(1, LEVELS + 1))
-    for theirs, ours, flat in zip(out["levels"], mine["compare"], mine["levels"]):
+    for theirs, ours, flat in zip(out["levels"], mine["compare"], mine["levels"], strict=True):
         assert set(theirs) == set(ours)
         for key, value in theirs.items():
             assert close(ours[key], value), (theirs["level"], key, ours[key], value)
@@ -104,7 +104,7 @@ def test_b_patches_take_their_partners_colour_or_grey(comp, trees):
         m = comp.match(level)
         faces_b = comp.face_rgb_b(level)
         labels_b = tree_b.labels_at(level)
-        for label_b, partner, good in zip(m.patches_b, m.partner, m.good):
+        for label_b, partner, good in zip(m.patches_b, m.partner, m.good, strict=True):
             rgb = faces_b[labels_b == label_b]
             expected = colors_a[partner] if good else C.UNMATCHED_GREY
             assert np.all(rgb == expected), (level, label_b)
@@ -191,7 +191,7 @@ def test_export_csv_and_json(tmp_path, comp):
     assert comp.save(json_path) == str(json_path)
     rows = list(csv.DictReader(io.StringIO(csv_path.read_text())))
     assert [int(r["level"]) for r in rows] == comp.levels
-    for row, ref in zip(rows, comp.rows):
+    for row, ref in zip(rows, comp.rows, strict=True):
         assert int(row["patches_a"]) == ref["patches_a"] and int(row["patches_b"]) == ref["patches_b"]
         assert float(row["matched"]) == ref["matched"] and float(row["direct"]) == ref["direct"]
         for side in ("a", "b"):

@@ -516,14 +516,25 @@ def test_uniform_mesh_without_violation_is_the_level_mesh():
     _manifold_with_euler(cleaned, 2)
 
 
-def test_uniform_mesh_keeps_the_level_where_merging_cannot_help():
-    tree = _tree("torus", 8)
+def test_uniform_mesh_keeps_the_level_where_no_repair_helps():
+    """A torus tree of 3 levels has no closed-ball antichain at all: the plain level is kept, counted."""
+    v, f = shapes.torus(1.0, 0.35, 48, 16)
+    tree = build_tree(v, f, 3)
     plain = level_mesh(tree, 2)
     assert not plain.report.ok
     u = uniform_mesh(tree, 2, max_rounds=3)
     assert u.details.failed and not u.details.repaired and u.details.merges == 0 and u.details.clean_stats is None
     assert np.array_equal(u.faces, plain.faces) and u.report == plain.report
     assert "not repaired" in u.details.summary()
+
+
+def test_uniform_mesh_of_a_coarse_torus_level_comes_from_a_finer_level():
+    """Level 2 of a torus (4 patches, too few for genus 1) is made from the first finer level that repairs."""
+    tree = _tree("torus", 8)
+    u = uniform_mesh(tree, 2, clean=False)
+    assert u.details.repaired and not u.details.failed and u.details.source_level > 2
+    t = _manifold_with_euler(u, 0)
+    assert t["V"] == u.details.vertices_given > u.details.vertices_asked == 4
 
 
 def test_uniform_mesh_repairs_real_trees_deep_down(shared_mesh):
@@ -549,3 +560,18 @@ def test_coarsest_merged_ancestor():
     labels = np.array([8, 9, 10, 11, 12, 13, 26, 27, 7, 3, 1])
     expected = np.array([2, 2, 2, 2, 12, 13, 13, 13, 7, 3, 1])
     assert np.array_equal(coarsest_merged_ancestor(labels, merged), expected)
+
+
+def test_uniform_mesh_keeps_the_size_on_a_high_genus_surface(shared_mesh):
+    """Fertility (genus 4): every level with 2^j >= 16 (g + b + 1) is a manifold of genus 4 with about 2^j vertices."""
+    from fiedler.core.dual.uniform import within_tolerance
+
+    tree = _tree(str(shared_mesh("real", "fertility.off")), 11)
+    euler = topology(tree.input_vertices, tree.input_faces)["euler"]
+    genus = (2 - euler) // 2
+    first = int(np.ceil(np.log2(16 * (genus + 1))))
+    for j in range(first, tree.depth + 1):
+        u = uniform_mesh(tree, j, clean=False)
+        t = _manifold_with_euler(u, euler)
+        assert t["V"] == u.details.vertices_given and within_tolerance(t["V"], 2 ** j), (j, t["V"])
+        assert u.details.as_dict()["vertices_asked"] == 2 ** j

@@ -1,13 +1,13 @@
-"""Uniform meshes of a tree level, with sporadic closed-ball violations repaired by merging.
+"""Uniform meshes of a tree level, with its closed-ball violations repaired at the level's size.
 
-:func:`uniform_mesh` is the level mesh as ``fiedler remesh`` makes it: where a level has a few
-sporadic violations deep in the tree (e.g. two patches sharing two arcs, a patch that is
-not a disk), each patch taking part in one is merged with its sibling into their parent
-(again further up while the merged patch still takes part in one), so the dual of that
-nearly uniform antichain is a manifold with the input's Euler characteristic; the number of
-patches replaced and of vertices lost is reported (:class:`UniformRepair`). Where merging
-cannot help (coarse levels of a surface of higher genus) the plain level is kept, its
-violations counted.
+:func:`uniform_mesh` is the level mesh as ``fiedler remesh`` makes it: where a level has
+closed-ball violations (two patches sharing two arcs around a handle, a patch that is not a
+disk, a patch pinched against the surface boundary), the patches of each violation are
+replaced by their children, grandchildren or parents, whichever removes it with the fewest
+vertices added or lost (:func:`~fiedler.core.dual.repair.repair_antichain`), so the dual of
+that nearly uniform antichain is a manifold with the input's Euler characteristic and close
+to ``2 ** level`` vertices; what changed is reported (:class:`UniformRepair`). Where no
+option helps, the plain level is kept, its violations counted.
 """
 
 from __future__ import annotations
@@ -17,12 +17,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from fiedler.core.dual.cleanup import clean_dual
 from fiedler.core.dual.complex import ClosedBallReport
-from fiedler.core.dual.extraction import antichain_topology, level_topology, tree_mesh
+from fiedler.core.dual.extraction import level_topology, tree_mesh
+from fiedler.core.dual.repair import balance_antichain, coarsest_merged_ancestor, repair_antichain  # noqa: F401
 from fiedler.core.dual.result import MeshResult
-from fiedler.core.mesh.arrays import unique_ints
-from fiedler.core.tree.tree import FiedlerTree, ancestor_at, level_of
+from fiedler.core.tree.tree import FiedlerTree, level_of
 
-__all__ = ["UniformRepair", "coarsest_merged_ancestor", "uniform_mesh"]
+__all__ = ["UniformRepair", "coarsest_merged_ancestor", "within_tolerance", "uniform_mesh"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,20 +37,35 @@ class UniformRepair:
     level_patches : int
         Patches of the plain level.
     repaired : bool
-        Whether the mesh is the dual of a repaired (nearly uniform) antichain.
+        Whether the mesh is the dual of a repaired antichain (some level patches replaced by
+        their descendants or ancestors).
     replaced : int
-        Patches of the level replaced by a coarser node (0 unless ``repaired``).
+        Level patches replaced by a coarser node (merged with their siblings).
     merges : int
-        Patches fewer than the level has: ``level_patches - len(result.patch_ids)``.
+        Vertices lost to merging: level patches under coarser nodes minus those nodes.
+    refined : int
+        Level patches replaced by their children or grandchildren.
+    splits : int
+        Vertices gained by refining: the finer nodes minus the patches they replace.
     merged_nodes : (m,) int64
         The coarser nodes of the repaired antichain that replace level patches (sorted).
     bad_patches : int
         Level patches that take part in a violation (``level_report`` is not ok iff > 0).
     rounds : int
-        Repair rounds run (one per coarser step; 0 without a repair).
+        Repair rounds run (0 without a repair).
     failed : bool
         A repair was tried but the antichain still had violations after ``max_rounds``:
         the mesh is then the plain level's, with its violations counted.
+    choices : dict
+        Per option of :data:`~fiedler.core.dual.repair.OPTIONS` (and ``"none"``), how many
+        violations (clusters of bad patches) took it, summed over the rounds.
+    source_level : int
+        The level whose (repaired) patches the mesh was made from: ``level`` itself, or the
+        first finer level whose repair worked when this one's did not (then coarsened to the
+        level's size by :func:`~fiedler.core.dual.repair.balance_antichain`); -1 without a repair.
+    balanced : int
+        Splits and merges of :func:`~fiedler.core.dual.repair.balance_antichain` that brought
+        the repaired antichain to the level's number of patches.
     clean_stats : dict | None
         :func:`~fiedler.core.dual.cleanup.clean_dual`'s statistics when the clean-up ran.
     """
@@ -61,73 +76,123 @@ class UniformRepair:
     repaired: bool = False
     replaced: int = 0
     merges: int = 0
+    refined: int = 0
+    splits: int = 0
     merged_nodes: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     bad_patches: int = 0
     rounds: int = 0
     failed: bool = False
+    choices: dict = field(default_factory=dict)
+    source_level: int = -1
+    balanced: int = 0
     clean_stats: dict | None = None
+
+    @property
+    def vertices_asked(self) -> int:
+        """``2 ** level``: the vertices a uniform mesh of the level should have."""
+        return 2 ** int(self.level)
+
+    @property
+    def vertices_given(self) -> int:
+        """Vertices of the mesh: the level's patches, less the merged, plus the refined ones."""
+        return int(self.level_patches - self.merges + self.splits)
 
     def summary(self) -> str:
         """One line describing the repair ("" when the level needed none)."""
         if self.repaired:
-            return (f"repaired: {self.replaced} patches merged into their parents ({self.merges} vertices fewer) "
-                    f"to keep the closed-ball property")
+            parts = []
+            if self.refined:
+                parts.append(f"{self.refined} patches replaced by their children ({self.splits} vertices more)")
+            if self.replaced:
+                parts.append(f"{self.replaced} patches merged into their parents ({self.merges} vertices fewer)")
+            return (f"repaired: {' and '.join(parts)} to keep the closed-ball property; "
+                    f"{self.vertices_given} vertices for {self.vertices_asked} asked")
         if self.failed:
-            return (f"not repaired: merging the {self.bad_patches} violating patches into their parents did not "
+            return (f"not repaired: refining or merging the {self.bad_patches} violating patches did not "
                     f"remove the violations; level {self.level} is left as it is")
         return ""
 
     def as_dict(self) -> dict:
         """Plain dict for JSON reports."""
         return {"level": self.level, "repaired": self.repaired, "replaced_patches": self.replaced,
-                "merges": self.merges, "merged_nodes": [int(k) for k in self.merged_nodes],
+                "merges": self.merges, "refined_patches": self.refined, "splits": self.splits,
+                "vertices_asked": self.vertices_asked, "vertices_given": self.vertices_given,
+                "merged_nodes": [int(k) for k in self.merged_nodes],
                 "level_patches": self.level_patches, "level_bad_patches": self.bad_patches,
                 "level_violations": self.level_report.violations, "rounds": self.rounds, "failed": self.failed,
+                "choices": {k: int(v) for k, v in self.choices.items()}, "source_level": self.source_level,
+                "balanced": self.balanced,
                 "level_closed_ball": self.level_report.as_dict()}
 
 
-def coarsest_merged_ancestor(labels: np.ndarray, merged: np.ndarray) -> np.ndarray:
-    """Replace every label by its coarsest ancestor marked in ``merged`` (itself if none is).
+def _changes(tree: FiedlerTree, level: int, level_ids: np.ndarray, new_ids: np.ndarray) -> dict:
+    """How an antichain differs from the level's: nodes coarser and finer, patches replaced by each."""
+    new = ~np.isin(new_ids, level_ids)
+    coarser = new_ids[new & (level_of(new_ids) < level)]
+    finer = new_ids[new & (level_of(new_ids) > level)]
+    gone = level_ids[~np.isin(level_ids, new_ids)]
+    mask = np.zeros(tree.n_nodes, dtype=bool)
+    mask[coarser] = True
+    up = coarsest_merged_ancestor(gone, mask) != gone
+    replaced, refined = int(np.count_nonzero(up)), int(np.count_nonzero(~up))
+    return dict(replaced=replaced, merges=replaced - int(coarser.size), refined=refined,
+                splits=int(finer.size) - refined, merged_nodes=coarser)
 
-    Parameters
-    ----------
-    labels : (n,) int64
-        Heap labels.
-    merged : (n_nodes,) bool
-        Nodes whose whole subtree becomes one patch.
 
-    Returns
-    -------
-    (n,) int64
+def within_tolerance(given: int, asked: int) -> bool:
+    """Whether a mesh of ``given`` vertices has the size asked for: within 5 % or 4 vertices."""
+    return abs(int(given) - int(asked)) <= max(4, 0.05 * int(asked))
+
+
+def _repaired_antichain(tree: FiedlerTree, level: int, plain, target: int, max_rounds: int):
+    """A closed-ball antichain of about ``target`` patches near ``level``.
+
+    The level's own patches repaired (:func:`~fiedler.core.dual.repair.repair_antichain`) and
+    brought to ``target`` (:func:`~fiedler.core.dual.repair.balance_antichain`); where that
+    is off by more than :func:`within_tolerance` allows, the next finer levels, repaired
+    and coarsened to ``target``, until one is within it. The closest to ``target`` wins.
+
+    Returns ``(face_patch, topology, rounds, choices, source_level, balanced)``; the
+    topology is not ok when nothing worked.
     """
-    labels = np.asarray(labels, dtype=np.int64)
-    out = labels.copy()
-    if labels.size == 0:
-        return out
-    lv = level_of(labels)
-    for j in range(int(lv.max()) - 1, -1, -1):  # deep to shallow: the coarsest hit is written last
-        anc = ancestor_at(labels, j)
-        hit = (lv > j) & merged[anc]
-        out[hit] = anc[hit]
-    return out
+    best = None
+    rounds, choices = 0, {}
+    for source in range(level, tree.depth + 1):
+        topo = plain if source == level else level_topology(tree, source, True)
+        fp = tree.labels_at(source)
+        if not topo.report.ok:
+            out = repair_antichain(tree, fp, topo, max_rounds=max_rounds)
+            rounds += out.rounds
+            for key, value in out.choices.items():
+                choices[key] = choices.get(key, 0) + value
+            fp, topo = out.face_patch, out.topology
+        if not topo.report.ok:
+            if best is None and source == level:
+                best = (fp, topo, level, 0)
+            continue
+        fp, topo, balanced = balance_antichain(tree, fp, topo, target)
+        off = abs(int(topo.patch_ids.size) - target)
+        if best is None or not best[1].report.ok or off < abs(int(best[1].patch_ids.size) - target):
+            best = (fp, topo, source, balanced)
+        if within_tolerance(topo.patch_ids.size, target):
+            break
+    fp, topo, source, balanced = best
+    return fp, topo, rounds, choices, source, balanced
 
 
 def uniform_mesh(tree: FiedlerTree, level: int, repair: bool = True, clean: bool = True, alpha: float = 0.0,
-                 max_rounds: int = 6) -> MeshResult:
-    """Dual mesh of a level, with its sporadic closed-ball violations repaired by merging.
+                 max_rounds: int = 8) -> MeshResult:
+    """Dual mesh of a level, with its closed-ball violations repaired at (nearly) the level's size.
 
-    The plain level mesh (:func:`~fiedler.core.dual.extraction.level_mesh`) is kept when the closed-ball property holds.
-    Otherwise every patch taking part in a violation (:attr:`~fiedler.core.dual.complex.DualMesh.bad_patches`) is
-    replaced, with its sibling (the sibling's whole subtree when it is split further), by
-    their parent, the dual of that nearly uniform antichain is built
-    (:func:`~fiedler.core.dual.extraction.antichain_mesh`'s machinery) and checked again; patches of the new antichain that
-    still take part in a violation are merged into their own parents in turn, up to
-    ``max_rounds`` rounds. If that reaches an antichain without violations, its dual is a
-    manifold with the input's Euler characteristic and ``merges`` vertices fewer than the
-    level; if not (e.g. coarse levels of a surface of higher genus, where no nearby
-    antichain has the property), the plain level mesh is returned with its violations
-    counted and ``failed`` set. The clean-up (:func:`~fiedler.core.dual.cleanup.clean_dual`) runs only on a mesh without
-    violations.
+    The plain level mesh (:func:`~fiedler.core.dual.extraction.level_mesh`) is kept when the
+    closed-ball property holds. Otherwise :func:`~fiedler.core.dual.repair.repair_antichain`
+    replaces the patches of every violation by their children, their grandchildren or their
+    parents (with their siblings), whichever removes it with the fewest vertices added or
+    lost, round after round. If that reaches an antichain without violations, its dual is a
+    manifold with the input's Euler characteristic and about ``2 ** level`` vertices
+    (``details.vertices_given``); if not, the plain level mesh is returned with its
+    violations counted and ``failed`` set. The clean-up
+    (:func:`~fiedler.core.dual.cleanup.clean_dual`) runs only on a mesh without violations.
 
     Parameters
     ----------
@@ -140,7 +205,7 @@ def uniform_mesh(tree: FiedlerTree, level: int, repair: bool = True, clean: bool
     alpha : float
         Dual vertex positions, 0 (centroids) .. 1 (quadric points).
     max_rounds : int
-        Merge rounds tried (each goes at most one level coarser).
+        Repair rounds tried.
 
     Returns
     -------
@@ -154,33 +219,14 @@ def uniform_mesh(tree: FiedlerTree, level: int, repair: bool = True, clean: bool
     result = dict(level=level, level_report=plain.report, level_patches=int(level_ids.size),
                   bad_patches=int(np.count_nonzero(plain.bad_patches)))
     if not plain.report.ok and repair:
-        merged = np.zeros(tree.n_nodes, dtype=bool)
-        split = np.asarray(tree.node_split)
-        face_index = np.searchsorted(level_ids, tree.labels_at(level))
-        culprits = level_ids[plain.bad_patches]
-        repaired = None
-        rounds = 0
-        for rounds in range(1, max(int(max_rounds), 1) + 1):
-            parents = unique_ints(culprits >> 1)
-            parents = parents[(parents >= 1) & ~merged[parents]]
-            parents = parents[split[parents]]
-            if parents.size == 0:
-                break
-            merged[parents] = True
-            mapped = coarsest_merged_ancestor(level_ids, merged)
-            topo = antichain_topology(tree, mapped[face_index], True)
-            if topo.report.ok:
-                repaired = (mapped, tree_mesh(tree, topo, alpha))
-                break
-            culprits = topo.patch_ids[topo.bad_patches]
-        if repaired is not None:
-            mapped, mesh = repaired
-            changed = mapped != level_ids
-            result.update(repaired=True, replaced=int(np.count_nonzero(changed)),
-                          merges=int(level_ids.size - mesh.patch_ids.size),
-                          merged_nodes=unique_ints(mapped[changed]), rounds=rounds)
+        fp, topo, rounds, choices, source, balanced = _repaired_antichain(tree, level, plain, int(level_ids.size),
+                                                                          max_rounds)
+        result.update(rounds=rounds, choices=choices, source_level=source)
+        if topo.report.ok:
+            mesh = tree_mesh(tree, topo, alpha)
+            result.update(repaired=True, balanced=balanced, **_changes(tree, level, level_ids, topo.patch_ids))
         else:
-            result.update(failed=True, rounds=rounds)
+            result.update(failed=True)
     stats = None
     if clean and mesh.report.ok:
         mesh, stats = clean_dual(tree, mesh)

@@ -29,7 +29,7 @@ import io
 import json
 import math
 from collections.abc import Callable, Generator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -326,7 +326,8 @@ def _level_quality(tree: FiedlerTree, level: int) -> dict:
 
 def iter_comparison(tree_a: FiedlerTree, tree_b: FiedlerTree, levels: int | None = None,
                     name_a: str = "", name_b: str = "", threshold: float = MATCH_THRESHOLD,
-                    quality_levels: str = "all") -> Generator[tuple[float, str], None, Comparison]:
+                    quality_levels: str = "all", transform_b: np.ndarray | None = None
+                    ) -> Generator[tuple[float, str], None, Comparison]:
     """Compare two trees, yielding ``(fraction, what)`` between steps; returns a :class:`Comparison`.
 
     Parameters
@@ -337,14 +338,24 @@ def iter_comparison(tree_a: FiedlerTree, tree_b: FiedlerTree, levels: int | None
     quality_levels : {"all", "last"}
         Dual-mesh quality at every compared level, or only the deepest (what ``fiedler
         compare`` prints).
+    transform_b : (4, 4) float64, optional
+        Where B's points go before labels are carried between the meshes by closest points
+        (:attr:`ViewAlignment.matrix` when B was given in another position or scale). The
+        trees are intrinsic, but the transfer is not: without it a moved copy would be
+        compared with the wrong places. The agreements are then those of ``fiedler compare``
+        on B moved by ``transform_b``; qualities are unaffected (radius ratios and angles do
+        not change under a similarity).
     """
     depth = min(tree_a.depth, tree_b.depth)
     top = depth if levels is None else min(int(levels), depth)
     wanted = list(range(1, top + 1))
+    placed_b = tree_b
+    if transform_b is not None and not np.array_equal(transform_b, np.eye(4)):
+        placed_b = replace(tree_b, vertices=apply_transform(transform_b, tree_b.vertices))
     yield 0.0, "matching the patches"
-    rows = independence.mesh_independence(tree_a, tree_b, wanted) if wanted else []
+    rows = independence.mesh_independence(tree_a, placed_b, wanted) if wanted else []
     yield 0.4, "pairing B's patches with A's"
-    nearest = independence.transfer_faces(tree_b, tree_a)
+    nearest = independence.transfer_faces(placed_b, tree_a)
     area_b = face_areas(tree_b.vertices, tree_b.faces)
     matches = {}
     for k, level in enumerate(wanted):

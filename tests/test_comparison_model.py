@@ -224,3 +224,27 @@ def test_comparison_model_loads_no_gui_library():
             f"print(sorted(m for m in sys.modules if m.split('.')[0] in {sorted(GUI)!r}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+# ------------------------------------------------------------------ drawing with matched colours
+def test_matched_scenes_colour_like_the_comparison_and_find_partners(comp, trees):
+    from fiedler.widgets.model.scene import LevelScene
+
+    scene_a, scene_b = LevelScene(trees[0]), LevelScene(trees[1])
+    shown_a, shown_b = C.MatchedScene(scene_a, comp, "a"), C.MatchedScene(scene_b, comp, "b")
+    level = LEVELS
+    np.testing.assert_array_equal(shown_b.patch_rgb(level), comp.face_rgb_b(level))
+    np.testing.assert_array_equal(shown_a.patch_rgb(level), comp.face_rgb_a(level))
+    np.testing.assert_array_equal(shown_b.colors, comp.node_rgb_b(level))
+    # everything else is the wrapped scene's
+    assert shown_b.faces is scene_b.faces and shown_b.max_level == scene_b.max_level
+    np.testing.assert_array_equal(shown_b.nodal_edges(2), scene_b.nodal_edges(2))
+    m = comp.match(level)
+    label_b = int(m.patches_b[m.good][0])
+    face_b = int(np.flatnonzero(scene_b.labels(level) == label_b)[0])
+    face_a = shown_b.partner_face(face_b, level, shown_a)
+    assert scene_a.labels(level)[face_a] == m.partner_of_b(label_b)
+    back = shown_a.partner_face(face_a, level, shown_b)
+    assert scene_b.labels(level)[back] == label_b
+    with pytest.raises(ValueError):
+        C.MatchedScene(scene_a, comp, "c")

@@ -43,7 +43,8 @@ from fiedler.core.tree.tree import FiedlerTree
 from fiedler.widgets.model.colors import node_colors
 
 __all__ = ["MATCH_THRESHOLD", "UNMATCHED_GREY", "QUALITY_KEYS", "LevelMatch", "Comparison", "iter_comparison",
-           "build_comparison", "level_matching", "ViewAlignment", "view_alignment", "apply_transform"]
+           "build_comparison", "level_matching", "ViewAlignment", "view_alignment", "apply_transform",
+           "MatchedScene"]
 
 #: Least intersection over union of a B patch and its A partner for them to share a colour.
 MATCH_THRESHOLD = 0.5
@@ -522,3 +523,51 @@ def apply_transform(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
     p = np.asarray(points, dtype=np.float64)
     m = np.asarray(matrix, dtype=np.float64)
     return p @ m[:3, :3].T + m[:3, 3]
+
+
+# ------------------------------------------------------------------ drawing one side with matched colours
+class MatchedScene:
+    """A side's :class:`~fiedler.widgets.model.scene.LevelScene` whose patch colours are the matched ones.
+
+    Everything is the wrapped scene's (geometry, nodal lines, other colour modes, numbers)
+    except :meth:`patch_rgb`, which gives :meth:`Comparison.face_rgb_a` or
+    :meth:`Comparison.face_rgb_b`, and :attr:`colors` (the dual mesh's patch colours), which
+    follows the level last drawn. Renderers draw it like any scene; no copy is made.
+    """
+
+    def __init__(self, scene, comparison: Comparison, side: str) -> None:
+        if side not in ("a", "b"):
+            raise ValueError(f"side must be 'a' or 'b', not {side!r}")
+        self.base = scene
+        self.comparison = comparison
+        self.side = side
+        self._level = 0
+
+    def __getattr__(self, name):
+        return getattr(self.base, name)
+
+    def patch_rgb(self, level: int) -> np.ndarray:
+        """(nf, 3) uint8: the matched colour of every refined triangle at ``level``."""
+        level = self.base.clamp(level)
+        self._level = level
+        if self.side == "a":
+            return self.comparison.node_rgb_a(level)[self.base.labels(level)]
+        return self.comparison.node_rgb_b(level)[self.base.labels(level)]
+
+    @property
+    def colors(self) -> np.ndarray:
+        """(n_nodes, 3) uint8: matched colour of every label at the level last drawn."""
+        if self.side == "a":
+            return self.comparison.node_rgb_a(self._level)
+        return self.comparison.node_rgb_b(self._level)
+
+    def partner_face(self, face: int, level: int, other) -> int | None:
+        """A refined triangle of ``other`` (the other side's scene) in the partner of the patch
+        that holds ``face`` at ``level``; None without a well-matched partner."""
+        level = self.base.clamp(level)
+        label = int(self.base.labels(level)[int(face)])
+        partner = self.comparison.partner(self.side, label, level)
+        if partner == 0:
+            return None
+        hit = np.flatnonzero(np.asarray(other.labels(level)) == partner)
+        return int(hit[0]) if hit.size else None

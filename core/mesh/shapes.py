@@ -127,3 +127,61 @@ def bumpy_torus(n_major: int = 128, n_minor: int = 48) -> tuple[np.ndarray, np.n
     bump = 0.22 * np.sin(3 * u) * np.cos(w) + 0.06 * np.sin(11 * u) * np.sin(5 * w) ** 2
     v = ring * 1.0 + radial * (1.0 + bump)[:, None]
     return v, f
+
+
+def cut_holes(vertices: np.ndarray, faces: np.ndarray, centres: np.ndarray, radius: float
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Remove the triangles within ``radius`` of any of ``centres``, keeping a manifold surface.
+
+    Triangles whose centroid lies within ``radius`` (Euclidean) of a centre are removed;
+    then, while some vertex has more than two boundary edges (two holes touching there),
+    its triangles are removed too, and so are triangles with two or three boundary edges
+    (slivers hanging into a hole). Unused vertices are dropped (the others keep their
+    order).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64
+        A manifold triangle mesh.
+    centres : (k, 3) float64
+    radius : float
+
+    Returns
+    -------
+    vertices : (n', 3) float64
+    faces : (m', 3) int64
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
+    mid = v[f].mean(axis=1)
+    d2 = ((mid[:, None, :] - c[None, :, :]) ** 2).sum(axis=2).min(axis=1) if c.size else np.full(len(f), np.inf)
+    f = f[d2 > float(radius) ** 2]
+    for _ in range(100):
+        e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+        keys, counts = np.unique(e[:, 0] * len(v) + e[:, 1], return_counts=True)
+        ends = np.stack([keys // len(v), keys % len(v)], axis=1)[counts == 1].ravel()
+        bad = np.bincount(ends, minlength=len(v)) > 2
+        fk = np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 3, 2), axis=2)
+        on_bnd = np.isin(fk[:, :, 0] * len(v) + fk[:, :, 1], keys[counts == 1]).sum(axis=1) >= 2
+        drop = bad[f].any(axis=1) | on_bnd
+        if not drop.any():
+            break
+        f = f[~drop]
+    used = np.zeros(len(v), dtype=bool)
+    used[f.ravel()] = True
+    index = np.cumsum(used) - 1
+    return v[used], index[f].astype(np.int64)
+
+
+def sphere_with_holes(n_holes: int = 5, hole_radius: float = 0.3, subdivisions: int = 4
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Unit icosphere with ``n_holes`` round holes spread evenly (Fibonacci points): ``n_holes`` boundary loops."""
+    v, f = icosphere(subdivisions)
+    k = np.arange(n_holes) + 0.5
+    z = 1.0 - 2.0 * k / n_holes
+    phi = np.pi * (1.0 + 5.0 ** 0.5) * k
+    r = np.sqrt(np.maximum(1.0 - z * z, 0.0))
+    centres = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+    return cut_holes(v, f, centres, hole_radius)

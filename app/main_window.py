@@ -33,6 +33,17 @@ APP_NAME = "Fiedler Tree Studio"
 MESH_FILTER = "Meshes (*.obj *.off *.ply *.stl);;All files (*)"
 TREE_FILTER = "Fiedler trees (*.npz)"
 DEFAULT_LEVELS = 8
+#: The deepest tree the viewer builds: beyond it the patches are a few triangles each and the
+#: scene of a large mesh no longer fits in memory (``fiedler build`` goes further).
+MAX_VIEWER_LEVELS = 16
+#: Side panels are never narrower than this, and take at most PANEL_SHARE of the window each.
+PANEL_MIN_WIDTH = 230
+PANEL_MAX_WIDTH = 380
+PANEL_SHARE = 0.24
+#: Below this window width both panels share one column (as tabs), so the 3D view keeps most of it.
+COMPACT_WIDTH = 1200
+#: What the Levels box accepts (the core's limit), so that asking for more gets an answer.
+MAX_LEVELS_ACCEPTED = 20
 PLAY_INTERVAL_MS = 900
 DUAL_CACHE = 24
 #: While a tree builds, the view follows the newest level up to this one (a readable picture).
@@ -63,6 +74,8 @@ class Side:
         self.fiedler_worker = None
         self.fiedler_failed: set[tuple[int, int]] = set()
         self.adaptive = None
+        #: The last word about this side's tree (shown in the Tree box when it is the one shown).
+        self.status = ""
 
     @property
     def building(self) -> bool:
@@ -149,10 +162,15 @@ class MainWindow(QtWidgets.QMainWindow):
         box, form = self._group("Tree", "The Fiedler tree cuts the surface in two along the zero set of its "
                                         "Fiedler vector, then cuts each half again, level after level.")
         self.levels_spin = QtWidgets.QSpinBox()
-        self.levels_spin.setRange(1, 16)
-        self.levels_spin.setValue(self.settings.levels(DEFAULT_LEVELS))
-        self.levels_spin.setToolTip("How many times every patch is cut in two (level j has up to 2^j patches).")
-        self.levels_spin.valueChanged.connect(self.settings.set_levels)
+        self.levels_spin.setRange(1, MAX_LEVELS_ACCEPTED)
+        self.levels_spin.setValue(min(self.settings.levels(DEFAULT_LEVELS), MAX_VIEWER_LEVELS))
+        self.levels_spin.setToolTip("How many times every patch is cut in two (level j has up to 2^j patches); "
+                                    f"the viewer builds at most {MAX_VIEWER_LEVELS}.")
+        self.levels_spin.valueChanged.connect(self._levels_changed)
+        self.levels_note = QtWidgets.QLabel()
+        self.levels_note.setWordWrap(True)
+        self.levels_note.setStyleSheet("color: #a33;")
+        self.levels_note.hide()
         self.build_button = QtWidgets.QPushButton("Build tree")
         self.build_button.setToolTip("Build the tree of the loaded mesh with this many levels (in the background).")
         self.build_button.clicked.connect(lambda: self.start_build("original"))
@@ -160,6 +178,7 @@ class MainWindow(QtWidgets.QMainWindow):
         row.addWidget(self.levels_spin)
         row.addWidget(self.build_button, 1)
         form.addRow("Levels", row)
+        form.addRow(self.levels_note)
         self.progress = BuildProgress()
         self.progress.cancelRequested.connect(self.cancel_builds)
         form.addRow(self.progress)
@@ -270,17 +289,22 @@ class MainWindow(QtWidgets.QMainWindow):
         scroll.setWidget(panel)
         scroll.setWidgetResizable(True)
         scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
-        scroll.setMinimumWidth(340)
+        scroll.setMinimumWidth(PANEL_MIN_WIDTH)
         self.controls_dock = self._add_dock("Controls", "controls", scroll, QtCore.Qt.DockWidgetArea.LeftDockWidgetArea)
 
     def _add_dock(self, title: str, name: str, widget: QtWidgets.QWidget,
                   area: QtCore.Qt.DockWidgetArea) -> QtWidgets.QDockWidget:
-        """A movable, floatable (not closable) dock holding ``widget``; ``name`` keys the saved layout."""
+        """A movable, floatable, closable dock holding ``widget``; ``name`` keys the saved layout.
+
+        Closable, so that its View menu entry (``toggleViewAction``, which Qt greys out for a
+        dock that cannot be closed) hides and shows it.
+        """
         dock = QtWidgets.QDockWidget(title)
         dock.setObjectName(name)
         dock.setWidget(widget)
         dock.setFeatures(QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetMovable
-                         | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetFloatable)
+                         | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetFloatable
+                         | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetClosable)
         self.addDockWidget(area, dock)
         return dock
 
@@ -298,7 +322,12 @@ class MainWindow(QtWidgets.QMainWindow):
         self.patch_info = PatchInfo()
         column.addWidget(self.patch_info)
         column.addStretch(1)
-        self.stats_dock = self._add_dock("Statistics", "statistics", panel,
+        scroll = QtWidgets.QScrollArea()  # a short window scrolls the numbers instead of cutting them off
+        scroll.setWidget(panel)
+        scroll.setWidgetResizable(True)
+        scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        scroll.setMinimumWidth(PANEL_MIN_WIDTH)
+        self.stats_dock = self._add_dock("Statistics", "statistics", scroll,
                                          QtCore.Qt.DockWidgetArea.RightDockWidgetArea)
 
     def _build_menus(self) -> None:
@@ -317,7 +346,8 @@ class MainWindow(QtWidgets.QMainWindow):
             "adaptive": export_menu.addAction("&Adaptive mesh…", lambda: self._ask_export("adaptive")),
             "labels": export_menu.addAction("Patch &labels…", lambda: self._ask_export("labels")),
             "wavelets": export_menu.addAction("&Wavelet coefficients…", lambda: self._ask_export("wavelets")),
-            "screenshot": export_menu.addAction("&Screenshot…", lambda: self._ask_export("screenshot")),
+            "screenshot": export_menu.addAction("&Screenshot…", lambda: self._ask_export("screenshot"),
+                                                QtGui.QKeySequence("F12")),
         }
         file_menu.addSeparator()
         file_menu.addAction("&Quit", self.close, QtGui.QKeySequence.StandardKey.Quit)
@@ -328,8 +358,13 @@ class MainWindow(QtWidgets.QMainWindow):
         previous.setShortcutContext(QtCore.Qt.ShortcutContext.ApplicationShortcut)
         following.setShortcutContext(QtCore.Qt.ShortcutContext.ApplicationShortcut)
         view_menu.addSeparator()
-        view_menu.addAction(self.controls_dock.toggleViewAction())
-        view_menu.addAction(self.stats_dock.toggleViewAction())
+        for dock, keys in ((self.controls_dock, "Ctrl+1"), (self.stats_dock, "Ctrl+2")):
+            action = dock.toggleViewAction()
+            action.setShortcut(QtGui.QKeySequence(keys))
+            action.setShortcutContext(QtCore.Qt.ShortcutContext.ApplicationShortcut)
+            view_menu.addAction(action)
+        self.controls_action = self.controls_dock.toggleViewAction()
+        self.stats_action = self.stats_dock.toggleViewAction()
         help_menu = bar.addMenu("&Help")
         help_menu.addAction("What am I looking at?", self._show_help)
         self._rebuild_recent_menu()
@@ -415,8 +450,13 @@ class MainWindow(QtWidgets.QMainWindow):
             side.faces = np.asarray(scene.tree.input_faces)
             side.source = str(path)
             side.levels_requested = scene.max_level
+            side.adaptive = None
+            side.duals = {}
+            self.patch_info.clear_info()
+            self._show_source(side, f"tree of {scene.max_level} levels")
             self._apply_scene(side, scene, reset_camera=True)
-            self.progress.finish(f"Loaded tree: {scene.max_level} levels")
+            side.status = f"Loaded tree: {scene.max_level} levels (built in {scene.stats(0)['build_seconds']:.2f} s)"
+            self.progress.finish(side.status, done=True)
 
         self._start(workers.load_tree_job, str(path), what="Opening the tree", returned=loaded, errored=on_error)
 
@@ -436,14 +476,33 @@ class MainWindow(QtWidgets.QMainWindow):
         side.duals = {}
         side.adaptive = None
         side.view.clear()
-        name = Path(source).name if os.sep in str(source) or "." in str(source) else str(source)
-        side.view.set_title(f"{name} · {side.vertices.shape[0]:,} vertices, {side.faces.shape[0]:,} triangles")
-        self.setWindowTitle(f"{name} – {APP_NAME}")
         self.patch_info.clear_info()
-        self.statusBar().showMessage(f"Opened {name}. Drag to rotate, scroll to zoom, click a patch.", 8000)
+        self._show_source(side)
         self._update_enabled()
         if build:
             self.start_build("original")
+
+    def _show_source(self, side: Side, what: str = "") -> None:
+        """Window title, view title and status bar name the file just opened (mesh or tree)."""
+        source = side.source
+        name = Path(source).name if os.sep in source or "." in source else source
+        extra = f", {what}" if what else ""
+        side.view.set_title(f"{name} · {side.vertices.shape[0]:,} vertices, {side.faces.shape[0]:,} "
+                            f"triangles{extra}")
+        self.setWindowTitle(f"{name} – {APP_NAME}")
+        self.statusBar().showMessage(f"Opened {name}. Drag to rotate, scroll to zoom, click a patch.", 8000)
+
+    def _levels_changed(self, levels: int) -> None:
+        """Deeper than the viewer builds: say why and refuse (Build greyed) instead of stopping silently."""
+        too_deep = levels > MAX_VIEWER_LEVELS
+        if too_deep:
+            self.levels_note.setText(f"At most {MAX_VIEWER_LEVELS} levels in the viewer: level {levels} would have "
+                                     f"up to {2 ** levels:,} patches of a few triangles and need several GB. "
+                                     f"Use `fiedler build --levels {levels}` on the command line.")
+        else:
+            self.settings.set_levels(levels)
+        self.levels_note.setVisible(too_deep)
+        self._update_enabled()
 
     def _remember(self, path: str) -> None:
         self.settings.add_recent(path)
@@ -479,10 +538,12 @@ class MainWindow(QtWidgets.QMainWindow):
         if key == "original" and side.scene is None:
             self._follow_build = True
         levels = int(self.levels_spin.value())
+        if levels > MAX_VIEWER_LEVELS:
+            self._levels_changed(levels)
+            return
         side.levels_requested = levels
         what = "Building the tree" if key == "original" else "Building the noisy tree"
         self.progress.start(what)
-        started = time.monotonic()
 
         def step(update: workers.BuildStep) -> None:
             if side.build_worker is not worker:
@@ -497,8 +558,13 @@ class MainWindow(QtWidgets.QMainWindow):
                 return
             side.build_worker = None
             self._apply_scene(side, scene, reset_camera=side.scene is None)
-            self.progress.finish(f"{'Noisy tree' if key == 'noisy' else 'Tree'}: {scene.max_level} levels "
-                                 f"built in {time.monotonic() - started:.1f} s")
+            # The same number as the statistics' "Build time": the tree's own level times.
+            seconds = scene.stats(0)["build_seconds"]
+            side.status = f"{'Noisy tree' if key == 'noisy' else 'Tree'}: {scene.max_level} levels built in " \
+                          f"{seconds:.2f} s"
+            self.progress.finish(side.status, done=True)
+            self.statusBar().showMessage(side.status, 8000)
+            self._update_slider_range()
             self.buildFinished.emit(key, "done")
             self._update_enabled()
             self._after_build(key)
@@ -508,7 +574,10 @@ class MainWindow(QtWidgets.QMainWindow):
                 return
             side.build_worker = None
             built = side.scene.max_level if side.scene is not None else 0
-            self.progress.finish(f"Build cancelled; levels 0–{built} can be explored.")
+            side.status = f"Build cancelled; levels 0–{built} can be explored."
+            self.progress.finish(side.status)
+            self.statusBar().showMessage(side.status, 8000)
+            self._update_slider_range()
             self.buildFinished.emit(key, "cancelled")
             self._update_enabled()
 
@@ -516,12 +585,15 @@ class MainWindow(QtWidgets.QMainWindow):
             if side.build_worker is not worker:
                 return
             side.build_worker = None
-            self.progress.finish("Build failed.")
+            side.status = "Build failed."
+            self.progress.finish(side.status)
+            self._update_slider_range()
             self.buildFinished.emit(key, "failed")
             self._update_enabled()
 
-        worker = self._start(workers.build_job, side.vertices, side.faces, levels, 0, side.source,
-                             what=what, yielded=step, returned=done, aborted=stopped, errored=failed)
+        job = workers.BuildJob(side.vertices, side.faces, levels, 0, side.source)
+        worker = self._start(job.run, what=what, yielded=step, returned=done, aborted=stopped, errored=failed)
+        worker.finished.connect(job.close)  # a cancelled build's helper process is killed now, not at exit
         side.build_worker = worker
         self._update_slider_range()
         self._update_enabled()
@@ -533,7 +605,9 @@ class MainWindow(QtWidgets.QMainWindow):
             worker.quit()
             if detach:
                 side.build_worker = None
-                self.progress.finish("Build stopped.")
+                side.status = "Build stopped."
+                self.progress.finish(side.status)
+                self._update_slider_range()
 
     def cancel_builds(self, detach: bool = False) -> None:
         """Ask every running build to stop at its next step (the Cancel button)."""
@@ -850,6 +924,10 @@ class MainWindow(QtWidgets.QMainWindow):
         noisy.scene = None
         noisy.vertices = None
         noisy.duals = {}
+        noisy.status = ""
+        original = self.sides["original"]
+        if not original.building:
+            self.progress.finish(original.status or "No build running")
         self.stats.set_columns(1)
         self._update_slider_range()
         self._refresh_stats()
@@ -890,11 +968,21 @@ class MainWindow(QtWidgets.QMainWindow):
         "tree": TREE_FILTER,
     }
 
+    def screenshot_name(self, stem: str) -> str:
+        """A screenshot's default file name says what it shows (adaptive preview, or level,
+        colour mode and dual mesh)."""
+        side = self.sides["original"]
+        if side.adaptive is not None:
+            return f"{stem}-adaptive-{side.adaptive.by}-{side.adaptive.mesh.vertices.shape[0]}v.png"
+        dual = side.view.renderer.effective_dual_mode
+        extra = "" if dual == "hidden" else f"-dual-{dual}"
+        return f"{stem}-L{self.level}-{self.mode}{extra}.png"
+
     def _ask_export(self, kind: str) -> None:
         stem = Path(self.sides["original"].source).stem or "fiedler"
         default = {"dual": f"{stem}-dual-L{self.level}.ply", "adaptive": f"{stem}-adaptive.ply",
                    "labels": f"{stem}-labels-L{self.level}.ply", "wavelets": f"{stem}-wavelets.npz",
-                   "screenshot": f"{stem}-L{self.level}.png", "tree": f"{stem}-tree.npz"}[kind]
+                   "screenshot": self.screenshot_name(stem), "tree": f"{stem}-tree.npz"}[kind]
         folder = self.settings.last_folder()
         path, chosen = QtWidgets.QFileDialog.getSaveFileName(self, "Export", str(Path(folder) / default),
                                                              self.EXPORT_FILTERS[kind])
@@ -948,7 +1036,7 @@ class MainWindow(QtWidgets.QMainWindow):
         side = self.sides["original"] if hasattr(self, "sides") else None
         has_mesh = side is not None and side.vertices is not None
         has_tree = side is not None and side.scene is not None
-        self.build_button.setEnabled(has_mesh)
+        self.build_button.setEnabled(has_mesh and self.levels_spin.value() <= MAX_VIEWER_LEVELS)
         self.save_tree_action.setEnabled(has_tree and side.scene.final)
         for key, action in self.export_actions.items():
             action.setEnabled(has_tree or key == "screenshot")
@@ -984,6 +1072,32 @@ class MainWindow(QtWidgets.QMainWindow):
         self.settings.save_window(self)
         self.view_a.close_view()
         self.view_b.close_view()
+
+    # ================================================================== layout
+    def resizeEvent(self, event: QtGui.QResizeEvent) -> None:  # noqa: N802
+        super().resizeEvent(event)
+        if hasattr(self, "stats_dock"):
+            self._fit_panels()
+
+    def _fit_panels(self) -> None:
+        """Side panels give way on a small window: one tabbed column below COMPACT_WIDTH, each
+        panel at most PANEL_SHARE of the width, so the 3D view keeps most of the window."""
+        width = self.width()
+        compact = width < COMPACT_WIDTH
+        docks = (self.controls_dock, self.stats_dock)
+        if any(d.isFloating() for d in docks):
+            return
+        if compact != getattr(self, "_compact", None):
+            self._compact = compact
+            if compact:
+                self.tabifyDockWidget(self.controls_dock, self.stats_dock)
+                self.controls_dock.raise_()
+            else:
+                self.addDockWidget(QtCore.Qt.DockWidgetArea.RightDockWidgetArea, self.stats_dock)
+        share = int(min(max(PANEL_SHARE * width, PANEL_MIN_WIDTH), PANEL_MAX_WIDTH))
+        shown = [d for d in docks if d.isVisible()]
+        if shown:
+            self.resizeDocks(shown, [share] * len(shown), QtCore.Qt.Orientation.Horizontal)
 
     def closeEvent(self, event: QtGui.QCloseEvent) -> None:  # noqa: N802
         self.shutdown()

@@ -31,8 +31,9 @@ def install_excepthook(window) -> None:
     sys.excepthook = hook
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the viewer; returns the exit code of the Qt event loop."""
+def make_window(argv: Sequence[str] | None = None):
+    """Parse the command line, make the application and the shown main window, and open the
+    file named (or the sample); returns the window. :func:`main` then runs the event loop."""
     parser = argparse.ArgumentParser(prog="fiedler-viewer", description="Explore the Fiedler tree of a mesh.")
     parser.add_argument("mesh", nargs="?", help="a mesh (.obj .off .ply .stl) or a tree file (.npz)")
     parser.add_argument("--levels", type=int, help="levels of the tree to build")
@@ -45,7 +46,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
     app.setApplicationName(APP_NAME)
     window = MainWindow()
-    install_excepthook(window)
     if args.levels:
         window.levels_spin.setValue(args.levels)
     window.show()
@@ -54,7 +54,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         window.open_path(args.mesh, on_error=lambda _error: window.open_sample())
     else:
         window.open_sample()
-    return int(app.exec())
+    return window
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the viewer; returns the exit code of the Qt event loop."""
+    window = make_window(argv)
+    install_excepthook(window)
+    from qtpy import QtWidgets
+
+    return int(QtWidgets.QApplication.instance().exec())
 
 
 if __name__ == "__main__":

@@ -64,6 +64,29 @@ def build_job(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 
     return LevelScene(tree, final=True)
 
 
+class BuildJob:
+    """A build that can be closed from the GUI thread once its worker has stopped.
+
+    superqt's generator worker stops iterating a generator when it is aborted (Cancel) but
+    does not close it, so the builder's ``finally`` (which kills its helper process) would
+    wait for the garbage collector. The window runs :meth:`run` in the worker and calls
+    :meth:`close` when the worker's ``finished`` arrives: the builder's generator is closed
+    and its helper process is killed and reaped at once.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
+                 source: str = "") -> None:
+        self._gen = build_job(vertices, faces, levels, seed=seed, source=source)
+
+    def run(self) -> Generator[BuildStep, None, LevelScene]:
+        """The generator the worker drives (progress steps; returns the final scene)."""
+        return (yield from self._gen)
+
+    def close(self) -> None:
+        """Close the build (and its helper); call only when the worker has stopped."""
+        self._gen.close()
+
+
 @dataclass(frozen=True)
 class LoadedInput:
     """A mesh read from a file: arrays and the loader's repair messages."""

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +11,7 @@ from qtpy import QtCore, QtWidgets
 from vtkmodules.vtkRenderingCore import vtkCamera, vtkCellPicker, vtkCoordinate
 
 from fiedler.core.errors import ExportError
+from fiedler.core.formats.atomic import write_atomically
 from fiedler.widgets.scene_renderer import SceneRenderer
 
 #: MSAA samples of the 3D views: 0 by default, since with software OpenGL (Mesa llvmpipe)
@@ -21,8 +21,28 @@ BACKGROUND = "#f4f4f2"
 BACKGROUND_TOP = "#ffffff"
 
 
+def png_bytes(image: np.ndarray) -> bytes:
+    """PNG encoding of an (h, w, 3 or 4) uint8 image whose first row is the top one."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk, vtk_to_numpy
+    from vtkmodules.vtkCommonDataModel import vtkImageData
+    from vtkmodules.vtkIOImage import vtkPNGWriter
+
+    image = np.ascontiguousarray(image[::-1])  # VTK images start at the bottom row
+    height, width, channels = image.shape
+    data = vtkImageData()
+    data.SetDimensions(width, height, 1)
+    array = numpy_to_vtk(image.reshape(-1, channels), deep=True)
+    data.GetPointData().SetScalars(array)
+    writer = vtkPNGWriter()
+    writer.SetWriteToMemory(True)
+    writer.SetInputData(data)
+    writer.Write()
+    return vtk_to_numpy(writer.GetResult()).tobytes()
+
+
 def save_screenshot(plotter, path: str | os.PathLike) -> Path:
-    """Render ``plotter`` and write a PNG atomically (temp file + ``os.replace``).
+    """Render ``plotter`` and write a PNG through the one atomic writer
+    (:func:`fiedler.core.formats.atomic.write_atomically`: same permissions as every export).
 
     Raises
     ------
@@ -32,17 +52,11 @@ def save_screenshot(plotter, path: str | os.PathLike) -> Path:
     path = Path(path)
     plotter.render()
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    except OSError as error:
-        raise ExportError(path, f"cannot write here ({error.strerror or error})") from error
-    os.close(fd)
-    try:
-        plotter.screenshot(tmp)
-        os.replace(tmp, path)
+        image = plotter.screenshot(None, return_img=True)
+        data = png_bytes(np.asarray(image, dtype=np.uint8))
     except Exception as error:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise ExportError(path, f"cannot save the screenshot ({error})") from error
+        raise ExportError(path, f"cannot make the screenshot ({error})") from error
+    write_atomically(path, lambda stream: stream.write(data))
     return path
 
 
@@ -64,6 +78,9 @@ class MeshView(QtWidgets.QWidget):
         layout.setSpacing(2)
         self.title = QtWidgets.QLabel(title)
         self.title.setStyleSheet("font-weight: 600; padding: 2px 4px;")
+        # A long title must not make the view wider than the window allows (it is clipped).
+        self.title.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Preferred)
+        self.title.setMinimumWidth(40)
         layout.addWidget(self.title)
         self.plotter = QtInteractor(self, multi_samples=MULTI_SAMPLES)
         self.plotter.set_background(BACKGROUND, top=BACKGROUND_TOP)

@@ -31,6 +31,10 @@ class BuildProgress(QtWidgets.QWidget):
         self.text = QtWidgets.QLabel("No build running")
         self.text.setStyleSheet("color: #555;")
         self.text.setWordWrap(True)
+        # Always two lines high: a message that wraps does not push the panels below it around.
+        lines = self.text.fontMetrics().lineSpacing()
+        self.text.setFixedHeight(2 * lines + 4)
+        self.text.setAlignment(QtCore.Qt.AlignmentFlag.AlignLeft | QtCore.Qt.AlignmentFlag.AlignTop)
         layout.addWidget(self.bar, 0, 0)
         layout.addWidget(self.cancel, 0, 1)
         layout.addWidget(self.text, 1, 0, 1, 2)
@@ -62,10 +66,16 @@ class BuildProgress(QtWidgets.QWidget):
     def _tick(self) -> None:
         self.text.setText(f"{self._what}: {self._last} · {self.elapsed():.1f} s")
 
-    def finish(self, message: str) -> None:
+    def finish(self, message: str, done: bool = False) -> None:
+        """The build ended: the bar is full when it completed (``done``), empty otherwise."""
         self._timer.stop()
         self.cancel.setEnabled(False)
+        if done:
+            self.bar.setValue(self.bar.maximum())
+        else:
+            self.bar.reset()
         self.text.setText(message)
+        self.text.setToolTip(message)
 
     @property
     def running(self) -> bool:

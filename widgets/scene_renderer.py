@@ -12,6 +12,7 @@ import numpy as np
 import pyvista as pv
 from vtkmodules.vtkCommonCore import vtkLookupTable
 from vtkmodules.vtkRenderingAnnotation import vtkScalarBarActor
+from vtkmodules.vtkRenderingCore import vtkTextActor
 
 from fiedler.widgets.model.colors import PLAIN, colormap_table, map_values, side_colors
 
@@ -84,6 +85,7 @@ class SceneRenderer:
         self.picked_lines: pv.PolyData | None = None
         self.picked_actor = None
         self.dual_actor = None
+        self.note = ""
         self._rgb = None
         self._bar = vtkScalarBarActor()
         self._bar.SetNumberOfLabels(5)
@@ -102,6 +104,14 @@ class SceneRenderer:
             prop.SetFontSize(12)
         self._bar.VisibilityOff()
         self.plotter.add_actor(self._bar, reset_camera=False, name="scalar-bar", pickable=False, render=False)
+        # A line of text where the scalar bar would say nothing useful (no detail at the deepest level).
+        self._note = vtkTextActor()
+        self._note.GetTextProperty().SetFontSize(14)
+        self._note.GetTextProperty().SetColor(0.15, 0.15, 0.15)
+        self._note.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
+        self._note.SetPosition(0.02, 0.03)
+        self._note.VisibilityOff()
+        self.plotter.add_actor(self._note, reset_camera=False, name="note", pickable=False, render=False)
 
     # ------------------------------------------------------------------ set up
     def clear(self) -> None:
@@ -114,6 +124,8 @@ class SceneRenderer:
         self.surface = self.lines = self.new_lines = self.picked_lines = None
         self.surface_actor = self.lines_actor = self.new_lines_actor = self.picked_actor = self.dual_actor = None
         self._bar.VisibilityOff()
+        self.note = ""
+        self._note.VisibilityOff()
 
     def set_scene(self, scene, level: int | None = None, reset_camera: bool = True) -> None:
         """Make the actors of a new tree (GUI thread only)."""
@@ -233,12 +245,19 @@ class SceneRenderer:
         level = self.level
         mode = self.mode
         bar = None
+        note = ""
         if mode == "patches":
             rgb = scene.patch_rgb(level)
         elif mode == "details":
-            lo, hi = scene.detail_range(level)
-            rgb = map_values(scene.detail_values(level), lo, hi, "details")
-            bar = ("normal detail", "details", lo, hi)
+            values = scene.detail_values(level)
+            if np.isfinite(values).any():
+                lo, hi = scene.detail_range(level)
+                rgb = map_values(values, lo, hi, "details")
+                bar = ("normal detail", "details", lo, hi)
+            else:
+                rgb = None
+                note = (f"Level {level} is the deepest: its patches are not split, so they have no\n"
+                        "detail coefficient (grey). Go up a level to see the detail magnitudes.")
         elif mode == "fiedler":
             values = scene.fiedler_values(level)
             if values is None:  # until the worker's vector arrives: the sign sides of the next split
@@ -300,6 +319,9 @@ class SceneRenderer:
                 prop.EdgeVisibilityOn()
                 prop.SetLineWidth(1.0)
                 prop.LightingOn()
+        self.note = note
+        self._note.SetInput(note)
+        self._note.SetVisibility(bool(note))
         if bar is None:
             self._bar.VisibilityOff()
         else:

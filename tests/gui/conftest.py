@@ -123,6 +123,10 @@ def window(need_display, qtbot, settings, monkeypatch):
     qtbot.addWidget(win)
     win.show()
     qtbot.waitExposed(win)
+    # Xvfb has no window manager: activate the window, as a click on it would, so that key
+    # presses and menu shortcuts reach it the way they reach a user's window.
+    win.activateWindow()
+    qtbot.waitActive(win)
     yield win
     win.close()
 

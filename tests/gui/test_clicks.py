@@ -52,3 +52,58 @@ def test_drag_does_not_pick(qtbot, built):
     qtbot.mouseMove(widget, centre + QtCore.QPoint(40, 25))
     qtbot.mouseRelease(widget, QtCore.Qt.MouseButton.LeftButton, pos=centre + QtCore.QPoint(40, 25))
     assert picked == [] and built.patch_info.info is None
+
+
+def _helper_pids() -> list[int]:
+    """Pids of this process's build helpers (``python -m fiedler.core.tree.worker``), from /proc."""
+    import os
+
+    pids = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as stat:
+                ppid = int(stat.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{entry}/cmdline", "rb") as cmd:
+                argv = cmd.read().split(b"\0")
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == os.getpid() and b"fiedler.core.tree.worker" in argv:
+            pids.append(int(entry))
+    return pids
+
+
+def _alive(pid: int) -> bool:
+    import os
+
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_cancel_kills_the_helper_and_clears_the_progress(qtbot, window):
+    from qtpy import QtCore
+
+    from fiedler.core.mesh.shapes import ellipsoid
+
+    vertices, faces = ellipsoid(1.0, 0.7, 0.5, 5)  # 20K triangles: the build starts its helper
+    window.levels_spin.setValue(12)
+    with qtbot.waitSignal(window.sceneChanged, timeout=60000):
+        window.set_mesh(vertices, faces, "ellipsoid")
+    qtbot.waitUntil(lambda: _helper_pids() != [], timeout=30000)
+    pids = _helper_pids()
+    assert window.sides["original"].building and window.progress.cancel.isEnabled()
+    assert "(building 12)" in window.slider.label.text()
+    with qtbot.waitSignal(window.buildFinished, timeout=60000) as blocker:
+        qtbot.mouseClick(window.progress.cancel, QtCore.Qt.MouseButton.LeftButton)
+    assert blocker.args == ["original", "cancelled"]
+    qtbot.waitUntil(lambda: not window.busy(), timeout=30000)
+    qtbot.waitUntil(lambda: not any(_alive(pid) for pid in pids), timeout=3000)
+    # Nothing still says a build is running.
+    assert "building" not in window.slider.label.text()
+    assert window.progress.bar.value() in (window.progress.bar.minimum() - 1, 0)
+    assert "cancelled" in window.progress.text.text()
+    assert not window.progress.cancel.isEnabled()

@@ -248,3 +248,17 @@ def test_matched_scenes_colour_like_the_comparison_and_find_partners(comp, trees
     assert scene_b.labels(level)[back] == label_b
     with pytest.raises(ValueError):
         C.MatchedScene(scene_a, comp, "c")
+
+
+def test_a_matched_scene_shows_b_where_the_alignment_puts_it(comp, trees):
+    from fiedler.widgets.model.scene import LevelScene
+
+    scene_b = LevelScene(trees[1])
+    matrix = np.diag([2.0, 2.0, 2.0, 1.0])
+    matrix[:3, 3] = [1.0, 0.0, -1.0]
+    shown = C.MatchedScene(scene_b, comp, "b", transform=matrix)
+    np.testing.assert_allclose(shown.vertices, 2.0 * np.asarray(scene_b.vertices) + [1.0, 0.0, -1.0])
+    np.testing.assert_allclose(shown.tree.vertices, shown.vertices)
+    np.testing.assert_array_equal(shown.tree.labels, scene_b.tree.labels)
+    assert shown.patch_info(0, 2) == scene_b.patch_info(0, 2)
+    assert C.MatchedScene(scene_b, comp, "b", transform=np.eye(4)).vertices is scene_b.vertices

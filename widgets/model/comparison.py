@@ -532,16 +532,29 @@ class MatchedScene:
     Everything is the wrapped scene's (geometry, nodal lines, other colour modes, numbers)
     except :meth:`patch_rgb`, which gives :meth:`Comparison.face_rgb_a` or
     :meth:`Comparison.face_rgb_b`, and :attr:`colors` (the dual mesh's patch colours), which
-    follows the level last drawn. Renderers draw it like any scene; no copy is made.
+    follows the level last drawn. Renderers draw it like any scene. With a ``transform``
+    (a :attr:`ViewAlignment.matrix`) its points, and so everything drawn from it, are moved
+    for viewing.
     """
 
-    def __init__(self, scene, comparison: Comparison, side: str) -> None:
+    def __init__(self, scene, comparison: Comparison, side: str, transform: np.ndarray | None = None) -> None:
         if side not in ("a", "b"):
             raise ValueError(f"side must be 'a' or 'b', not {side!r}")
         self.base = scene
         self.comparison = comparison
         self.side = side
         self._level = 0
+        self.transform = None
+        if transform is not None and not np.array_equal(transform, np.eye(4)):
+            # Shown where the alignment puts it: the tree's points moved (dual meshes computed
+            # from ``tree`` follow); labels, areas and eigenvalues are the tree's own.
+            self.transform = np.asarray(transform, dtype=np.float64)
+            self.tree = replace(scene.tree, vertices=apply_transform(self.transform, scene.tree.vertices))
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """(nv, 3) float64: the refined mesh's vertices, where they are shown."""
+        return self.tree.vertices
 
     def __getattr__(self, name):
         return getattr(self.base, name)

@@ -13,14 +13,17 @@ Two solvers share the work, chosen per block size:
 - large blocks are solved together by inverse subspace iteration: one sparse LU
   factorisation of ``L + delta M`` for all of them, a block of start vectors
   made of the centred coordinate functions (a good guess for the first
-  eigenfunctions of a surface patch) and a seeded random one, rows ordered by a
-  geometric nested dissection (:mod:`fiedler.core.tree.ordering`), the constant
+  eigenfunctions of a surface patch) and a seeded random one, the constant
   removed M-orthogonally, and a Rayleigh-Ritz step per block, all vectorised
-  over blocks.
+  over blocks. The fill-reducing ordering is chosen per block size, by
+  measurement (:mod:`fiedler.core.tree.ordering`): blocks of at least
+  ``METIS_MIN_ROWS`` rows are factored together in METIS's nested-dissection
+  order, the others together in SuperLU's ``MMD_AT_PLUS_A`` order.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,7 +31,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 
-from fiedler.core.tree.ordering import nested_dissection
+from fiedler.core.tree.ordering import metis_order, nested_dissection
 
 #: Largest block solved densely; larger ones go to the sparse iteration.
 DENSE_MAX = 192
@@ -37,6 +40,13 @@ _DENSE_SIZES = (4, 6, 8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48, 56, 64, 80, 96,
 #: ``dsyevr`` asked for the two smallest pairs only, block by block.
 _BATCH_MAX = 16
 _SUBSPACE = 4
+#: Blocks with at least this many rows are ordered by METIS, the others by SuperLU's
+#: minimum degree (whose own cost grows too fast above it: benchmarks/RESULTS.md).
+METIS_MIN_ROWS = 60000
+#: ``"auto"`` (the above) or ``"geometric"`` (the earlier nested dissection, kept to compare;
+#: ``FIEDLER_ORDERING=geometric`` in the environment selects it in the helper process too).
+SPARSE_ORDERING = os.environ.get("FIEDLER_ORDERING", "auto")
+_LU_OPTIONS = {"diag_pivot_thresh": 0.0, "options": {"SymmetricMode": True}}
 
 
 @dataclass(frozen=True)
@@ -153,21 +163,28 @@ def _solve_dense(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray, 
     bucket = np.searchsorted(bucket_sizes, sizes[blocks])
     scale = 1.0 / np.sqrt(mass)
     entry_block = block_of_row[r]
+    # The edges of every bucket, in their own order, from one stable (radix) sort.
+    bucket_of_block = np.full(len(sizes), -1, dtype=np.int8)
+    bucket_of_block[blocks] = bucket
+    entry_bucket = bucket_of_block[entry_block]
+    by_bucket = np.argsort(entry_bucket, kind="stable")
+    edge_ptr = np.searchsorted(entry_bucket[by_bucket], np.arange(len(bucket_sizes) + 1))
+    slot_of_block = np.full(len(sizes), -1, dtype=np.int64)
     for bi in np.unique(bucket):
         s = int(bucket_sizes[bi])
         members = blocks[bucket == bi]
-        slot_of_block = np.full(len(sizes), -1, dtype=np.int64)
         slot_of_block[members] = np.arange(len(members))
-        slot = slot_of_block[entry_block]
-        keep = slot >= 0
-        base = ptr[entry_block[keep]]
-        lr = r[keep] - base
-        lc = c[keep] - base
-        sk = slot[keep] * (s * s)
-        ww = w[keep]
-        off = -ww * scale[r[keep]] * scale[c[keep]]
+        e = by_bucket[edge_ptr[bi]:edge_ptr[bi + 1]]
+        re, ce, eb = r[e], c[e], entry_block[e]
+        base = ptr[eb]
+        lr = re - base
+        lc = ce - base
+        sk = slot_of_block[eb] * (s * s)
+        ww = w[e]
+        sr, sc = scale[re], scale[ce]
+        off = -ww * sr * sc
         flat = np.concatenate([sk + lr * s + lc, sk + lc * s + lr, sk + lr * (s + 1), sk + lc * (s + 1)])
-        val = np.concatenate([off, off, ww * scale[r[keep]] ** 2, ww * scale[c[keep]] ** 2])
+        val = np.concatenate([off, off, ww * sr ** 2, ww * sc ** 2])
         A = np.bincount(flat, weights=val, minlength=len(members) * s * s).reshape(len(members), s, s)
         rows = ptr[members][:, None] + np.arange(s)[None, :]
         pad = np.arange(s)[None, :] >= sizes[members][:, None]
@@ -201,7 +218,11 @@ def _solve_sparse(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray,
     nb = len(blocks)
     blk = np.repeat(np.arange(nb), sizes[blocks])
     n = len(rows)
-    perm = nested_dissection(compact[r], compact[c], points[rows], blk)
+    if SPARSE_ORDERING == "geometric":
+        perm = nested_dissection(compact[r], compact[c], points[rows], blk)
+        groups = [(0, n, "NATURAL")]
+    else:
+        perm, groups = _order(compact[r], compact[c], blk, sizes[blocks], n)
     rows, blk = rows[perm], blk[perm]
     compact[rows] = np.arange(n)
     rr, cc = compact[r], compact[c]
@@ -214,7 +235,7 @@ def _solve_sparse(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray,
     # A tiny positive shift makes the matrix definite without moving the spectrum much.
     delta = 1e-8 * np.bincount(blk, weights=diag, minlength=nb) / block_area
     K = (A + sp.diags(delta[blk] * m)).tocsc()
-    lu = spla.splu(K, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+    lu = _GroupedLU(K, groups)
 
     rng = np.random.default_rng(seed)
     p = points[rows]
@@ -233,6 +254,43 @@ def _solve_sparse(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray,
     eigenvalues[blocks] = theta
     vectors[rows] = X[:, 0]
     return it
+
+
+def _order(r: np.ndarray, c: np.ndarray, blk: np.ndarray, block_sizes: np.ndarray, n: int
+           ) -> tuple[np.ndarray, list[tuple[int, int, str]]]:
+    """Rows of the blocks of at least ``METIS_MIN_ROWS`` first, in METIS order, then the others.
+
+    Returns the permutation and the row ranges to factor on their own, each with
+    SuperLU's ``permc_spec`` for it.
+    """
+    huge = (block_sizes >= METIS_MIN_ROWS)[blk]
+    if not huge.any():
+        return np.arange(n), [(0, n, "MMD_AT_PLUS_A")]
+    hrows = np.flatnonzero(huge)
+    local = np.full(n, -1, dtype=np.int64)
+    local[hrows] = np.arange(len(hrows))
+    e = huge[r]
+    perm = np.concatenate([hrows[metis_order(local[r[e]], local[c[e]], len(hrows))], np.flatnonzero(~huge)])
+    nh = len(hrows)
+    groups = [(0, nh, "NATURAL")] + ([(nh, n, "MMD_AT_PLUS_A")] if nh < n else [])
+    return perm, groups
+
+
+class _GroupedLU:
+    """Sparse LU factors of independent diagonal ranges of one matrix, each in its own ordering."""
+
+    def __init__(self, K: sp.csc_matrix, groups: list[tuple[int, int, str]]) -> None:
+        n = K.shape[0]
+        self.parts = [(a, b, spla.splu(K if (a, b) == (0, n) else K[a:b, a:b].tocsc(), permc_spec=spec,
+                                       **_LU_OPTIONS)) for a, b, spec in groups]
+
+    def solve(self, X: np.ndarray) -> np.ndarray:
+        if len(self.parts) == 1:
+            return self.parts[0][2].solve(X)
+        out = np.empty_like(X)
+        for a, b, lu in self.parts:
+            out[a:b] = lu.solve(np.ascontiguousarray(X[a:b]))
+        return out
 
 
 def _block_mean(X: np.ndarray, m: np.ndarray, S: sp.csr_matrix) -> np.ndarray:

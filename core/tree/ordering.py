@@ -1,11 +1,17 @@
 """Fill-reducing orderings for the sparse factorisations of the tree build.
 
-SuperLU's own minimum-degree ordering is slow to compute on large surface meshes
-and leaves much fill. A geometric nested dissection is quick and near optimal for
-meshes: every part is cut at the median of its longest spread axis, the vertices
-of one side that touch the other form the separator, and separators are numbered
-after the two halves they separate (post order). All blocks of a level are
-dissected together, one vectorised pass per depth.
+Measured on the matrices of every level of rocker-arm, armadillo and igea
+(``benchmarks/RESULTS.md``, "Fill-reducing ordering"): SuperLU's own
+``MMD_AT_PLUS_A`` with ``SymmetricMode`` leaves about half the fill of the
+geometric nested dissection below and is the fastest in all (ordering, factor
+and solves) for blocks up to some 60K rows; above that its ordering time grows
+much faster than the factor, and METIS's nested dissection (``pymetis``) wins
+(igea's root, 134K rows: 1.8 s against 2.4 s geometric and 6.2 s MMD). The
+geometric nested dissection is kept as a reference (and where ``pymetis`` is
+missing): every part is cut at the median of its longest spread axis, the
+vertices of one side that touch the other form the separator, and separators are
+numbered after the two halves they separate (post order). All blocks of a level
+are dissected together, one vectorised pass per depth.
 """
 
 from __future__ import annotations
@@ -90,3 +96,29 @@ def nested_dissection(rows: np.ndarray, cols: np.ndarray, points: np.ndarray, bl
     # Post order: a node's rows come after all of its descendants.
     right_leaf = ((node + 1) << (max_depth - depth)) - 1
     return np.lexsort((np.arange(n), -depth, right_leaf, block)).astype(np.int64)
+
+
+def metis_order(rows: np.ndarray, cols: np.ndarray, n: int) -> np.ndarray:
+    """METIS nested dissection (``pymetis``) of the graph of ``n`` rows joined by the edges.
+
+    Parameters
+    ----------
+    rows, cols : (e,) int64
+        The two ends of every edge (repeats and self loops are ignored).
+    n : int
+        Number of rows.
+
+    Returns
+    -------
+    (n,) int64
+        ``perm`` such that ``A[perm][:, perm]`` is the reordered matrix.
+    """
+    import pymetis
+    import scipy.sparse as sp
+
+    keep = rows != cols
+    r, c = rows[keep], cols[keep]
+    G = sp.csr_matrix((np.ones(2 * len(r), dtype=np.int8), (np.r_[r, c], np.r_[c, r])), shape=(n, n))
+    G.sum_duplicates()
+    perm, _ = pymetis.nested_dissection(pymetis.CSRAdjacency(G.indptr.astype(np.int32), G.indices.astype(np.int32)))
+    return np.asarray(perm, dtype=np.int64)

@@ -81,7 +81,7 @@ def run_adaptive(args: argparse.Namespace) -> int:
     check_outputs([args.output], [args.input], {args.output: MESH_SUFFIXES})
     import numpy as np
 
-    from fiedler.core.analysis.adaptive import adaptive_mesh
+    from fiedler.app.export import manifold_adaptive_mesh
     from fiedler.core.mesh.quality import mesh_quality
 
     # Twice as many leaves as target vertices leaves room to adapt.
@@ -95,8 +95,9 @@ def run_adaptive(args: argparse.Namespace) -> int:
         raise FiedlerError(f"{args.input}: the tree has only {leaves} leaf patches, fewer than the {args.vertices} "
                            "vertices asked for; build it with more levels")
     with step(f"meshing to {args.vertices} vertices", args.input):
-        dual = adaptive_mesh(tree, args.vertices, by=args.by, balance=not args.no_balance,
-                             min_level=args.min_level)
+        # repaired like `remesh`, or a one-line error giving the non-manifold edges: never written silently
+        dual, repair_note = manifold_adaptive_mesh(tree, args.vertices, by=args.by, balance=not args.no_balance,
+                                                   min_level=args.min_level)
     result = dual.details
     save_mesh_output(args.output, dual.vertices, dual.faces, {"patch": dual.patch_ids.astype(np.int32)})
     q = mesh_quality(dual.vertices, dual.faces)
@@ -106,13 +107,14 @@ def run_adaptive(args: argparse.Namespace) -> int:
         "faces": int(dual.faces.shape[0]),
         "patches_per_level": {int(j): int(n) for j, n in enumerate(np.bincount(result.levels())) if n},
         "deferred_merges": result.n_deferred, "unbalanced_merges": result.n_relaxed,
-        "quality": _quality_brief(q), "closed_ball": dual.report.as_dict(),
+        "quality": _quality_brief(q), "closed_ball": dual.report.as_dict(), "closed_ball_repair": repair_note,
     }
     if args.json:
         print_json(summary)
     else:
         print(f"{args.output}: {summary['vertices']} vertices (target {args.vertices}), {summary['faces']} triangles, "
-              f"radius ratio mean {q['rr_mean']:.3f}, {q['rr_good_pct']:.1f} % >= 0.5")
+              f"radius ratio mean {q['rr_mean']:.3f}, {q['rr_good_pct']:.1f} % >= 0.5"
+              f"{'; ' + repair_note if repair_note else ''}")
     return 0
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fiedler.core.errors import ExportError
+from fiedler.core.errors import ExportError, FiedlerError
 from fiedler.core.formats import loading as mesh_io
 from fiedler.core.formats.atomic import write_atomically as core_write_atomically
 from fiedler.core.tree import treefile
@@ -30,6 +30,63 @@ def write_atomically(path: str | os.PathLike, data: bytes) -> Path:
     path = Path(path)
     core_write_atomically(path, lambda stream: stream.write(data))
     return path
+
+
+def manifold_adaptive_mesh(tree, n_vertices: int, by: str = "feature", balance: bool = True,
+                           min_level: int = 0, max_rounds: int = 8):
+    """:func:`fiedler.core.analysis.adaptive.adaptive_mesh`, repaired the way ``fiedler remesh``
+    repairs a level, and refused rather than returned non-manifold.
+
+    The adaptive antichain's closed-ball violations (the cause of its non-manifold edges) are
+    removed by :func:`fiedler.core.dual.repair.repair_antichain` (violating patches replaced by
+    their children or merged into their parents, cheapest first). Shared by the viewer's
+    preview and export and by ``fiedler adaptive``.
+
+    Returns
+    -------
+    (MeshResult, str)
+        The mesh (``details`` is the :class:`~fiedler.core.analysis.adaptive.AdaptiveResult` of
+        the repaired antichain) and a one-line note of the repair ("" when none was needed).
+
+    Raises
+    ------
+    FiedlerError
+        When the mesh still has non-manifold edges (or is otherwise not a manifold): one line
+        giving the count.
+    """
+    from dataclasses import replace
+
+    from fiedler.core.analysis.adaptive import adaptive_mesh
+    from fiedler.core.dual.extraction import antichain_mesh, antichain_topology
+    from fiedler.core.dual.repair import repair_antichain
+    from fiedler.core.dual.result import MeshResult
+    from fiedler.core.mesh.quality import mesh_quality
+
+    mesh = adaptive_mesh(tree, int(n_vertices), by=by, balance=balance, min_level=min_level)
+    note = ""
+    if not mesh.report.ok:
+        details = mesh.details
+        before = int(mesh.vertices.shape[0])
+        violations = int(mesh.report.violations)
+        topology = antichain_topology(tree, details.face_patch, True)
+        outcome = repair_antichain(tree, details.face_patch, topology, max_rounds=max_rounds)
+        if outcome.topology.report.ok:
+            fixed = antichain_mesh(tree, outcome.face_patch)
+            fp = np.asarray(outcome.face_patch, dtype=np.int64)
+            details = replace(details, face_patch=fp, patches=np.unique(fp))
+            mesh = MeshResult.from_dual(fixed, kind="adaptive", target=int(n_vertices), details=details)
+            note = (f"repaired: {violations} closed-ball violations removed by refining or merging the patches "
+                    f"involved ({before} -> {mesh.vertices.shape[0]} vertices)")
+    quality = mesh_quality(mesh.vertices, mesh.faces)
+    if not quality["manifold"]:
+        problems = [f"{quality['nonmanifold_edges']} non-manifold edges"]
+        for key, what in (("duplicate_faces", "duplicate triangles"), ("degenerate_faces", "degenerate triangles")):
+            if quality.get(key):
+                problems.append(f"{quality[key]} {what}")
+        raise FiedlerError(f"the adaptive mesh of {int(n_vertices)} vertices is not a manifold "
+                           f"({', '.join(problems)}) even after repairing its closed-ball violations; "
+                           "not written (try another vertex count)")
+    return mesh, note
 
 
 def _suffix(path: str | os.PathLike, allowed: tuple[str, ...], what: str) -> str:

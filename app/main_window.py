@@ -318,6 +318,13 @@ class MainWindow(QtWidgets.QMainWindow):
         column.addWidget(QtWidgets.QLabel("<b>Dual triangle quality</b> (radius ratio)"))
         self.histogram = Histogram()
         column.addWidget(self.histogram)
+        self.dual_note = QtWidgets.QLabel()
+        self.dual_note.setWordWrap(True)
+        self.dual_note.setStyleSheet("color: #444;")
+        self.dual_note.setToolTip("The dual mesh shown is the one `fiedler remesh` writes: where the patches of a "
+                                  "level break the closed-ball property, they are merged into their parents (or "
+                                  "replaced by their children) so the mesh stays a manifold with the input's genus.")
+        column.addWidget(self.dual_note)
         column.addWidget(QtWidgets.QLabel("<b>Picked patch</b>"))
         self.patch_info = PatchInfo()
         column.addWidget(self.patch_info)
@@ -844,6 +851,16 @@ class MainWindow(QtWidgets.QMainWindow):
         if not sides:
             self.stats.set_stats(0, None)
         self.histogram.set_series(series)
+        notes = []
+        for key in ("original", "noisy"):
+            side = self.sides[key]
+            if side.scene is None or (key == "noisy" and not self._comparing):
+                continue
+            shown = side.adaptive.mesh if side.adaptive is not None else self.current_dual(key)
+            if shown is not None and shown.note:
+                notes.append(("Noisy: " if key == "noisy" else "") + shown.note)
+        self.dual_note.setText("\n".join(notes))
+        self.dual_note.setVisible(bool(notes))
 
     def _face_picked(self, key: str, face: int) -> None:
         side = self.sides[key]

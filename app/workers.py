@@ -9,12 +9,12 @@ Generators (:func:`build_job`) yield between steps, which is where a Cancel is h
 from __future__ import annotations
 
 from collections.abc import Callable, Generator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from fiedler.core.analysis import adaptive, noise
+from fiedler.core.analysis import noise
 from fiedler.core.formats import loading as mesh_io
 from fiedler.core.tree import builder, treefile
 from fiedler.widgets.model.scene import DualResult, LevelScene, compute_dual, dual_result
@@ -136,8 +136,11 @@ class AdaptiveOutput:
 
 def adaptive_job(scene: LevelScene, n_vertices: int, by: str) -> AdaptiveOutput:
     """Feature- or quadric-driven adaptive mesh (:func:`fiedler.core.analysis.adaptive.adaptive_mesh`)."""
-    mesh = adaptive.adaptive_mesh(scene.tree, int(n_vertices), by=by)
-    return AdaptiveOutput(dual_result(mesh, level=-1), np.asarray(mesh.details.face_patch), by, int(n_vertices))
+    from fiedler.app.export import manifold_adaptive_mesh
+
+    mesh, note = manifold_adaptive_mesh(scene.tree, int(n_vertices), by=by)  # never a non-manifold mesh
+    shown = replace(dual_result(mesh, level=-1), note=note)
+    return AdaptiveOutput(shown, np.asarray(mesh.details.face_patch), by, int(n_vertices))
 
 
 def export_job(func: Callable, *args) -> str:

@@ -72,6 +72,11 @@ class DualResult:
         Radius ratio of each dual triangle.
     violations : int
         Number of closed-ball violations reported by the dual construction.
+    note : str
+        What the mesh is, in one line: whether (and why) patches were merged or refined to
+        keep the closed-ball property, and whether the clean-up ran ("" for a plain level).
+    cleaned : bool
+        Whether the light clean-up (flips, smoothing) of ``fiedler remesh`` at alpha 0 ran.
     """
 
     level: int
@@ -81,6 +86,8 @@ class DualResult:
     patch_ids: np.ndarray
     quality: np.ndarray
     violations: int = 0
+    note: str = ""
+    cleaned: bool = False
 
     def summary(self) -> dict:
         """Counts and radius-ratio statistics for the statistics panel."""
@@ -95,15 +102,38 @@ class DualResult:
 
 
 def compute_dual(tree: FiedlerTree, level: int, alpha: float = 0.0) -> DualResult:
-    """The dual mesh of ``tree`` at ``level`` (worker-safe: numpy only).
+    """The dual mesh of ``tree`` at ``level`` (worker-safe: numpy only): exactly the mesh
+    ``fiedler remesh --level LEVEL --alpha ALPHA`` writes.
 
     ``alpha`` moves each dual vertex from the patch's centre of mass (0) towards its
-    quadric-error vertex (1).
+    quadric-error vertex (1). Like ``remesh``: closed-ball violations are repaired by
+    merging (or refining) the patches involved, and at alpha 0 the clean-up runs (on a mesh
+    without violations).
     """
-    # The same mesh `fiedler remesh` writes (sporadic closed-ball violations repaired by
-    # merging), without its clean-up, which costs several times the extraction.
-    mesh = dual.uniform_mesh(tree, int(level), clean=False, alpha=float(alpha))
+    alpha = float(alpha)
+    mesh = dual.uniform_mesh(tree, int(level), repair=True, clean=remesh_cleans(alpha), alpha=alpha)
     return dual_result(mesh, level, alpha)
+
+
+def remesh_cleans(alpha: float) -> bool:
+    """Whether ``fiedler remesh`` cleans the mesh by default at this ``alpha`` (only at 0)."""
+    return float(alpha) == 0.0
+
+
+def dual_note(mesh) -> str:
+    """One line on what a uniform mesh is: repaired (merged or refined patches, and why), cleaned."""
+    details = getattr(mesh, "details", None)
+    parts = []
+    summary = details.summary() if hasattr(details, "summary") else ""
+    if summary:
+        parts.append(f"Level {details.level}: {details.level_patches} patches, "
+                     f"{details.level_report.violations} closed-ball violations; {summary}")
+    elif getattr(mesh, "report", None) is not None and not mesh.report.ok:
+        parts.append(f"{mesh.report.violations} closed-ball violations: the dual is not a manifold")
+    stats = getattr(details, "clean_stats", None)
+    if stats:
+        parts.append(f"cleaned: {stats.get('flips', 0)} flips, {stats.get('moved', 0)} vertices smoothed")
+    return "; ".join(parts)
 
 
 def dual_result(mesh, level: int, alpha: float = 0.0) -> DualResult:
@@ -115,6 +145,8 @@ def dual_result(mesh, level: int, alpha: float = 0.0) -> DualResult:
         patch_ids=np.asarray(mesh.patch_ids, dtype=np.int64),
         quality=radius_ratio(vertices, faces) if faces.size else np.zeros(0),
         violations=int(mesh.report.violations),
+        note=dual_note(mesh),
+        cleaned=bool(getattr(getattr(mesh, "details", None), "clean_stats", None)),
     )
 
 

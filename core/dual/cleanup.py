@@ -60,7 +60,8 @@ class CleanOptions:
 
 
 def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 50,
-                     min_gain: float = 1e-6, vertex_normals: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+                     min_gain: float = 1e-6, vertex_normals: np.ndarray | None = None,
+                     valence: bool = False, valence_floor: float = 0.3) -> tuple[np.ndarray, int]:
     """Quality-improving edge flips that keep the vertices and the topology.
 
     An interior edge ``ab`` with triangles ``abc`` and ``bad`` is flipped to ``cd`` when the
@@ -82,6 +83,13 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
     vertex_normals : (n, 3) float64, optional
         Reference normals (e.g. each patch's area-weighted normal): a new triangle must
         face the way the sum of its corners' normals does.
+    valence : bool
+        Flip to bring the valences of the four vertices closer to 6 (4 on the boundary)
+        instead: an edge is flipped when the sum of squared deviations drops and both new
+        triangles keep a radius ratio above ``min(valence_floor, the old smaller one)``
+        (the same geometric guards apply). The smallest radius ratio may then drop, down to
+        that floor.
+    valence_floor : float
 
     Returns
     -------
@@ -124,8 +132,18 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
         old_dihedral = np.einsum("ij,ij->i", na, nb)
         new_dihedral = np.einsum("ij,ij->i", n1, n2)
+        if valence:
+            opt = np.where(he.on_boundary, 4, 6)
+            dev = (degree - opt).astype(np.float64)
+            before = dev[a] ** 2 + dev[b] ** 2 + dev[c] ** 2 + dev[d] ** 2
+            after = (dev[a] - 1) ** 2 + (dev[b] - 1) ** 2 + (dev[c] + 1) ** 2 + (dev[d] + 1) ** 2
+            improves = (after < before) & (new_rr > np.minimum(old_rr, valence_floor))
+            score = (before - after) + 1e-3 * (new_rr - old_rr)
+        else:
+            improves = new_rr > old_rr + min_gain
+            score = new_rr - old_rr
         ok = ((c != d) & ~exists & (degree[a] > 3) & (degree[b] > 3)
-              & (new_rr > old_rr + min_gain)
+              & improves
               & (np.einsum("ij,ij->i", n1, mean) > 0.5) & (np.einsum("ij,ij->i", n2, mean) > 0.5)
               & (new_dihedral >= np.minimum(old_dihedral, 0.8)))
         if vertex_normals is not None:
@@ -133,7 +151,7 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         cand = np.flatnonzero(ok)
         if cand.size == 0:
             break
-        gain = new_rr[cand] - old_rr[cand]
+        gain = score[cand]
         # the best candidate of each of its four vertices (ties: lowest edge) is flipped
         quad = np.stack([a[cand], b[cand], c[cand], d[cand]], axis=1)
         focus = np.zeros(nv, dtype=bool)
@@ -323,7 +341,8 @@ def _patch_face_runs(tree: FiedlerTree, patch_ids: np.ndarray) -> tuple[np.ndarr
 
 
 def repair_worst(tree: FiedlerTree, patch_ids: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
-                 below: float = 0.5, rounds: int = 8) -> tuple[np.ndarray, int]:
+                 below: float = 0.5, rounds: int = 8, neighbours: bool = False,
+                 max_points: int = 0) -> tuple[np.ndarray, int]:
     """Move the vertices of bad triangles to the best point of their own patch.
 
     For every vertex of a triangle with radius ratio below ``below``, the centroids of its
@@ -331,7 +350,10 @@ def repair_worst(tree: FiedlerTree, patch_ids: np.ndarray, vertices: np.ndarray,
     most raises the smallest radius ratio of the vertex's triangles is taken if it raises
     it, lowers no triangle below ``min(its old radius ratio, below)`` and turns none by more
     than 60 degrees. Each round moves vertices that share no triangle (the best gain of
-    their neighbourhood), so the smallest radius ratio never decreases.
+    their neighbourhood), so the smallest radius ratio never decreases. With
+    ``neighbours`` the points of the patches of the vertex's neighbours are tried too
+    (for meshes whose vertices left their own patches, e.g. :func:`~fiedler.core.dual.surface.relax_dual`'s);
+    ``max_points`` > 0 tries at most that many points of each patch, spread over its triangles.
 
     Returns
     -------
@@ -360,11 +382,21 @@ def repair_worst(tree: FiedlerTree, patch_ids: np.ndarray, vertices: np.ndarray,
         if worst.size == 0:
             break
         cand_v = unique_ints(f[worst].ravel())
-        # (vertex, candidate point) pairs
-        n_c = run_count[cand_v]
-        pair_v = np.repeat(cand_v, n_c)
+        # (vertex, patch) pairs, then (vertex, candidate point) pairs
+        src_v, src_p = cand_v, cand_v
+        if neighbours:
+            e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+            e = np.concatenate([e, e[:, ::-1], np.stack([cand_v, cand_v], axis=1)])
+            e = e[np.isin(e[:, 0], cand_v)]
+            keys = unique_ints(directed_keys(e[:, 0], e[:, 1], p))
+            src_v, src_p = keys // p, keys % p
+        full = run_count[src_p]
+        n_c = np.minimum(full, max_points) if max_points else full
+        pair_v = np.repeat(src_v, n_c)
         pair_first = np.concatenate([[0], np.cumsum(n_c)[:-1]])
-        pair_face = order[np.repeat(run_start[cand_v] - pair_first, n_c) + np.arange(pair_v.size)]
+        rank = np.arange(pair_v.size) - np.repeat(pair_first, n_c)  # 0 .. n_c - 1 within each pair
+        spread = (rank * np.repeat(full, n_c)) // np.maximum(np.repeat(n_c, n_c), 1)  # evenly over the run
+        pair_face = order[np.repeat(run_start[src_p], n_c) + spread]
         pair_pos = tv[tf[pair_face]].mean(axis=1)
         # (pair, incident triangle) rows
         deg = inc_ptr[pair_v + 1] - inc_ptr[pair_v]

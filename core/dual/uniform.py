@@ -20,9 +20,10 @@ from fiedler.core.dual.complex import ClosedBallReport
 from fiedler.core.dual.extraction import level_topology, tree_mesh
 from fiedler.core.dual.repair import balance_antichain, coarsest_merged_ancestor, repair_antichain  # noqa: F401
 from fiedler.core.dual.result import MeshResult
+from fiedler.core.dual.surface import relax_dual
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
-__all__ = ["UniformRepair", "coarsest_merged_ancestor", "within_tolerance", "uniform_mesh"]
+__all__ = ["UniformRepair", "coarsest_merged_ancestor", "within_tolerance", "finish_uniform", "uniform_mesh"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,8 +181,35 @@ def _repaired_antichain(tree: FiedlerTree, level: int, plain, target: int, max_r
     return fp, topo, rounds, choices, source, balanced
 
 
+def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
+    """The clean-up of a uniform mesh: :func:`~fiedler.core.dual.cleanup.clean_dual`, then :func:`~fiedler.core.dual.surface.relax_dual`.
+
+    Parameters
+    ----------
+    tree : FiedlerTree
+    mesh : DualMesh or MeshResult
+        Without closed-ball violations (else returned unchanged).
+    relax : bool
+        Run the relaxation on the input surface after the in-patch clean-up.
+
+    Returns
+    -------
+    mesh : DualMesh
+    stats : dict
+        The clean-up's counts, plus the relaxation's prefixed ``relax_`` and its
+        ``distance_mean`` / ``distance_max`` to the input (bounding-box diagonals).
+    """
+    out, stats = clean_dual(tree, mesh)
+    if relax and out.report.ok and out.faces.shape[0]:
+        out, more = relax_dual(tree, out)
+        stats = dict(stats)
+        for key, value in more.items():
+            stats[key if key.startswith("distance") else f"relax_{key}"] = value
+    return out, stats
+
+
 def uniform_mesh(tree: FiedlerTree, level: int, repair: bool = True, clean: bool = True, alpha: float = 0.0,
-                 max_rounds: int = 8) -> MeshResult:
+                 max_rounds: int = 8, relax: bool = True) -> MeshResult:
     """Dual mesh of a level, with its closed-ball violations repaired at (nearly) the level's size.
 
     The plain level mesh (:func:`~fiedler.core.dual.extraction.level_mesh`) is kept when the
@@ -201,11 +229,16 @@ def uniform_mesh(tree: FiedlerTree, level: int, repair: bool = True, clean: bool
     repair : bool
         False gives the plain level mesh, violations and all.
     clean : bool
-        Apply :func:`~fiedler.core.dual.cleanup.clean_dual` to a mesh without violations.
+        Clean a mesh without violations (:func:`finish_uniform`: the in-patch clean-up,
+        then, with ``relax``, the relaxation on the input surface).
     alpha : float
         Dual vertex positions, 0 (centroids) .. 1 (quadric points).
     max_rounds : int
         Repair rounds tried.
+    relax : bool
+        With ``clean``: relax the mesh on the input surface
+        (:func:`~fiedler.core.dual.surface.relax_dual`: flips and tangential smoothing, no
+        longer restricted to the patches), for radius ratios of about 0.95.
 
     Returns
     -------
@@ -229,6 +262,6 @@ def uniform_mesh(tree: FiedlerTree, level: int, repair: bool = True, clean: bool
             result.update(failed=True)
     stats = None
     if clean and mesh.report.ok:
-        mesh, stats = clean_dual(tree, mesh)
+        mesh, stats = finish_uniform(tree, mesh, relax)
     return MeshResult.from_dual(mesh, kind="uniform", target=2 ** level,
                                 details=UniformRepair(clean_stats=stats, **result))

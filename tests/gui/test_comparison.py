@@ -192,3 +192,259 @@ def test_side_by_side_picture(tmp_path, views):
 
     with pytest.raises(ExportError):
         save_side_by_side([view_a.plotter, view_b.plotter], tmp_path / "both.jpg")
+
+
+# ------------------------------------------------------------------ in the window
+WINDOW_LEVELS = 4
+
+
+@pytest.fixture
+def files(tmp_path):
+    """An ellipsoid (A), a noisy copy in place (B) and a noisy copy turned, moved and scaled (C), as PLY."""
+    from fiedler.core.analysis.noise import add_noise
+    from fiedler.core.formats.loading import save_mesh
+    from fiedler.core.mesh.shapes import ellipsoid
+
+    v, f = ellipsoid(1.0, 0.7, 0.5, 3)
+    noisy = add_noise(v, f, 0.2, seed=3)
+    turn = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    paths = {}
+    for name, vertices in (("a", v), ("b", noisy), ("c", 40.0 * noisy @ turn.T + [100.0, -20.0, 5.0])):
+        paths[name] = tmp_path / f"{name}.ply"
+        save_mesh(str(paths[name]), vertices, f)
+    return paths
+
+
+@pytest.fixture
+def opened(qtbot, window, files):
+    """The window with A opened from its file and its tree built; the comparison controller."""
+    from fiedler.app.compare_controller import CompareController
+
+    from .conftest import wait_build
+
+    window.levels_spin.setValue(WINDOW_LEVELS)
+    assert wait_build(qtbot, window, start=lambda: window.open_mesh(str(files["a"]))) == "done"
+    controller = getattr(window, "compare", None) or CompareController.install(window)
+    assert controller.compare_action.isEnabled()
+    return window, controller
+
+
+def choose_file(monkeypatch, path):
+    from qtpy import QtWidgets
+
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getOpenFileName", lambda *a, **k: (str(path), ""))
+
+
+def choose_save(monkeypatch, path):
+    from qtpy import QtWidgets
+
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getSaveFileName", lambda *a, **k: (str(path), ""))
+
+
+def click_action(qtbot, menu, action):
+    """Open ``menu`` and click ``action`` in it with the mouse."""
+    from qtpy import QtCore
+
+    menu.popup(QtCore.QPoint(80, 80))
+    qtbot.waitExposed(menu)
+    click(qtbot, menu, menu.actionGeometry(action).center())
+
+
+def export_menu(window):
+    file_menu = next(a.menu() for a in window.menuBar().actions() if a.text() == "&File")
+    return file_menu, next(a.menu() for a in file_menu.actions() if a.menu() is not None and a.text() == "&Export")
+
+
+def compare_by_shortcut(qtbot, window, controller, monkeypatch, path):
+    from qtpy import QtCore
+
+    choose_file(monkeypatch, path)
+    with qtbot.waitSignal(controller.comparisonReady, timeout=120000):
+        qtbot.keyClick(window, QtCore.Qt.Key.Key_O,
+                       QtCore.Qt.KeyboardModifier.ControlModifier | QtCore.Qt.KeyboardModifier.ShiftModifier)
+    qtbot.waitUntil(lambda: not window.busy(), timeout=60000)
+
+
+def test_compare_with_mesh_shows_matched_colours_and_the_numbers_of_fiedler_compare(qtbot, opened, files,
+                                                                                      monkeypatch):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    window, controller = opened
+    compare_by_shortcut(qtbot, window, controller, monkeypatch, files["b"])
+    assert not window.dialogs, window.dialogs
+    comparison = controller.comparison
+    side_b = window.sides["noisy"]
+    assert window.view_b.isVisible() and window.view_a.plotter.renderer.camera is window.view_b.plotter.renderer.camera
+    assert side_b.scene.tree.levels == WINDOW_LEVELS and side_b.source == str(files["b"])
+    assert "no alignment" in window.statusBar().currentMessage()
+    # the level on screen: B in its partners' colours, and its numbers in the statistics
+    window.slider.set_value(3)
+    np.testing.assert_array_equal(np.asarray(window.view_b.renderer.surface.cell_data["rgb"]),
+                                  comparison.face_rgb_b(3))
+    row = comparison.row(3)
+    assert controller.panel.text("matched") == f"{100 * row['matched']:.1f} %"
+    assert controller.panel.plot.levels() == list(range(1, WINDOW_LEVELS + 1))
+    # ... equal to `fiedler compare --json` on the same two files
+    out = subprocess.run([sys.executable, "-m", "fiedler", "compare", str(files["a"]), str(files["b"]),
+                          "--levels", str(WINDOW_LEVELS), "--json", "-q"], capture_output=True, text=True,
+                         check=True, env=dict(os.environ, FIEDLER_WORKERS="0"), timeout=600)
+    cli = json.loads(out.stdout)
+    assert len(cli["levels"]) == len(comparison.rows)
+    for theirs, ours in zip(cli["levels"], comparison.rows, strict=True):
+        for key, value in theirs.items():
+            assert ours[key] == (value if value is None or isinstance(value, int) else pytest.approx(value, rel=1e-12))
+    for side in ("a", "b"):
+        q = cli["quality"][side]
+        assert comparison.quality[side][q["level"]]["rr_mean"] == pytest.approx(q["fiedler"]["rr_mean"], rel=1e-12)
+
+
+def test_a_moved_copy_is_aligned_for_viewing_and_picked_partners_are_outlined(qtbot, opened, files):
+    window, controller = opened
+    file_menu, _ = export_menu(window)
+    choose = pytest.MonkeyPatch()
+    choose_file(choose, files["c"])
+    try:
+        with qtbot.waitSignal(controller.comparisonReady, timeout=120000):
+            click_action(qtbot, file_menu, controller.compare_action)
+        qtbot.waitUntil(lambda: not window.busy(), timeout=60000)
+    finally:
+        choose.undo()
+    assert "aligned for viewing" in window.statusBar().currentMessage()
+    assert "aligned" in window.view_b.title.text()
+    alignment = controller.alignment
+    assert alignment.needed and alignment.scale == pytest.approx(1 / 40, rel=0.02)
+    scene_b = window.sides["noisy"].scene
+    np.testing.assert_allclose(np.asarray(window.view_b.renderer.surface.points), scene_b.vertices)
+    # shown where A is: the centroids nearly agree
+    a_points = np.asarray(window.view_a.renderer.surface.points)
+    assert np.linalg.norm(np.asarray(scene_b.vertices).mean(0) - a_points.mean(0)) < 0.05
+    assert controller.comparison.row(2)["matched"] > 0.9  # compared where the alignment puts it
+    # a click on B's view outlines the patch and its partner in A's view
+    window.slider.set_value(2)
+    view = window.view_b
+    widget = view.plotter.interactor
+    qtbot.waitExposed(widget)
+    view.render()
+    face = front_face(view, scene_b)
+    centroid = np.asarray(scene_b.vertices)[np.asarray(scene_b.faces)[face]].mean(axis=0)
+    with qtbot.waitSignal(controller.link.partnerPicked, timeout=5000) as blocker:
+        click(qtbot, widget, qt_point(view, centroid))
+    side, level, label, partner = blocker.args
+    assert side == "b" and level == 2 and partner > 0
+    scene_a = window.sides["original"].scene
+    outline = window.view_a.renderer.picked_lines.lines.reshape(-1, 3)[:, 1:]
+    assert set(np.unique(outline)) <= set(np.unique(scene_a.faces[scene_a.labels(2) == partner]))
+    # the next level (key ]) moves the outline and the numbers along
+    from qtpy import QtCore
+
+    qtbot.keyClick(window, QtCore.Qt.Key.Key_BracketRight)
+    assert window.level == 3 and controller.panel.level == 3
+    assert controller.link.partner_label() == controller.comparison.partner("b", int(scene_b.labels(3)[face]), 3)
+    # a click on the plot chooses the level
+    plot = controller.panel.plot
+    click(qtbot, plot, level_point(plot, 1))
+    assert window.level == 1 and window.slider.value() == 1
+
+
+def test_exports_from_the_menu(qtbot, opened, files, monkeypatch, tmp_path):
+    import csv
+    import json
+
+    from qtpy import QtGui
+
+    window, controller = opened
+    compare_by_shortcut(qtbot, window, controller, monkeypatch, files["b"])
+    _, menu = export_menu(window)
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in ("table.csv", "table.json"):
+        choose_save(monkeypatch, out / name)
+        with qtbot.waitSignal(window.jobFinished, timeout=20000, check_params_cb=lambda what: what == "Export"):
+            click_action(qtbot, menu, controller.export_table_action)
+    rows = list(csv.DictReader((out / "table.csv").read_text().splitlines()))
+    assert [int(r["level"]) for r in rows] == list(range(1, WINDOW_LEVELS + 1))
+    assert float(rows[1]["matched"]) == controller.comparison.row(2)["matched"]
+    data = json.loads((out / "table.json").read_text())
+    assert data["levels"][1]["rr_mean_b"] == controller.comparison.quality["b"][2]["rr_mean"]
+    choose_save(monkeypatch, out / "both.png")
+    with qtbot.waitSignal(window.jobFinished, timeout=20000, check_params_cb=lambda what: what == "Export"):
+        click_action(qtbot, menu, controller.export_picture_action)
+    image = QtGui.QImage(str(out / "both.png"))
+    assert image.width() > window.view_a.plotter.interactor.width() and not window.dialogs
+    assert sorted(p.name for p in out.iterdir()) == ["both.png", "table.csv", "table.json"]
+
+
+def drop(window, path, x_fraction):
+    from qtpy import QtCore, QtWidgets
+
+    central = window.centralWidget()
+    point = central.mapTo(window, QtCore.QPoint(int(central.width() * x_fraction), central.height() // 2))
+    mime = QtCore.QMimeData()
+    mime.setUrls([QtCore.QUrl.fromLocalFile(str(path))])
+    for kind in (QtCore.QEvent.Type.DragEnter, QtCore.QEvent.Type.Drop):
+        cls = QtGui_event(kind)
+        event = cls(QtCore.QPointF(point), QtCore.Qt.DropAction.CopyAction, mime, QtCore.Qt.MouseButton.LeftButton,
+                    QtCore.Qt.KeyboardModifier.NoModifier)
+        QtWidgets.QApplication.sendEvent(window, event)
+
+
+def QtGui_event(kind):  # noqa: N802
+    from qtpy import QtCore, QtGui
+
+    return QtGui.QDragEnterEvent if kind == QtCore.QEvent.Type.DragEnter else QtGui.QDropEvent
+
+
+def test_a_drop_on_the_right_half_compares_and_on_the_left_half_opens(qtbot, opened, files, monkeypatch):
+    window, controller = opened
+    opened_paths = []
+    monkeypatch.setattr(window, "open_path", lambda path, **k: opened_paths.append(path))
+    drop(window, files["b"], 0.25)
+    assert opened_paths == [str(files["b"])] and controller.worker is None
+    with qtbot.waitSignal(controller.comparisonReady, timeout=120000):
+        drop(window, files["b"], 0.75)
+    qtbot.waitUntil(lambda: not window.busy(), timeout=60000)
+    assert opened_paths == [str(files["b"])] and window.sides["noisy"].source == str(files["b"])
+
+
+def test_cancel_stops_the_second_build(qtbot, opened, files, monkeypatch, standin):
+    import functools
+
+    from fiedler.app import workers
+
+    from .conftest import wait_build
+
+    window, controller = opened
+    monkeypatch.setattr(workers, "ITER_BUILD", functools.partial(standin.iter_build, delay=0.05))
+    choose_file(monkeypatch, files["b"])
+
+    def start():
+        from qtpy import QtCore
+
+        qtbot.keyClick(window, QtCore.Qt.Key.Key_O,
+                       QtCore.Qt.KeyboardModifier.ControlModifier | QtCore.Qt.KeyboardModifier.ShiftModifier)
+        qtbot.waitUntil(lambda: window.progress.cancel.isEnabled(), timeout=20000)
+        click(qtbot, window.progress.cancel, window.progress.cancel.rect().center())
+
+    assert wait_build(qtbot, window, key="noisy", start=start) == "cancelled"
+    assert controller.comparison is None and "cancelled" in window.progress.text.text()
+    assert not window.progress.running
+
+
+def test_the_noisy_copy_is_compared_too_and_closing_restores_the_colours(qtbot, opened):
+    window, controller = opened
+    with qtbot.waitSignal(controller.comparisonReady, timeout=120000):
+        click(qtbot, window.compare_button, window.compare_button.rect().center())
+    qtbot.waitUntil(lambda: not window.busy(), timeout=60000)
+    assert "noisy" in controller.panel.title.text().lower()
+    level = window.level
+    np.testing.assert_array_equal(np.asarray(window.view_b.renderer.surface.cell_data["rgb"]),
+                                  controller.comparison.face_rgb_b(level))
+    with qtbot.waitSignal(controller.comparisonCleared, timeout=5000):
+        click(qtbot, window.close_compare_button, window.close_compare_button.rect().center())
+    scene = window.sides["original"].scene
+    np.testing.assert_array_equal(np.asarray(window.view_a.renderer.surface.cell_data["rgb"]),
+                                  scene.patch_rgb(level))
+    assert controller.panel.text("matched") == "–" and not controller.export_table_action.isEnabled()

@@ -63,7 +63,12 @@ def test_remesh_clean_reports_raw_and_cleaned(files, tmp_path, capsys):
     _, tree = files
     code, stdout, _ = _run(capsys, "remesh", tree, "--level", 7, "--clean", "-o", tmp_path / "c.off", "--json")
     result = json.loads(stdout)
-    assert code == 0 and "raw" in result and result["flips"] >= 0
+    assert code == 0 and "raw" in result
+    # the clean-up keeps one vertex per patch and only improves: flips and moves happened (a
+    # level-7 mesh of a sphere is never already optimal) and the mean and worst triangle got better
+    assert result["V"] == result["raw"]["V"] == 2 ** 7
+    assert result["flips"] + result["moved"] > 0
+    assert result["rr_mean"] > result["raw"]["rr_mean"]
     assert result["rr_min"] >= result["raw"]["rr_min"]
     assert result["euler"] == result["raw"]["euler"] == 2
 
@@ -83,12 +88,17 @@ def test_quality(files, capsys):
     code, stdout, _ = _run(capsys, "quality", mesh, "--json")
     result = json.loads(stdout)
     v, f = shapes.icosphere(3)
-    expected = mesh_quality(v, f)
+    # reference computed another way: 2 r / R = 16 A^2 / (a b c (a + b + c)), A from Heron's formula
+    a, b, c = (np.linalg.norm(v[f[:, i]] - v[f[:, (i + 1) % 3]], axis=1) for i in range(3))
+    s = (a + b + c) / 2
+    rr = 16 * s * (s - a) * (s - b) * (s - c) / (a * b * c * (a + b + c))
     assert code == 0 and KEYS <= set(result)
-    assert result["V"] == expected["V"] and result["euler"] == 2
-    assert np.isclose(result["rr_mean"], expected["rr_mean"], atol=1e-6)
+    assert (result["V"], result["F"], result["euler"]) == (642, 1280, 2)  # 10 * 4**3 + 2 vertices
+    assert result["rr_mean"] == pytest.approx(rr.mean(), rel=1e-9)
+    assert result["rr_min"] == pytest.approx(rr.min(), rel=1e-9)
+    assert result["rr_good_pct"] == 100.0 * np.count_nonzero(rr >= 0.5) / len(rr)
     code, stdout, _ = _run(capsys, "quality", mesh)
-    assert code == 0 and "radius ratio" in stdout
+    assert code == 0 and f"radius ratio mean {rr.mean():.3f}, min {rr.min():.3f}" in stdout
 
 
 @pytest.mark.parametrize("args, message", [
@@ -136,9 +146,16 @@ def island_tree(tmp_path_factory):
     in_b = lab == 33
     touches_other = np.zeros(len(tree.vertices), dtype=bool)
     touches_other[tree.faces[~in_b].ravel()] = True
-    lab[np.flatnonzero(in_b & ~touches_other[tree.faces].any(axis=1))[0]] = 32
+    moved = np.flatnonzero(in_b & ~touches_other[tree.faces].any(axis=1))[0]
+    lab[moved] = 32
+    # keep the node areas those of the labels (a tree file whose areas disagree is refused)
+    area = np.array(tree.node_area)
+    a, b, c = tree.vertices[tree.faces[moved]]
+    moved_area = 0.5 * np.linalg.norm(np.cross(b - a, c - a))
+    area[32] += moved_area
+    area[33] -= moved_area
     path = tmp_path_factory.mktemp("island") / "island.npz"
-    save_tree(path, dataclasses.replace(tree, labels=lab))
+    save_tree(path, dataclasses.replace(tree, labels=lab, node_area=area))
     return path
 
 

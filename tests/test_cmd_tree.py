@@ -31,7 +31,11 @@ def test_build_json_labels_and_info(torus_file, tmp_path):
     assert out["input"] == {"V": 560, "F": 1120}
     assert out["refined"]["F"] > out["input"]["F"]
     assert out["levels"] == 5 and len(out["level_seconds"]) == 5
-    assert out["seconds"] > 0 and out["peak_rss_mb"] > 0
+    # the build's time is the sum of its levels' times, and the command's total includes it
+    assert out["build_seconds"] == pytest.approx(sum(out["level_seconds"]), abs=1e-3)
+    assert out["seconds"] >= out["build_seconds"]
+    # numpy and scipy alone take more than 30 MB; a 560-vertex torus needs far less than 2 GB
+    assert 30 < out["peak_rss_mb"] < 2000
     labels = tmp_path / "labels.ply"
     fiedler("labels", tree, "--level", 3, "-o", labels)
     patch = read_ply_face_property(labels, "patch")
@@ -40,7 +44,8 @@ def test_build_json_labels_and_info(torus_file, tmp_path):
     assert len(load_mesh(labels).faces) == out["refined"]["F"]
     info = json.loads(fiedler("info", tree, "--json").stdout)
     assert [row["patches"] for row in info["per_level"]] == [1, 2, 4, 8, 16, 32]
-    assert "level" in fiedler("info", tree).stdout
+    table = [line.split() for line in fiedler("info", tree).stdout.splitlines()[5:]]
+    assert [(int(row[0]), int(row[1])) for row in table] == [(j, 2 ** j) for j in range(6)]  # level, patches
 
 
 def test_errors_are_one_line_with_nonzero_exit(tmp_path, torus_file):

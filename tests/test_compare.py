@@ -154,7 +154,19 @@ def test_roughness_grows_with_noise():
 
     v, f = icosphere(4)
     smooth = robustness.normal_roughness(v, f)
-    assert 0 < smooth < 5
+    # independent reference: the normal of a triangle inscribed in the unit sphere points at its
+    # circumcentre, so the mean angle between neighbours' normals is the mean angle between
+    # the circumcentres of triangles sharing an edge
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    centre = np.cross(b - a, c - a)
+    centre /= np.linalg.norm(centre, axis=1, keepdims=True)
+    edge_faces: dict = {}
+    for k, face in enumerate(f.tolist()):
+        for i in range(3):
+            edge_faces.setdefault(frozenset((face[i], face[(i + 1) % 3])), []).append(k)
+    pairs = np.array(list(edge_faces.values()))
+    cos = np.clip(np.einsum("ij,ij->i", centre[pairs[:, 0]], centre[pairs[:, 1]]), -1, 1)
+    assert smooth == pytest.approx(np.degrees(np.arccos(cos)).mean(), rel=1e-9)
     assert robustness.normal_roughness(add_noise(v, f, 0.5, seed=0), f) > 2 * smooth
     flat_v, flat_f = rectangle(1.0, 1.0, 5, 5)
     assert robustness.normal_roughness(flat_v, flat_f) == pytest.approx(0.0, abs=1e-6)
@@ -171,8 +183,15 @@ def test_noise_robustness_report():
     assert report["noisy"]["vertices"] == v.shape[0]
     for name in ("fiedler", "qem"):
         assert report[name]["vertices"] == pytest.approx(128, abs=2)
-        assert 0 < report[name]["distance"]["mean"] < 0.1
-        assert report[name]["quality"]["rr_mean"] > 0
+        # 128 vertices on the unit sphere: edges about 0.35, so the sag of a flat triangle is
+        # about 0.35**2 / 8 = 0.015 (patch centroids sit up to about that again inside); measured
+        # 0.025 (fiedler) and 0.010 (qem)
+        assert 0 < report[name]["distance"]["mean"] < 0.05
+        quality = report[name]["quality"]
+        assert quality["manifold"] and quality["euler"] == 2 and quality["components"] == 1
+        # measured rr_mean 0.86 (fiedler) and 0.83 (qem) on this seed; 0.75 leaves room for
+        # another seed, and is far above what a broken mesh of slivers gives (below 0.5)
+        assert quality["rr_mean"] > 0.75
     # The Fiedler mesh smooths the noise out: no rougher than a 128-vertex mesh of the clean sphere.
     clean = robustness.fiedler_level_mesh(build_tree(v, f, 7), 7)
     assert report["fiedler"]["roughness"] < 1.2 * robustness.normal_roughness(*clean)

@@ -16,6 +16,7 @@ from fiedler.core.dual.complex import DualMesh, HalfEdges
 from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.geometry import (
+    angles,
     closest_points_on_triangles,
     face_areas_normals,
     face_cross,
@@ -84,7 +85,8 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         Reference normals (e.g. each patch's area-weighted normal): a new triangle must
         face the way the sum of its corners' normals does.
     valence : bool
-        Flip to bring the valences of the four vertices closer to 6 (4 on the boundary)
+        Flip to bring the valences of the four vertices closer to 6 (on the boundary, one
+        more than the 60-degree wedges of the vertex's angle: 4 where the boundary is straight)
         instead: an edge is flipped when the sum of squared deviations drops and both new
         triangles keep a radius ratio above ``min(valence_floor, the old smaller one)``
         (the same geometric guards apply). The smallest radius ratio may then drop, down to
@@ -133,7 +135,9 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         old_dihedral = np.einsum("ij,ij->i", na, nb)
         new_dihedral = np.einsum("ij,ij->i", n1, n2)
         if valence:
-            opt = np.where(he.on_boundary, 4, 6)
+            # boundary vertices: one more edge than the 60-degree wedges of their angle (4 where it is flat)
+            corner_angle = np.bincount(f.ravel(), weights=angles(v, f).ravel(), minlength=nv)
+            opt = np.where(he.on_boundary, np.maximum(np.rint(corner_angle / (np.pi / 3)), 1) + 1, 6)
             dev = (degree - opt).astype(np.float64)
             before = dev[a] ** 2 + dev[b] ** 2 + dev[c] ** 2 + dev[d] ** 2
             after = (dev[a] - 1) ** 2 + (dev[b] - 1) ** 2 + (dev[c] + 1) ** 2 + (dev[d] + 1) ** 2

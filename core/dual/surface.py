@@ -56,6 +56,7 @@ class RelaxOptions:
     step: float = 1.0
     valence: bool = True
     repair_below: float = 0.5
+    snap_boundary: bool = False
 
 
 class SurfaceProjector:
@@ -168,6 +169,41 @@ def _boundary(f: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return on, src, dst
 
 
+def _boundary_targets(x: np.ndarray, vn: np.ndarray, b_src: np.ndarray, b_dst: np.ndarray,
+                      f: np.ndarray) -> np.ndarray:
+    """Targets of the boundary vertices, (p, 3): evenly along the boundary, at the interior's edge length.
+
+    Each boundary vertex goes to the mean of its two boundary neighbours, shifted in the
+    tangent plane across the boundary so that its boundary edges approach the mean edge
+    length ``h`` of the mesh: a loop of turning angle ``phi`` per vertex and edges ``s``
+    grows by ``s / phi`` per unit shift, so the shift is ``(h - s) / phi`` towards the side
+    where the loop is longer (at most ``h / 2``; none where the boundary is straight).
+    Rows of other vertices are meaningless.
+    """
+    p = x.shape[0]
+    prev = np.full(p, -1, dtype=np.int64)
+    nxt = np.full(p, -1, dtype=np.int64)
+    nxt[b_src] = b_dst
+    prev[b_dst] = b_src
+    on = (prev >= 0) & (nxt >= 0)
+    out = x.copy()
+    i = np.flatnonzero(on)
+    a, c = x[prev[i]], x[nxt[i]]
+    mid = 0.5 * (a + c)
+    tangent = c - a
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-300)
+    inward = np.cross(vn[i], tangent)  # the mesh lies on the left of its boundary half-edges
+    s = 0.5 * (np.linalg.norm(x[i] - a, axis=1) + np.linalg.norm(c - x[i], axis=1))
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    h = float(np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1).mean())
+    phi = 2.0 * np.einsum("ij,ij->i", mid - x[i], inward) / np.maximum(s, 1e-300)  # < 0 around a hole
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shift = np.where(np.abs(phi) > 1e-3, -(h - s) / phi, 0.0)
+    shift = np.clip(shift, -0.5 * h, 0.5 * h)
+    out[i] = mid + shift[:, None] * inward
+    return out
+
+
 def _safe_move(x: np.ndarray, proposal: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, int]:
     """Move to ``proposal`` ((p, 3)) except the vertices of triangles that would turn by over 60 degrees or flatten.
 
@@ -225,7 +261,7 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
 
     def project(points):
         out = surface(points)
-        if on_bnd.any():
+        if on_bnd.any() and o.snap_boundary:
             out[on_bnd] = curve(points[on_bnd])
         return out
 
@@ -245,12 +281,10 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
         target = _scatter(corner, np.repeat(centre, 3, axis=0) * w[:, None], p)
         wsum = np.bincount(corner, weights=w, minlength=p)
         target /= np.maximum(wsum, 1e-300)[:, None]
-        if on_bnd.any():  # along the boundary: the mean of the two boundary neighbours
-            bt = _scatter(b_src, x[b_dst], p) + _scatter(b_dst, x[b_src], p)
-            cnt = np.bincount(b_src, minlength=p) + np.bincount(b_dst, minlength=p)
-            target[on_bnd] = bt[on_bnd] / np.maximum(cnt[on_bnd], 1)[:, None]
         vn = _scatter(corner, np.repeat(face_cross(x, f), 3, axis=0), p)
         vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
+        if on_bnd.any():
+            target[on_bnd] = _boundary_targets(x, vn, b_src, b_dst, f)[on_bnd]
         delta = o.step * (target - x)
         delta -= np.einsum("ij,ij->i", delta, vn)[:, None] * vn
         y, undone = _safe_move(x, project(x + delta), f)

@@ -258,6 +258,7 @@ class CompareController(QtCore.QObject):
         window.view_b.set_title(f"B · {name}" + (" (aligned for viewing)" if transform is not None else ""))
         note = alignment.describe() if alignment is not None else "noisy copy of A"
         self.panel.set_comparison(comparison, note=note[:1].upper() + note[1:])
+        self._set_headers(("A", "B") if alignment is not None else ("Original", "Noisy"))
         self.panel.set_level(window.level)
         self.update_enabled()
         self.comparisonReady.emit()
@@ -290,8 +291,14 @@ class CompareController(QtCore.QObject):
         if isinstance(original.scene, MatchedScene):
             self.window._apply_scene(original, original.scene.base, reset_camera=False)
         self.panel.set_comparison(None)
+        self._set_headers(("Original", "Noisy"))
         self.update_enabled()
         self.comparisonCleared.emit()
+
+    def _set_headers(self, names: tuple[str, str]) -> None:
+        """Name the statistics columns after what is compared (a second mesh is not "noisy")."""
+        for header, name in zip(self.window.stats.headers, names, strict=False):
+            header.setText(name)
 
     def update_enabled(self) -> None:
         original = self.window.sides["original"] if hasattr(self.window, "sides") else None

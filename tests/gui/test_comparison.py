@@ -448,3 +448,30 @@ def test_the_noisy_copy_is_compared_too_and_closing_restores_the_colours(qtbot, 
     np.testing.assert_array_equal(np.asarray(window.view_a.renderer.surface.cell_data["rgb"]),
                                   scene.patch_rgb(level))
     assert controller.panel.text("matched") == "–" and not controller.export_table_action.isEnabled()
+
+
+def test_a_file_that_cannot_be_read_says_why_and_leaves_one_view(qtbot, opened, tmp_path, monkeypatch):
+    from .conftest import wait_build
+
+    window, controller = opened
+    bad = tmp_path / "bad.ply"
+    bad.write_text("not a mesh\n")
+    choose_file(monkeypatch, bad)
+
+    def start():
+        from qtpy import QtCore
+
+        qtbot.keyClick(window, QtCore.Qt.Key.Key_O,
+                       QtCore.Qt.KeyboardModifier.ControlModifier | QtCore.Qt.KeyboardModifier.ShiftModifier)
+
+    assert wait_build(qtbot, window, key="noisy", start=start) == "failed"
+    assert window.dialogs and "bad.ply" in window.dialogs[-1][1]
+    assert not window.view_b.isVisible() and controller.comparison is None
+
+
+def test_statistics_columns_are_named_after_the_inputs(qtbot, opened, files, monkeypatch):
+    window, controller = opened
+    compare_by_shortcut(qtbot, window, controller, monkeypatch, files["b"])
+    assert [h.text() for h in window.stats.headers] == ["A", "B"]
+    click(qtbot, window.close_compare_button, window.close_compare_button.rect().center())
+    assert [h.text() for h in window.stats.headers] == ["Original", "Noisy"]

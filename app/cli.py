@@ -76,16 +76,16 @@ def _say_error(command: str, text: str) -> None:
     print(f"fiedler {command}: error: {' '.join(str(text).split())}", file=sys.stderr)
 
 
-def _where() -> str:
-    step = current_step()
+def _where(error: BaseException) -> str:
+    step = current_step(error)
     if step is None:
         return ""
     what, path = step
     return f"{path}: " if path else ""
 
 
-def _while() -> str:
-    step = current_step()
+def _while(error: BaseException) -> str:
+    step = current_step(error)
     return f" while {step[0]}" if step else ""
 
 
@@ -109,22 +109,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"fiedler {command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except MemoryError:
-        _say_error(command, f"{_where()}out of memory{_while()}")
+    except MemoryError as error:
+        _say_error(command, f"{_where(error)}out of memory{_while(error)}")
         return EXIT_RUNTIME
     except OSError as error:
-        where = f"{error.filename}: " if getattr(error, "filename", None) else _where()
-        _say_error(command, f"{where}{error.strerror or error}{_while()}")
+        where = f"{error.filename}: " if getattr(error, "filename", None) else _where(error)
+        _say_error(command, f"{where}{error.strerror or error}{_while(error)}")
         return EXIT_RUNTIME
     except Exception as error:  # noqa: BLE001 - the promise is one line, never a traceback
         text = str(error)
         if "MALLOC" in text.upper() or "out of memory" in text.lower():
-            _say_error(command, f"{_where()}out of memory{_while()}")
+            _say_error(command, f"{_where(error)}out of memory{_while(error)}")
             return EXIT_RUNTIME
         if os.environ.get("FIEDLER_DEBUG"):
             raise
         first = text.splitlines()[0][:200] if text else ""
-        _say_error(command, f"{_where()}failed{_while()}: {type(error).__name__}"
+        _say_error(command, f"{_where(error)}failed{_while(error)}: {type(error).__name__}"
                             f"{': ' + first if first else ''} (FIEDLER_DEBUG=1 shows the traceback)")
         return EXIT_RUNTIME
     finally:

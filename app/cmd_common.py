@@ -165,11 +165,23 @@ def step(what: str, path: str | None = None) -> Iterator[None]:
     _STEPS.append((what, "" if path is None else str(path)))
     try:
         yield
+    except BaseException as error:
+        # the innermost step the error passed through, kept for the message in cli.main
+        if getattr(error, "fiedler_step", None) is None:
+            try:
+                error.fiedler_step = _STEPS[-1]
+            except (AttributeError, TypeError):
+                pass
+        raise
     finally:
         _STEPS.pop()
 
 
-def current_step() -> tuple[str, str] | None:
+def current_step(error: BaseException | None = None) -> tuple[str, str] | None:
+    """The step ``error`` was raised in (or the step under way)."""
+    failed = getattr(error, "fiedler_step", None)
+    if failed is not None:
+        return failed
     return _STEPS[-1] if _STEPS else None
 
 

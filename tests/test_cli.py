@@ -77,10 +77,7 @@ def test_choices_copied_for_speed_match_the_core():
 
     assert cmd_analysis.METHODS == tuple(METHODS) and cmd_analysis.REGIONS == tuple(REGIONS)
     assert cmd_render.COLOR_MODES == tuple(COLOR_MODES) and cmd_common.MAX_LEVELS == MAX_LEVELS
-    try:
-        from fiedler.core.evaluation.independence import REMESH_MODES
-    except ImportError:  # before the evaluation package was split (issue 9)
-        from fiedler.core.evaluation.compare import REMESH_MODES
+    from fiedler.core.dual.relax import REMESH_MODES
     assert cmd_analysis.REMESH_MODES == tuple(REMESH_MODES)
 
 

@@ -608,7 +608,7 @@ def test_permission_errors_are_reported_even_as_root(tmp_path, monkeypatch):
         raise PermissionError(13, "Permission denied")
 
     with monkeypatch.context() as patch:
-        patch.setattr(mesh_io, "open", denied, raising=False)
+        patch.setattr(mesh_io.os, "open", denied)
         with pytest.raises(MeshError, match="cannot read the file \\(permission denied\\)"):
             load_mesh(path)
     with monkeypatch.context() as patch:

@@ -1,14 +1,53 @@
-"""Atomic file writes: nothing the user made is ever half-written."""
+"""Atomic file writes: nothing the user made is ever half-written.
+
+A write goes to ``.<name>.<hex>.tmp`` beside the target and is renamed into place. A process
+killed in between (``kill -9``, power loss) leaves that temporary file behind; the next
+write of the same target removes such leftovers once they are older than
+:data:`STALE_SECONDS` (a younger one may belong to a write still under way).
+"""
 
 from __future__ import annotations
 
 import os
+import re
 import secrets
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
 
 from fiedler.core.errors import ExportError
+
+
+#: Age after which a temporary file of a target is taken for the leftover of a killed write.
+STALE_SECONDS = 15 * 60
+
+
+def remove_stale_temporaries(target: str | os.PathLike, older_than: float = STALE_SECONDS) -> list[Path]:
+    """Remove ``.<name>.<8 hex>.tmp`` files of ``target`` older than ``older_than`` seconds.
+
+    Returns the files removed. Only names this module makes are touched, only regular files,
+    and errors (a file removed meanwhile, no permission) are ignored.
+    """
+    target = Path(target)
+    pattern = re.compile(rf"\.{re.escape(target.name)}\.[0-9a-f]{{8}}\.tmp")
+    removed = []
+    now = time.time()
+    try:
+        entries = list(os.scandir(target.parent))
+    except OSError:
+        return removed
+    for entry in entries:
+        if not pattern.fullmatch(entry.name):
+            continue
+        try:
+            info = entry.stat(follow_symlinks=False)
+            if entry.is_file(follow_symlinks=False) and now - info.st_mtime > older_than:
+                os.remove(entry.path)
+                removed.append(Path(entry.path))
+        except OSError:
+            pass
+    return removed
 
 
 def write_atomically(target: str | os.PathLike, write: Callable[[BinaryIO], object], shown: str | None = None) -> None:
@@ -36,6 +75,7 @@ def write_atomically(target: str | os.PathLike, write: Callable[[BinaryIO], obje
         raise ExportError(shown, f"the folder {str(folder)!r} does not exist")
     if target.is_dir():
         raise ExportError(shown, "is a folder")
+    remove_stale_temporaries(target)
     temp = folder / f".{target.name}.{secrets.token_hex(4)}.tmp"
     try:
         # os.open with mode 0o666 lets the umask decide the final permissions

@@ -56,8 +56,34 @@ class RawMesh:
     notes: list[str] = field(default_factory=list)
 
 
+#: Longest number token accepted (a double needs at most 24 characters). Longer ones are refused
+#: before numpy sees them: a fixed-width array of N tokens costs N times the longest one.
+MAX_TOKEN = 64
+#: A UTF-8 byte order mark, which some editors put before the first line of a text file.
+BOM = b"\xef\xbb\xbf"
+
+
+def strip_bom(data: bytes) -> bytes:
+    """The text without a leading UTF-8 byte order mark (a BOM is not part of the first line)."""
+    return data[len(BOM):] if data.startswith(BOM) else data
+
+
+def check_tokens(tokens: list[bytes] | np.ndarray, path: str, what: str) -> None:
+    """Refuse a token longer than :data:`MAX_TOKEN` (no mesh number is that long)."""
+    if isinstance(tokens, np.ndarray):
+        longest = tokens.dtype.itemsize if tokens.dtype.kind == "S" else 0
+        if longest <= MAX_TOKEN:
+            return
+        longest = int(np.char.str_len(tokens).max()) if tokens.size else 0
+    else:
+        longest = max(map(len, tokens), default=0)
+    if longest > MAX_TOKEN:
+        raise MeshError(path, f"{what}: a token of {longest} characters is not a number (at most {MAX_TOKEN})")
+
+
 def _floats(tokens: list[bytes] | np.ndarray, path: str, what: str) -> np.ndarray:
     """Text tokens to float64, raising MeshError on a token that is not a number."""
+    check_tokens(tokens, path, what)
     try:
         return np.asarray(tokens, dtype=np.bytes_).astype(np.float64)
     except (ValueError, OverflowError):
@@ -67,11 +93,18 @@ def _floats(tokens: list[bytes] | np.ndarray, path: str, what: str) -> np.ndarra
 
 def _ints(tokens: list[bytes] | np.ndarray, path: str, what: str) -> np.ndarray:
     """Text tokens to int64, raising MeshError on a token that is not an integer."""
+    check_tokens(tokens, path, what)
     try:
         return np.asarray(tokens, dtype=np.bytes_).astype(np.int64)
     except (ValueError, OverflowError):
         bad = next((t for t in tokens if not _is_int(t)), b"?")
         raise MeshError(path, f"{what}: {_show(bad)} is not an integer vertex index") from None
+
+
+def beyond_counts(path: str, fmt: str, promised: str) -> MeshError:
+    """The error for a file holding more than its header announces (a header that lies)."""
+    return MeshError(path, f"the {fmt} header announces {promised} but the file holds more data after them "
+                           "(a wrong count in the header?)")
 
 
 def _is_float(token: bytes) -> bool:

@@ -32,7 +32,12 @@ naming the file: a missing, unreadable or empty file, an unknown extension, a
 file that is not a mesh, a truncated file (the header promises more than the
 file holds), no faces (a PLY with vertices but no faces never passes; nor does
 a mesh whose faces are all removed by the repairs), a NaN or infinite
-coordinate (the vertex is named), a face index out of range (the face and the
+coordinate (the vertex is named), a coordinate beyond +-1e30 (the range is given: areas,
+cotangents and quadrics would overflow), anything that is not a regular file (a FIFO, a
+device, also behind a link: checked before opening, so nothing hangs), a number token longer
+than 64 characters (refused before parsing, so the cost stays linear in the file size), a
+file whose content disagrees with its header (more data than the counts announce, a binary
+STL whose size is not ``84 + 50 * count``), a face index out of range (the face and the
 index are named, as the file counts them), non-manifold edges (an edge shared
 by more than two triangles; their number is given), a non-orientable surface.
 
@@ -67,6 +72,7 @@ including the repairs and topology checks).
 from __future__ import annotations
 
 import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -83,7 +89,8 @@ from fiedler.core.formats.atomic import write_atomically
 from fiedler.core.errors import ExportError, MeshError
 from fiedler.core.formats.repair import repair, validate
 
-__all__ = ["LoadedMesh", "load_mesh", "save_mesh", "read_ply_face_property", "READ_FORMATS", "WRITE_FORMATS"]
+__all__ = ["LoadedMesh", "load_mesh", "save_mesh", "read_ply_face_property", "check_coordinates", "read_regular_file",
+           "READ_FORMATS", "WRITE_FORMATS", "MAX_COORDINATE"]
 
 READ_FORMATS = {".obj": read_obj, ".off": read_off, ".ply": read_ply, ".stl": read_stl}
 WRITE_FORMATS = (".ply", ".obj", ".off", ".stl")
@@ -141,18 +148,63 @@ class LoadedMesh:
         return len(self.vertices) - self.n_edges + len(self.faces)
 
 
-def _read_bytes(path: Path, shown: str) -> bytes:
-    if not path.exists():
-        raise MeshError(shown, "file not found")
-    if path.is_dir():
-        raise MeshError(shown, "is a folder, not a mesh file")
+#: Largest coordinate magnitude accepted. The computations square and cube coordinates
+#: (areas, cotangents, circumradii, quadrics), so far larger ones overflow to inf/NaN.
+MAX_COORDINATE = 1e30
+
+
+def read_regular_file(path: Path, shown: str, error=MeshError, missing: str = "file not found") -> bytes:
+    """The bytes of a regular file; anything else (FIFO, device, socket, folder) is refused.
+
+    Links are followed: ``/dev/zero`` behind a link is refused like ``/dev/zero``. The check
+    comes before ``open``, which would block forever on a FIFO with no writer.
+    """
     try:
-        with open(path, "rb") as handle:
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise error(shown, missing) from None
+    except OSError as problem:
+        raise error(shown, f"cannot read the file ({problem.strerror or problem})") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise error(shown, "is a folder, not a file")
+    if not stat.S_ISREG(info.st_mode):
+        kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(info.st_mode) else
+                "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode) else
+                "a socket" if stat.S_ISSOCK(info.st_mode) else "not a regular file")
+        raise error(shown, f"is {kind}, not a regular file")
+    try:
+        # O_NONBLOCK: should the path be swapped for a FIFO after the check, open() still returns
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+        with os.fdopen(fd, "rb") as handle:
+            if not stat.S_ISREG(os.fstat(handle.fileno()).st_mode):
+                raise error(shown, "is not a regular file")
             return handle.read()
     except PermissionError:
-        raise MeshError(shown, "cannot read the file (permission denied)") from None
-    except OSError as error:
-        raise MeshError(shown, f"cannot read the file ({error.strerror or error})") from None
+        raise error(shown, "cannot read the file (permission denied)") from None
+    except MemoryError:
+        raise error(shown, f"out of memory reading the file ({info.st_size} bytes)") from None
+    except OSError as problem:
+        raise error(shown, f"cannot read the file ({problem.strerror or problem})") from None
+
+
+def _read_bytes(path: Path, shown: str) -> bytes:
+    return read_regular_file(path, shown)
+
+
+def check_coordinates(vertices: np.ndarray, shown: str | None) -> None:
+    """Refuse coordinates so large that the computations would overflow (one line, with the range).
+
+    Called by :func:`load_mesh`; the library's entry points for arrays may call it too.
+    """
+    vertices = np.asarray(vertices)
+    if not vertices.size:
+        return
+    with np.errstate(all="ignore"):
+        low, high = float(np.min(vertices)), float(np.max(vertices))
+    if max(abs(low), abs(high)) > MAX_COORDINATE:
+        raise MeshError(shown, f"coordinates range from {low:.3g} to {high:.3g}; coordinates beyond "
+                               f"+-{MAX_COORDINATE:.0e} are refused (the computations would overflow): "
+                               "scale the mesh to a sensible unit")
 
 
 def load_mesh(path: str | os.PathLike) -> LoadedMesh:
@@ -193,6 +245,7 @@ def load_mesh(path: str | os.PathLike) -> LoadedMesh:
     validate(raw.vertices, raw.faces, shown, raw.index_base, raw.face_source, raw.n_polygons)
     with np.errstate(all="ignore"):
         result = repair(raw.vertices, raw.faces, shown)
+    check_coordinates(result.vertices, shown)
     source = raw.face_source[result.face_index]
     face_data = {name: np.asarray(values)[source] for name, values in raw.face_data.items()
                  if len(values) == raw.n_polygons}

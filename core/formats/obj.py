@@ -7,7 +7,8 @@ import re
 import numpy as np
 
 from fiedler.core.errors import MeshError
-from fiedler.core.formats.common import RawMesh, _floats, _ints, _looks_binary, _polygon_notes, fan_triangulate
+from fiedler.core.formats.common import (RawMesh, _floats, _ints, _looks_binary, _polygon_notes, fan_triangulate,
+                                        strip_bom)
 
 __all__ = ["read_obj"]
 
@@ -20,8 +21,10 @@ def read_obj(data: bytes, path: str) -> RawMesh:
 
     ``f`` entries may be ``a``, ``a/b``, ``a//c`` or ``a/b/c`` (only ``a`` is used, so
     vertices are never split at texture or normal seams) and may be negative
-    (relative to the vertices defined so far). Indices start at 1.
+    (relative to the vertices defined so far). Indices start at 1. A leading UTF-8 byte
+    order mark is skipped (it is not part of the first line).
     """
+    data = strip_bom(data)
     if _looks_binary(data):
         raise MeshError(path, "not an OBJ/mesh file (binary content)")
     if b"\\\n" in data or b"\\\r\n" in data:  # line continuations

@@ -7,7 +7,8 @@ import re
 import numpy as np
 
 from fiedler.core.errors import MeshError
-from fiedler.core.formats.common import RawMesh, _floats, _ints, _looks_binary, _polygon_notes, fan_triangulate
+from fiedler.core.formats.common import (RawMesh, _floats, _ints, _looks_binary, _polygon_notes, beyond_counts,
+                                        fan_triangulate, strip_bom)
 
 __all__ = ["read_off"]
 
@@ -20,8 +21,10 @@ def read_off(data: bytes, path: str) -> RawMesh:
 
     ``#`` starts a comment. Vertex lines may carry colours, normals or texture
     coordinates after x y z; face lines are ``k i1 .. ik`` followed by an
-    optional colour. Indices start at 0. Binary OFF is refused.
+    optional colour. Indices start at 0. Binary OFF is refused, and so is a file with more
+    records than its counts announce. A leading UTF-8 byte order mark is skipped.
     """
+    data = strip_bom(data)
     first = re.match(rb"\s*(?:#[^\n]*\n\s*)*(\S+)[ \t]*(\S*)", data)
     if first is None or _OFF_HEADER.match(first.group(1)) is None:
         raise MeshError(path, "not an OFF/mesh file (it does not start with 'OFF')")
@@ -74,7 +77,10 @@ def read_off(data: bytes, path: str) -> RawMesh:
             body_start = k + 1 - len(rest)
             break
     body = rest_lines[body_start:]
-    if len(body) >= nv + nf:
+    one_per_line = len(body) >= nv + nf and all(len(line.split()) >= 3 for line in body[:nv])
+    if one_per_line:
+        if len(body) > nv + nf:
+            raise beyond_counts(path, "OFF", f"{nv} vertices and {nf} faces")
         vertices, counts, flat = _off_by_lines(body, nv, nf, path)
     else:
         vertices, counts, flat = _off_by_tokens(body, nv, nf, path)
@@ -121,5 +127,7 @@ def _off_by_tokens(body: list[bytes], nv: int, nf: int, path: str) -> tuple[np.n
         counts[i] = k
         chunks.append(tokens[pos + 1:pos + 1 + k])
         pos += 1 + k
+    if pos < len(tokens):
+        raise beyond_counts(path, "OFF", f"{nv} vertices and {nf} faces")
     flat = _ints([t for c in chunks for t in c], path, "face line") if chunks else np.zeros(0, np.int64)
     return vertices, counts, flat

@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fiedler.core.errors import MeshError
-from fiedler.core.formats.common import (RawMesh, _floats, _polygon_notes, _show, decode_tristrips,
-                                        fan_triangulate)
+from fiedler.core.formats.common import (RawMesh, _floats, _polygon_notes, _show, beyond_counts, check_tokens,
+                                        decode_tristrips, fan_triangulate, strip_bom)
 
 __all__ = ["read_ply"]
 
@@ -79,14 +79,21 @@ def _parse_ply_header(data: bytes, path: str) -> tuple[str, list[_Element], int]
     return fmt, elements, end.end()
 
 
+#: Bytes of whitespace (a line end, say) accepted after the last binary record.
+_BINARY_SLACK = 16
+
+
 def read_ply(data: bytes, path: str) -> RawMesh:
     """Parse a PLY file (ASCII, binary little or big endian).
 
     The ``vertex`` element gives x, y, z; faces come from a ``face`` element (its
     list property ``vertex_indices`` or ``vertex_index``, any count/index types)
     and/or a ``tristrips`` element (strips with ``-1`` restarts). Other scalar
-    face properties are kept in ``face_data``; other elements are skipped.
+    face properties are kept in ``face_data``; other elements are skipped. Data after the
+    records the header announces is refused (the header's counts would be wrong); a leading
+    UTF-8 byte order mark is skipped.
     """
+    data = strip_bom(data)
     fmt, elements, start = _parse_ply_header(data, path)
     names = [e.name for e in elements]
     if "vertex" not in names:
@@ -95,14 +102,21 @@ def read_ply(data: bytes, path: str) -> RawMesh:
     values: dict[str, dict[str, object]] = {}
     if fmt == "ascii":
         tokens = data[start:].split()
+        check_tokens(tokens, path, "PLY data")
         pos = 0
         for element in elements:
             values[element.name], pos = _ascii_element(tokens, pos, element, path, promised)
+        if pos < len(tokens):
+            raise beyond_counts(path, "PLY", promised)
     else:
         order = "<" if fmt == "binary_little_endian" else ">"
         pos = start
         for element in elements:
             values[element.name], pos = _binary_element(data, pos, element, order, path, promised)
+        rest = data[pos:]
+        # a line end (or a little padding) after binary data is common; records are not
+        if len(rest) > _BINARY_SLACK or rest.strip(b" \t\r\n"):
+            raise beyond_counts(path, "PLY", promised)
 
     vertex = values["vertex"]
     if not all(k in vertex for k in ("x", "y", "z")):
@@ -120,6 +134,7 @@ def read_ply(data: bytes, path: str) -> RawMesh:
         if key is None:
             raise MeshError(path, "PLY face element has no 'vertex_indices' list")
         counts, flat = face[key]
+        _no_empty_records(counts, "face", path)
         tris, source, n_small = fan_triangulate(counts, flat)
         n_polygons = len(counts)
         faces_parts.append(tris)
@@ -134,6 +149,7 @@ def read_ply(data: bytes, path: str) -> RawMesh:
         if key is None:
             raise MeshError(path, "PLY tristrips element has no index list")
         counts, flat = strips[key]
+        _no_empty_records(counts, "tristrips", path)
         # strips of several records are separated by restarts as well
         ends = np.cumsum(counts)
         flat = np.insert(flat.astype(np.int64), ends[:-1], -1) if len(counts) > 1 else flat.astype(np.int64)
@@ -151,6 +167,14 @@ def read_ply(data: bytes, path: str) -> RawMesh:
         faces = np.concatenate(faces_parts).astype(np.int64)
         source = np.concatenate(sources)
     return RawMesh(vertices, faces, source, n_polygons, 0, face_data, notes)
+
+
+def _no_empty_records(counts: np.ndarray, name: str, path: str) -> None:
+    """A face (or strip) with no vertex at all means nothing: it is what a wrong count in the
+    header makes of misaligned data, which can re-align itself and end exactly at the end."""
+    empty = np.flatnonzero(np.asarray(counts) == 0)
+    if len(empty):
+        raise MeshError(path, f"PLY {name} record {int(empty[0])} has no vertices (is a count in the header wrong?)")
 
 
 def _truncated(path: str, promised: str) -> MeshError:

@@ -39,6 +39,7 @@ from fiedler.core.mesh.operators import corner_cotangents
 from fiedler.core.mesh.topology import face_components, face_pairs
 from fiedler.core.tree.patches import SPLIT_MIN_FACES, level_fiedler
 from fiedler.core.tree.tree import FiedlerTree, SplitKind, StopReason, level_seed
+from fiedler.core.tree.treefile import check_seed
 from fiedler.core.tree.worker import SolveWorker
 
 __all__ = ["MIN_FACES", "MAX_LEVELS", "Progress", "build_tree", "iter_build"]
@@ -132,6 +133,7 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
     V = np.ascontiguousarray(vertices, dtype=np.float64)
     F = np.ascontiguousarray(faces, dtype=np.int64)
     try:
+        seed = check_seed(seed)  # 0 <= seed < 2**63, before any work (tree files store it as int64)
         _check_input(V, F, levels)
         start = time.perf_counter()
         # Thousands of tiny LAPACK calls: a multi-threaded BLAS only spins and, on a busy

@@ -5,23 +5,38 @@ finest label of every triangle and the per-node arrays, plus a ``format`` marker
 and a ``version`` number. Files are written atomically: a temporary file in the
 same folder is renamed into place, so an interrupted save never leaves a
 half-written tree behind.
+
+The same tree gives the same bytes: members are written in a fixed order with a fixed
+timestamp, and the one member that is not part of the tree's value, the wall-clock
+``level_seconds``, comes last and uncompressed, so everything before it is byte-identical
+for the same input and seed (``tests/test_bad_input.py`` compares the bytes).
+
+Loading checks every member's type, shape and range, and what every valid tree satisfies
+(labels inside the tree, each leaf's area equal to the area of its triangles, parents the
+sum of their children), and refuses anything else with one line naming the file and the
+field; pickles are never loaded.
 """
 
 from __future__ import annotations
 
+import numbers
 import os
 import zipfile
-from zlib import error as zlib_error
 from pathlib import Path
+from zlib import error as zlib_error
 
 import numpy as np
 
 from fiedler.core.formats.atomic import write_atomically
-from fiedler.core.errors import TreeFileError
-from fiedler.core.tree.tree import FiedlerTree, level_of
+from fiedler.core.errors import FiedlerError, TreeFileError
+from fiedler.core.tree.tree import FiedlerTree, SplitKind, StopReason, level_of
 
 FORMAT = "fiedler-tree"
 VERSION = 1
+#: Seeds are 0 <= seed < 2**63: they are stored as int64.
+SEED_LIMIT = 2**63
+#: Deepest tree a file may hold (the builder's ``MAX_LEVELS``; a test keeps them equal).
+MAX_FILE_LEVELS = 20
 
 _ARRAYS = {
     # name: (dtype kind, ndim)
@@ -37,10 +52,33 @@ _ARRAYS = {
     "node_reason": ("i", 1),
     "level_seconds": ("f", 1),
 }
+#: Members written last and uncompressed: not part of the tree's value (wall-clock timings).
+_TIMINGS = ("level_seconds",)
+#: Fixed member timestamp (the earliest a zip file can hold), so the bytes do not depend on the day.
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+class InvalidSeed(FiedlerError, ValueError):
+    """A seed that is not an integer 0 <= seed < 2**63."""
+
+
+def check_seed(seed: object, what: str = "seed") -> int:
+    """The seed as an ``int``, or :class:`InvalidSeed` (also a ``ValueError``) when it is not 0 <= seed < 2**63.
+
+    The builder calls it at its entrance, the command line at its door, so a seed that a
+    tree file cannot hold never starts a build.
+    """
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral):
+        raise InvalidSeed(f"{what} must be an integer 0 <= {what} < 2**63, not {seed!r}")
+    value = int(seed)
+    if not 0 <= value < SEED_LIMIT:
+        raise InvalidSeed(f"{what} must be 0 <= {what} < 2**63, not {value}")
+    return value
 
 
 def save_tree(path: str | os.PathLike, tree: FiedlerTree) -> Path:
-    """Write ``tree`` to ``path`` (``.npz``), atomically.
+    """Write ``tree`` to ``path`` (``.npz``), atomically; the same tree always gives the same bytes
+    (apart from the timings member at the end).
 
     Returns
     -------
@@ -53,17 +91,30 @@ def save_tree(path: str | os.PathLike, tree: FiedlerTree) -> Path:
         The folder does not exist or cannot be written.
     """
     path = Path(path)
-    arrays = {name: getattr(tree, name) for name in _ARRAYS}
-    meta = {
-        "format": np.array(FORMAT),
-        "version": np.array(VERSION),
-        "levels": np.array(tree.levels),
-        "seed": np.array(tree.seed),
-        "n_input_vertices": np.array(tree.n_input_vertices),
-        "source": np.array(tree.source),
-    }
-    write_atomically(path, lambda stream: np.savez_compressed(stream, **meta, **arrays))
+    seed = check_seed(tree.seed, "the tree's seed")
+    members = [
+        ("format", np.array(FORMAT)),
+        ("version", np.array(VERSION, dtype=np.int64)),
+        ("levels", np.array(int(tree.levels), dtype=np.int64)),
+        ("seed", np.array(seed, dtype=np.int64)),
+        ("n_input_vertices", np.array(int(tree.n_input_vertices), dtype=np.int64)),
+        ("source", np.array(str(tree.source))),
+    ]
+    members += [(name, np.asarray(getattr(tree, name))) for name in _ARRAYS if name not in _TIMINGS]
+    members += [(name, np.asarray(getattr(tree, name))) for name in _TIMINGS]
+    write_atomically(path, lambda stream: _write_npz(stream, members))
     return path
+
+
+def _write_npz(stream, members: list[tuple[str, np.ndarray]]) -> None:
+    """An ``.npz`` archive numpy can read, with no time or order that varies between runs."""
+    with zipfile.ZipFile(stream, "w", allowZip64=True) as archive:
+        for name, array in members:
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_TIME)
+            info.compress_type = zipfile.ZIP_STORED if name in _TIMINGS else zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            with archive.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
 
 
 def load_tree(path: str | os.PathLike) -> FiedlerTree:
@@ -72,76 +123,142 @@ def load_tree(path: str | os.PathLike) -> FiedlerTree:
     Raises
     ------
     TreeFileError
-        The file is missing, not an ``.npz`` archive, not a Fiedler tree, of a
-        newer version, or its arrays are inconsistent.
+        The file is missing, not a regular file, not an ``.npz`` archive, not a Fiedler tree,
+        of another version, or a member has the wrong type, shape or content (named).
     """
+    from fiedler.core.formats.loading import read_regular_file
+
     path = Path(path)
-    if not path.exists():
-        raise TreeFileError(path, "no such file")
-    if path.is_dir():
-        raise TreeFileError(path, "is a folder, not a tree file")
+    raw = read_regular_file(path, str(path), TreeFileError, missing="no such file")
+    if raw[:4] != b"PK\x03\x04":
+        raise TreeFileError(path, "not a Fiedler tree file (not an .npz archive)")
+    content = {}
     try:
-        with open(path, "rb") as handle:
-            if handle.read(4) != b"PK\x03\x04":
-                raise TreeFileError(path, "not a Fiedler tree file (not an .npz archive)")
-            handle.seek(0)
-            with np.load(handle, allow_pickle=False) as data:
-                content = {name: data[name] for name in data.files}
+        import io
+
+        with np.load(io.BytesIO(raw), allow_pickle=False) as data:
+            for name in data.files:
+                try:
+                    content[name] = data[name]
+                except ValueError as error:
+                    if "pickle" in str(error):
+                        raise TreeFileError(path, f"corrupt tree file: '{name}' holds Python objects "
+                                                  "(pickles are never loaded)") from None
+                    raise TreeFileError(path, f"corrupt tree file: '{name}' cannot be read ({_short(error)})") from None
     except TreeFileError:
         raise
-    except OSError as error:
-        raise TreeFileError(path, f"cannot read the file: {error.strerror or _short(error)}") from None
-    except (ValueError, zipfile.BadZipFile, EOFError, KeyError, zlib_error) as error:
+    except MemoryError:
+        raise TreeFileError(path, "out of memory reading the tree file") from None
+    except (ValueError, zipfile.BadZipFile, EOFError, KeyError, OSError, zlib_error, NotImplementedError) as error:
         raise TreeFileError(path, f"not a Fiedler tree file or damaged ({_short(error)})") from None
-    if "format" not in content or str(content["format"]) != FORMAT:
+    fmt = content.get("format")
+    if fmt is None or fmt.shape != () or fmt.dtype.kind != "U" or str(fmt) != FORMAT:
         raise TreeFileError(path, "not a Fiedler tree file (no 'fiedler-tree' marker)")
-    version = int(content.get("version", -1))
+    if "version" not in content:
+        raise TreeFileError(path, "corrupt tree file: no 'version'")
+    version = _scalar_int(path, content, "version", 0, 2**31)
     if version != VERSION:
         raise TreeFileError(path, f"tree file version {version} is not supported (this program reads version {VERSION})")
     missing = [name for name in (*_ARRAYS, "levels") if name not in content]
     if missing:
         raise TreeFileError(path, f"corrupt tree file: missing {', '.join(missing)}")
+    levels = _scalar_int(path, content, "levels", 0, MAX_FILE_LEVELS)
+    seed = _scalar_int(path, content, "seed", 0, SEED_LIMIT - 1) if "seed" in content else 0
+    n_input = _scalar_int(path, content, "n_input_vertices", 0, 2**62) if "n_input_vertices" in content else 0
+    source = content.get("source", np.array(""))
+    if source.shape != () or source.dtype.kind != "U":
+        raise TreeFileError(path, "corrupt tree file: 'source' is not a text")
     for name, (kind, ndim) in _ARRAYS.items():
         array = content[name]
-        if array.ndim != ndim or (array.size and array.dtype.kind not in (kind, "u" if kind == "i" else kind)):
-            raise TreeFileError(path, f"corrupt tree file: '{name}' has the wrong shape or type")
-    levels = int(content["levels"])
-    _check_consistent(path, content, levels)
+        kinds = (kind, "u") if kind == "i" else (kind,)
+        if array.ndim != ndim or (array.size and array.dtype.kind not in kinds):
+            raise TreeFileError(path, f"corrupt tree file: '{name}' has the wrong shape or type "
+                                      f"({array.dtype} {array.shape}, expected {ndim}-D {_KIND_NAMES[kind]})")
+    _check_consistent(path, content, levels, n_input)
     return FiedlerTree(
         **{name: content[name] for name in _ARRAYS},
         levels=levels,
-        seed=int(content.get("seed", 0)),
-        source=str(content.get("source", "")),
-        n_input_vertices=int(content.get("n_input_vertices", 0)),
+        seed=seed,
+        source=str(source),
+        n_input_vertices=n_input,
     )
 
 
-def _check_consistent(path: Path, c: dict, levels: int) -> None:
-    """Shapes and index ranges that every valid tree satisfies."""
-    nv = len(c["vertices"])
-    nf = len(c["faces"])
-    n_nodes = 1 << (levels + 1) if 0 <= levels < 40 else -1
-    problems = []
-    if c["vertices"].shape[1:] != (3,) or c["faces"].shape[1:] != (3,) or c["input_faces"].shape[1:] != (3,):
-        problems.append("mesh arrays are not (n, 3)")
-    elif nf and (c["faces"].min() < 0 or c["faces"].max() >= nv):
-        problems.append("a triangle refers to a missing vertex")
-    elif not np.isfinite(c["vertices"]).all():
-        problems.append("non-finite vertex coordinates")
-    if len(c["labels"]) != nf:
-        problems.append("one label per triangle is needed")
+_KIND_NAMES = {"f": "floats", "i": "integers", "b": "booleans"}
+
+
+def _scalar_int(path: Path, content: dict, name: str, low: int, high: int) -> int:
+    """A 0-d integer member within ``[low, high]``, or a one-line error naming it."""
+    value = content[name]
+    if value.shape != ():
+        raise TreeFileError(path, f"corrupt tree file: '{name}' must be one integer, not an array of shape {value.shape}")
+    if value.dtype.kind not in "iu":
+        raise TreeFileError(path, f"corrupt tree file: '{name}' must be an integer, not {value.dtype} "
+                                  f"({_short_value(value)})")
+    number = int(value)
+    if not low <= number <= high:
+        raise TreeFileError(path, f"corrupt tree file: '{name}' is {number}, outside {low} .. {high}")
+    return number
+
+
+def _short_value(value: np.ndarray) -> str:
+    text = repr(value.item()) if value.dtype.kind != "V" else "?"
+    return text if len(text) <= 30 else text[:30] + "..."
+
+
+def _check_consistent(path: Path, c: dict, levels: int, n_input: int) -> None:
+    """Shapes, ranges and sums that every valid tree satisfies; the first problem is named."""
+    def fail(problem: str) -> None:
+        raise TreeFileError(path, f"corrupt tree file: {problem}")
+
+    V, F, labels = c["vertices"], c["faces"], c["labels"]
+    nv, nf = len(V), len(F)
+    n_nodes = 1 << (levels + 1)
+    for name in ("vertices", "faces", "input_faces"):
+        if c[name].shape[1:] != (3,):
+            fail(f"'{name}' is not an (n, 3) array")
+    if not np.isfinite(V).all():
+        fail("'vertices' has non-finite coordinates")
+    if nf and (F.min() < 0 or F.max() >= nv):
+        fail("'faces' refers to a missing vertex")
+    if not 0 < n_input <= nv and "n_input_vertices" in c:
+        fail(f"'n_input_vertices' is {n_input}, outside 1 .. {nv} (the refined mesh's vertices)")
+    inp = c["input_faces"]
+    if len(inp) and (inp.min() < 0 or (n_input and inp.max() >= n_input)):
+        fail("'input_faces' refers to a missing input vertex")
+    if len(labels) != nf:
+        fail(f"'labels' has {len(labels)} entries for {nf} triangles")
     for name in ("node_area", "node_eigenvalue", "node_nodal_length", "node_split", "node_split_kind", "node_reason"):
         if len(c[name]) != n_nodes:
-            problems.append(f"'{name}' does not match {levels} levels")
-            break
-    if not problems and nf:
-        lab = c["labels"]
-        if lab.min() < 1 or int(level_of(lab).max()) > levels:
-            problems.append("labels outside the tree")
+            fail(f"'{name}' has {len(c[name])} entries, not the {n_nodes} of {levels} levels")
     if len(c["level_seconds"]) != levels:
-        problems.append("'level_seconds' does not match the levels")
-    if problems:
-        raise TreeFileError(path, "corrupt tree file: " + "; ".join(problems))
+        fail(f"'level_seconds' has {len(c['level_seconds'])} entries for {levels} levels")
+    if nf:
+        if labels.min() < 1 or int(level_of(labels).max()) > levels:
+            fail("'labels' has labels outside the tree")
+    area, eig, length = c["node_area"], c["node_eigenvalue"], c["node_nodal_length"]
+    if not (np.isfinite(area).all() and (area >= 0).all()):
+        fail("'node_area' has NaN, infinite or negative areas")
+    if np.isinf(eig).any():
+        fail("'node_eigenvalue' has infinite values")
+    if not (np.isfinite(length).all() and (length >= 0).all()):
+        fail("'node_nodal_length' has NaN, infinite or negative lengths")
+    if not np.isin(c["node_split_kind"], [int(k) for k in SplitKind]).all():
+        fail("'node_split_kind' holds unknown kinds")
+    if not np.isin(c["node_reason"], [int(k) for k in StopReason]).all():
+        fail("'node_reason' holds unknown reasons")
+    seconds = c["level_seconds"]
+    if seconds.size and not (np.isfinite(seconds).all() and (seconds >= 0).all()):
+        fail("'level_seconds' has NaN, infinite or negative times")
+    if nf:
+        # every triangle's area belongs to its leaf: a shuffled or altered mesh breaks the sums
+        with np.errstate(all="ignore"):
+            tri = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+        sums = np.bincount(labels.astype(np.int64), weights=tri, minlength=n_nodes)[:n_nodes]
+        leaves = np.flatnonzero(sums > 0)
+        scale = max(float(area[1]) if n_nodes > 1 else 0.0, float(tri.sum()), 1e-300)
+        if not np.allclose(sums[leaves], area[leaves], rtol=1e-6, atol=1e-9 * scale):
+            fail("'node_area' does not match the triangles of its patches (faces, labels or areas altered)")
 
 
 def _short(error: BaseException) -> str:

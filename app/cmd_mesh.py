@@ -6,8 +6,19 @@ import argparse
 import math
 import time
 
-from fiedler.app.cmd_common import (ProgressBar, add_json, add_levels, add_seed, at_least, check_outputs,
-                                    load_tree_or_mesh, print_json, real_between, step, tree_levels)
+from fiedler.app.cmd_common import (
+    ProgressBar,
+    add_json,
+    add_levels,
+    add_seed,
+    at_least,
+    check_outputs,
+    load_tree_or_mesh,
+    print_json,
+    real_between,
+    step,
+    tree_levels,
+)
 from fiedler.core.errors import FiedlerError
 
 JSON_KEYS = ("V", "F", "rr_mean", "rr_min", "rr_good_pct", "euler", "nonmanifold_edges")
@@ -87,7 +98,8 @@ def _write(args: argparse.Namespace, mesh, vertices, faces) -> None:
         save_mesh(path, vertices, faces, vertex_data=vertex_data)
 
 
-def _finish(args: argparse.Namespace, tree, mesh, seconds: float, extra: dict, note: str = "") -> int:
+def _finish(args: argparse.Namespace, tree, mesh, seconds: float, extra: dict, note: str = "",
+            cleaner=None) -> int:
     from fiedler.core.mesh.quality import mesh_quality
 
     vertices, faces = mesh.vertices, mesh.faces
@@ -104,7 +116,7 @@ def _finish(args: argparse.Namespace, tree, mesh, seconds: float, extra: dict, n
 
         t0 = time.perf_counter()
         with step("cleaning the mesh", args.input):
-            mesh, stats = clean_dual(tree, mesh)
+            mesh, stats = (cleaner or clean_dual)(tree, mesh)
         vertices, faces = mesh.vertices, mesh.faces
         seconds += time.perf_counter() - t0
         cleaned = mesh_quality(vertices, faces)
@@ -146,7 +158,9 @@ def _remesh(args: argparse.Namespace) -> int:
     extra = {"level": args.level, "alpha": args.alpha, "load_seconds": load_seconds, "repairs": repairs,
              "closed_ball_repair": dict(uniform.details.as_dict(), enabled=bool(args.repair),
                                        message=uniform.details.summary())}
-    return _finish(args, tree, uniform, seconds, extra, note=uniform.details.summary())
+    from fiedler.core.dual.uniform import finish_uniform  # in-patch clean-up, then relaxation on the input
+
+    return _finish(args, tree, uniform, seconds, extra, note=uniform.details.summary(), cleaner=finish_uniform)
 
 
 def _decimate(args: argparse.Namespace) -> int:

@@ -9,9 +9,21 @@ from __future__ import annotations
 import argparse
 import math
 
-from fiedler.app.cmd_common import (DEFAULT_LEVELS, ProgressBar, add_json, add_levels, add_seed, at_least,
-                                    build, check_outputs, load_tree_or_mesh, print_json, real_between, say,
-                                    step, tree_levels)
+from fiedler.app.cmd_common import (
+    DEFAULT_LEVELS,
+    ProgressBar,
+    add_json,
+    add_levels,
+    add_seed,
+    at_least,
+    build,
+    check_outputs,
+    load_tree_or_mesh,
+    print_json,
+    real_between,
+    step,
+    tree_levels,
+)
 from fiedler.core.errors import FiedlerError
 
 TREE_SUFFIX = ".npz"
@@ -222,7 +234,7 @@ def run_compare(args: argparse.Namespace) -> int:
         with step("comparing the trees", args.mesh_a):
             rows = mesh_independence(trees[0], trees[1], list(range(1, min(levels, depth) + 1)))
         quality = {}
-        for k, (name, tree) in enumerate(zip(("a", "b"), trees)):
+        for k, (name, tree) in enumerate(zip(("a", "b"), trees, strict=True)):
             bar.update(0.9 + 0.05 * k, f"level mesh of {name.upper()}")
             level = min(levels, tree.depth)
             dual = _level_mesh(tree, level)

@@ -123,7 +123,8 @@ def is_tree_file(path: str) -> bool:
 
 
 # ------------------------------------------------------------------ guards
-def check_outputs(outputs: list[str | None], inputs: list[str | None], suffixes: dict[str, tuple[str, ...]] | None = None) -> None:
+def check_outputs(outputs: list[str | None], inputs: list[str | None],
+                  suffixes: dict[str, tuple[str, ...]] | None = None) -> None:
     """Before any work: refuse an output that is one of the inputs, or of the wrong kind.
 
     Links are resolved (and hard links found with ``samefile``), so no spelling of an

@@ -12,8 +12,19 @@ import argparse
 import os
 from pathlib import Path
 
-from fiedler.app.cmd_common import (ProgressBar, add_json, add_levels, add_seed, at_least, check_outputs,
-                                    load_tree_or_mesh, print_json, step, tree_levels)
+from fiedler.app.cmd_common import (
+    ProgressBar,
+    add_json,
+    add_levels,
+    add_seed,
+    at_least,
+    c_output_captured,
+    check_outputs,
+    load_tree_or_mesh,
+    print_json,
+    step,
+    tree_levels,
+)
 from fiedler.core.errors import ExportError, FiedlerError
 
 DEFAULT_SIZE = (1200, 900)
@@ -103,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
             raise FiedlerError(f"{args.input}: the tree has {scene.max_level} levels, level {args.level} does not "
                                "exist")
         bar.update(0.85, "rendering")
-        with step("rendering", args.input):
+        with step("rendering", args.input), c_output_captured():
             path = render_scene(scene, args.output, args.level, args.color, args.dual, not args.no_lines,
                                 tuple(args.size), args.azimuth, args.elevation)
         bar.update(1.0, "done")

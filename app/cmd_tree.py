@@ -7,8 +7,19 @@ import resource
 import sys
 import time
 
-from fiedler.app.cmd_common import (DEFAULT_LEVELS, ProgressBar, add_json, add_seed, at_least,
-                                    build, c_output_captured, check_outputs, levels_type, print_json, step)
+from fiedler.app.cmd_common import (
+    DEFAULT_LEVELS,
+    ProgressBar,
+    add_json,
+    add_seed,
+    at_least,
+    build,
+    c_output_captured,
+    check_outputs,
+    levels_type,
+    print_json,
+    step,
+)
 from fiedler.core.errors import FiedlerError
 
 

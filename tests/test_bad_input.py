@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import shared_mesh_path
 
 from fiedler.core.errors import MeshError, TreeFileError
 from fiedler.core.formats.atomic import STALE_SECONDS, write_atomically
@@ -28,8 +29,6 @@ from fiedler.core.formats.loading import MAX_COORDINATE, load_mesh, save_mesh
 from fiedler.core.mesh import shapes
 from fiedler.core.tree.builder import MAX_LEVELS, build_tree
 from fiedler.core.tree.treefile import MAX_FILE_LEVELS, InvalidSeed, load_tree, save_tree
-
-from conftest import shared_mesh_path
 
 BOM = b"\xef\xbb\xbf"
 
@@ -203,7 +202,7 @@ def test_same_seed_gives_the_same_bytes_with_and_without_the_helper(spot, tmp_pa
     data = [p.read_bytes() for p in paths]
     cut = _timings_offset(paths[0])
     assert cut > 0.9 * len(data[0])
-    for other, path in zip(data[1:], paths[1:]):
+    for other, path in zip(data[1:], paths[1:], strict=True):
         assert len(other) == len(data[0]) and _timings_offset(path) == cut
         assert other[:cut] == data[0][:cut], path.name  # every byte of the tree's value
     assert fiedler("build", spot, "--levels", 7, "--seed", 12, "-o", tmp_path / "c.npz").returncode == 0

@@ -8,7 +8,6 @@ import pty
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -94,7 +93,8 @@ def test_json_and_quiet_on_every_command_and_one_levels_default():
 @pytest.mark.parametrize("argv", [
     ["build"], ["frobnicate"], ["build", "x.obj", "-o", "t.npz", "--seed", "-5"],
     ["build", "x.obj", "-o", "t.npz", "--seed", str(2**64)], ["build", "x.obj", "-o", "t.npz", "--levels", "99"],
-    ["remesh", "t.npz", "--level", "3", "--alpha", "2", "-o", "x.ply"], ["noise", "m.obj", "--amount", "nan", "-o", "x.obj"],
+    ["remesh", "t.npz", "--level", "3", "--alpha", "2", "-o", "x.ply"],
+    ["noise", "m.obj", "--amount", "nan", "-o", "x.obj"],
     ["compare", "a.obj", "--levels", "3"],
 ])
 def test_usage_errors_exit_2_with_one_line(argv, capsys):

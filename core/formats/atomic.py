@@ -18,7 +18,6 @@ from typing import BinaryIO
 
 from fiedler.core.errors import ExportError
 
-
 #: Age after which a temporary file of a target is taken for the leftover of a killed write.
 STALE_SECONDS = 15 * 60
 

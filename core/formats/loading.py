@@ -78,16 +78,16 @@ from pathlib import Path
 
 import numpy as np
 
+from fiedler.core.errors import ExportError, MeshError
 from fiedler.core.formats import writers
+from fiedler.core.formats.atomic import write_atomically
 from fiedler.core.formats.obj import read_obj
 from fiedler.core.formats.off import read_off
 from fiedler.core.formats.ply import read_ply
+from fiedler.core.formats.repair import repair, validate
 from fiedler.core.formats.stl import read_stl
 from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.topology import face_edge_keys
-from fiedler.core.formats.atomic import write_atomically
-from fiedler.core.errors import ExportError, MeshError
-from fiedler.core.formats.repair import repair, validate
 
 __all__ = ["LoadedMesh", "load_mesh", "save_mesh", "read_ply_face_property", "check_coordinates", "read_regular_file",
            "READ_FORMATS", "WRITE_FORMATS", "MAX_COORDINATE"]
@@ -239,12 +239,18 @@ def load_mesh(path: str | os.PathLike) -> LoadedMesh:
             raw = READ_FORMATS[suffix](data, shown)
     except MeshError:
         raise
-    except (ValueError, IndexError, TypeError, OverflowError, MemoryError, UnicodeError) as error:
+    except MemoryError:
+        raise MeshError(shown, f"out of memory while parsing the file ({len(data)} bytes)") from None
+    except (ValueError, IndexError, TypeError, OverflowError, UnicodeError) as error:
         # a parser bug or an input nobody foresaw: still one clear line, never a traceback
         raise MeshError(shown, f"not a valid {suffix[1:].upper()} file ({type(error).__name__})") from None
-    validate(raw.vertices, raw.faces, shown, raw.index_base, raw.face_source, raw.n_polygons)
-    with np.errstate(all="ignore"):
-        result = repair(raw.vertices, raw.faces, shown)
+    try:
+        validate(raw.vertices, raw.faces, shown, raw.index_base, raw.face_source, raw.n_polygons)
+        with np.errstate(all="ignore"):
+            result = repair(raw.vertices, raw.faces, shown)
+    except MemoryError:
+        raise MeshError(shown, f"out of memory while checking and repairing the mesh ({len(raw.faces)} "
+                               "triangles)") from None
     check_coordinates(result.vertices, shown)
     source = raw.face_source[result.face_index]
     face_data = {name: np.asarray(values)[source] for name, values in raw.face_data.items()

@@ -7,8 +7,15 @@ import re
 import numpy as np
 
 from fiedler.core.errors import MeshError
-from fiedler.core.formats.common import (RawMesh, _floats, _ints, _looks_binary, _polygon_notes, fan_triangulate,
-                                        strip_bom)
+from fiedler.core.formats.common import (
+    RawMesh,
+    _floats,
+    _ints,
+    _looks_binary,
+    _polygon_notes,
+    fan_triangulate,
+    strip_bom,
+)
 
 __all__ = ["read_obj"]
 

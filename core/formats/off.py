@@ -7,8 +7,16 @@ import re
 import numpy as np
 
 from fiedler.core.errors import MeshError
-from fiedler.core.formats.common import (RawMesh, _floats, _ints, _looks_binary, _polygon_notes, beyond_counts,
-                                        fan_triangulate, strip_bom)
+from fiedler.core.formats.common import (
+    RawMesh,
+    _floats,
+    _ints,
+    _looks_binary,
+    _polygon_notes,
+    beyond_counts,
+    fan_triangulate,
+    strip_bom,
+)
 
 __all__ = ["read_off"]
 
@@ -105,7 +113,7 @@ def _off_by_lines(body: list[bytes], nv: int, nf: int, path: str) -> tuple[np.nd
     bad = np.flatnonzero((firsts < 0) | (firsts > lengths - 1))
     if len(bad):
         raise MeshError(path, f"face {bad[0]} announces {firsts[bad[0]]} vertices but its line holds fewer")
-    flat = _ints([t for tok, k in zip(ftok, firsts.tolist()) for t in tok[1:1 + k]], path, "face line")
+    flat = _ints([t for tok, k in zip(ftok, firsts.tolist(), strict=True) for t in tok[1:1 + k]], path, "face line")
     return vertices, firsts, flat
 
 

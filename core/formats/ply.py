@@ -9,8 +9,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fiedler.core.errors import MeshError
-from fiedler.core.formats.common import (RawMesh, _floats, _polygon_notes, _show, beyond_counts, check_tokens,
-                                        decode_tristrips, fan_triangulate, strip_bom)
+from fiedler.core.formats.common import (
+    RawMesh,
+    _floats,
+    _polygon_notes,
+    _show,
+    beyond_counts,
+    check_tokens,
+    decode_tristrips,
+    fan_triangulate,
+    strip_bom,
+)
 
 __all__ = ["read_ply"]
 
@@ -209,7 +218,7 @@ def _ascii_element(tokens: list[bytes], pos: int, element: _Element, path: str,
         table = np.array(tokens[pos:pos + n * width], dtype=np.bytes_).reshape(n, width)
         col = 0
         ok = True
-        for p, k in zip(props, _list_lengths(props, lengths)):
+        for p, k in zip(props, _list_lengths(props, lengths), strict=True):
             if p.count_dtype:
                 if not np.all(table[:, col] == table[0, col]):
                     ok = False
@@ -219,7 +228,7 @@ def _ascii_element(tokens: list[bytes], pos: int, element: _Element, path: str,
                 col += 1
         if ok:
             col = 0
-            for p, k in zip(props, _list_lengths(props, lengths)):
+            for p, k in zip(props, _list_lengths(props, lengths), strict=True):
                 if p.count_dtype:
                     flat = _ascii_numbers(table[:, col + 1:col + 1 + k].ravel(), p.dtype, path, element)
                     out[p.name] = (np.full(n, k, dtype=np.int64), flat)
@@ -312,7 +321,7 @@ def _binary_element(data: bytes, pos: int, element: _Element, order: str, path: 
         if cursor > len(data):
             raise _truncated(path, promised)
     fields = []
-    for i, (p, k) in enumerate(zip(props, _list_lengths(props, lengths))):
+    for i, (p, k) in enumerate(zip(props, _list_lengths(props, lengths), strict=True)):
         if p.count_dtype:
             fields.append((f"c{i}", order + p.count_dtype))
             fields.append((f"v{i}", order + p.dtype, (k,)))
@@ -321,10 +330,10 @@ def _binary_element(data: bytes, pos: int, element: _Element, order: str, path: 
     record = np.dtype(fields)
     if n * record.itemsize <= left:
         table = np.frombuffer(data, record, n, pos)
-        uniform = all(np.all(table[f"c{i}"] == k)
-                      for i, (p, k) in enumerate(zip(props, _list_lengths(props, lengths))) if p.count_dtype)
+        pairs = list(zip(props, _list_lengths(props, lengths), strict=True))
+        uniform = all(np.all(table[f"c{i}"] == k) for i, (p, k) in enumerate(pairs) if p.count_dtype)
         if uniform:
-            for i, (p, k) in enumerate(zip(props, _list_lengths(props, lengths))):
+            for i, (p, k) in enumerate(zip(props, _list_lengths(props, lengths), strict=True)):
                 if p.count_dtype:
                     out[p.name] = (np.full(n, k, dtype=np.int64), table[f"v{i}"].reshape(-1).astype(np.int64))
                 else:

@@ -27,8 +27,8 @@ from zlib import error as zlib_error
 
 import numpy as np
 
-from fiedler.core.formats.atomic import write_atomically
 from fiedler.core.errors import FiedlerError, TreeFileError
+from fiedler.core.formats.atomic import write_atomically
 from fiedler.core.tree.tree import FiedlerTree, SplitKind, StopReason, level_of
 
 FORMAT = "fiedler-tree"
@@ -158,7 +158,8 @@ def load_tree(path: str | os.PathLike) -> FiedlerTree:
         raise TreeFileError(path, "corrupt tree file: no 'version'")
     version = _scalar_int(path, content, "version", 0, 2**31)
     if version != VERSION:
-        raise TreeFileError(path, f"tree file version {version} is not supported (this program reads version {VERSION})")
+        raise TreeFileError(path, f"tree file version {version} is not supported "
+                                  f"(this program reads version {VERSION})")
     missing = [name for name in (*_ARRAYS, "levels") if name not in content]
     if missing:
         raise TreeFileError(path, f"corrupt tree file: missing {', '.join(missing)}")
@@ -191,7 +192,8 @@ def _scalar_int(path: Path, content: dict, name: str, low: int, high: int) -> in
     """A 0-d integer member within ``[low, high]``, or a one-line error naming it."""
     value = content[name]
     if value.shape != ():
-        raise TreeFileError(path, f"corrupt tree file: '{name}' must be one integer, not an array of shape {value.shape}")
+        raise TreeFileError(path, f"corrupt tree file: '{name}' must be one integer, "
+                                  f"not an array of shape {value.shape}")
     if value.dtype.kind not in "iu":
         raise TreeFileError(path, f"corrupt tree file: '{name}' must be an integer, not {value.dtype} "
                                   f"({_short_value(value)})")

@@ -99,3 +99,42 @@ def test_holed_real_mesh_repairs_boundary_pinches(shared_mesh):
         r = u.details.level_report
         kinds |= {k for k in r.VIOLATIONS if getattr(r, k)}
     assert "boundary_pinches" in kinds  # the plain levels did have boundary violations
+
+
+def test_relaxation_keeps_size_topology_and_the_surface_and_is_deterministic(shared_mesh):
+    """The clean-up of uniform_mesh (in-patch clean-up, then relaxation on the input surface)."""
+    from fiedler.core.dual.surface import distance_to_surface, surface_projector
+    from fiedler.core.mesh.quality import mesh_quality
+
+    path = str(shared_mesh("real", "camelhead.off"))
+    v, f, tree = _case("camelhead-holes", 9, path)
+    diag = float(np.linalg.norm(np.ptp(v, axis=0)))
+    raw = uniform_mesh(tree, 9, clean=False)
+    a, b = uniform_mesh(tree, 9), uniform_mesh(tree, 9)
+    assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
+    q, q_raw = mesh_quality(a.vertices, a.faces), mesh_quality(raw.vertices, raw.faces)
+    assert q["V"] == q_raw["V"] and q["F"] == q_raw["F"] and q["euler"] == q_raw["euler"] and q["manifold"]
+    assert boundary_loops(a.vertices, a.faces) == boundary_loops(v, f)
+    assert q["rr_mean"] > q_raw["rr_mean"] + 0.05 and q["rr_min"] >= q_raw["rr_min"]
+    # away from the boundary every triangle is good; a few along it are not (yet)
+    from fiedler.core.dual.surface import _boundary
+    from fiedler.core.mesh.geometry import radius_ratio
+
+    on_boundary = _boundary(a.faces, len(a.vertices))[0][a.faces].any(axis=1)
+    assert radius_ratio(a.vertices, a.faces)[~on_boundary].min() >= 0.5 and q["rr_good_pct"] >= 99.0
+    d = distance_to_surface(a.vertices, surface_projector(tree)) / diag
+    assert d.max() < 1e-5
+    stats = a.details.clean_stats
+    assert stats["distance_max"] == pytest.approx(d.max(), abs=1e-7) and stats["relax_moved"] > 0
+
+
+def test_relaxation_reaches_the_remesher_level_on_a_closed_surface():
+    from fiedler.core.mesh.quality import mesh_quality
+
+    v, f = shapes.bumpy_torus(96, 36)
+    tree = build_tree(v, f, 9)
+    for j in (8, 9):
+        u = uniform_mesh(tree, j)
+        q = mesh_quality(u.vertices, u.faces)
+        assert q["euler"] == 0 and q["manifold"] and within_tolerance(q["V"], 2 ** j)
+        assert q["rr_mean"] >= 0.95 and q["rr_min"] >= 0.5, (j, q["rr_mean"], q["rr_min"])

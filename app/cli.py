@@ -10,6 +10,7 @@ command functions import what they need. Conventions (exit codes, ``--json``,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from collections.abc import Sequence
@@ -104,7 +105,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         _say_error(command, f"{error} (see 'fiedler {command} --help')")
         return EXIT_USAGE
     except FiedlerError as error:
-        _say_error(command, str(error))
+        text = str(error)
+        step = current_step(error)
+        if step and step[1] and step[1] not in text:  # every error names its file
+            text = f"{step[1]}: {text}"
+        _say_error(command, text)
+        return EXIT_RUNTIME
+    except BrokenPipeError:
+        # the reader of stdout went away (``fiedler info t.npz | head``): stop quietly
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_RUNTIME
     except KeyboardInterrupt:
         print(f"fiedler {command}: interrupted", file=sys.stderr)

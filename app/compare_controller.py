@@ -181,10 +181,10 @@ class CompareController(QtCore.QObject):
                 return
             side.build_worker = None
             side.vertices, side.faces, side.source = out.vertices, out.faces, out.source
-            self._show(out.comparison, out.scene, out.alignment)
             side.status = f"Compared with {name}: {levels} levels each"
             window.progress.finish(side.status, done=True)
             window.statusBar().showMessage(f"Compared with {name}; {out.alignment.describe()}.", 15000)
+            self._show(out.comparison, out.scene, out.alignment)
             window._update_slider_range()
             window.buildFinished.emit("noisy", "done")
             window._update_enabled()
@@ -233,9 +233,9 @@ class CompareController(QtCore.QObject):
 
         def done(comparison) -> None:
             if window.sides["noisy"].scene is scene_b and window._comparing:
-                self._show(comparison, scene_b, None)
                 window.statusBar().showMessage("Noisy copy compared with the original (matched colours, "
                                                "agreement in the statistics).", 8000)
+                self._show(comparison, scene_b, None)
 
         self._noisy_worker = window._start(compare_jobs.comparison_job, tree_a, tree_b, None, original.source,
                                            side.source, what="Comparing the trees", returned=done)
@@ -254,6 +254,7 @@ class CompareController(QtCore.QObject):
         if self.link is not None:
             self.link.close()
         self.link = ComparisonLink(window.view_a, window.view_b, shown_a, shown_b, level=window.level)
+        self.link.partnerPicked.connect(self._partner_picked)
         name = Path(side.source).name or side.source
         window.view_b.set_title(f"B · {name}" + (" (aligned for viewing)" if transform is not None else ""))
         note = alignment.describe() if alignment is not None else "noisy copy of A"
@@ -262,6 +263,19 @@ class CompareController(QtCore.QObject):
         self.panel.set_level(window.level)
         self.update_enabled()
         self.comparisonReady.emit()
+
+    def _partner_picked(self, side: str, level: int, label: int, partner: int) -> None:
+        """Say in the status bar which patch a pick paired, and how well."""
+        other = "A" if side == "b" else "B"
+        if partner == 0:
+            text = (f"Patch {label} of {side.upper()} at level {level} has no partner in {other} overlapping it by "
+                    f"{self.comparison.threshold:.0%} of their union (grey).")
+        else:
+            m = self.comparison.match(level)
+            iou = m.iou_of_b(label if side == "b" else partner)
+            text = (f"Patch {label} of {side.upper()} at level {level} ↔ patch {partner} of {other} "
+                    f"(overlap {iou:.0%} of their union), outlined in both views.")
+        self.window.statusBar().showMessage(text, 8000)
 
     def set_level(self, level: int) -> None:
         """The level shown changed."""

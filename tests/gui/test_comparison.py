@@ -334,6 +334,7 @@ def test_a_moved_copy_is_aligned_for_viewing_and_picked_partners_are_outlined(qt
         click(qtbot, widget, qt_point(view, centroid))
     side, level, label, partner = blocker.args
     assert side == "b" and level == 2 and partner > 0
+    assert f"Patch {label} of B at level 2 ↔ patch {partner} of A" in window.statusBar().currentMessage()
     scene_a = window.sides["original"].scene
     outline = window.view_a.renderer.picked_lines.lines.reshape(-1, 3)[:, 1:]
     assert set(np.unique(outline)) <= set(np.unique(scene_a.faces[scene_a.labels(2) == partner]))

@@ -110,6 +110,13 @@ class LevelMatch:
             return 0
         return int(self.partner[i])
 
+    def iou_of_b(self, label_b: int) -> float:
+        """Intersection over union of B's patch ``label_b`` with its partner (0 if none)."""
+        i = int(np.searchsorted(self.patches_b, int(label_b)))
+        if i >= self.patches_b.size or self.patches_b[i] != int(label_b):
+            return 0.0
+        return float(self.iou[i])
+
     def partner_of_a(self, label_a: int) -> int:
         """B's label paired with A's patch ``label_a`` (0 if none or poorly overlapping)."""
         hit = np.flatnonzero(self.good & (self.partner == int(label_a)))

@@ -1,8 +1,9 @@
 """Tree build speed and memory on the shared meshes, beside one plain whole-mesh Fiedler solve.
 
-Run: ``.venv/bin/python benchmarks/bench_tree.py [--quick]``. Each build runs in its own
+Run: ``.venv/bin/python benchmarks/bench_tree.py [--quick] [--ordering]``. Each build runs in its own
 process (``fiedler build --json``), so its peak memory is its own; the reference solve
-(``splu`` of ``L - sigma M`` then ``eigsh(k=2, sigma)``) runs in another.
+(``splu`` of ``L - sigma M`` then ``eigsh(k=2, sigma)``) runs in another. ``--ordering`` instead
+measures the fill-reducing orderings on every sparse matrix a build factors (section "tree-ordering").
 """
 
 from __future__ import annotations
@@ -72,13 +73,103 @@ def tree_stats(path: Path) -> dict:
     }
 
 
+ORDERING = r"""
+import json, os, sys, time, types
+os.environ["FIEDLER_WORKERS"] = "0"  # every half-level's matrix in this process
+import numpy as np, scipy.sparse as sp
+import scipy.sparse.linalg as spla
+import fiedler.core.tree.eigen as E
+from fiedler.core.formats.loading import load_mesh
+from fiedler.core.tree.builder import build_tree
+from fiedler.core.tree.ordering import metis_order, nested_dissection
+caught, seen = [], {}
+real_nd, real_splu = E.nested_dissection, spla.splu
+def nd(r, c, p, b, **kw):
+    seen["graph"] = (r, c, p, b)
+    seen["perm"] = real_nd(r, c, p, b, **kw)
+    return seen["perm"]
+def splu(K, **kw):
+    perm = seen["perm"]; inv = np.empty_like(perm); inv[perm] = np.arange(len(perm))
+    caught.append((seen["graph"], K[inv][:, inv].tocsc()))
+    return real_splu(K, **kw)
+E.SPARSE_ORDERING, E.nested_dissection, E.spla = "geometric", nd, types.SimpleNamespace(splu=splu)
+mesh = load_mesh(sys.argv[1])
+build_tree(mesh.vertices, mesh.faces, levels=int(sys.argv[2]), seed=0)
+OPT = dict(diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+def run(kind, graph, K):
+    r, c, p, b = graph
+    t0 = time.perf_counter()
+    if kind == "mmd":
+        t1 = t0; lu = real_splu(K, permc_spec="MMD_AT_PLUS_A", **OPT)
+    else:
+        perm = nested_dissection(r, c, p, b) if kind == "geometric" else metis_order(r, c, K.shape[0])
+        Kp = K[perm][:, perm].tocsc(); t1 = time.perf_counter()
+        lu = real_splu(Kp, permc_spec="NATURAL", **OPT)
+    t2 = time.perf_counter()
+    lu.solve(np.ones((K.shape[0], 4))); t3 = time.perf_counter()
+    return [t1 - t0, t2 - t1, t3 - t2, lu.L.nnz + lu.U.nnz]
+out = []
+for graph, K in caught:
+    best = {}
+    for _ in range(int(sys.argv[3])):
+        for kind in ("geometric", "metis", "mmd"):
+            m = run(kind, graph, K)
+            if kind not in best or sum(m[:2]) + 8 * m[2] < sum(best[kind][:2]) + 8 * best[kind][2]:
+                best[kind] = m
+    out.append({"n": K.shape[0], "largest": int(np.bincount(graph[3]).max()), **best})
+print(json.dumps(out))
+"""
+
+
+def ordering_section(cases: list[tuple[str, int]], repeat: int) -> str:
+    """Orderings on every sparse matrix of a build: order + factor + 8 four-column solves."""
+    groups = [("largest block >= 60K rows", 60000, 1 << 62), ("20K-60K", 20000, 60000), ("< 20K", 0, 20000)]
+    kinds = ("geometric", "metis", "mmd")
+    rows = []
+    for name, levels in cases:
+        mats = run_json([sys.executable, "-c", ORDERING, str(MESHES / name), str(levels), str(repeat)])
+        root = mats[0]
+        cell = lambda m: f"{m[0]:.2f} + {m[1]:.2f} + {8 * m[2]:.2f} ({m[3] / 1e6:.1f} M)"
+        rows.append(f"| {name} | root, {root['n']:,} rows | 1 | " + " | ".join(cell(root[k]) for k in kinds) + " |")
+        for label, lo, hi in groups:
+            sel = [m for m in mats if lo <= m["largest"] < hi]
+            if not sel:
+                continue
+            tot = {k: np.sum([m[k] for m in sel], axis=0) for k in kinds}
+            rows.append(f"| {name} | all, {label} | {len(sel)} | " + " | ".join(cell(tot[k]) for k in kinds) + " |")
+        print(rows[-1], flush=True)
+    return "\n".join([
+        "## Tree build: fill-reducing ordering of the sparse solves (issue 12)",
+        "",
+        machine_line(),
+        "",
+        "Every matrix `L + delta M` a build factors (the large blocks of each half-level, one process), three",
+        "orderings, each then factored by SuperLU with `SymmetricMode` and `diag_pivot_thresh=0`: the geometric",
+        "nested dissection of `core/tree/ordering.py` and METIS's (`pymetis`) factored in `NATURAL` order, and",
+        "SuperLU's own `MMD_AT_PLUS_A`. Seconds = ordering (with the permuted copy) + factor + 8 solves of 4",
+        "columns (a build does 5-12 iterations), fastest of the repetitions; nnz(L+U) in brackets. Rows group",
+        "the matrices by their largest block. The builder orders blocks of >= 60K rows with METIS and the",
+        "others with MMD (`eigen.METIS_MIN_ROWS`), each group factored on its own.",
+        "",
+        "| mesh | matrices | count | geometric ND | METIS ND | MMD_AT_PLUS_A |",
+        "|---|---|---|---|---|---|",
+        *rows,
+    ])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="rocker-arm only")
     parser.add_argument("--repeat", type=int, default=2, help="builds per mesh and mode; the fastest is kept")
+    parser.add_argument("--ordering", action="store_true", help="measure the sparse orderings instead")
     args = parser.parse_args()
     OUT.mkdir(exist_ok=True)
     cases = CASES[:1] if args.quick else CASES
+    if args.ordering:
+        text = ordering_section(cases, args.repeat)
+        write_section("tree-ordering", text)
+        print(text)
+        return
     rows, details = [], []
     for name, levels in cases:
         mesh = MESHES / name

@@ -62,3 +62,27 @@ def test_same_seed_same_vectors():
     v, f = shapes.ellipsoid(2.0, 1.0, 0.8, 3)
     a, b = _solve(v, f, seed=3, dense_max=8), _solve(v, f, seed=3, dense_max=8)
     assert np.array_equal(a.vectors, b.vectors)
+
+
+def test_orderings_agree_and_blocks_split_between_metis_and_mmd(monkeypatch):
+    from fiedler.core.tree import eigen
+
+    parts = [shapes.rectangle(2.0, 1.0, 40, 20), shapes.rectangle(3.0, 1.0, 30, 10)]  # 861 and 341 rows
+    Ls, masses, points, ptr = [], [], [], [0]
+    for v, f in parts:
+        L, m = laplacian(v, f)
+        Ls.append(L), masses.append(m), points.append(v), ptr.append(ptr[-1] + len(v))
+    args = (sp.block_diag(Ls).tocsr(), np.concatenate(masses), np.array(ptr), np.concatenate(points))
+    results = []
+    # Geometric only; MMD only; the large block by METIS and the small one by MMD, factored apart.
+    for ordering, metis_min in (("geometric", 60000), ("auto", 60000), ("auto", 500)):
+        monkeypatch.setattr(eigen, "SPARSE_ORDERING", ordering)
+        monkeypatch.setattr(eigen, "METIS_MIN_ROWS", metis_min)
+        results.append(block_fiedler(*args, dense_max=8, tol=1e-9, max_iter=200))
+    for sol in results:
+        assert sol.ok.all()
+        assert np.allclose(sol.eigenvalues, [(np.pi / 2.0) ** 2, (np.pi / 3.0) ** 2], rtol=0.01)
+        assert np.allclose(sol.eigenvalues, results[0].eigenvalues, rtol=1e-8)
+        s = np.sign(np.repeat([sol.vectors[: ptr[1]] @ results[0].vectors[: ptr[1]],
+                               sol.vectors[ptr[1]:] @ results[0].vectors[ptr[1]:]], np.diff(ptr)))
+        assert np.abs(sol.vectors - s * results[0].vectors).max() < 1e-5

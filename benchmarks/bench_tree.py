@@ -157,11 +157,29 @@ def ordering_section(cases: list[tuple[str, int]], repeat: int) -> str:
     ])
 
 
+def big_mesh(times: int) -> Path:
+    """igea Loop-subdivided ``times`` times with Open3D (537K vertices once, 2.1M twice), cached in out/."""
+    path = OUT / f"igea-loop{times}.ply"
+    if not path.exists():
+        import open3d as o3d
+
+        from fiedler.core.formats.loading import load_mesh
+
+        m = load_mesh(MESHES / "igea.ply")
+        mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(m.vertices), o3d.utility.Vector3iVector(m.faces))
+        mesh = mesh.subdivide_loop(number_of_iterations=times)
+        o3d.io.write_triangle_mesh(str(path), mesh, write_ascii=False)
+    return path
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="rocker-arm only")
     parser.add_argument("--repeat", type=int, default=2, help="builds per mesh and mode; the fastest is kept")
     parser.add_argument("--ordering", action="store_true", help="measure the sparse orderings instead")
+    parser.add_argument("--big", type=int, default=0, metavar="K",
+                        help="instead: igea Loop-subdivided once (K=1, 16 levels) or once and twice (K=2, 18 levels), "
+                             "with the helper only (section tree-big)")
     args = parser.parse_args()
     OUT.mkdir(exist_ok=True)
     cases = CASES[:1] if args.quick else CASES
@@ -170,28 +188,32 @@ def main() -> None:
         write_section("tree-ordering", text)
         print(text)
         return
+    if args.big:
+        cases = [(str(big_mesh(k)), 16 if k == 1 else 18) for k in range(1, args.big + 1)]
     rows, details = [], []
     for name, levels in cases:
         mesh = MESHES / name
+        name = mesh.name
         ref = run_json([sys.executable, "-c", REFERENCE, str(mesh)])
         tree_path = OUT / f"{Path(name).stem}-{levels}.npz"
         cmd = [sys.executable, "-m", "fiedler", "build", str(mesh), "--levels", str(levels), "-o", str(tree_path),
                "--json"]
-        single = min((run_json(cmd, env={"FIEDLER_WORKERS": "0"}) for _ in range(args.repeat)),
-                     key=lambda b: b["build_seconds"])
+        single = None if args.big else min((run_json(cmd, env={"FIEDLER_WORKERS": "0"}) for _ in range(args.repeat)),
+                                           key=lambda b: b["build_seconds"])
         build = min((run_json(cmd) for _ in range(args.repeat)), key=lambda b: b["build_seconds"])
         stats = tree_stats(tree_path)
         ratio = build["refined"]["F"] / build["input"]["F"]
         rows.append(
             f"| {name} | {build['input']['V']:,} | {levels} | {build['build_seconds']:.2f} | "
-            f"{single['build_seconds']:.2f} | "
+            f"{'-' if single is None else format(single['build_seconds'], '.2f')} | "
             f"{ref['solve']:.2f} ({ref['factor']:.2f} + {ref['eigsh']:.2f}) | "
             f"{build['build_seconds'] / ref['solve']:.1f} | {build['peak_rss_mb']:.0f} | "
             f"{build['refined']['F']:,} ({ratio:.1f}x) | {stats['disconnected']}/{stats['leaves']} | "
             f"{stats['ratio_q'][0]:.2f} / {stats['ratio_q'][1]:.2f} / {stats['ratio_q'][2]:.2f} |")
         details.append(f"- {name}, seconds per level: " + ", ".join(f"{s:.2f}" for s in build["level_seconds"]))
-        details.append(f"- {name}, seconds per level, one process: "
-                       + ", ".join(f"{s:.2f}" for s in single["level_seconds"]))
+        if single is not None:
+            details.append(f"- {name}, seconds per level, one process: "
+                           + ", ".join(f"{s:.2f}" for s in single["level_seconds"]))
         print(rows[-1], flush=True)
     text = "\n".join([
         "## Tree build (issue 2)",
@@ -214,7 +236,9 @@ def main() -> None:
         "",
         *details,
     ])
-    write_section("tree", text)
+    if args.big:
+        text = text.replace("## Tree build (issue 2)", "## Tree build on big meshes (issue 12)", 1)
+    write_section("tree-big" if args.big else "tree", text)
     print(text)
 
 

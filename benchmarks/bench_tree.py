@@ -125,6 +125,7 @@ def ordering_section(cases: list[tuple[str, int]], repeat: int) -> str:
     """Orderings on every sparse matrix of a build: order + factor + 8 four-column solves."""
     groups = [("largest block >= 60K rows", 60000, 1 << 62), ("20K-60K", 20000, 60000), ("< 20K", 0, 20000)]
     kinds = ("geometric", "metis", "mmd")
+    load_before = " / ".join(f"{x:.1f}" for x in os.getloadavg())
     rows = []
     for name, levels in cases:
         mats = run_json([sys.executable, "-c", ORDERING, str(MESHES / name), str(levels), str(repeat)])
@@ -141,7 +142,7 @@ def ordering_section(cases: list[tuple[str, int]], repeat: int) -> str:
     return "\n".join([
         "## Tree build: fill-reducing ordering of the sparse solves (issue 12)",
         "",
-        machine_line(),
+        machine_line() + f" Load average before: {load_before}.",
         "",
         "Every matrix `L + delta M` a build factors (the large blocks of each half-level, one process), three",
         "orderings, each then factored by SuperLU with `SymmetricMode` and `diag_pivot_thresh=0`: the geometric",
@@ -190,6 +191,7 @@ def main() -> None:
         return
     if args.big:
         cases = [(str(big_mesh(k)), 16 if k == 1 else 18) for k in range(1, args.big + 1)]
+    load_before = " / ".join(f"{x:.1f}" for x in os.getloadavg())
     rows, details = [], []
     for name, levels in cases:
         mesh = MESHES / name
@@ -218,7 +220,8 @@ def main() -> None:
     text = "\n".join([
         "## Tree build (issue 2)",
         "",
-        machine_line(),
+        machine_line() + f" Load average before: {load_before}, after: "
+        + " / ".join(f"{x:.1f}" for x in os.getloadavg()) + ".",
         "",
         "Build = fastest of two `fiedler build --json` runs, `build_seconds` (all levels, loading excluded; this",
         "virtual machine's timings vary by 10-20 % from run to run), with its helper process",

@@ -61,7 +61,8 @@ def test_vectorised_selection_equals_the_priority_queue(tree, n):
 def test_decimated_mesh_is_a_valid_antichain_and_manifold(tree, target):
     result = decimate(tree, target)
     assert result.details.nodes.size == result.vertices.shape[0]
-    assert target - 6 <= result.details.nodes.size <= target
+    # merging stops when exactly N patches remain (README: "until N patches remain")
+    assert result.details.nodes.size == target
     # every patch is an ancestor (or the leaf) of each of its triangles' leaves
     lv = level_of(result.details.face_patch)
     assert np.array_equal(tree.labels >> (level_of(tree.labels) - lv), result.details.face_patch)

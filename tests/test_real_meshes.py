@@ -51,7 +51,9 @@ def test_labels_consistent_and_patches_connected(built, record_property):
     pieces = np.bincount(np.unique(np.stack([tree.labels, comp], 1), axis=0)[:, 0], minlength=leaves.max() + 1)[leaves]
     disconnected = int((pieces > 1).sum())
     record_property("disconnected_leaves", f"{disconnected}/{len(leaves)}")
-    assert disconnected <= 0.02 * len(leaves)
+    # the connectivity step hands stray pieces to the sibling and splits a patch still in
+    # several pieces by components, so no leaf is left in more than one piece
+    assert disconnected == 0
 
 
 def test_children_have_similar_areas(built, record_property):

@@ -30,9 +30,14 @@ def _same(a: PatchSolution, b: PatchSolution) -> bool:
 
 @pytest.fixture
 def worker():
-    w = SolveWorker.start()
-    if w is None:
-        pytest.skip("helper processes are disabled here (FIEDLER_WORKERS=0)")
+    from fiedler.core.tree.worker import _usable_cpus
+
+    if _usable_cpus() < 2:  # the one case where no helper is right: it would only compete
+        pytest.skip("this machine gives the process one CPU; the build uses no helper there")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.delenv("FIEDLER_WORKERS", raising=False)  # the tests are about the helper itself
+        w = SolveWorker.start()
+    assert w is not None, f"no helper process started on a machine with {_usable_cpus()} CPUs"
     assert w.wait_ready(60), "the helper process did not start"
     yield w
     w.close()
@@ -109,9 +114,14 @@ def test_cotangents_given_or_not_give_the_same_answer():
 
 
 def test_a_helper_dropped_without_close_is_stopped():
-    w = SolveWorker.start()
-    if w is None:
-        pytest.skip("helper processes are disabled here (FIEDLER_WORKERS=0)")
+    from fiedler.core.tree.worker import _usable_cpus
+
+    if _usable_cpus() < 2:  # the one case where no helper is right: it would only compete
+        pytest.skip("this machine gives the process one CPU; the build uses no helper there")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.delenv("FIEDLER_WORKERS", raising=False)  # the tests are about the helper itself
+        w = SolveWorker.start()
+    assert w is not None, f"no helper process started on a machine with {_usable_cpus()} CPUs"
     assert w.wait_ready(60)  # until then its start-up thread holds it
     process = w._process
     del w

@@ -31,7 +31,7 @@ def test_node_colors_follow_the_tree():
     lo = ((labels - (1 << level)) / 2.0 ** level + 0.08) % 1.0
     hue = _hue(colors[labels])
     inside = ((hue - lo) % 1.0) <= 1.0 / 2.0 ** level + 0.01
-    assert inside.mean() > 0.95
+    assert inside.all(), labels[~inside]  # every node, not most of them
 
 
 def test_divergence_level():

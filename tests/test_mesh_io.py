@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import os
+import shutil
 import struct
+import subprocess
+import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -431,13 +435,45 @@ def test_file_level_errors(tmp_path):
         load_mesh(write(tmp_path, "inf.obj", "v 0 0 0\nv inf 0 0\nv 0 1 0\nf 1 2 3\n"))
 
 
-@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0, reason="root reads every file")
-def test_unreadable_file(tmp_path):
-    path = tmp_path / "secret.obj"
+def _unprivileged(code: str) -> None:
+    """Run ``code`` in a subprocess as the unprivileged user ``nobody`` (root reads and writes
+    everywhere, so permission checks are only real without its privileges); the code prints OK."""
+    if shutil.which("setpriv") is None:
+        pytest.skip("this machine cannot drop privileges (no setpriv) and the test runs as root")
+    run = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", sys.executable, "-c", code],
+                         capture_output=True, text=True, timeout=120, cwd="/")
+    if run.returncode != 0 and "Operation not permitted" in run.stderr and "setpriv" in run.stderr:
+        pytest.skip(f"this machine does not let root drop privileges (setpriv: {run.stderr.strip()})")
+    assert run.returncode == 0 and run.stdout.strip().endswith("OK"), run.stdout + run.stderr
+
+
+@pytest.fixture
+def shared_tmp():
+    """A folder the unprivileged user can enter (pytest's tmp_path is root's own, mode 0700)."""
+    folder = Path(tempfile.mkdtemp(prefix="fiedler-perm-"))
+    folder.chmod(0o777)
+    yield folder
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+def test_unreadable_file(tmp_path, shared_tmp):
+    root = hasattr(os, "geteuid") and os.geteuid() == 0
+    path = (shared_tmp if root else tmp_path) / "secret.obj"
     save_mesh(path, TETRA_V, TETRA_F)
     path.chmod(0)
-    with pytest.raises(MeshError, match="permission denied"):
-        load_mesh(path)
+    if not root:
+        with pytest.raises(MeshError, match="permission denied"):
+            load_mesh(path)
+        return
+    _unprivileged(f"""
+from fiedler.core.errors import MeshError
+from fiedler.core.formats.loading import load_mesh
+try:
+    load_mesh({str(path)!r})
+except MeshError as error:
+    assert str(error).startswith({str(path)!r}) and "permission denied" in str(error), error
+    print("OK")
+""")
 
 
 def test_uppercase_extension(tmp_path):
@@ -534,14 +570,27 @@ def test_save_is_atomic_on_failure(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["keep.ply"]  # no temporary file left
 
 
-@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0, reason="root writes everywhere")
-def test_save_into_read_only_folder(tmp_path):
-    folder = tmp_path / "ro"
+def test_save_into_read_only_folder(tmp_path, shared_tmp):
+    root = hasattr(os, "geteuid") and os.geteuid() == 0
+    folder = (shared_tmp if root else tmp_path) / "ro"
     folder.mkdir()
-    folder.chmod(0o500)
+    folder.chmod(0o555)
     try:
-        with pytest.raises(ExportError, match="permission denied"):
-            save_mesh(folder / "x.ply", TETRA_V, TETRA_F)
+        if not root:
+            with pytest.raises(ExportError, match="permission denied"):
+                save_mesh(folder / "x.ply", TETRA_V, TETRA_F)
+            return
+        _unprivileged(f"""
+from fiedler.core.errors import ExportError
+from fiedler.core.formats.loading import save_mesh
+from fiedler.core.mesh.shapes import icosphere
+try:
+    save_mesh({str(folder / "x.ply")!r}, *icosphere(1))
+except ExportError as error:
+    assert "permission denied" in str(error) and "x.ply" in str(error), error
+    print("OK")
+""")
+        assert list(folder.iterdir()) == []  # nothing written, no temporary file left
     finally:
         folder.chmod(0o700)
 

@@ -223,7 +223,7 @@ def main() -> None:
         machine_line() + f" Load average before: {load_before}, after: "
         + " / ".join(f"{x:.1f}" for x in os.getloadavg()) + ".",
         "",
-        "Build = fastest of two `fiedler build --json` runs, `build_seconds` (all levels, loading excluded; this",
+        f"Build = fastest of {args.repeat} `fiedler build --json` run(s), `build_seconds` (all levels, loading excluded; this",
         "virtual machine's timings vary by 10-20 % from run to run), with its helper process",
         "(half of every level's solves); one process = the same with `FIEDLER_WORKERS=0` (bit-identical tree).",
         "Peak MB = peak resident memory of the build process plus that of its helper.",

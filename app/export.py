@@ -104,6 +104,14 @@ def export_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray
     return Path(path)
 
 
+def export_dual(path: str | os.PathLike, tree, level: int, alpha: float = 0.0) -> Path:
+    """Compute the dual mesh of ``level`` (the one ``fiedler remesh`` writes) and save it."""
+    from fiedler.widgets.model.scene import compute_dual
+
+    dual = compute_dual(tree, level, alpha)
+    return export_mesh(path, dual.vertices, dual.faces)
+
+
 def export_labels(path: str | os.PathLike, scene: LevelScene, level: int) -> Path:
     """Per-triangle patch labels of the refined mesh at ``level``.
 

@@ -701,10 +701,11 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         self.color_combo.setToolTip(COLOR_MODES[mode])
         for side in self.sides.values():
-            side.view.renderer.mode = mode
             if side.scene is not None:
-                side.view.renderer.update()
+                side.view.renderer.set_mode(mode)  # colours and bar only
                 side.view.render()
+            else:
+                side.view.renderer.mode = mode
         self._schedule_duals()
 
     def set_lines_visible(self, visible: bool) -> None:
@@ -756,7 +757,7 @@ class MainWindow(QtWidgets.QMainWindow):
             def done(values, side=side, scene=scene, level=level) -> None:
                 scene.set_fiedler_values(level, values)
                 if side.scene is scene and scene.clamp(self.level) == level and self.mode == "fiedler":
-                    side.view.renderer.update()
+                    side.view.renderer.update(lines=False, outline=False)
                     side.view.render()
                     self.fiedlerReady.emit(side.key)
 
@@ -773,8 +774,15 @@ class MainWindow(QtWidgets.QMainWindow):
             worker.finished.connect(finished)
             side.fiedler_worker = worker
 
+    def _dual_needed(self) -> bool:
+        """The dual mesh is computed only while it is drawn (a dual mode, or the quality colours):
+        at the deep levels its repair and clean-up take seconds of a worker that shares the GIL."""
+        return self.dual_combo.currentData() != "hidden" or self.mode == "quality"
+
     def _request_duals(self) -> None:
         self._request_fiedler()
+        if not self._dual_needed():
+            return
         key = (self.level, self.alpha())
         for side in self._shown_sides():
             if side.adaptive is not None:
@@ -879,10 +887,11 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         self.play_button.setText("■ Stop" if playing else "▶ Play")
         for side in self.sides.values():
-            side.view.renderer.highlight_newest = playing
             if side.scene is not None:
-                side.view.renderer.update()
+                side.view.renderer.set_highlight_newest(playing)
                 side.view.render()
+            else:
+                side.view.renderer.highlight_newest = playing
         if playing:
             if self.slider.value() >= self.slider.available():
                 self.slider.set_value(0)
@@ -1028,10 +1037,10 @@ class MainWindow(QtWidgets.QMainWindow):
         scene = side.scene
         if kind == "dual":
             dual = self.current_dual()
-            if dual is None:
-                self._show_error("Export", FiedlerError("the dual mesh of this level is still being computed"))
-                return
-            args = (export.export_mesh, path, dual.vertices, dual.faces)
+            if dual is None:  # not shown (or not ready): the export job makes the same mesh
+                args = (export.export_dual, path, scene.tree, scene.clamp(self.level), self.alpha())
+            else:
+                args = (export.export_mesh, path, dual.vertices, dual.faces)
         elif kind == "adaptive":
             if side.adaptive is None:
                 self._show_error("Export", FiedlerError("preview an adaptive mesh first"))

@@ -93,6 +93,219 @@ def gl_renderer() -> str:
     return "unknown"
 
 
+# ---------------------------------------------------------------------------- the real window
+def _rss_mb(pid: int) -> float:
+    try:
+        with open(f"/proc/{pid}/status") as status:
+            for line in status:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return 0.0
+
+
+def _tree_rss_mb() -> float:
+    """Resident MB of this process and its children (the build helper), from /proc."""
+    me = os.getpid()
+    total = _rss_mb(me)
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as stat:
+                    ppid = int(stat.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            if ppid == me:
+                total += _rss_mb(int(entry))
+    return total
+
+
+class FrameClock:
+    """Time from an input event to the next frame VTK finishes drawing in a view."""
+
+    def __init__(self, app, plotter) -> None:
+        self.app = app
+        self.frames: list[float] = []
+        plotter.render_window.AddObserver("EndEvent", lambda *_: self.frames.append(time.perf_counter()))
+
+    def time(self, send, timeout: float = 30.0) -> float:
+        """Seconds from ``send()`` (an input event) to the end of the last frame it caused."""
+        self.app.processEvents()
+        start = time.perf_counter()
+        self.frames.clear()
+        send()
+        deadline = start + timeout
+        last = None
+        # The frame caused by the event, then whatever follows until the queue is idle for 30 ms.
+        while time.perf_counter() < deadline:
+            self.app.processEvents()
+            if self.frames and self.frames[-1] != last:
+                last = self.frames[-1]
+                quiet = time.perf_counter()
+            if last is not None and time.perf_counter() - quiet > 0.03:
+                break
+            if last is None and time.perf_counter() - start > 5.0:
+                print("  (no frame within 5 s of the event)", flush=True)
+                break
+            time.sleep(0.001)
+        return (last if last is not None else time.perf_counter()) - start
+
+
+class Heartbeat:
+    """A 10 ms QTimer on the GUI thread; the longest gap between two ticks is the longest block."""
+
+    def __init__(self, QtCore) -> None:
+        self.ticks: list[float] = []
+        self.timer = QtCore.QTimer()
+        self.timer.setInterval(10)
+        self.timer.timeout.connect(lambda: self.ticks.append(time.perf_counter()))
+
+    def start(self) -> None:
+        self.ticks = [time.perf_counter()]
+        self.timer.start()
+
+    def stop(self) -> float:
+        self.timer.stop()
+        gaps = [b - a for a, b in zip(self.ticks, self.ticks[1:])]
+        return max(gaps) if gaps else float("nan")
+
+
+def window_benchmark(repeats: int = 10) -> list[str]:
+    """Input event -> rendered frame in the real MainWindow on armadillo level 12 (tree file)."""
+    import tempfile
+
+    from qtpy import QtCore, QtWidgets
+    from qtpy.QtTest import QTest
+
+    from fiedler.app.main_window import MainWindow
+    from fiedler.app.settings import Settings
+
+    Qt = QtCore.Qt
+    app = QtWidgets.QApplication.instance() or QtWidgets.QApplication([])
+    folder = tempfile.mkdtemp()
+    window = MainWindow(Settings(Path(folder) / "viewer.ini"))
+    window.resize(1400, 860)
+    window.show()
+    window.activateWindow()
+    for _ in range(20):
+        app.processEvents()
+        time.sleep(0.01)
+
+    def wait_idle(timeout=300.0):
+        end = time.perf_counter() + timeout
+        while (window.busy() or window._dual_timer.isActive()) and time.perf_counter() < end:
+            app.processEvents()
+            time.sleep(0.005)
+        app.processEvents()
+
+    rows: list[tuple[str, list[float]]] = []
+    notes: list[str] = []
+    try:
+        armadillo_tree()  # make sure the cache exists
+        window.open_tree(str(CACHE))
+        wait_idle()
+        view = window.view_a
+        clock = FrameClock(app, view.plotter)
+        slider = window.slider.slider
+        slider.setFocus()
+        QTest.keyClick(slider, Qt.Key.Key_End)
+        wait_idle()
+        render = view.plotter.render_window.Render
+        bare = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            render()
+            bare.append(time.perf_counter() - t0)
+        rows.append(("bare redraw (render_window.Render)", bare))
+        print(f"  bare redraw: median {statistics.median(bare) * 1000:.0f} ms", flush=True)
+
+        def measure(name, send, reset=None):
+            times = []
+            for _ in range(repeats):
+                times.append(clock.time(send))
+                wait_idle()
+                if reset is not None:
+                    reset()
+                    wait_idle()
+            rows.append((name, times))
+            print(f"  {name}: median {statistics.median(times) * 1000:.0f} ms", flush=True)
+
+        measure("nodal lines on/off (click)",
+                lambda: QTest.mouseClick(window.lines_check, Qt.MouseButton.LeftButton,
+                                                QtCore.QPoint(8, window.lines_check.height() // 2)))
+        measure("reset camera (R)", lambda: QTest.keyClick(window, Qt.Key.Key_R))
+        combo = window.color_combo
+        for mode in ("details", "fiedler", "plain", "patches"):
+            def choose(mode=mode):
+                combo.setFocus()
+                index = combo.findData(mode)
+                QTest.keyClick(combo, Qt.Key.Key_Down if index > combo.currentIndex() else Qt.Key.Key_Up)
+            # step the combo one entry at a time towards ``mode``, timing each arrival
+            times = []
+            for _ in range(repeats):
+                target = combo.findData(mode)
+                # start from the neighbour entry, then one key to the target
+                start_index = target - 1 if target > 0 else target + 1
+                combo.setCurrentIndex(start_index)
+                wait_idle()
+                key = Qt.Key.Key_Down if target > start_index else Qt.Key.Key_Up
+                times.append(clock.time(lambda key=key: QTest.keyClick(combo, key)))
+                wait_idle()
+            rows.append((f"colour mode -> {mode} (key on the combo)", times))
+            print(f"  {rows[-1][0]}: median {statistics.median(times) * 1000:.0f} ms", flush=True)
+        combo.setCurrentIndex(combo.findData("patches"))
+        wait_idle()
+        dual = window.dual_combo
+        for mode in ("wireframe", "alone", "hidden"):
+            times = []
+            for _ in range(repeats):
+                target = dual.findData(mode)
+                start_index = target - 1 if target > 0 else target + 1
+                dual.setCurrentIndex(start_index)
+                wait_idle()
+                key = Qt.Key.Key_Down if target > start_index else Qt.Key.Key_Up
+                dual.setFocus()
+                times.append(clock.time(lambda key=key: QTest.keyClick(dual, key)))
+                wait_idle()
+            rows.append((f"dual mode -> {mode} (key on the combo, dual cached)", times))
+            print(f"  {rows[-1][0]}: median {statistics.median(times) * 1000:.0f} ms", flush=True)
+        dual.setCurrentIndex(dual.findData("hidden"))
+        wait_idle()
+        slider.setFocus()
+        times = []
+        for i in range(2 * repeats):
+            key = Qt.Key.Key_Left if i % 2 == 0 else Qt.Key.Key_Right
+            times.append(clock.time(lambda key=key: QTest.keyClick(slider, key)))
+            wait_idle()
+        rows.append(("slider step 12 <-> 11, patches (arrow key)", times))
+        notes.append(f"RSS with armadillo's 12-level tree shown: {_tree_rss_mb():.0f} MB")
+
+        # GUI thread while a tree builds (heartbeat), armadillo from the mesh.
+        from fiedler.core.formats.loading import load_mesh
+
+        beat = Heartbeat(QtCore)
+        mesh = load_mesh(MESH)
+        window.levels_spin.setValue(LEVELS)
+        beat.start()
+        t0 = time.perf_counter()
+        window.set_mesh(mesh.vertices, mesh.faces, str(MESH))
+        wait_idle(600)
+        gap = beat.stop()
+        notes.append(f"armadillo build of {LEVELS} levels in the window: {time.perf_counter() - t0:.1f} s, "
+                     f"longest GUI-thread block {gap * 1000:.0f} ms (10 ms QTimer heartbeat)")
+    finally:
+        window.close()
+        app.processEvents()
+    lines = ["| interaction (armadillo, level 12) | median ms | max ms | target |", "|---|---|---|---|"]
+    for name, times in rows:
+        target = "< 100" if name.startswith("slider") else ("floor" if name.startswith("bare") else "< 150")
+        med = statistics.median(times) * 1000
+        ok = target == "floor" or med < float(target[2:])
+        lines.append(f"| {name} | {med:.0f} | {max(times) * 1000:.0f} | {target}{'' if ok else ' (missed)'} |")
+    return lines + [""] + [f"- {note}" for note in notes]
+
+
 def main() -> None:
     import pyvista as pv
 
@@ -103,13 +316,18 @@ def main() -> None:
     scene = LevelScene(tree)
     scene_seconds = time.perf_counter() - start
     results = {}
+    if os.environ.get("BENCH_WINDOW_ONLY"):
+        print("\n".join(window_benchmark()))
+        return
     plotter = pv.Plotter(off_screen=True, window_size=list(SIZE))
     plotter.render_window.SetMultiSamples(0)
     try:
         results["off-screen Plotter"] = measure(plotter, scene)
     finally:
         plotter.close()
+    window_lines = []
     if os.environ.get("DISPLAY"):
+        window_lines = window_benchmark()
         from pyvistaqt import QtInteractor
         from qtpy import QtWidgets
 
@@ -149,6 +367,12 @@ def main() -> None:
             med, worst = statistics.median(total) * 1000, max(total) * 1000
             lines.append(f"| {view} | {mode} | {u_med:.1f} / {u_max:.1f} | {med:.1f} / {worst:.1f} | "
                          f"{'yes' if med < 100 else 'no'} |")
+    if window_lines:
+        lines += ["", "### The real window: input event to rendered frame", "",
+                  "QTest events on the real widgets of `MainWindow` (open a 12-level armadillo tree file, level 12), "
+                  "timed from the event to the end of the last frame it caused (a VTK `EndEvent` observer), "
+                  "10 repeats or more; 'bare redraw' is one `Render()` of the same view, the software renderer's "
+                  "floor.", ""] + window_lines
     text = "\n".join(lines) + "\n"
     print(text)
     write_section("viewer", text)

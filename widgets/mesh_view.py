@@ -82,7 +82,10 @@ class MeshView(QtWidgets.QWidget):
         self.title.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Preferred)
         self.title.setMinimumWidth(40)
         layout.addWidget(self.title)
-        self.plotter = QtInteractor(self, multi_samples=MULTI_SAMPLES)
+        # No auto-update timer: pyvistaqt's default re-renders every 200 ms, which with software
+        # OpenGL (a frame of a deep level takes 0.1-0.15 s) keeps the GUI thread busy more than
+        # half the time. The view renders when something changed (and VTK's interactor on drags).
+        self.plotter = QtInteractor(self, multi_samples=MULTI_SAMPLES, auto_update=False)
         self.plotter.set_background(BACKGROUND, top=BACKGROUND_TOP)
         layout.addWidget(self.plotter.interactor, 1)
         self.renderer = SceneRenderer(self.plotter)
@@ -112,7 +115,8 @@ class MeshView(QtWidgets.QWidget):
         self.render()
 
     def render(self) -> None:
-        if not self._closed:
+        """Render now, if the view is on screen (a hidden view is drawn when it is shown)."""
+        if not self._closed and self.isVisible():
             self.plotter.render()
 
     # ------------------------------------------------------------------ picking
@@ -181,15 +185,18 @@ class MeshView(QtWidgets.QWidget):
         self._linked = []
 
     def _camera_moved(self, *_args) -> None:
+        # One camera change is several Modified events (position, focal point, up, clipping):
+        # the linked views are rendered once, when the event loop is next free.
         if self._rendering:
             return
         self._rendering = True
-        try:
-            for other in self._linked:
-                if not other._closed:
-                    other.plotter.render()
-        finally:
-            self._rendering = False
+        QtCore.QTimer.singleShot(0, self._render_linked)
+
+    def _render_linked(self) -> None:
+        self._rendering = False
+        for other in self._linked:
+            if not other._closed:
+                other.render()
 
     # ------------------------------------------------------------------ output
     def screenshot(self, path: str | os.PathLike) -> Path:

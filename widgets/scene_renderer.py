@@ -25,6 +25,8 @@ DUAL_MODES = {
 LINE_COLOR = (0.08, 0.08, 0.1)
 NEW_LINE_COLOR = (1.0, 0.95, 0.2)
 PICK_COLOR = (1.0, 1.0, 1.0)
+#: Colour arrays kept per tree (each nf x 3 bytes: 0.7 MB for armadillo's level 12).
+COLOR_CACHE = 32
 DUAL_EDGE_COLOR = (0.1, 0.2, 0.45)
 
 
@@ -86,6 +88,11 @@ class SceneRenderer:
         self.picked_actor = None
         self.dual_actor = None
         self.note = ""
+        self._surface_bar = None
+        self._bar_key = None
+        self._n_edges = (0, 0)
+        #: Per-triangle colours already computed for this tree: (mode, level, fiedler ready) -> ...
+        self._color_cache: dict = {}
         self._rgb = None
         self._bar = vtkScalarBarActor()
         self._bar.SetNumberOfLabels(5)
@@ -121,6 +128,7 @@ class SceneRenderer:
         self.scene = None
         self.dual = None
         self.picked_face = None
+        self._color_cache = {}
         self.surface = self.lines = self.new_lines = self.picked_lines = None
         self.surface_actor = self.lines_actor = self.new_lines_actor = self.picked_actor = self.dual_actor = None
         self._bar.VisibilityOff()
@@ -174,11 +182,15 @@ class SceneRenderer:
             return
         center = np.asarray(self.surface.center, dtype=np.float64)
         direction = np.array([0.45, 0.35, 1.0])
-        camera = self.plotter.camera
-        camera.focal_point = tuple(center)
-        camera.position = tuple(center + direction)
-        camera.up = (0.0, 1.0, 0.0)
-        self.plotter.reset_camera(render=False)
+        # Plain VTK calls (what pyvista's reset_camera does, without its render).
+        renderer = self.plotter.renderer
+        camera = renderer.GetActiveCamera()
+        camera.SetFocalPoint(*center)
+        camera.SetPosition(*(center + direction))
+        camera.SetViewUp(0.0, 1.0, 0.0)
+        renderer.ResetCamera()
+        renderer.ResetCameraClippingRange()
+        renderer.camera_set = True  # else pyvista's first `plotter.camera` puts its own default view back
 
     # ------------------------------------------------------------------ state
     def set_level(self, level: int) -> None:
@@ -189,21 +201,29 @@ class SceneRenderer:
         self.update()
 
     def set_mode(self, mode: str) -> None:
+        """Another colour mode: only the surface colours (and the bar) are rewritten."""
         self.mode = mode
-        self.update()
+        self.update(lines=False, outline=False)
 
     def set_lines_visible(self, visible: bool) -> None:
+        """Nodal lines on or off: a visibility flag, no geometry rebuilt."""
         self.show_lines = bool(visible)
-        self.update()
+        self.update(colors=False, lines=False, outline=False)
+
+    def set_highlight_newest(self, highlight: bool) -> None:
+        """Teaching mode: the newest cuts drawn in yellow (the line geometry changes)."""
+        self.highlight_newest = bool(highlight)
+        self.update(colors=False, outline=False)
 
     def set_picked_face(self, face: int | None) -> None:
         """Outline the patch that holds refined triangle ``face`` (at every level shown); None clears."""
         self.picked_face = None if face is None or face < 0 else int(face)
-        self.update()
+        self.update(colors=False, lines=False)
 
     def set_dual_mode(self, mode: str) -> None:
+        """Hidden / wireframe / alone: visibility and the dual's look only."""
         self.dual_mode = mode
-        self.update()
+        self.update(colors=False, lines=False, outline=False)
 
     def set_dual(self, dual) -> None:
         """Install a :class:`fiedler.widgets.model.scene.DualResult` (new actor: it changes with the level)."""
@@ -211,7 +231,7 @@ class SceneRenderer:
         self.dual_actor = None
         self.dual = dual
         if dual is None or dual.faces.shape[0] == 0 or self.scene is None:
-            self.update()
+            self.update(colors=False, lines=False, outline=False)
             return
         mesh = pv.PolyData.from_regular_faces(dual.vertices, dual.faces)
         mesh.cell_data["quality_rgb"] = map_values(dual.quality, 0.0, 1.0, "quality")
@@ -222,7 +242,7 @@ class SceneRenderer:
             reset_camera=False, render=False, pickable=False, show_edges=True,
             edge_color=DUAL_EDGE_COLOR, line_width=1,
         )
-        self.update()
+        self.update(colors=False, lines=False, outline=False)
 
     @property
     def effective_dual_mode(self) -> str:
@@ -237,13 +257,47 @@ class SceneRenderer:
         """Render now (a screenshot alone does not re-render changed arrays)."""
         self.plotter.render()
 
-    def update(self) -> None:
-        """Write the colours, lines and dual visibility of the current state (no render)."""
-        scene = self.scene
-        if scene is None or self.surface is None:
+    def update(self, colors: bool = True, lines: bool = True, outline: bool = True) -> None:
+        """Write the current state into the actors (no render).
+
+        Each part can be skipped when its inputs did not change: ``colors`` (the surface's
+        per-triangle colours, for a new level or colour mode), ``lines`` (the nodal-line
+        geometry of the level), ``outline`` (the picked patch). Visibility, the dual mesh's
+        look and the scalar bar are always set (they are cheap).
+        """
+        if self.scene is None or self.surface is None:
             return
-        level = self.level
-        mode = self.mode
+        if colors:
+            self._update_colors()
+        if lines:
+            self._update_lines()
+        if outline:
+            self._update_outline()
+        self._update_visibility()
+
+    def _update_colors(self) -> None:
+        scene, level, mode = self.scene, self.level, self.mode
+        key = (mode, level, mode == "fiedler" and scene.fiedler_values(level) is not None)
+        cached = self._color_cache.get(key)
+        if cached is None:
+            cached = self._colors(scene, level, mode)
+            self._color_cache[key] = cached
+            while len(self._color_cache) > COLOR_CACHE:
+                self._color_cache.pop(next(iter(self._color_cache)))
+        rgb, bar, note = cached
+        array = self.surface.cell_data["rgb"]
+        if rgb is None:
+            array[:] = PLAIN
+        else:
+            array[:] = rgb
+        self._rgb.Modified()
+        self._surface_bar = bar
+        self.note = note
+        self._note.SetInput(note)
+
+    @staticmethod
+    def _colors(scene, level: int, mode: str):
+        """(rgb or None for plain, scalar bar or None, note) of one level in one colour mode."""
         bar = None
         note = ""
         if mode == "patches":
@@ -267,12 +321,32 @@ class SceneRenderer:
                 bar = ("Fiedler vector", "fiedler", -1.0, 1.0)
         else:
             rgb = None
-        array = self.surface.cell_data["rgb"]
-        if rgb is None:
-            array[:] = PLAIN
+        return rgb, bar, note
+
+    def _update_lines(self) -> None:
+        scene, level = self.scene, self.level
+        if self.highlight_newest:
+            edges = scene.nodal_edges(level - 1) if level > 0 else np.zeros((0, 2), np.int64)
+            newest = scene.newest_edges(level)
         else:
-            array[:] = rgb
-        self._rgb.Modified()
+            edges = scene.nodal_edges(level)
+            newest = np.zeros((0, 2), np.int64)
+        # The geometry of the level's lines; showing or hiding them only flips visibility.
+        self.lines.lines = _lines_array(edges)
+        self.new_lines.lines = _lines_array(newest)
+        self._n_edges = (int(edges.shape[0]), int(newest.shape[0]))
+
+    def _update_outline(self) -> None:
+        scene = self.scene
+        outline = np.zeros((0, 2), np.int64)
+        if self.picked_face is not None and self.picked_face < scene.faces.shape[0]:
+            outline = scene.patch_outline(self.level, self.picked_face)
+        self.picked_lines.lines = _lines_array(outline)
+        self.picked_actor.SetVisibility(outline.size > 0)
+
+    def _update_visibility(self) -> None:
+        mode = self.mode
+        bar = self._surface_bar
         dual_mode = self.effective_dual_mode
         current = self.dual_is_current() and self.dual_actor is not None
         self.surface_actor.SetVisibility(not (dual_mode == "alone" and current))
@@ -280,21 +354,9 @@ class SceneRenderer:
         see_through = dual_mode == "wireframe" and current
         self.surface_actor.GetProperty().SetOpacity(0.45 if see_through else 1.0)
         show_lines = self.show_lines and not (dual_mode == "alone" and current)
-        if self.highlight_newest:
-            edges = scene.nodal_edges(level - 1) if level > 0 else np.zeros((0, 2), np.int64)
-            newest = scene.newest_edges(level)
-        else:
-            edges = scene.nodal_edges(level)
-            newest = np.zeros((0, 2), np.int64)
-        self.lines.lines = _lines_array(edges if show_lines else np.zeros((0, 2), np.int64))
-        self.new_lines.lines = _lines_array(newest if show_lines else np.zeros((0, 2), np.int64))
-        self.lines_actor.SetVisibility(show_lines and edges.size > 0)
-        self.new_lines_actor.SetVisibility(show_lines and newest.size > 0)
-        outline = np.zeros((0, 2), np.int64)
-        if self.picked_face is not None and self.picked_face < scene.faces.shape[0]:
-            outline = scene.patch_outline(level, self.picked_face)
-        self.picked_lines.lines = _lines_array(outline)
-        self.picked_actor.SetVisibility(outline.size > 0)
+        n_edges, n_newest = getattr(self, "_n_edges", (0, 0))
+        self.lines_actor.SetVisibility(show_lines and n_edges > 0)
+        self.new_lines_actor.SetVisibility(show_lines and n_newest > 0)
         if self.dual_actor is not None:
             visible = current and dual_mode != "hidden"
             self.dual_actor.SetVisibility(visible)
@@ -319,13 +381,13 @@ class SceneRenderer:
                 prop.EdgeVisibilityOn()
                 prop.SetLineWidth(1.0)
                 prop.LightingOn()
-        self.note = note
-        self._note.SetInput(note)
-        self._note.SetVisibility(bool(note))
+        self._note.SetVisibility(bool(self.note) and self.surface_actor.GetVisibility())
         if bar is None:
             self._bar.VisibilityOff()
         else:
-            title, name, lo, hi = bar
-            self._bar.SetLookupTable(_lookup_table(name, lo, hi))
-            self._bar.SetTitle(title)
+            if bar != self._bar_key:  # a new lookup table only when the range changes
+                title, name, lo, hi = bar
+                self._bar.SetLookupTable(_lookup_table(name, lo, hi))
+                self._bar.SetTitle(title)
+                self._bar_key = bar
             self._bar.VisibilityOn()

@@ -82,10 +82,11 @@ def test_export_everything(qtbot, built, tmp_path):
     built.set_dual_mode("hidden")
     assert built.sides["original"].adaptive is None
     built.slider.set_value(3)
-    qtbot.waitUntil(lambda: built.current_dual() is not None and built.view_a.renderer.dual_is_current(),
-                    timeout=20000)
+    qtbot.wait(300)  # past the dual timer
+    qtbot.waitUntil(lambda: not built.busy(), timeout=20000)
     assert built.view_a.renderer.dual_mode == "hidden"
-    assert not built.view_a.renderer.dual_actor.GetVisibility()
+    assert built.current_dual() is None  # a hidden dual is not computed (it would load the GUI)
+    assert built.view_a.renderer.dual_actor is None or not built.view_a.renderer.dual_actor.GetVisibility()
     assert built.view_a.renderer.surface_actor.GetVisibility()
 
     # The tree file opens again in the window.

@@ -26,7 +26,7 @@ from fiedler.widgets.level_slider import LevelSlider
 from fiedler.widgets.mesh_view import MeshView
 from fiedler.widgets.model.scene import COLOR_LABELS, COLOR_MODES, LevelScene
 from fiedler.widgets.progress import BuildProgress
-from fiedler.widgets.scene_renderer import DUAL_MODES
+from fiedler.widgets.model.viewer import DUAL_MODES, ViewerModel
 from fiedler.widgets.stats_panel import PatchInfo, StatsPanel
 
 APP_NAME = "Fiedler Tree Studio"
@@ -110,12 +110,11 @@ class MainWindow(QtWidgets.QMainWindow):
         self.setAcceptDrops(True)
         self._workers: set = set()
         self._closing = False
-        self.level = 0
+        mode = self.settings.color_mode()
+        #: The viewer's state (GUI-free); widgets and renderers are bound to it below.
+        self.model = ViewerModel(color_mode=mode if mode in COLOR_MODES else "patches")
         self._follow_build = True  # show each new level while building, until the user picks one
         self._following = False
-        self.mode = self.settings.color_mode()
-        if self.mode not in COLOR_MODES:
-            self.mode = "patches"
         self._build_ui()
         self.sides: dict[str, Side] = {
             "original": Side("original", self.view_a),
@@ -125,8 +124,75 @@ class MainWindow(QtWidgets.QMainWindow):
         self._dual_timer.timeout.connect(self._request_duals)
         self._play_timer = QtCore.QTimer(self, interval=PLAY_INTERVAL_MS)
         self._play_timer.timeout.connect(self._play_step)
+        self._bind_model()
         self._update_enabled()
         self.settings.restore_window(self)
+
+    # ================================================================== the model
+    @property
+    def level(self) -> int:
+        return self.model.level
+
+    @level.setter
+    def level(self, value: int) -> None:
+        self.model.level = value
+
+    @property
+    def mode(self) -> str:
+        return self.model.color_mode
+
+    def _bind_model(self) -> None:
+        """Widgets edit the model; the model's events update widgets and renderers. Each
+        widget shows the model's value (signals blocked while it is set, so no loop)."""
+        model, events = self.model, self.model.events
+
+        def show(widget, setter, value) -> None:
+            blocked = widget.blockSignals(True)
+            try:
+                setter(value)
+            finally:
+                widget.blockSignals(blocked)
+
+        # widget -> model
+        self.color_combo.currentIndexChanged.connect(
+            lambda i: setattr(model, "color_mode", self.color_combo.itemData(i)))
+        self.dual_combo.currentIndexChanged.connect(lambda i: setattr(model, "dual_mode", self.dual_combo.itemData(i)))
+        self.lines_check.toggled.connect(lambda on: setattr(model, "show_lines", on))
+        self.alpha_slider.valueChanged.connect(lambda v: setattr(model, "alpha", v / 10.0))
+        self.slider.levelChanged.connect(lambda level: setattr(model, "level", level))
+        self.play_button.toggled.connect(lambda on: setattr(model, "playing", on))
+        # model -> widgets
+        events.color_mode.connect(lambda m: show(self.color_combo, self.color_combo.setCurrentIndex,
+                                                 list(COLOR_MODES).index(m)))
+        events.color_mode.connect(lambda m: self.color_combo.setToolTip(COLOR_MODES[m]))
+        events.color_mode.connect(self.settings.set_color_mode)
+        events.dual_mode.connect(lambda m: show(self.dual_combo, self.dual_combo.setCurrentIndex,
+                                                list(DUAL_MODES).index(m)))
+        events.show_lines.connect(lambda on: show(self.lines_check, self.lines_check.setChecked, on))
+        events.alpha.connect(lambda a: show(self.alpha_slider, self.alpha_slider.setValue, int(round(a * 10))))
+        events.alpha.connect(lambda a: self.alpha_label.setText(f"α = {a:.1f}"))
+        events.playing.connect(lambda on: show(self.play_button, self.play_button.setChecked, on))
+        events.building.connect(self.progress.set_running)
+        events.build_progress.connect(self.progress.set_fraction)
+        events.build_status.connect(self.progress.set_status)
+        events.picked.connect(self._show_picked)
+        # model -> renderers and jobs
+        events.level.connect(self._on_level)
+        events.color_mode.connect(self._on_color_mode)
+        events.dual_mode.connect(self._on_dual_mode)
+        events.show_lines.connect(self._on_show_lines)
+        events.alpha.connect(lambda _a: self._schedule_duals())
+        events.playing.connect(self._on_playing)
+        events.comparing.connect(lambda _on: self._update_enabled())
+        # Whoever shows or hides the second view (the noise comparison here, or a controller
+        # comparing with another mesh) tells the model through this filter.
+        self.view_b.installEventFilter(self)
+
+    def eventFilter(self, watched, event) -> bool:  # noqa: N802
+        if watched is getattr(self, "view_b", None) and not event.spontaneous() and \
+                event.type() in (QtCore.QEvent.Type.Show, QtCore.QEvent.Type.Hide):
+            self.model.comparing = event.type() == QtCore.QEvent.Type.Show
+        return super().eventFilter(watched, event)
 
     # ================================================================== UI
     def _build_ui(self) -> None:
@@ -187,13 +253,11 @@ class MainWindow(QtWidgets.QMainWindow):
         # --- explore
         box, form = self._group("View", "What the 3D view shows.")
         self.slider = LevelSlider()
-        self.slider.levelChanged.connect(self.set_level)
         form.addRow(self.slider)
         self.play_button = QtWidgets.QPushButton("▶ Play")
         self.play_button.setCheckable(True)
         self.play_button.setToolTip("Teaching mode: step through the levels one by one; the newest cuts "
                                     "are drawn in yellow.")
-        self.play_button.toggled.connect(self.set_playing)
         form.addRow(self.play_button)
         self.color_combo = QtWidgets.QComboBox()
         for key, label in COLOR_LABELS.items():
@@ -202,12 +266,10 @@ class MainWindow(QtWidgets.QMainWindow):
                                          QtCore.Qt.ItemDataRole.ToolTipRole)
         self.color_combo.setCurrentIndex(list(COLOR_MODES).index(self.mode))
         self.color_combo.setToolTip(COLOR_MODES[self.mode])
-        self.color_combo.currentIndexChanged.connect(lambda i: self.set_color_mode(self.color_combo.itemData(i)))
         form.addRow("Colour by", self.color_combo)
         self.lines_check = QtWidgets.QCheckBox("Nodal lines")
         self.lines_check.setChecked(True)
         self.lines_check.setToolTip("Draw the patch boundaries: the zero sets of the Fiedler vectors that cut them.")
-        self.lines_check.toggled.connect(self.set_lines_visible)
         form.addRow(self.lines_check)
         self.dual_combo = QtWidgets.QComboBox()
         for key in DUAL_MODES:
@@ -216,7 +278,6 @@ class MainWindow(QtWidgets.QMainWindow):
             self.dual_combo.setItemData(self.dual_combo.count() - 1, DUAL_MODES[key],
                                         QtCore.Qt.ItemDataRole.ToolTipRole)
         self.dual_combo.setToolTip("The dual mesh: one vertex per patch, one triangle where three patches meet.")
-        self.dual_combo.currentIndexChanged.connect(lambda i: self.set_dual_mode(self.dual_combo.itemData(i)))
         form.addRow("Dual mesh", self.dual_combo)
         self.alpha_slider = QtWidgets.QSlider(QtCore.Qt.Orientation.Horizontal)
         self.alpha_slider.setRange(0, 10)
@@ -224,7 +285,6 @@ class MainWindow(QtWidgets.QMainWindow):
         self.alpha_label = QtWidgets.QLabel("α = 0.0")
         self.alpha_slider.setToolTip("Embedding of the dual vertices: 0 puts them at the patch centres of mass "
                                      "(best triangles), 1 at the quadric-error points (sharpest features).")
-        self.alpha_slider.valueChanged.connect(self._alpha_changed)
         row = QtWidgets.QHBoxLayout()
         row.addWidget(self.alpha_slider, 1)
         row.addWidget(self.alpha_label)
@@ -463,7 +523,7 @@ class MainWindow(QtWidgets.QMainWindow):
             self._show_source(side, f"tree of {scene.max_level} levels")
             self._apply_scene(side, scene, reset_camera=True)
             side.status = f"Loaded tree: {scene.max_level} levels (built in {scene.stats(0)['build_seconds']:.2f} s)"
-            self.progress.finish(side.status, done=True)
+            self._build_ended(side.status, done=True)
 
         self._start(workers.load_tree_job, str(path), what="Opening the tree", returned=loaded, errored=on_error)
 
@@ -550,13 +610,14 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         side.levels_requested = levels
         what = "Building the tree" if key == "original" else "Building the noisy tree"
-        self.progress.start(what)
+        self.model.update(building=True, build_progress=0.0, build_status=what)
 
         def step(update: workers.BuildStep) -> None:
             if side.build_worker is not worker:
                 return
-            self.progress.update_progress(update.level, levels, update.nodes_done, update.nodes_total,
-                                          update.fraction)
+            self.progress.set_step(f"level {update.level + 1} of {levels} · {update.nodes_done} / "
+                                   f"{update.nodes_total} nodes")
+            self.model.build_progress = update.fraction
             if update.scene is not None:
                 self._apply_scene(side, update.scene, reset_camera=side.scene is None)
 
@@ -569,7 +630,7 @@ class MainWindow(QtWidgets.QMainWindow):
             seconds = scene.stats(0)["build_seconds"]
             side.status = f"{'Noisy tree' if key == 'noisy' else 'Tree'}: {scene.max_level} levels built in " \
                           f"{seconds:.2f} s"
-            self.progress.finish(side.status, done=True)
+            self._build_ended(side.status, done=True)
             self.statusBar().showMessage(side.status, 8000)
             self._update_slider_range()
             self.buildFinished.emit(key, "done")
@@ -582,7 +643,7 @@ class MainWindow(QtWidgets.QMainWindow):
             side.build_worker = None
             built = side.scene.max_level if side.scene is not None else 0
             side.status = f"Build cancelled; levels 0–{built} can be explored."
-            self.progress.finish(side.status)
+            self._build_ended(side.status)
             self.statusBar().showMessage(side.status, 8000)
             self._update_slider_range()
             self.buildFinished.emit(key, "cancelled")
@@ -593,7 +654,7 @@ class MainWindow(QtWidgets.QMainWindow):
                 return
             side.build_worker = None
             side.status = "Build failed."
-            self.progress.finish(side.status)
+            self._build_ended(side.status)
             self._update_slider_range()
             self.buildFinished.emit(key, "failed")
             self._update_enabled()
@@ -605,6 +666,11 @@ class MainWindow(QtWidgets.QMainWindow):
         self._update_slider_range()
         self._update_enabled()
 
+    def _build_ended(self, status: str, done: bool = False) -> None:
+        """The Tree box's last word: the bar is full after a completed build, empty otherwise."""
+        building = any(side.building for side in self.sides.values())
+        self.model.update(building=building, build_progress=1.0 if done else None, build_status=status)
+
     def _cancel(self, side: Side, detach: bool = False) -> None:
         """Ask a side's build to stop; ``detach`` also drops its later results (it is being replaced)."""
         worker = side.build_worker
@@ -613,7 +679,7 @@ class MainWindow(QtWidgets.QMainWindow):
             if detach:
                 side.build_worker = None
                 side.status = "Build stopped."
-                self.progress.finish(side.status)
+                self._build_ended(side.status)
                 self._update_slider_range()
 
     def cancel_builds(self, detach: bool = False) -> None:
@@ -629,13 +695,18 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _apply_scene(self, side: Side, scene: LevelScene, reset_camera: bool) -> None:
         if self._follow_build and side.key == "original":
-            self.level = min(scene.max_level, FOLLOW_LEVELS)
+            self._following = True
+            try:
+                self.model.level = min(scene.max_level, FOLLOW_LEVELS)
+            finally:
+                self._following = False
         side.set_scene(scene)
         side.adaptive = None
-        side.view.renderer.highlight_newest = self._play_timer.isActive()
-        side.view.renderer.mode = self.mode
-        side.view.renderer.show_lines = self.lines_check.isChecked()
-        side.view.renderer.dual_mode = self.dual_combo.currentData()
+        model = self.model
+        side.view.renderer.highlight_newest = model.playing
+        side.view.renderer.mode = model.color_mode
+        side.view.renderer.show_lines = model.show_lines
+        side.view.renderer.dual_mode = model.dual_mode
         side.view.set_scene(scene, level=self.level, reset_camera=reset_camera)
         self._update_slider_range()
         if self.slider.value() != self.level:
@@ -668,38 +739,41 @@ class MainWindow(QtWidgets.QMainWindow):
     # ================================================================== exploring
     def set_level(self, level: int) -> None:
         """Show ``level`` in every view (colours and lines updated in place)."""
-        self.level = int(level)
-        if self.slider.value() != self.level:
-            self.slider.set_value(self.level)
-            return
+        self.model.level = level
+
+    def _on_level(self, level: int) -> None:
+        if self.slider.value() != level:
+            following = self._following
+            self._following = True
+            try:
+                self.slider.set_value(level)  # clamps to the levels built
+            finally:
+                self._following = following
+            if self.slider.value() != level:
+                self.model.level = self.slider.value()
+                return
         if not self._following:
             self._follow_build = False
-        if self.patch_info.info is not None:
-            self.patch_info.clear_info()
         for side in self._shown_sides():
             if side.adaptive is not None:
                 self._end_adaptive_preview(side)
             side.view.renderer.set_level(self.level)
             side.view.render()
+        if self.patch_info.info is not None:
+            self.patch_info.clear_info()
         self._refresh_stats()
         self._schedule_duals()
 
     def _end_adaptive_preview(self, side: Side) -> None:
         side.adaptive = None
-        side.view.renderer.dual_mode = self.dual_combo.currentData()
+        side.view.renderer.dual_mode = self.model.dual_mode
         side.view.renderer.set_dual(None)
         self._update_enabled()
 
     def set_color_mode(self, mode: str) -> None:
-        if mode not in COLOR_MODES:
-            raise ValueError(f"unknown colour mode {mode!r}")
-        self.mode = mode
-        self.settings.set_color_mode(mode)
-        index = list(COLOR_MODES).index(mode)
-        if self.color_combo.currentIndex() != index:
-            self.color_combo.setCurrentIndex(index)
-            return
-        self.color_combo.setToolTip(COLOR_MODES[mode])
+        self.model.color_mode = mode  # ValueError for an unknown mode
+
+    def _on_color_mode(self, mode: str) -> None:
         for side in self.sides.values():
             if side.scene is not None:
                 side.view.renderer.set_mode(mode)  # colours and bar only
@@ -709,15 +783,17 @@ class MainWindow(QtWidgets.QMainWindow):
         self._schedule_duals()
 
     def set_lines_visible(self, visible: bool) -> None:
+        self.model.show_lines = visible
+
+    def _on_show_lines(self, visible: bool) -> None:
         for side in self.sides.values():
             side.view.renderer.set_lines_visible(visible)
             side.view.render()
 
     def set_dual_mode(self, mode: str) -> None:
-        index = list(DUAL_MODES).index(mode)
-        if self.dual_combo.currentIndex() != index:
-            self.dual_combo.setCurrentIndex(index)
-            return
+        self.model.dual_mode = mode
+
+    def _on_dual_mode(self, mode: str) -> None:
         for side in self.sides.values():
             if side.adaptive is not None:
                 self._end_adaptive_preview(side)
@@ -726,11 +802,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._schedule_duals()
 
     def alpha(self) -> float:
-        return self.alpha_slider.value() / 10.0
-
-    def _alpha_changed(self, value: int) -> None:
-        self.alpha_label.setText(f"α = {value / 10:.1f}")
-        self._schedule_duals()
+        return self.model.alpha
 
     def reset_camera(self) -> None:
         for side in self._shown_sides():
@@ -777,7 +849,7 @@ class MainWindow(QtWidgets.QMainWindow):
     def _dual_needed(self) -> bool:
         """The dual mesh is computed only while it is drawn (a dual mode, or the quality colours):
         at the deep levels its repair and clean-up take seconds of a worker that shares the GIL."""
-        return self.dual_combo.currentData() != "hidden" or self.mode == "quality"
+        return self.model.dual_mode != "hidden" or self.model.color_mode == "quality"
 
     def _request_duals(self) -> None:
         self._request_fiedler()
@@ -874,6 +946,16 @@ class MainWindow(QtWidgets.QMainWindow):
         side = self.sides[key]
         if side.scene is None or face < 0 or face >= side.scene.faces.shape[0]:
             return
+        self.model.picked = None  # a second click on the same triangle shows it again
+        self.model.picked = (key, face)
+
+    def _show_picked(self, picked) -> None:
+        if picked is None:
+            return
+        key, face = picked
+        side = self.sides[key]
+        if side.scene is None:
+            return
         info = side.scene.patch_info(face, self.level)
         self.patch_info.show_info(info, "Noisy" if key == "noisy" else "")
         side.view.renderer.set_picked_face(face)
@@ -882,9 +964,9 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # ---------------------------------------------------------------- teaching mode
     def set_playing(self, playing: bool) -> None:
-        if self.play_button.isChecked() != playing:
-            self.play_button.setChecked(playing)
-            return
+        self.model.playing = playing
+
+    def _on_playing(self, playing: bool) -> None:
         self.play_button.setText("■ Stop" if playing else "▶ Play")
         for side in self.sides.values():
             if side.scene is not None:
@@ -893,22 +975,22 @@ class MainWindow(QtWidgets.QMainWindow):
             else:
                 side.view.renderer.highlight_newest = playing
         if playing:
-            if self.slider.value() >= self.slider.available():
-                self.slider.set_value(0)
+            if self.model.level >= self.slider.available():
+                self.model.level = 0
             self._play_timer.start()
         else:
             self._play_timer.stop()
 
     def _play_step(self) -> None:
-        if self.slider.value() >= self.slider.available():
+        if self.model.level >= self.slider.available():
             self.set_playing(False)
             return
-        self.slider.step(1)
+        self.model.level += 1
 
     # ================================================================== noise comparison
     @property
     def _comparing(self) -> bool:
-        return self.view_b.isVisibleTo(self)
+        return self.model.comparing
 
     def start_comparison(self, amount: float | None = None, region: str | None = None,
                          seed: int | None = None) -> None:
@@ -931,7 +1013,7 @@ class MainWindow(QtWidgets.QMainWindow):
             noisy.source = f"{original.source} + noise {amount:g} ({region}, seed {seed})"
             self.view_b.set_title(f"Noisy copy · amount {amount:g}, region {region}, seed {seed}")
             self.view_a.set_title("Original · " + Path(original.source).name)
-            self.view_b.show()
+            self.view_b.show()  # sets model.comparing (eventFilter)
             self.view_a.link_camera(self.view_b)
             self.stats.set_columns(2)
             if not original.building:
@@ -953,7 +1035,7 @@ class MainWindow(QtWidgets.QMainWindow):
         noisy.status = ""
         original = self.sides["original"]
         if not original.building:
-            self.progress.finish(original.status or "No build running")
+            self._build_ended(original.status or "No build running")
         self.stats.set_columns(1)
         self._update_slider_range()
         self._refresh_stats()

@@ -45,7 +45,44 @@ class BuildProgress(QtWidgets.QWidget):
         self._timer.setInterval(250)
         self._timer.timeout.connect(self._tick)
         self._last = ""
+        self._status = "No build running"
 
+    # ---------------------------------------------------------------- bound to the viewer model
+    def set_running(self, running: bool) -> None:
+        """``model.building``: Cancel enabled and the elapsed time ticking while a build runs."""
+        self.cancel.setEnabled(running)
+        if running and not self._timer.isActive():
+            self._start = time.monotonic()
+            self._last = "starting"
+            self._timer.start()
+        elif not running:
+            self._timer.stop()
+            self.text.setText(self._status)
+            self.text.setToolTip(self._status)
+
+    def set_fraction(self, fraction: float | None) -> None:
+        """``model.build_progress``: the bar (empty for None)."""
+        if fraction is None:
+            self.bar.reset()
+        else:
+            self.bar.setValue(int(round(1000 * fraction)))
+
+    def set_status(self, text: str) -> None:
+        """``model.build_status``: what is being built (while running) or the last word."""
+        self._status = text
+        if self._timer.isActive():
+            self._what = text
+            self._tick()
+        else:
+            self.text.setText(text)
+            self.text.setToolTip(text)
+
+    def set_step(self, text: str) -> None:
+        """The current step of the running build ("level 3 of 8 · 12 / 16 nodes")."""
+        self._last = text
+        self._tick()
+
+    # ---------------------------------------------------------------- direct use
     def start(self, what: str) -> None:
         self._start = time.monotonic()
         self._what = what

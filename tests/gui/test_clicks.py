@@ -107,3 +107,29 @@ def test_cancel_kills_the_helper_and_clears_the_progress(qtbot, window):
     assert window.progress.bar.value() in (window.progress.bar.minimum() - 1, 0)
     assert "cancelled" in window.progress.text.text()
     assert not window.progress.cancel.isEnabled()
+
+
+def test_widgets_and_views_follow_the_model(qtbot, built):
+    """Widgets edit the model and show it; the renderer draws it (no state read from a widget)."""
+    from qtpy import QtCore
+
+    model, renderer = built.model, built.view_a.renderer
+    model.update(level=2, color_mode="details", dual_mode="wireframe", show_lines=False, alpha=0.4)
+    assert built.slider.value() == 2 and renderer.level == 2
+    assert built.color_combo.currentData() == "details" and renderer.mode == "details"
+    assert built.dual_combo.currentData() == "wireframe" and renderer.dual_mode == "wireframe"
+    assert not built.lines_check.isChecked() and not renderer.lines_actor.GetVisibility()
+    assert built.alpha_slider.value() == 4 and built.alpha_label.text() == "α = 0.4"
+    # ... and input events on the widgets change the model.
+    built.color_combo.setFocus()
+    qtbot.keyClick(built.color_combo, QtCore.Qt.Key.Key_Up)
+    assert model.color_mode == "patches" and renderer.mode == "patches"
+    check = built.lines_check
+    qtbot.mouseClick(check, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(8, check.height() // 2))
+    assert model.show_lines and renderer.lines_actor.GetVisibility()
+    built.alpha_slider.setFocus()
+    qtbot.keyClick(built.alpha_slider, QtCore.Qt.Key.Key_Right)
+    assert model.alpha == 0.5
+    built.slider.slider.setFocus()
+    qtbot.keyClick(built.slider.slider, QtCore.Qt.Key.Key_Right)
+    assert model.level == 3 and renderer.level == 3

@@ -115,13 +115,19 @@ def export_dual(path: str | os.PathLike, tree, level: int, alpha: float = 0.0) -
 def export_labels(path: str | os.PathLike, scene: LevelScene, level: int) -> Path:
     """Per-triangle patch labels of the refined mesh at ``level``.
 
-    ``.ply``: the refined mesh with an int face property ``patch``;
+    ``.ply``: the refined mesh with an int face property ``patch`` and the patch colours as
+    uchar ``red``, ``green``, ``blue``;
     ``.csv``: one row ``face,patch`` per refined triangle.
     """
     suffix = _suffix(path, LABEL_SUFFIXES, "patch labels")
     labels = np.asarray(scene.labels(level), dtype=np.int64)
     if suffix == ".ply":
-        return export_mesh(path, scene.vertices, scene.faces, face_data={"patch": labels.astype(np.int32)})
+        # The viewer's patch colours as per-face red/green/blue, which MeshLab, pyvista and
+        # trimesh show (they drop an unknown integer property like ``patch``).
+        rgb = np.asarray(scene.patch_rgb(level), dtype=np.uint8)
+        return export_mesh(path, scene.vertices, scene.faces,
+                           face_data={"patch": labels.astype(np.int32), "red": rgb[:, 0], "green": rgb[:, 1],
+                                      "blue": rgb[:, 2]})
     buffer = io.StringIO()
     buffer.write("face,patch\n")
     np.savetxt(buffer, np.stack([np.arange(labels.size), labels], axis=1), fmt="%d", delimiter=",")

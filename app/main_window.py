@@ -30,6 +30,8 @@ from fiedler.widgets.model.viewer import DUAL_MODES, ViewerModel
 from fiedler.widgets.stats_panel import PatchInfo, StatsPanel
 
 APP_NAME = "Fiedler Tree Studio"
+PAPER_CITATION = ("M. Berger, L. G. Nonato, V. Pascucci, C. T. Silva: <i>Fiedler Trees for Multiscale Surface "
+                  "Analysis</i>. Computers &amp; Graphics 34(3), 2010 (Shape Modeling International 2010).")
 MESH_FILTER = "Meshes (*.obj *.off *.ply *.stl);;All files (*)"
 TREE_FILTER = "Fiedler trees (*.npz)"
 DEFAULT_LEVELS = 8
@@ -183,6 +185,10 @@ class MainWindow(QtWidgets.QMainWindow):
         events.show_lines.connect(self._on_show_lines)
         events.alpha.connect(lambda _a: self._schedule_duals())
         events.playing.connect(self._on_playing)
+        events.shading.connect(lambda m: show(self.flat_action, self.flat_action.setChecked, m == "flat"))
+        events.shading.connect(self._on_shading)
+        events.show_wireframe.connect(lambda on: show(self.wireframe_action, self.wireframe_action.setChecked, on))
+        events.show_wireframe.connect(self._on_wireframe)
         events.comparing.connect(lambda _on: self._update_enabled())
         # Whoever shows or hides the second view (the noise comparison here, or a controller
         # comparing with another mesh) tells the model through this filter.
@@ -432,8 +438,25 @@ class MainWindow(QtWidgets.QMainWindow):
             view_menu.addAction(action)
         self.controls_action = self.controls_dock.toggleViewAction()
         self.stats_action = self.stats_dock.toggleViewAction()
+        view_menu.addSeparator()
+        self.flat_action = view_menu.addAction("&Flat shading")
+        self.flat_action.setCheckable(True)
+        self.flat_action.setShortcut(QtGui.QKeySequence("F"))
+        self.flat_action.toggled.connect(lambda on: setattr(self.model, "shading", "flat" if on else "smooth"))
+        self.wireframe_action = view_menu.addAction("Input mesh &wireframe")
+        self.wireframe_action.setCheckable(True)
+        self.wireframe_action.setShortcut(QtGui.QKeySequence("W"))
+        self.wireframe_action.toggled.connect(lambda on: setattr(self.model, "show_wireframe", on))
+        presets = view_menu.addMenu("View &from")
+        self.preset_actions = {}
+        for name, key in (("front", "1"), ("side", "2"), ("top", "3")):
+            action = presets.addAction(name.capitalize(), lambda n=name: self.view_from(n), QtGui.QKeySequence(key))
+            self.preset_actions[name] = action
         help_menu = bar.addMenu("&Help")
         help_menu.addAction("What am I looking at?", self._show_help)
+        self.shortcuts_action = help_menu.addAction("&Keyboard shortcuts", self._show_shortcuts,
+                                                    QtGui.QKeySequence("F1"))
+        self.about_action = help_menu.addAction("&About", self._show_about)
         self._rebuild_recent_menu()
 
     # ================================================================== workers
@@ -707,6 +730,8 @@ class MainWindow(QtWidgets.QMainWindow):
         side.view.renderer.mode = model.color_mode
         side.view.renderer.show_lines = model.show_lines
         side.view.renderer.dual_mode = model.dual_mode
+        side.view.renderer.shading = model.shading
+        side.view.renderer.show_wireframe = model.show_wireframe
         side.view.set_scene(scene, level=self.level, reset_camera=reset_camera)
         self._update_slider_range()
         if self.slider.value() != self.level:
@@ -803,6 +828,23 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def alpha(self) -> float:
         return self.model.alpha
+
+    def view_from(self, preset: str) -> None:
+        """Camera preset "front", "side" or "top" in every view shown (linked cameras follow)."""
+        for side in self._shown_sides():
+            side.view.renderer.view_from(preset)
+            side.view.plotter.camera.zoom(1.25)
+            side.view.render()
+
+    def _on_shading(self, shading: str) -> None:
+        for side in self.sides.values():
+            side.view.renderer.set_shading(shading)
+            side.view.render()
+
+    def _on_wireframe(self, visible: bool) -> None:
+        for side in self.sides.values():
+            side.view.renderer.set_wireframe_visible(visible)
+            side.view.render()
 
     def reset_camera(self) -> None:
         for side in self._shown_sides():
@@ -1153,6 +1195,38 @@ class MainWindow(QtWidgets.QMainWindow):
         self.adaptive_preview.setEnabled(has_tree)
         self.adaptive_export.setEnabled(side is not None and side.adaptive is not None)
         self.export_actions["adaptive"].setEnabled(side is not None and side.adaptive is not None)
+
+    def shortcut_table(self) -> list[tuple[str, str]]:
+        """(keys, what) for every action with a shortcut, in menu order, plus the view's mouse."""
+        rows = []
+        for menu_action in self.menuBar().actions():
+            stack = [menu_action.menu()]
+            while stack:
+                menu = stack.pop(0)
+                for action in menu.actions():
+                    if action.menu() is not None:
+                        stack.append(action.menu())
+                    elif not action.shortcut().isEmpty():
+                        keys = action.shortcut().toString(QtGui.QKeySequence.SequenceFormat.NativeText)
+                        rows.append((keys, action.text().replace("&", "").rstrip("…")))
+        rows += [("Left drag", "Rotate"), ("Scroll / right drag", "Zoom"), ("Middle or Shift+drag", "Pan"),
+                 ("Click", "Pick a patch"), ("← → / Home End", "Level (slider focused)")]
+        return rows
+
+    def _show_shortcuts(self) -> None:
+        text = "<table>" + "".join(f"<tr><td><b>{keys}</b>&nbsp;&nbsp;</td><td>{what}</td></tr>"
+                                   for keys, what in self.shortcut_table()) + "</table>"
+        QtWidgets.QMessageBox.information(self, "Keyboard shortcuts", text)
+
+    def about_text(self) -> str:
+        from fiedler.app.cli import version
+
+        return (f"<p><b>{APP_NAME}</b> {version()}</p>"
+                "<p>Multiscale analysis of triangle meshes with the Fiedler tree.</p>"
+                f"<p>{PAPER_CITATION}</p>")
+
+    def _show_about(self) -> None:
+        QtWidgets.QMessageBox.about(self, f"About {APP_NAME}", self.about_text())
 
     def _show_help(self) -> None:
         text = "<p>The <b>Fiedler tree</b> cuts the surface in two along the zero set of its Fiedler vector " \

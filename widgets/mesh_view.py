@@ -89,6 +89,8 @@ class MeshView(QtWidgets.QWidget):
         self.plotter.set_background(BACKGROUND, top=BACKGROUND_TOP)
         layout.addWidget(self.plotter.interactor, 1)
         self.renderer = SceneRenderer(self.plotter)
+        # Orientation axes in the lower left corner (x red, y green, z blue).
+        self.axes = self.plotter.add_axes(interactive=False, line_width=2, labels_off=False)
         self._picker = vtkCellPicker()
         self._picker.SetTolerance(0.0005)
         self._press: tuple[int, int] | None = None

@@ -76,6 +76,9 @@ class SceneRenderer:
         self.show_lines = True
         self.highlight_newest = False
         self.dual_mode = "hidden"
+        self.shading = "smooth"
+        self.show_wireframe = False
+        self.wireframe_actor = None
         self.dual = None
         self.surface: pv.PolyData | None = None
         self.surface_actor = None
@@ -123,7 +126,7 @@ class SceneRenderer:
     # ------------------------------------------------------------------ set up
     def clear(self) -> None:
         """Remove every actor of the current tree."""
-        for name in ("surface", "nodal", "nodal-new", "picked", "dual"):
+        for name in ("surface", "nodal", "nodal-new", "picked", "dual", "input-wireframe"):
             self.plotter.remove_actor(name, render=False)
         self.scene = None
         self.dual = None
@@ -131,6 +134,7 @@ class SceneRenderer:
         self._color_cache = {}
         self.surface = self.lines = self.new_lines = self.picked_lines = None
         self.surface_actor = self.lines_actor = self.new_lines_actor = self.picked_actor = self.dual_actor = None
+        self.wireframe_actor = None
         self._bar.VisibilityOff()
         self.note = ""
         self._note.VisibilityOff()
@@ -146,12 +150,18 @@ class SceneRenderer:
             self.level = scene.clamp(self.level)
         surface = pv.PolyData.from_regular_faces(np.asarray(scene.vertices), np.asarray(scene.faces))
         surface.cell_data["rgb"] = np.zeros((scene.faces.shape[0], 3), dtype=np.uint8)
+        # Point normals (not split at edges: the refined mesh must stay one piece) for smooth shading.
+        normals = surface.compute_normals(cell_normals=False, point_normals=True, split_vertices=False,
+                                          consistent_normals=False, auto_orient_normals=False)
+        surface.point_data["Normals"] = np.asarray(normals.point_data["Normals"])
+        surface.point_data.active_normals_name = "Normals"
         self.surface = surface
         self._rgb = surface.GetCellData().GetArray("rgb")
         self.surface_actor = self.plotter.add_mesh(
             surface, scalars="rgb", rgb=True, name="surface", show_scalar_bar=False,
             reset_camera=False, render=False, pickable=True,
         )
+        self._apply_shading()
         mapper = self.surface_actor.GetMapper()
         # Push the surface back a little so lines drawn on it stay visible.
         mapper.SetResolveCoincidentTopologyToPolygonOffset()
@@ -172,6 +182,8 @@ class SceneRenderer:
             render=False, pickable=False, lighting=False,
         )
         self.update()
+        if self.show_wireframe:
+            self.set_wireframe_visible(True)
         if reset_camera and not keep_camera:
             self.default_camera()
 
@@ -199,6 +211,55 @@ class SceneRenderer:
             return
         self.level = self.scene.clamp(level)
         self.update()
+
+    def set_shading(self, shading: str) -> None:
+        """"smooth" (interpolated point normals, the default) or "flat" (one normal per triangle)."""
+        self.shading = shading
+        self._apply_shading()
+
+    def _apply_shading(self) -> None:
+        if self.surface_actor is None:
+            return
+        prop = self.surface_actor.GetProperty()
+        if self.shading == "flat":
+            prop.SetInterpolationToFlat()
+        else:
+            prop.SetInterpolationToGouraud()
+
+    def set_wireframe_visible(self, visible: bool) -> None:
+        """The input mesh's edges over the surface (made on first use)."""
+        self.show_wireframe = bool(visible)
+        if self.scene is None:
+            return
+        if self.show_wireframe and self.wireframe_actor is None:
+            tree = self.scene.tree
+            faces = np.asarray(tree.input_faces, dtype=np.int64)
+            edges = np.unique(np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1),
+                              axis=0)
+            mesh = _line_mesh(np.asarray(tree.input_vertices, dtype=np.float64))
+            mesh.lines = _lines_array(edges)
+            self.wireframe_actor = self.plotter.add_mesh(
+                mesh, color=(0.25, 0.25, 0.3), line_width=1, name="input-wireframe", reset_camera=False,
+                render=False, pickable=False, lighting=False, opacity=0.6,
+            )
+        if self.wireframe_actor is not None:
+            self.wireframe_actor.SetVisibility(self.show_wireframe and self.surface_actor.GetVisibility())
+
+    def view_from(self, preset: str) -> None:
+        """Camera presets: "front" (along -z, +y up), "side" (along -x), "top" (along -y, +z away)."""
+        if self.surface is None:
+            return
+        direction, up = {"front": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)), "side": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
+                         "top": ((0.0, 1.0, 0.0), (0.0, 0.0, -1.0))}[preset]
+        center = np.asarray(self.surface.center, dtype=np.float64)
+        renderer = self.plotter.renderer
+        camera = renderer.GetActiveCamera()
+        camera.SetFocalPoint(*center)
+        camera.SetPosition(*(center + np.asarray(direction)))
+        camera.SetViewUp(*up)
+        renderer.ResetCamera()
+        renderer.ResetCameraClippingRange()
+        renderer.camera_set = True
 
     def set_mode(self, mode: str) -> None:
         """Another colour mode: only the surface colours (and the bar) are rewritten."""

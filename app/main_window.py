@@ -565,9 +565,10 @@ class MainWindow(QtWidgets.QMainWindow):
         side.scene = None
         side.duals = {}
         side.adaptive = None
-        side.view.clear()
+        side.view.show_mesh(side.vertices, side.faces)  # on screen now; level 0 follows when built
         self.patch_info.clear_info()
         self._show_source(side)
+        self._refresh_stats()
         self._update_enabled()
         if build:
             self.start_build("original")
@@ -971,7 +972,10 @@ class MainWindow(QtWidgets.QMainWindow):
             if shown is not None:
                 series.append(("original" if key == "original" else "noisy", shown.quality))
         if not sides:
-            self.stats.set_stats(0, None)
+            original = self.sides["original"]
+            self.stats.set_stats(0, None if original.vertices is None else {
+                "input_V": original.vertices.shape[0], "input_F": original.faces.shape[0], "level": 0, "levels": 0,
+                "patches": 1, "build_seconds": None})
         self.histogram.set_series(series)
         notes = []
         for key in ("original", "noisy"):

@@ -106,10 +106,18 @@ class MeshView(QtWidgets.QWidget):
         self.title.setText(text)
 
     def set_scene(self, scene, level: int | None = None, reset_camera: bool = True) -> None:
-        had_scene = self.renderer.surface is not None
-        self.renderer.set_scene(scene, level=level, reset_camera=reset_camera or not had_scene)
-        if reset_camera or not had_scene:
+        had_surface = self.renderer.surface is not None  # a scene, or the input mesh drawn while building
+        had_scene = self.renderer.scene is not None
+        reset = (reset_camera and had_scene) or not had_surface
+        self.renderer.set_scene(scene, level=level, reset_camera=reset)
+        if reset:
             self.plotter.camera.zoom(1.25)
+        self.render()
+
+    def show_mesh(self, vertices, faces) -> None:
+        """Draw the input mesh at once (plain, shaded) until its first tree level arrives."""
+        self.renderer.show_mesh(vertices, faces)
+        self.plotter.camera.zoom(1.25)
         self.render()
 
     def clear(self) -> None:

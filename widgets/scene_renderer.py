@@ -141,7 +141,7 @@ class SceneRenderer:
 
     def set_scene(self, scene, level: int | None = None, reset_camera: bool = True) -> None:
         """Make the actors of a new tree (GUI thread only)."""
-        keep_camera = not reset_camera and self.surface is not None
+        keep_camera = (not reset_camera or self.scene is None) and self.surface is not None
         self.clear()
         self.scene = scene
         if level is not None:
@@ -186,6 +186,21 @@ class SceneRenderer:
             self.set_wireframe_visible(True)
         if reset_camera and not keep_camera:
             self.default_camera()
+
+    def show_mesh(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+        """The input mesh alone, plain and smooth-shaded, while its tree is still being built
+        (replaced by :meth:`set_scene`, which keeps this camera)."""
+        self.clear()
+        surface = pv.PolyData.from_regular_faces(np.asarray(vertices, np.float64), np.asarray(faces, np.int64))
+        normals = surface.compute_normals(cell_normals=False, point_normals=True, split_vertices=False,
+                                          consistent_normals=False, auto_orient_normals=False)
+        surface.point_data["Normals"] = np.asarray(normals.point_data["Normals"])
+        surface.point_data.active_normals_name = "Normals"
+        self.surface = surface
+        self.surface_actor = self.plotter.add_mesh(surface, color=tuple(c / 255.0 for c in PLAIN), name="surface",
+                                                   reset_camera=False, render=False, pickable=False)
+        self._apply_shading()
+        self.default_camera()
 
     def default_camera(self) -> None:
         """Look from the front, a little from the right and above, with +y up (the usual up

@@ -147,3 +147,28 @@ def test_small_window_keeps_the_view_large(qtbot, built, size):
     assert view.height() >= 0.7 * built.height(), (view.height(), built.height())
     # The statistics scroll instead of being cut off.
     assert isinstance(built.stats_dock.widget(), QtWidgets.QScrollArea)
+
+
+def test_input_mesh_is_on_screen_before_its_tree(qtbot, window, small_mesh, standin, monkeypatch):
+    """Issue 11, point 4: the view was blank and Input V/F "–" until level 1 was built."""
+    from fiedler.app import workers
+
+    def slow_build(vertices, faces, levels, seed=0, source=""):
+        gen = standin.iter_build(vertices, faces, levels, seed=seed, source=source)
+        import time
+
+        time.sleep(1.0)
+        return (yield from gen)
+
+    monkeypatch.setattr(workers, "ITER_BUILD", slow_build)
+    window.levels_spin.setValue(3)
+    window.set_mesh(*small_mesh, "ellipsoid")
+    renderer = window.view_a.renderer
+    assert window.sides["original"].scene is None
+    assert renderer.surface_actor is not None and renderer.surface_actor.GetVisibility()
+    assert renderer.surface.n_cells == small_mesh[1].shape[0]
+    assert window.stats.text("input") == f"{small_mesh[0].shape[0]:,} / {small_mesh[1].shape[0]:,}"
+    camera = window.view_a.plotter.renderer.GetActiveCamera().GetPosition()
+    assert wait_build(qtbot, window) == "done"
+    assert renderer.scene is not None
+    assert window.view_a.plotter.renderer.GetActiveCamera().GetPosition() == camera  # no jump

@@ -250,14 +250,16 @@ def _merge_labels(fp: np.ndarray, parents: np.ndarray, n_nodes: int) -> np.ndarr
 
 
 def balance_antichain(tree: FiedlerTree, face_patch: np.ndarray, topo: Topology, target: int,
-                      max_batches: int = 64) -> tuple[np.ndarray, Topology, int]:
+                      max_batches: int = 64, max_checks: int = 24) -> tuple[np.ndarray, Topology, int]:
     """Bring a closed-ball antichain to ``target`` patches, splitting the largest or merging the smallest.
 
     With too few patches the largest split patches are replaced by their children; with too
     many, the sibling pairs of smallest total area are merged into their parents (so the
     patches stay close to the same area). Each batch changes as many patches as the
-    count is off, keeps the changes whose new patches take part in no violation and
-    rejects the rest (for good); the closed-ball property holds after every batch.
+    count is off, rejects for good the changes whose new patches take part in a violation
+    and retries the rest; where the violations come from changes together (no single culprit),
+    it retries with the first half of the batch. The closed-ball property holds after every
+    accepted batch.
 
     Parameters
     ----------
@@ -268,6 +270,8 @@ def balance_antichain(tree: FiedlerTree, face_patch: np.ndarray, topo: Topology,
         Its complex.
     target : int
     max_batches : int
+    max_checks : int
+        Closed-ball checks (complexes built) allowed in all: bounds the time.
 
     Returns
     -------
@@ -282,7 +286,7 @@ def balance_antichain(tree: FiedlerTree, face_patch: np.ndarray, topo: Topology,
     split = np.asarray(tree.node_split)
     area = np.asarray(tree.node_area)
     failed = np.zeros(tree.n_nodes, dtype=bool)
-    changes = 0
+    changes = checks = 0
     for _ in range(int(max_batches)):
         ids = topo.patch_ids
         diff = int(target) - int(ids.size)
@@ -298,9 +302,10 @@ def balance_antichain(tree: FiedlerTree, face_patch: np.ndarray, topo: Topology,
             cand = left[present[np.minimum(left + 1, tree.n_nodes - 1)] & ((left + 1) < tree.n_nodes)] >> 1
             cand = cand[~failed[cand]]
             cand = cand[np.lexsort((cand, area[cand]))][:-diff]
-        if cand.size == 0:
+        if cand.size == 0 or checks >= max_checks:
             break
-        for attempt in range(2):
+        while cand.size and checks < max_checks:
+            checks += 1
             new = _split_labels(tree, fp, cand) if diff > 0 else _merge_labels(fp, cand, tree.n_nodes)
             t = antichain_topology(tree, new, True)
             if t.report.ok:
@@ -308,11 +313,13 @@ def balance_antichain(tree: FiedlerTree, face_patch: np.ndarray, topo: Topology,
                 changes += int(cand.size)
                 break
             bad_new = t.patch_ids[t.bad_patches]
-            culprit = (bad_new >> 1) if diff > 0 else bad_new
-            hit = np.isin(cand, culprit)
-            if attempt == 1 or not hit.any() or hit.all():
-                failed[cand[hit] if attempt == 0 and hit.any() else cand] = True
+            hit = np.isin(cand, (bad_new >> 1) if diff > 0 else bad_new)
+            if cand.size == 1:
+                failed[cand] = True
                 break
-            failed[cand[hit]] = True
-            cand = cand[~hit]
+            if hit.any() and not hit.all():
+                failed[cand[hit]] = True  # these make violations: never again
+                cand = cand[~hit]
+            else:  # the violations come from changes together: try the first half
+                cand = cand[: cand.size // 2]
     return fp, topo, changes

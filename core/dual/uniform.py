@@ -145,20 +145,20 @@ def within_tolerance(given: int, asked: int) -> bool:
     return abs(int(given) - int(asked)) <= max(4, 0.05 * int(asked))
 
 
-def _repaired_antichain(tree: FiedlerTree, level: int, plain, target: int, max_rounds: int):
+def _repaired_antichain(tree: FiedlerTree, level: int, plain, target: int, max_rounds: int, max_finer: int = 2):
     """A closed-ball antichain of about ``target`` patches near ``level``.
 
     The level's own patches repaired (:func:`~fiedler.core.dual.repair.repair_antichain`) and
     brought to ``target`` (:func:`~fiedler.core.dual.repair.balance_antichain`); where that
-    is off by more than :func:`within_tolerance` allows, the next finer levels, repaired
-    and coarsened to ``target``, until one is within it. The closest to ``target`` wins.
+    is off by more than :func:`within_tolerance` allows, the next finer levels (at most
+    ``max_finer``), repaired and coarsened to ``target``, until one is within it. The closest to ``target`` wins.
 
     Returns ``(face_patch, topology, rounds, choices, source_level, balanced)``; the
     topology is not ok when nothing worked.
     """
     best = None
     rounds, choices = 0, {}
-    for source in range(level, tree.depth + 1):
+    for source in range(level, min(level + max_finer, tree.depth) + 1):
         topo = plain if source == level else level_topology(tree, source, True)
         fp = tree.labels_at(source)
         if not topo.report.ok:

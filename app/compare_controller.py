@@ -63,7 +63,7 @@ class CompareController(QtCore.QObject):
         self._job: compare_jobs.CompareJob | None = None
         self._noisy_worker = None
         self.panel = ComparisonPanel()
-        self.panel.levelClicked.connect(lambda level: self.window.slider.set_value(int(level)))
+        self.panel.levelClicked.connect(self._level_clicked)
         self.compare_action = QtGui.QAction("Compare with &mesh…", self)
         self.compare_action.setShortcut(QtGui.QKeySequence("Ctrl+Shift+O"))
         self.compare_action.setToolTip("Open a second meshing or scan of this surface, build its tree and show "
@@ -75,7 +75,8 @@ class CompareController(QtCore.QObject):
         self.export_picture_action.triggered.connect(self.ask_export_picture)
         window.buildFinished.connect(self._build_finished)
         window.sceneChanged.connect(self._scene_changed)
-        window.slider.levelChanged.connect(self.set_level)
+        window.model.events.level.connect(self.set_level)
+        window.model.events.picked.connect(self._picked)
         window.close_compare_button.clicked.connect(self.clear)
         self.update_enabled()
 
@@ -154,7 +155,7 @@ class CompareController(QtCore.QObject):
         levels = int(tree_a.levels)
         job = compare_jobs.CompareJob(tree_a, path=str(path), name_a=original.source)
         name = Path(path).name
-        window.progress.start(f"Comparing with {name}")
+        window.model.update(building=True, build_progress=0.0, build_status=f"Comparing with {name}")
         side.levels_requested = levels
         side.source = str(path)
         window.view_b.set_title(f"B · {name} (building…)")
@@ -168,13 +169,13 @@ class CompareController(QtCore.QObject):
                 return
             build = update.build
             if build is not None:
-                window.progress.update_progress(build.level, levels, build.nodes_done, build.nodes_total,
-                                                update.fraction)
-                if build.scene is not None:
-                    window._apply_scene(side, build.scene, reset_camera=False)
+                window.progress.set_step(f"B level {build.level + 1} of {levels} · {build.nodes_done} / "
+                                         f"{build.nodes_total} nodes")
             else:
-                window.progress.bar.setValue(int(round(1000 * update.fraction)))
-                window.progress.text.setText(f"Comparing with {name}: {update.message}")
+                window.progress.set_step(update.message)
+            window.model.build_progress = update.fraction
+            if build is not None and build.scene is not None:
+                window._apply_scene(side, build.scene, reset_camera=False)
 
         def done(out: compare_jobs.CompareOutput) -> None:
             if side.build_worker is not worker:
@@ -182,7 +183,7 @@ class CompareController(QtCore.QObject):
             side.build_worker = None
             side.vertices, side.faces, side.source = out.vertices, out.faces, out.source
             side.status = f"Compared with {name}: {levels} levels each"
-            window.progress.finish(side.status, done=True)
+            window._build_ended(side.status, done=True)
             window.statusBar().showMessage(f"Compared with {name}; {out.alignment.describe()}.", 15000)
             self._show(out.comparison, out.scene, out.alignment)
             window._update_slider_range()
@@ -195,7 +196,7 @@ class CompareController(QtCore.QObject):
                 return
             side.build_worker = None
             side.status = f"Comparison with {name} cancelled."
-            window.progress.finish(side.status)
+            window._build_ended(side.status)
             window.statusBar().showMessage(side.status, 8000)
             window._update_slider_range()
             window.buildFinished.emit("noisy", "cancelled")
@@ -206,7 +207,7 @@ class CompareController(QtCore.QObject):
                 return
             side.build_worker = None
             side.status = f"Comparison with {name} failed."
-            window.progress.finish(side.status)
+            window._build_ended(side.status)
             window.close_comparison()
             self.clear()
             window.buildFinished.emit("noisy", "failed")
@@ -253,7 +254,8 @@ class CompareController(QtCore.QObject):
         window._apply_scene(side, shown_b, reset_camera=transform is not None)
         if self.link is not None:
             self.link.close()
-        self.link = ComparisonLink(window.view_a, window.view_b, shown_a, shown_b, level=window.level)
+        # Picks come from the viewer model (model.picked), not from the views directly.
+        self.link = ComparisonLink(window.view_a, window.view_b, shown_a, shown_b, level=window.level, listen=False)
         self.link.partnerPicked.connect(self._partner_picked)
         name = Path(side.source).name or side.source
         window.view_b.set_title(f"B · {name}" + (" (aligned for viewing)" if transform is not None else ""))
@@ -277,8 +279,18 @@ class CompareController(QtCore.QObject):
                     f"(overlap {iou:.0%} of their union), outlined in both views.")
         self.window.statusBar().showMessage(text, 8000)
 
+    def _level_clicked(self, level: int) -> None:
+        self.window.model.level = int(level)
+
+    def _picked(self, picked) -> None:
+        """``model.picked`` changed: outline the partner of the picked patch on the other side."""
+        if picked is None or self.link is None:
+            return
+        key, face = picked
+        self.link.pick("a" if key == "original" else "b", int(face))
+
     def set_level(self, level: int) -> None:
-        """The level shown changed."""
+        """The level shown changed (``model.level``)."""
         self.panel.set_level(int(level))
         if self.link is not None:
             self.link.set_level(int(level))

@@ -18,6 +18,7 @@ from qtpy import QtCore, QtGui, QtWidgets
 from superqt.utils import create_worker
 
 from fiedler.app import export, workers
+from fiedler.app.compare_controller import CompareController
 from fiedler.app.settings import Settings
 from fiedler.core.errors import FiedlerError
 from fiedler.resources import sample_mesh_path
@@ -127,6 +128,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self._play_timer = QtCore.QTimer(self, interval=PLAY_INTERVAL_MS)
         self._play_timer.timeout.connect(self._play_step)
         self._bind_model()
+        #: File > Compare with mesh…, drops on the right half, matched colours, agreement (issue 15).
+        self.compare = CompareController.install(self)
         self._update_enabled()
         self.settings.restore_window(self)
 

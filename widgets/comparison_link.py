@@ -23,6 +23,8 @@ class ComparisonLink(QtCore.QObject):
     ----------
     view_a, view_b : MeshView
         Views showing ``scene_a`` and ``scene_b`` (MatchedScene of sides "a" and "b").
+    listen : bool
+        Follow the views' ``facePicked`` (default); False when the owner calls :meth:`pick`.
 
     Signals
     -------
@@ -34,15 +36,17 @@ class ComparisonLink(QtCore.QObject):
     partnerPicked = QtCore.Signal(str, int, int, int)
 
     def __init__(self, view_a, view_b, scene_a: MatchedScene, scene_b: MatchedScene, level: int = 0,
-                 parent: QtCore.QObject | None = None) -> None:
+                 listen: bool = True, parent: QtCore.QObject | None = None) -> None:
         super().__init__(parent)
         self.views = {"a": view_a, "b": view_b}
         self.scenes = {"a": scene_a, "b": scene_b}
         self.level = int(level)
         self.picked: tuple[str, int] | None = None  # (side, refined triangle)
         self._slots = {"a": lambda face: self.pick("a", face), "b": lambda face: self.pick("b", face)}
-        for side, view in self.views.items():
-            view.facePicked.connect(self._slots[side])
+        self._listening = bool(listen)
+        if self._listening:  # else the owner calls pick() (e.g. from a viewer model's picked event)
+            for side, view in self.views.items():
+                view.facePicked.connect(self._slots[side])
 
     @property
     def comparison(self) -> Comparison:
@@ -93,9 +97,10 @@ class ComparisonLink(QtCore.QObject):
     def close(self) -> None:
         """Stop listening to the views and clear the outlines."""
         for side, view in self.views.items():
-            try:
-                view.facePicked.disconnect(self._slots[side])
-            except (RuntimeError, TypeError):  # already disconnected or the view is gone
-                pass
+            if self._listening:
+                try:
+                    view.facePicked.disconnect(self._slots[side])
+                except (RuntimeError, TypeError):  # already disconnected or the view is gone
+                    pass
             view.renderer.set_picked_face(None)
         self.picked = None

@@ -15,6 +15,28 @@ from .conftest import face_rgb, wait_build
 pytestmark = pytest.mark.gui
 
 
+def assert_patch_colours(rgb: np.ndarray, labels: np.ndarray) -> None:
+    """The colours on screen follow the patches: one colour per patch, different for siblings,
+    and each in its node's hue interval (the root owns the circle, starting at 0.08; child
+    ``2k`` takes the first half of its parent's, ``2k + 1`` the second). Checked from the
+    labels and the rendered colours only, not with the colour function the renderer uses.
+    """
+    import colorsys
+
+    ids, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    per_patch = rgb[first]
+    assert (rgb == per_patch[inverse]).all(), "a patch drawn in more than one colour"
+    level = np.frexp(ids.astype(np.float64))[1] - 1
+    deep = level > 0
+    hue = np.array([colorsys.rgb_to_hsv(*(c / 255.0))[0] for c in per_patch])
+    lo = ((ids - (np.int64(1) << level)) / np.exp2(level) + 0.08) % 1.0
+    inside = ((hue - lo) % 1.0) <= 1.0 / np.exp2(level) + 0.01
+    assert inside[deep].all(), ids[deep & ~inside]
+    sibling = np.searchsorted(ids, ids ^ 1)
+    has = (sibling < ids.size) & (ids[np.minimum(sibling, ids.size - 1)] == (ids ^ 1)) & deep
+    assert (per_patch[has] != per_patch[sibling[has]]).any(axis=1).all(), "siblings drawn alike"
+
+
 def test_sample_opens_and_builds(qtbot, window):
     window.levels_spin.setValue(4)
     assert wait_build(qtbot, window, start=window.open_sample) == "done"
@@ -33,7 +55,7 @@ def test_slider_updates_in_place(qtbot, built):
         built.slider.set_value(level)
         assert built.level == level
         assert view.renderer.surface_actor is actor  # no re-added mesh
-        np.testing.assert_array_equal(face_rgb(view), scene.patch_rgb(level))
+        assert_patch_colours(face_rgb(view), built.sides["original"].scene.tree.labels_at(level))
         assert view.renderer.lines.n_lines == scene.nodal_edges(level).shape[0]
         assert built.stats.text("patches") == f"{np.unique(scene.labels(level)).size:,}"
     # Level 0 has no nodal line, each deeper level at least one more.
@@ -56,7 +78,7 @@ def test_every_colour_mode(qtbot, built):
         built.set_color_mode(mode)
         assert view.renderer.mode == mode
         seen[mode] = face_rgb(view)
-    np.testing.assert_array_equal(seen["patches"], scene.patch_rgb(3))
+    assert_patch_colours(seen["patches"], scene.tree.labels_at(3))
     assert (seen["plain"] == PLAIN).all()
     sides = scene.split_sides(3)
     assert set(np.unique(sides)) <= {-1, 0, 1} and (sides >= 0).any()

@@ -82,8 +82,26 @@ def test_histogram_and_slider(need_display, qtbot):
     qtbot.addWidget(hist)
     hist.set_series([("a", np.array([0.05, 0.95, 0.96, 1.0])), ("b", np.array([0.5]))])
     np.testing.assert_allclose(hist.fractions()[0], [0.25] + [0] * 8 + [0.75])
+    hist.resize(320, 150)
     hist.show()
-    hist.grab()  # paints without error
+    image = hist.grab().toImage()
+    # Bars are drawn from the fractions, side by side per bin, scaled to the largest (series b's
+    # 1.0 in bin 5 fills the plot's 120 px): series a's bin 9 (0.75) is 90 px, its bin 0 (0.25)
+    # 30 px, its other bins empty. Read back from the pixels.
+    from qtpy import QtGui
+
+    from fiedler.widgets.histogram import SERIES_COLORS
+
+    left, width = 34, (320 - 34 - 8) / 10
+
+    def bar_height(series, b):
+        colour = QtGui.QColor(SERIES_COLORS[series]).rgb()
+        x = int(left + (b + 0.25 + 0.5 * series) * width)
+        return sum(image.pixel(x, y) == colour for y in range(image.height()))
+
+    assert abs(bar_height(1, 5) - 120) <= 2
+    assert abs(bar_height(0, 9) - 90) <= 2 and abs(bar_height(0, 0) - 30) <= 2
+    assert all(bar_height(0, b) == 0 for b in range(1, 9))
     slider = LevelSlider()
     qtbot.addWidget(slider)
     slider.set_range(3, 8)

@@ -9,7 +9,14 @@ from qtpy import QtGui
 from fiedler.core.formats.loading import load_mesh, read_ply_face_property
 from fiedler.core.tree.treefile import load_tree
 
+from .conftest import face_rgb
+
 pytestmark = pytest.mark.gui
+
+
+def hue_of(rgb: np.ndarray) -> np.ndarray:
+    """Hue angle in radians of (..., 3) RGB colours."""
+    return np.arctan2(np.sqrt(3) * (rgb[..., 1] - rgb[..., 2]), 2 * rgb[..., 0] - rgb[..., 1] - rgb[..., 2])
 
 
 def export(qtbot, window, kind, path):
@@ -61,7 +68,18 @@ def test_export_everything(qtbot, built, tmp_path):
     path = tmp_path / "shot.png"
     export(qtbot, built, "screenshot", path)
     image = QtGui.QImage(str(path))
-    assert not image.isNull() and image.width() > 100
+    view = built.sides["original"].view
+    # The picture is the 3D view at its size, and shows the mesh in its patch colours: every
+    # colour of the level appears (shaded), not only the background.
+    assert (image.width(), image.height()) == tuple(view.plotter.window_size)
+    pixels = np.array([[image.pixel(x, y) & 0xFFFFFF for x in range(0, image.width(), 3)]
+                       for y in range(0, image.height(), 3)]).reshape(-1)
+    rgb = np.stack([(pixels >> 16) & 255, (pixels >> 8) & 255, pixels & 255], axis=1).astype(float)
+    colours = np.unique(face_rgb(view), axis=0).astype(float)
+    saturated = np.ptp(rgb, axis=1) > 40
+    seen = hue_of(rgb[saturated])
+    for c in colours[np.ptp(colours, axis=1) > 60]:
+        assert np.min(np.abs(np.angle(np.exp(1j * (seen - hue_of(c)))))) < 0.1, c
 
     path = tmp_path / "tree.npz"
     export(qtbot, built, "tree", path)

@@ -77,7 +77,9 @@ class CompareController(QtCore.QObject):
         window.sceneChanged.connect(self._scene_changed)
         window.model.events.level.connect(self.set_level)
         window.model.events.picked.connect(self._picked)
-        window.close_compare_button.clicked.connect(self.clear)
+        # The second view hidden (Close comparison, a new mesh or tree): forget the comparison
+        # and its trees at once, so their memory goes back.
+        window.model.events.comparing.connect(lambda on: None if on else self.clear())
         self.update_enabled()
 
     @classmethod
@@ -181,6 +183,7 @@ class CompareController(QtCore.QObject):
             if side.build_worker is not worker:
                 return
             side.build_worker = None
+            self.worker = self._job = None
             side.vertices, side.faces, side.source = out.vertices, out.faces, out.source
             side.status = f"Compared with {name}: {levels} levels each"
             window._build_ended(side.status, done=True)
@@ -195,6 +198,7 @@ class CompareController(QtCore.QObject):
             if side.build_worker is not worker:
                 return
             side.build_worker = None
+            self.worker = self._job = None
             side.status = f"Comparison with {name} cancelled."
             window._build_ended(side.status)
             window.statusBar().showMessage(side.status, 8000)
@@ -206,6 +210,7 @@ class CompareController(QtCore.QObject):
             if side.build_worker is not worker:
                 return
             side.build_worker = None
+            self.worker = self._job = None
             side.status = f"Comparison with {name} failed."
             window._build_ended(side.status)
             window.close_comparison()
@@ -214,7 +219,9 @@ class CompareController(QtCore.QObject):
 
         worker = window._start(job.run, what="Comparing with a mesh", yielded=step, returned=done,
                                aborted=stopped, errored=failed)
-        worker.finished.connect(job.close)  # a cancelled build's helper is stopped at once
+        # A cancelled build's helper is stopped at once. A closure, not the bound method: Qt keeps
+        # only a weak reference to a bound method's object, and the job may be gone by then.
+        worker.finished.connect(lambda: job.close())
         side.build_worker = worker
         self.worker, self._job = worker, job
         window._update_slider_range()
@@ -233,6 +240,7 @@ class CompareController(QtCore.QObject):
         scene_b = side.scene
 
         def done(comparison) -> None:
+            self._noisy_worker = None
             if window.sides["noisy"].scene is scene_b and window._comparing:
                 window.statusBar().showMessage("Noisy copy compared with the original (matched colours, "
                                                "agreement in the statistics).", 8000)
@@ -287,7 +295,11 @@ class CompareController(QtCore.QObject):
         if picked is None or self.link is None:
             return
         key, face = picked
-        self.link.pick("a" if key == "original" else "b", int(face))
+        side = "a" if key == "original" else "b"
+        self.link.pick(side, int(face))
+        if self.alignment is not None:  # a second mesh, not a noisy copy: name the sides A and B
+            scene = self.window.sides[key].scene
+            self.window.patch_info.show_info(scene.patch_info(int(face), self.window.level), side.upper())
 
     def set_level(self, level: int) -> None:
         """The level shown changed (``model.level``)."""

@@ -335,6 +335,7 @@ def test_a_moved_copy_is_aligned_for_viewing_and_picked_partners_are_outlined(qt
     side, level, label, partner = blocker.args
     assert side == "b" and level == 2 and partner > 0
     assert f"Patch {label} of B at level 2 ↔ patch {partner} of A" in window.statusBar().currentMessage()
+    assert window.patch_info.info["id"] == label and "B: patch" in window.patch_info.text()
     scene_a = window.sides["original"].scene
     outline = window.view_a.renderer.picked_lines.lines.reshape(-1, 3)[:, 1:]
     assert set(np.unique(outline)) <= set(np.unique(scene_a.faces[scene_a.labels(2) == partner]))
@@ -476,3 +477,19 @@ def test_statistics_columns_are_named_after_the_inputs(qtbot, opened, files, mon
     assert [h.text() for h in window.stats.headers] == ["A", "B"]
     click(qtbot, window.close_compare_button, window.close_compare_button.rect().center())
     assert [h.text() for h in window.stats.headers] == ["Original", "Noisy"]
+
+
+def test_closing_the_comparison_gives_its_trees_back(qtbot, opened, files, monkeypatch):
+    import gc
+    import weakref
+
+    window, controller = opened
+    compare_by_shortcut(qtbot, window, controller, monkeypatch, files["b"])
+    tree_b = weakref.ref(controller.comparison.tree_b)
+    scene_b = weakref.ref(window.sides["noisy"].scene.base)
+    with qtbot.waitSignal(controller.comparisonCleared, timeout=5000):
+        click(qtbot, window.close_compare_button, window.close_compare_button.rect().center())
+    qtbot.wait(50)
+    gc.collect()
+    assert tree_b() is None and scene_b() is None
+    assert controller.comparison is None and not window.view_b.isVisible()

@@ -232,7 +232,7 @@ def window_benchmark(repeats: int = 10) -> list[str]:
             print(f"  {name}: median {statistics.median(times) * 1000:.0f} ms", flush=True)
 
         measure("nodal lines on/off (click)",
-                lambda: QTest.mouseClick(window.lines_check, Qt.MouseButton.LeftButton,
+                lambda: QTest.mouseClick(window.lines_check, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier,
                                                 QtCore.QPoint(8, window.lines_check.height() // 2)))
         measure("reset camera (R)", lambda: QTest.keyClick(window, Qt.Key.Key_R))
         combo = window.color_combo
@@ -294,6 +294,46 @@ def window_benchmark(repeats: int = 10) -> list[str]:
         gap = beat.stop()
         notes.append(f"armadillo build of {LEVELS} levels in the window: {time.perf_counter() - t0:.1f} s, "
                      f"longest GUI-thread block {gap * 1000:.0f} ms (10 ms QTimer heartbeat)")
+        notes.append(f"RSS after armadillo's build: {_tree_rss_mb():.0f} MB")
+
+        # igea: time to the first picture (the input mesh), to level 0/1, and memory.
+        igea = MESH.parent / "igea.ply"
+        if igea.exists():
+            renderer = view.renderer
+            window.levels_spin.setValue(LEVELS)
+            beat.start()
+            t0 = time.perf_counter()
+            window.open_mesh(str(igea))
+            first = level1 = None
+            end = t0 + 600
+            while time.perf_counter() < end:
+                app.processEvents()
+                now = time.perf_counter()
+                if first is None and renderer.surface is not None and renderer.scene is None and clock.frames \
+                        and clock.frames[-1] > t0:
+                    first = now - t0
+                side = window.sides["original"]
+                if level1 is None and side.source == str(igea) and side.scene is not None \
+                        and side.scene.max_level >= 1:
+                    level1 = now - t0
+                if not window.busy() and first is not None:
+                    break
+                time.sleep(0.002)
+            gap = beat.stop()
+            built = time.perf_counter() - t0
+            rss_built = _tree_rss_mb()
+            notes.append(f"igea (134K vertices): input mesh on screen {first:.1f} s after open_mesh, level 1 at "
+                         f"{level1:.1f} s, {LEVELS} levels built at {built:.1f} s; longest GUI-thread block "
+                         f"{gap * 1000:.0f} ms; RSS of the viewer and its helper with 12 levels: {rss_built:.0f} MB")
+            from fiedler.core.mesh.shapes import icosphere
+
+            window.levels_spin.setValue(3)
+            window.set_mesh(*icosphere(3), "small sphere")
+            wait_idle()
+            import gc
+
+            gc.collect()
+            notes.append(f"RSS after opening a small mesh: {_tree_rss_mb():.0f} MB (was {rss_built:.0f} MB)")
     finally:
         window.close()
         app.processEvents()

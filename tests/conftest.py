@@ -35,3 +35,25 @@ def rng() -> np.random.Generator:
 def shared_mesh():
     """Factory fixture: ``shared_mesh("real", "bunny.off")`` gives the path or skips."""
     return shared_mesh_path
+
+
+@pytest.fixture(autouse=True)
+def refusals_name_their_file(monkeypatch):
+    """Every input the suite sees refused is refused with a message that names its file.
+
+    Records each :class:`MeshError`, :class:`TreeFileError` and :class:`ExportError` made
+    during the test and fails it when one has no file (``path``) to put in front of its
+    message (in-memory inputs name what they are instead, e.g. ``pyvista.PolyData``).
+    """
+    from fiedler.core.errors import ExportError, MeshError, TreeFileError
+
+    made = []
+    for cls in (MeshError, TreeFileError, ExportError):
+        def init(self, path, problem, _original=cls.__init__):
+            _original(self, path, problem)
+            made.append(self)
+
+        monkeypatch.setattr(cls, "__init__", init)
+    yield
+    nameless = [str(error) for error in made if not error.path]
+    assert not nameless, f"refused without naming a file: {nameless}"

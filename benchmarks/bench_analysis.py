@@ -25,15 +25,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from _results import machine_line, write_section  # noqa: E402
 
-from fiedler.core.dual import relax  # noqa: E402
-from fiedler.core.evaluation import independence, robustness  # noqa: E402
 from fiedler.core.analysis.adaptive import adaptive_mesh  # noqa: E402
-from fiedler.core.tree.builder import build_tree  # noqa: E402
-from fiedler.core.formats.loading import load_mesh  # noqa: E402
-from fiedler.core.dual.embedding import lift_to_surface  # noqa: E402
 from fiedler.core.analysis.noise import add_noise  # noqa: E402
-from fiedler.core.mesh.quality import mesh_quality  # noqa: E402
 from fiedler.core.analysis.wavelets import feature_measure, normal_analysis  # noqa: E402
+from fiedler.core.dual import relax  # noqa: E402
+from fiedler.core.dual.embedding import lift_to_surface  # noqa: E402
+from fiedler.core.evaluation import independence, robustness  # noqa: E402
+from fiedler.core.formats.loading import load_mesh  # noqa: E402
+from fiedler.core.mesh.quality import mesh_quality  # noqa: E402
+from fiedler.core.tree.builder import build_tree  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 MESHES = Path(os.environ.get("FIEDLER_SHARED_MESHES", REPO.parent / "shared" / "meshes")) / "real"
@@ -113,7 +113,8 @@ def bench_adaptive(rows: list[str]) -> None:
         dual = level_mesh(tree, uniform_level)
         q = mesh_quality(dual.vertices, dual.faces)
         ratio = feature_density(tree, tree.labels_at(uniform_level), local)
-        rows.append(f"| {name} | uniform level {uniform_level} | – | {dual.vertices.shape[0]} | – | {q['rr_mean']:.3f} | "
+        rows.append(f"| {name} | uniform level {uniform_level} | – | {dual.vertices.shape[0]} | – "
+                    f"| {q['rr_mean']:.3f} | "
                     f"{q['rr_min']:.3f} | {q['rr_good_pct']:.1f} | {ratio:.2f} | – | – |")
         for by in ("feature", "quadric"):
             start = time.perf_counter()
@@ -123,7 +124,8 @@ def bench_adaptive(rows: list[str]) -> None:
             q = mesh_quality(dual.vertices, dual.faces)
             n = dual.vertices.shape[0]
             ratio = feature_density(tree, result.face_patch, local)
-            rows.append(f"| {name} | {by} | {target} | {n} | {100 * abs(n - target) / target:.2f} | {q['rr_mean']:.3f} | "
+            rows.append(f"| {name} | {by} | {target} | {n} | {100 * abs(n - target) / target:.2f} "
+                        f"| {q['rr_mean']:.3f} | "
                         f"{q['rr_min']:.3f} | {q['rr_good_pct']:.1f} | {ratio:.2f} | "
                         f"{result.n_deferred} / {result.n_relaxed} | {seconds:.2f} |")
             log(rows[-1])

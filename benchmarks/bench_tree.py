@@ -130,7 +130,10 @@ def ordering_section(cases: list[tuple[str, int]], repeat: int) -> str:
     for name, levels in cases:
         mats = run_json([sys.executable, "-c", ORDERING, str(MESHES / name), str(levels), str(repeat)])
         root = mats[0]
-        cell = lambda m: f"{m[0]:.2f} + {m[1]:.2f} + {8 * m[2]:.2f} ({m[3] / 1e6:.1f} M)"
+
+        def cell(m):
+            return f"{m[0]:.2f} + {m[1]:.2f} + {8 * m[2]:.2f} ({m[3] / 1e6:.1f} M)"
+
         rows.append(f"| {name} | root, {root['n']:,} rows | 1 | " + " | ".join(cell(root[k]) for k in kinds) + " |")
         for label, lo, hi in groups:
             sel = [m for m in mats if lo <= m["largest"] < hi]
@@ -223,7 +226,8 @@ def main() -> None:
         machine_line() + f" Load average before: {load_before}, after: "
         + " / ".join(f"{x:.1f}" for x in os.getloadavg()) + ".",
         "",
-        f"Build = fastest of {args.repeat} `fiedler build --json` run(s), `build_seconds` (all levels, loading excluded; this",
+        f"Build = fastest of {args.repeat} `fiedler build --json` run(s), `build_seconds` (all levels, loading "
+        "excluded; this",
         "virtual machine's timings vary by 10-20 % from run to run), with its helper process",
         "(half of every level's solves); one process = the same with `FIEDLER_WORKERS=0` (bit-identical tree).",
         "Peak MB = peak resident memory of the build process plus that of its helper.",

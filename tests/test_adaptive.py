@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from fiedler.core.analysis import adaptive as A
-from fiedler.core.tree.builder import build_tree
 from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.shapes import rectangle, torus
+from fiedler.core.tree.builder import build_tree
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
 

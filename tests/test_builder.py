@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
+from meshcheck import edge_valence, euler_characteristic, oriented_consistently, triangle_areas
 
+from fiedler.core.errors import BuildCancelled, FiedlerError
 from fiedler.core.mesh import shapes
 from fiedler.core.tree.builder import build_tree, iter_build
-from fiedler.core.errors import BuildCancelled, FiedlerError
 from fiedler.core.tree.tree import SplitKind, StopReason, ancestor_at, level_of
-from meshcheck import edge_valence, euler_characteristic, oriented_consistently, triangle_areas
 
 
 @pytest.fixture(scope="module")

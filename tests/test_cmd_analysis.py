@@ -63,7 +63,8 @@ def test_adaptive_from_tree_file(ring_path, tmp_path, capsys):
 
 def test_wavelets_command(ring_path, tmp_path):
     out = tmp_path / "w.npz"
-    assert main(["wavelets", str(ring_path), "--levels", "5", "--signal", "normals", "--level", "3", "-o", str(out)]) == 0
+    args = ["wavelets", str(ring_path), "--levels", "5", "--signal", "normals", "--level", "3", "-o", str(out)]
+    assert main(args) == 0
     with np.load(out) as data:
         assert str(data["signal"]) == "normals"
         assert data["scaling"].shape == (64, 3) and data["detail"].shape == (64, 3)

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from fiedler.app.cli import main
-from fiedler.core.mesh import shapes
-from fiedler.core.tree.builder import build_tree
 from fiedler.core.dual.complex import ClosedBallReport
 from fiedler.core.formats.loading import load_mesh, save_mesh
+from fiedler.core.mesh import shapes
 from fiedler.core.mesh.quality import mesh_quality
+from fiedler.core.tree.builder import build_tree
 from fiedler.core.tree.treefile import save_tree
 
 KEYS = {"V", "F", "rr_mean", "rr_min", "rr_good_pct", "euler", "nonmanifold_edges", "seconds"}

@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from fiedler.core.mesh import shapes
 from fiedler.core.formats.loading import load_mesh, read_ply_face_property, save_mesh
+from fiedler.core.mesh import shapes
 
 
 def fiedler(*args, check=True):

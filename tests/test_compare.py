@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fiedler.core.analysis.noise import mean_edge_length
 from fiedler.core.dual import relax
+from fiedler.core.errors import FiedlerError
 from fiedler.core.evaluation import child_order, independence, robustness
 from fiedler.core.mesh import geometry
-from fiedler.core.tree.builder import build_tree
-from fiedler.core.errors import FiedlerError
-from fiedler.core.analysis.noise import mean_edge_length
 from fiedler.core.mesh.quality import mesh_quality
 from fiedler.core.mesh.shapes import ellipsoid, icosphere, rectangle, torus
+from fiedler.core.tree.builder import build_tree
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +34,8 @@ def delaunay_violations(v: np.ndarray, f: np.ndarray) -> int:
     pos = np.minimum(pos, key.size - 1)
     twin = np.where(key[order][pos] == b * nv + a, order[pos], -1)
     inner = np.flatnonzero((twin >= 0) & (a < b))
-    angle = relax._angle(v[c[inner]], v[a[inner]], v[b[inner]]) + relax._angle(v[c[twin[inner]]], v[b[inner]], v[a[inner]])
+    angle = (relax._angle(v[c[inner]], v[a[inner]], v[b[inner]])
+             + relax._angle(v[c[twin[inner]]], v[b[inner]], v[a[inner]]))
     return int(np.count_nonzero(angle > np.pi + 1e-9))
 
 

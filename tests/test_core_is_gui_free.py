@@ -17,8 +17,8 @@ import fiedler.core as core
 names = sorted(m.name for m in pkgutil.walk_packages(core.__path__, "fiedler.core."))
 for name in names:
     importlib.import_module(name)
-bad = sorted(m for m in sys.modules
-             if m.split(".")[0] in {"PySide6", "PyQt5", "PyQt6", "qtpy", "pyvista", "pyvistaqt", "vtk", "vtkmodules", "superqt"})
+gui = {"PySide6", "PyQt5", "PyQt6", "qtpy", "pyvista", "pyvistaqt", "vtk", "vtkmodules", "superqt"}
+bad = sorted(m for m in sys.modules if m.split(".")[0] in gui)
 print(len(names), ",".join(bad))
 """
 

@@ -1,10 +1,10 @@
 """The exact cut: area kept, crack-free manifold, zero set on the new vertices."""
 
 import numpy as np
+from meshcheck import edge_valence, euler_characteristic, oriented_consistently, straddling_triangles, triangle_areas
 
 from fiedler.core.mesh import shapes
 from fiedler.core.tree.cut import cut_mesh
-from meshcheck import edge_valence, euler_characteristic, oriented_consistently, straddling_triangles, triangle_areas
 
 
 def _plane_cut(v, f, normal, offset=0.0, patch=None, active=None):

@@ -7,11 +7,11 @@ import heapq
 import numpy as np
 import pytest
 
-from fiedler.core.mesh import shapes
-from fiedler.core.tree.builder import build_tree
 from fiedler.core.analysis.decimate import decimate, merge_keys, select_antichain
 from fiedler.core.dual.extraction import closed_ball_levels
+from fiedler.core.mesh import shapes
 from fiedler.core.mesh.quality import topology
+from fiedler.core.tree.builder import build_tree
 from fiedler.core.tree.tree import level_of
 
 

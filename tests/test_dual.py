@@ -3,20 +3,20 @@
 from __future__ import annotations
 
 import dataclasses
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from fiedler.core.mesh import shapes
-from fiedler.core.tree.builder import build_tree
 from fiedler.core.dual.complex import HalfEdges, dual_mesh
 from fiedler.core.dual.extraction import closed_ball_levels, level_mesh
 from fiedler.core.dual.uniform import uniform_mesh
 from fiedler.core.errors import FiedlerError
 from fiedler.core.formats.loading import load_mesh
+from fiedler.core.mesh import shapes
 from fiedler.core.mesh.quality import topology
+from fiedler.core.tree.builder import build_tree
 
 
 def _centroids(v, f):
@@ -163,7 +163,7 @@ def test_non_manifold_input_is_refused():
 
 
 # ------------------------------------------------------------------ real trees
-@lru_cache(maxsize=None)
+@cache
 def _tree(path, levels):
     if path == "sphere":
         v, f = shapes.icosphere(3)
@@ -466,7 +466,7 @@ def test_repair_moves_a_bad_vertex_within_its_patch_and_never_lowers_the_minimum
 
 
 # ------------------------------------------------------------------ uniform meshes with repair
-@lru_cache(maxsize=None)
+@cache
 def _fine_sphere_tree():
     v, f = shapes.icosphere(4)
     return build_tree(v, f, 5)
@@ -497,7 +497,8 @@ def test_uniform_mesh_repairs_a_violation_at_the_last_level(a, b, merges, rounds
     assert plain.report.non_disk_patches == 2 and set(plain.patch_ids[plain.bad_patches]) == {a, b}
     for clean in (False, True):
         u = uniform_mesh(tree, 5, clean=clean)
-        assert u.details.repaired and not u.details.failed and u.details.level_report == plain.report and u.details.bad_patches == 2
+        assert u.details.repaired and not u.details.failed
+        assert u.details.level_report == plain.report and u.details.bad_patches == 2
         t = _manifold_with_euler(u, 2)
         # siblings: one merge into the parent; cousins: their parents still hold the island, so one more round
         assert (u.details.merges, u.details.rounds, list(u.details.merged_nodes)) == (merges, rounds, [top])
@@ -509,14 +510,16 @@ def test_uniform_mesh_repairs_a_violation_at_the_last_level(a, b, merges, rounds
         assert (u.details.clean_stats is not None) == clean
     strict = uniform_mesh(tree, 5, repair=False)
     assert not strict.details.repaired and strict.details.merges == 0 and strict.report == plain.report
-    assert np.array_equal(strict.faces, plain.faces) and strict.details.clean_stats is None and strict.details.summary() == ""
+    assert np.array_equal(strict.faces, plain.faces)
+    assert strict.details.clean_stats is None and strict.details.summary() == ""
 
 
 def test_uniform_mesh_without_violation_is_the_level_mesh():
     tree = _fine_sphere_tree()
     plain = level_mesh(tree, 5)
     u = uniform_mesh(tree, 5, clean=False)
-    assert plain.report.ok and not u.details.repaired and not u.details.failed and (u.details.merges, u.details.replaced, u.details.rounds) == (0, 0, 0)
+    assert plain.report.ok and not u.details.repaired and not u.details.failed
+    assert (u.details.merges, u.details.replaced, u.details.rounds) == (0, 0, 0)
     assert np.array_equal(u.faces, plain.faces) and np.array_equal(u.vertices, plain.vertices)
     assert np.array_equal(u.patch_ids, plain.patch_ids) and u.details.summary() == ""
     cleaned = uniform_mesh(tree, 5)

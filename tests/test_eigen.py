@@ -5,8 +5,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from fiedler.core.mesh import shapes
-from fiedler.core.tree.eigen import block_fiedler
 from fiedler.core.mesh.operators import laplacian
+from fiedler.core.tree.eigen import block_fiedler
 
 
 def _solve(v, f, **kw):

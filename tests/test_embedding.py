@@ -5,12 +5,20 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fiedler.core.dual.embedding import (
+    interpolate,
+    node_centroids,
+    node_moments,
+    node_positions,
+    node_quadrics,
+    patch_centroids,
+    patch_positions,
+    patch_quadrics,
+    quadric_error,
+    quadric_points,
+)
 from fiedler.core.mesh import shapes
 from fiedler.core.tree.builder import build_tree
-from fiedler.core.dual.embedding import (
-    interpolate, node_centroids, node_moments, node_positions, node_quadrics, patch_centroids,
-    patch_positions, patch_quadrics, quadric_error, quadric_points,
-)
 
 
 @pytest.fixture(scope="module")
@@ -89,8 +97,8 @@ def test_quadric_point_never_worse_than_centroid(tree):
 
 
 def test_lift_puts_cap_centroids_back_on_the_sphere():
-    from fiedler.core.mesh import shapes
     from fiedler.core.dual.embedding import lift_to_surface, patch_centroids
+    from fiedler.core.mesh import shapes
 
     v, f = shapes.icosphere(5)
     c = v[f].mean(axis=1)

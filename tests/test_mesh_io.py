@@ -1,4 +1,4 @@
-"""Reading, repairing and writing meshes: fiedler.core.formats.loading on small hand-made files and the shared real meshes."""
+"""Reading, repairing and writing meshes (fiedler.core.formats.loading): small hand-made files and the shared meshes."""
 
 from __future__ import annotations
 
@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fiedler.core.formats import loading as mesh_io
 from fiedler.core.errors import ExportError, MeshError
-from fiedler.core.formats.loading import LoadedMesh, load_mesh, read_ply_face_property, save_mesh
+from fiedler.core.formats import loading as mesh_io
 from fiedler.core.formats.common import decode_tristrips, fan_triangulate
+from fiedler.core.formats.loading import LoadedMesh, load_mesh, read_ply_face_property, save_mesh
 from fiedler.core.mesh.shapes import icosphere, rectangle, torus
 
 # --------------------------------------------------------------------------- helpers
@@ -197,7 +197,8 @@ def test_binary_ply_mixed_polygons_and_extra_elements(tmp_path):
                       "property double x\nproperty double y\nproperty double z\n")
     data = data.replace(b"end_header\n", b"element edge 1\nproperty int a\nproperty int b\nend_header\n")
     data += vertices.astype("<f8").tobytes()
-    data += struct.pack("<BB4i", 7, 4, 0, 3, 2, 1) + struct.pack("<BB3i", 8, 3, 0, 1, 4) + struct.pack("<BB3i", 9, 3, 1, 2, 4)
+    data += struct.pack("<BB4i", 7, 4, 0, 3, 2, 1)
+    data += struct.pack("<BB3i", 8, 3, 0, 1, 4) + struct.pack("<BB3i", 9, 3, 1, 2, 4)
     data += struct.pack("<2i", 0, 1)
     mesh = load_mesh(write(tmp_path, "mixed.ply", data))
     np.testing.assert_array_equal(mesh.faces, [[0, 3, 2], [0, 2, 1], [0, 1, 4], [1, 2, 4]])

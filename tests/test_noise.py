@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fiedler.core.errors import FiedlerError
 from fiedler.core.analysis.noise import add_noise, mean_edge_length, noise_region, principal_axis
+from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.geometry import vertex_normals
 from fiedler.core.mesh.shapes import ellipsoid, icosphere
 

@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
+from meshcheck import edge_valence, euler_characteristic, oriented_consistently, straddling_triangles, triangle_areas
 
+from fiedler.core.formats.loading import load_mesh
 from fiedler.core.mesh.topology import face_components
 from fiedler.core.tree.builder import build_tree
-from fiedler.core.formats.loading import load_mesh
-from meshcheck import edge_valence, euler_characteristic, oriented_consistently, straddling_triangles, triangle_areas
 
 CASES = [("bunny.off", 9), ("fertility.off", 9), ("camelhead.off", 8), ("spot.obj", 8)]
 

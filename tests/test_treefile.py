@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from fiedler.core.errors import ExportError, TreeFileError
 from fiedler.core.mesh import shapes
 from fiedler.core.tree.builder import build_tree
-from fiedler.core.errors import ExportError, TreeFileError
 from fiedler.core.tree.treefile import load_tree, save_tree
 
 ARRAYS = ("vertices", "faces", "labels", "input_faces", "node_area", "node_eigenvalue", "node_nodal_length",

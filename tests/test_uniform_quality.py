@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pytest
@@ -44,7 +44,7 @@ def holed_torus():
     return shapes.cut_holes(v, f, np.stack([1.35 * np.cos(ang), 1.35 * np.sin(ang), 0 * ang], 1), 0.2)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _case(name: str, levels: int, path: str = ""):
     if name == "sphere-5-holes":
         v, f = shapes.sphere_with_holes(5, 0.3, 4)

@@ -183,8 +183,8 @@ def test_bad_signal_length(tree):
 
 
 def test_real_tree_reconstruction_and_areas(rng):
-    from fiedler.core.tree.builder import build_tree
     from fiedler.core.mesh.shapes import torus
+    from fiedler.core.tree.builder import build_tree
 
     tree = build_tree(*torus(1.0, 0.35, 40, 16), 7)
     structure = W.patch_structure(tree)

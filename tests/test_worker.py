@@ -6,10 +6,10 @@ import os
 import numpy as np
 import pytest
 
-from fiedler.core.mesh import shapes
-from fiedler.core.tree.builder import build_tree
 from fiedler.core.errors import BuildCancelled
+from fiedler.core.mesh import shapes
 from fiedler.core.mesh.operators import corner_cotangents
+from fiedler.core.tree.builder import build_tree
 from fiedler.core.tree.patches import SPLIT_MIN_FACES, PatchSolution, level_fiedler, patch_fiedler
 from fiedler.core.tree.worker import SolveWorker, WorkerFailed
 

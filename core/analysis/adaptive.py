@@ -28,6 +28,7 @@ import heapq
 from dataclasses import dataclass
 
 import numpy as np
+
 from fiedler.core.analysis.decimate import merge_keys
 from fiedler.core.analysis.wavelets import (
     PatchStructure,

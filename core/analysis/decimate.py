@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from fiedler.core.dual.embedding import (
     node_centroids,
     node_quadrics,

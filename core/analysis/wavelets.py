@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.errors import FiedlerError
+from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.geometry import face_normals
 from fiedler.core.tree.tree import FiedlerTree, sum_up_tree
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from fiedler.core.mesh.topology import edge_keys
 
 __all__ = ["Boundary", "Loops", "first_per_group", "next_in_face", "cycle_min", "nearest_mark_back", "rotate_to",

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from fiedler.core.dual.complex import DualMesh, HalfEdges
 from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.arrays import unique_ints

@@ -50,6 +50,7 @@ from dataclasses import asdict, dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+
 from fiedler.core.dual.boundary import (
     Boundary,
     canonical_rotation,

@@ -20,6 +20,7 @@ bz, c]`` for the error ``E(x) = x^T A x + 2 b.x + c``.
 from __future__ import annotations
 
 import numpy as np
+
 from fiedler.core.mesh.arrays import unique_labels
 from fiedler.core.mesh.geometry import face_areas_normals
 from fiedler.core.tree.tree import FiedlerTree, sum_up_tree

@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from fiedler.core.dual.boundary import Boundary, next_in_face, rotate_to
 from fiedler.core.dual.cleanup import clean_dual
 from fiedler.core.dual.complex import (
@@ -229,7 +230,10 @@ def tree_boundaries(tree: FiedlerTree) -> TreeBoundaries:
 
 
 def antichain_topology(tree: FiedlerTree, face_patch: np.ndarray, check_patches: bool = True) -> Topology:
-    """:func:`~fiedler.core.dual.complex.dual_topology` of an antichain of a tree (per-triangle node labels), on the candidates only."""
+    """:func:`~fiedler.core.dual.complex.dual_topology` of an antichain of a tree.
+
+    The antichain is given as per-triangle node labels; only the candidate half-edges are visited.
+    """
     tb = tree_boundaries(tree)
     fp = np.asarray(face_patch, dtype=np.int64).reshape(-1)
     if not tb.simple or fp.size != tree.faces.shape[0] or (fp.size and (fp.min() < 1 or fp.max() >= tb.n_nodes)):
@@ -244,7 +248,10 @@ def antichain_topology(tree: FiedlerTree, face_patch: np.ndarray, check_patches:
 
 
 def level_topology(tree: FiedlerTree, level: int, check_patches: bool = True) -> Topology:
-    """:func:`~fiedler.core.dual.complex.dual_topology` of the patches of ``level`` (see :meth:`FiedlerTree.labels_at`), without a per-triangle pass."""
+    """:func:`~fiedler.core.dual.complex.dual_topology` of the patches of ``level``, without a per-triangle pass.
+
+    The patches are those of :meth:`FiedlerTree.labels_at`.
+    """
     tb = tree_boundaries(tree)
     bh = np.flatnonzero(tb.cut_level <= level) if tb.simple else np.zeros(0, np.int64)
     if bh.size == 0:
@@ -280,7 +287,9 @@ def antichain_mesh(tree: FiedlerTree, face_patch: np.ndarray, alpha: float = 0.0
 
 
 def tree_mesh(tree: FiedlerTree, topology: Topology, alpha: float = 0.0, clean: bool = False) -> DualMesh:
-    """The :class:`~fiedler.core.dual.complex.DualMesh` of a complex of ``tree``'s nodes, vertices at the nodes' positions.
+    """The :class:`~fiedler.core.dual.complex.DualMesh` of a complex of ``tree``'s nodes.
+
+    Its vertices are at the nodes' positions.
 
     Parameters
     ----------

@@ -11,6 +11,7 @@ each followed by :func:`delaunay_flips`. Vertices are ``(n, 3) float64``, triang
 from __future__ import annotations
 
 import numpy as np
+
 from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.geometry import closest_triangles, vertex_normals

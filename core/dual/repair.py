@@ -17,6 +17,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+
 from fiedler.core.dual.complex import Topology
 from fiedler.core.dual.extraction import antichain_topology
 from fiedler.core.mesh.topology import components

@@ -18,12 +18,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from fiedler.core.dual.cleanup import improve_by_flips, repair_worst, tree_normals
 from fiedler.core.dual.complex import DualMesh
 from fiedler.core.errors import FiedlerError
+from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.geometry import _open3d_scene, face_areas, face_cross, face_normals, radius_ratio
 from fiedler.core.mesh.topology import edge_keys, half_edges
-from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.tree.tree import FiedlerTree
 
 __all__ = ["RelaxOptions", "SurfaceProjector", "BoundaryProjector", "surface_projector", "boundary_projector",

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from fiedler.core.dual.cleanup import clean_dual
 from fiedler.core.dual.complex import ClosedBallReport
 from fiedler.core.dual.extraction import level_topology, tree_mesh
@@ -182,7 +183,9 @@ def _repaired_antichain(tree: FiedlerTree, level: int, plain, target: int, max_r
 
 
 def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
-    """The clean-up of a uniform mesh: :func:`~fiedler.core.dual.cleanup.clean_dual`, then :func:`~fiedler.core.dual.surface.relax_dual`.
+    """The clean-up of a uniform mesh.
+
+    :func:`~fiedler.core.dual.cleanup.clean_dual`, then :func:`~fiedler.core.dual.surface.relax_dual`.
 
     Parameters
     ----------

@@ -9,6 +9,7 @@ agreement of :mod:`fiedler.core.evaluation.independence` measures how well they 
 from __future__ import annotations
 
 import numpy as np
+
 from fiedler.core.analysis.wavelets import patch_structure, position_analysis
 from fiedler.core.tree.tree import FiedlerTree, level_of, sum_up_tree
 
@@ -38,7 +39,7 @@ def axis_child_swaps(tree: FiedlerTree) -> np.ndarray:
     first = np.stack([np.bincount(labels, weights=area * c[:, i], minlength=s.n_nodes) for i in range(3)], axis=1)
     rows, cols = np.triu_indices(3)
     second = np.stack([np.bincount(labels, weights=area * c[:, i] * c[:, j], minlength=s.n_nodes)
-                       for i, j in zip(rows, cols)], axis=1)
+                       for i, j in zip(rows, cols, strict=True)], axis=1)
     first, second = sum_up_tree(first), sum_up_tree(second)
     swap = np.zeros(s.n_nodes, dtype=bool)
     nodes = np.flatnonzero(s.split)

@@ -21,6 +21,9 @@ order for the builder. A second meshing to compare with is made by
 from __future__ import annotations
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import coo_matrix
+
 from fiedler.core.dual.relax import (
     REMESH_MODES,  # the second meshings to compare with, re-exported
 )
@@ -28,10 +31,9 @@ from fiedler.core.errors import FiedlerError
 from fiedler.core.evaluation.child_order import outward_child_swaps, reorder_labels
 from fiedler.core.mesh.geometry import closest_triangles
 from fiedler.core.tree.tree import FiedlerTree, ancestor_at, level_of
-from scipy.optimize import linear_sum_assignment
-from scipy.sparse import coo_matrix
 
-__all__ = ["MAX_MATCH_PATCHES", "REMESH_MODES", "transfer_faces", "direct_agreement", "matched_agreement", "hierarchical_agreement",
+__all__ = ["MAX_MATCH_PATCHES", "REMESH_MODES", "transfer_faces", "direct_agreement", "matched_agreement",
+           "hierarchical_agreement",
            "mesh_independence"]
 
 MAX_MATCH_PATCHES = 5000  # a dense overlap matrix of 5000 x 5000 is 200 MB
@@ -160,7 +162,7 @@ def mesh_independence(tree_a: FiedlerTree, tree_b: FiedlerTree, levels: list[int
     for level in levels:
         row = {"level": level, "patches_a": int(tree_a.patches_at(level).size),
                "patches_b": int(tree_b.patches_at(level).size)}
-        for tag, (x, y, nearest, area, hier) in zip(("ab", "ba"), sides):
+        for tag, (x, y, nearest, area, hier) in zip(("ab", "ba"), sides, strict=True):
             own = x.labels_at(level)
             other = y.labels_at(level)[nearest]
             row[f"direct_{tag}"] = direct_agreement(own, other, area)

@@ -8,6 +8,7 @@ and back for the Hausdorff distance. Vertices are ``(n, 3) float64``, triangles 
 from __future__ import annotations
 
 import numpy as np
+
 from fiedler.core.dual.embedding import lift_to_surface
 from fiedler.core.dual.extraction import level_mesh
 from fiedler.core.dual.relax import qem_simplify
@@ -121,7 +122,8 @@ def noise_robustness(clean_vertices: np.ndarray, clean_faces: np.ndarray, noisy_
     dict
         ``fiedler`` (centroid embedding), ``fiedler_lifted`` (the same mesh with its
         vertices lifted onto a quadratic fitted to each patch,
-        :func:`fiedler.core.dual.embedding.lift_to_surface`) and ``qem`` (:func:`~fiedler.core.dual.relax.qem_simplify` to the Fiedler
+        :func:`fiedler.core.dual.embedding.lift_to_surface`) and ``qem``
+        (:func:`~fiedler.core.dual.relax.qem_simplify` to the Fiedler
         mesh's vertex count), each a :func:`measure_mesh` dict; ``noisy`` the same for
         the noisy input itself; ``level``.
     """

@@ -71,7 +71,8 @@ def rectangle(a: float, b: float, nx: int, ny: int) -> tuple[np.ndarray, np.ndar
     return v, np.concatenate([t1, t2]).astype(np.int64)
 
 
-def torus(major: float = 1.0, minor: float = 0.35, n_major: int = 64, n_minor: int = 24) -> tuple[np.ndarray, np.ndarray]:
+def torus(major: float = 1.0, minor: float = 0.35, n_major: int = 64, n_minor: int = 24
+          ) -> tuple[np.ndarray, np.ndarray]:
     """Torus around the z axis: ``n_major * n_minor`` vertices, genus 1."""
     u, w = np.meshgrid(
         np.arange(n_major) * 2 * np.pi / n_major, np.arange(n_minor) * 2 * np.pi / n_minor, indexing="ij"

@@ -32,11 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
-from fiedler.core.mesh.arrays import unique_ints
-from fiedler.core.tree.cut import cut_mesh
 from fiedler.core.errors import BuildCancelled, FiedlerError
+from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.operators import corner_cotangents
 from fiedler.core.mesh.topology import face_components, face_pairs
+from fiedler.core.tree.cut import cut_mesh
 from fiedler.core.tree.patches import SPLIT_MIN_FACES, level_fiedler
 from fiedler.core.tree.tree import FiedlerTree, SplitKind, StopReason, level_seed
 from fiedler.core.tree.treefile import check_seed

@@ -244,7 +244,7 @@ def _solve_sparse(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray,
     theta = np.full(nb, np.inf)
     done = np.zeros(nb, dtype=bool)
     it = 0
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
         X = lu.solve(m[:, None] * X)
         X -= _block_mean(X, m, S)[blk]
         X, theta, residual = _rayleigh_ritz(A, X, m, blk, S)

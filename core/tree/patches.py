@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fiedler.core.mesh.arrays import unique_ints
-from fiedler.core.tree.eigen import edge_fiedler
 from fiedler.core.mesh.operators import stiffness_triplets
+from fiedler.core.tree.eigen import edge_fiedler
 from fiedler.core.tree.worker import SolveWorker, WorkerFailed
 
 NEAR_ZERO = 0.05

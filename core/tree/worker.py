@@ -42,8 +42,8 @@ def _functions() -> dict[str, Callable[..., Any]]:
 
 def _warm_up() -> None:
     """Run the dense and sparse solvers once on a small sphere (first calls pay for lazy set-up)."""
-    from fiedler.core.tree.patches import patch_fiedler
     from fiedler.core.mesh.shapes import icosphere
+    from fiedler.core.tree.patches import patch_fiedler
 
     v, f = icosphere(3)
     c = v[f].mean(axis=1)

@@ -60,7 +60,7 @@ def test_slider_updates_in_place(qtbot, built):
         assert built.stats.text("patches") == f"{np.unique(scene.labels(level)).size:,}"
     # Level 0 has no nodal line, each deeper level at least one more.
     counts = [scene.nodal_edges(j).shape[0] for j in range(scene.max_level + 1)]
-    assert counts[0] == 0 and all(b > a for a, b in zip(counts, counts[1:]))
+    assert counts[0] == 0 and all(b > a for a, b in zip(counts, counts[1:], strict=False))
     # Keyboard steps.
     built.slider.slider.setFocus()
     qtbot.keyClick(built.slider.slider, QtCore.Qt.Key.Key_Left)

@@ -51,8 +51,8 @@ def signature(pixels: np.ndarray) -> dict:
 
 @pytest.fixture(scope="module")
 def tree():
-    from fiedler.core.tree.builder import build_tree
     from fiedler.core.mesh.shapes import ellipsoid
+    from fiedler.core.tree.builder import build_tree
 
     return build_tree(*ellipsoid(1.0, 0.7, 0.5, 3), levels=3, source="ellipsoid")
 

@@ -123,9 +123,12 @@ def test_relaxation_keeps_size_topology_and_the_surface_and_is_deterministic(sha
     on_boundary = _boundary(a.faces, len(a.vertices))[0][a.faces].any(axis=1)
     assert radius_ratio(a.vertices, a.faces)[~on_boundary].min() >= 0.5 and q["rr_good_pct"] >= 99.0
     d = distance_to_surface(a.vertices, surface_projector(tree)) / diag
-    assert d.max() < 1e-5
     stats = a.details.clean_stats
     assert stats["distance_max"] == pytest.approx(d.max(), abs=1e-7) and stats["relax_moved"] > 0
+    if stats["relax_kept"]:
+        assert d.max() < 1e-5
+    else:  # the relaxed mesh had a worse worst triangle: the in-patch clean-up's mesh is kept
+        assert q["rr_min"] >= 0.5
 
 
 def test_relaxation_reaches_the_remesher_level_on_a_closed_surface():

@@ -21,7 +21,8 @@ from fiedler.core.dual.complex import ClosedBallReport
 from fiedler.core.dual.extraction import level_topology, tree_mesh
 from fiedler.core.dual.repair import balance_antichain, coarsest_merged_ancestor, repair_antichain  # noqa: F401
 from fiedler.core.dual.result import MeshResult
-from fiedler.core.dual.surface import relax_dual
+from fiedler.core.dual.surface import distance_to_surface, relax_dual, surface_projector
+from fiedler.core.mesh.geometry import radius_ratio
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
 __all__ = ["UniformRepair", "coarsest_merged_ancestor", "within_tolerance", "finish_uniform", "uniform_mesh"]
@@ -200,14 +201,25 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
     mesh : DualMesh
     stats : dict
         The clean-up's counts, plus the relaxation's prefixed ``relax_`` and its
-        ``distance_mean`` / ``distance_max`` to the input (bounding-box diagonals).
+        ``distance_mean`` / ``distance_max`` to the input (bounding-box diagonals);
+        ``relax_kept`` is False where the relaxed mesh had a triangle below
+        ``min(0.5, the clean-up's worst)`` and the cleaned mesh was kept instead.
     """
     out, stats = clean_dual(tree, mesh)
     if relax and out.report.ok and out.faces.shape[0]:
-        out, more = relax_dual(tree, out)
+        relaxed, more = relax_dual(tree, out)
         stats = dict(stats)
         for key, value in more.items():
             stats[key if key.startswith("distance") else f"relax_{key}"] = value
+        # the relaxation must not leave a triangle worse than min(0.5, the clean-up's worst)
+        floor = min(0.5, float(radius_ratio(out.vertices, out.faces).min()))
+        stats["relax_kept"] = bool(radius_ratio(relaxed.vertices, relaxed.faces).min() >= floor - 1e-12)
+        if stats["relax_kept"]:
+            out = relaxed
+        else:
+            diag = float(np.linalg.norm(np.ptp(tree.input_vertices, axis=0))) or 1.0
+            dist = distance_to_surface(out.vertices, surface_projector(tree)) / diag
+            stats["distance_mean"], stats["distance_max"] = float(dist.mean()), float(dist.max())
     return out, stats
 
 

@@ -26,8 +26,8 @@ from fiedler.widgets.histogram import Histogram
 from fiedler.widgets.level_slider import LevelSlider
 from fiedler.widgets.mesh_view import MeshView
 from fiedler.widgets.model.scene import COLOR_LABELS, COLOR_MODES, LevelScene
-from fiedler.widgets.progress import BuildProgress
 from fiedler.widgets.model.viewer import DUAL_MODES, ViewerModel
+from fiedler.widgets.progress import BuildProgress
 from fiedler.widgets.stats_panel import PatchInfo, StatsPanel
 
 APP_NAME = "Fiedler Tree Studio"

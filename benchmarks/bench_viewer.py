@@ -33,8 +33,8 @@ def armadillo_tree():
 
     if CACHE.exists():
         return load_tree(CACHE), None
-    from fiedler.core.tree.builder import build_tree
     from fiedler.core.formats.loading import load_mesh
+    from fiedler.core.tree.builder import build_tree
 
     mesh = load_mesh(MESH)
     start = time.perf_counter()
@@ -167,7 +167,7 @@ class Heartbeat:
 
     def stop(self) -> float:
         self.timer.stop()
-        gaps = [b - a for a, b in zip(self.ticks, self.ticks[1:])]
+        gaps = [b - a for a, b in zip(self.ticks, self.ticks[1:], strict=False)]
         return max(gaps) if gaps else float("nan")
 
 

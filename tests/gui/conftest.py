@@ -159,7 +159,7 @@ def face_rgb(view) -> np.ndarray:
     return np.asarray(view.renderer.surface.cell_data["rgb"]).copy()
 
 
-def qt_point(view, point) -> "QtCore.QPoint":
+def qt_point(view, point):
     """The Qt widget position (on ``view.plotter.interactor``) where world ``point`` is drawn.
 
     Projected with ``vtkCoordinate`` (world -> display), then VTK's bottom-up display y is

@@ -9,8 +9,6 @@ import numpy as np
 import pytest
 from qtpy import QtCore
 
-from .conftest import wait_build
-
 pytestmark = pytest.mark.gui
 
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import stat
 
-import numpy as np
 import pytest
 from qtpy import QtCore, QtWidgets
 

@@ -31,10 +31,11 @@ from _results import machine_line, write_section  # noqa: E402
 from fiedler.core.analysis.decimate import decimate  # noqa: E402
 from fiedler.core.dual.cleanup import clean_dual  # noqa: E402
 from fiedler.core.dual.extraction import closed_ball_levels, level_mesh  # noqa: E402
-from fiedler.core.dual.surface import RelaxOptions, SurfaceProjector, relax_dual  # noqa: E402
+from fiedler.core.dual.surface import RelaxOptions, relax_dual  # noqa: E402
 from fiedler.core.dual.uniform import uniform_mesh, within_tolerance  # noqa: E402
 from fiedler.core.formats.loading import load_mesh  # noqa: E402
 from fiedler.core.mesh import shapes  # noqa: E402
+from fiedler.core.mesh.geometry import closest_triangles  # noqa: E402
 from fiedler.core.mesh.quality import mesh_quality, topology  # noqa: E402
 from fiedler.core.mesh.topology import components  # noqa: E402
 from fiedler.core.tree.builder import build_tree  # noqa: E402
@@ -100,13 +101,13 @@ class Distances:
     """Distances between a mesh and the input, in bounding-box diagonals."""
 
     def __init__(self, v, f):
-        self.v, self.to_input = v, SurfaceProjector(v, f)
+        self.v, self.f = v, f
         self.diag = float(np.linalg.norm(np.ptp(v, axis=0)))
 
     def __call__(self, mv, mf):
-        d_out = np.linalg.norm(self.to_input(mv) - mv, axis=1) / self.diag
-        back = SurfaceProjector(mv, mf)
-        d_in = np.linalg.norm(back(self.v) - self.v, axis=1) / self.diag
+        # Open3D's exact closest points (single precision), independent of the relaxation's projector
+        d_out = np.linalg.norm(closest_triangles(mv, self.v, self.f)[1] - mv, axis=1) / self.diag
+        d_in = np.linalg.norm(closest_triangles(self.v, mv, mf)[1] - self.v, axis=1) / self.diag
         return float(d_out.mean()), float(d_out.max()), float(d_in.max())
 
 
@@ -234,7 +235,8 @@ def main(names: list[str]) -> None:
         "",
         head, sep, *rows,
         "",
-        "Distances in units of the input's bounding-box diagonal: *d mean* / *d max* of the mesh's vertices to",
+        "Distances (Open3D's closest points, single precision: about 1e-8 is zero) in units of the input's",
+        "bounding-box diagonal: *d mean* / *d max* of the mesh's vertices to",
         "the input surface, *d input max* of the input's vertices to the mesh (a one-sided Hausdorff distance:",
         "what the mesh misses, e.g. the strip along a boundary that the dual stops short of). pyacvd and QEM",
         "are asked for the tree mesh's vertex count (QEM: its triangle count). *tree uniform* is what",

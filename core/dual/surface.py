@@ -23,7 +23,13 @@ from fiedler.core.dual.cleanup import improve_by_flips, repair_worst, tree_norma
 from fiedler.core.dual.complex import DualMesh
 from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.arrays import unique_ints
-from fiedler.core.mesh.geometry import _open3d_scene, face_areas, face_cross, face_normals, radius_ratio
+from fiedler.core.mesh.geometry import (
+    closest_points_on_triangles,
+    face_areas,
+    face_cross,
+    face_normals,
+    radius_ratio,
+)
 from fiedler.core.mesh.topology import edge_keys, half_edges
 from fiedler.core.tree.tree import FiedlerTree
 
@@ -61,25 +67,43 @@ class RelaxOptions:
 
 
 class SurfaceProjector:
-    """Closest points on a fixed triangle mesh (Open3D's ray-casting scene, built once, one thread).
+    """Closest points on a fixed triangle mesh, for points near it (numpy and scipy only).
+
+    Each query tries the ``k`` triangles whose centroids are nearest (a k-d tree built once)
+    and keeps the closest point on them
+    (:func:`~fiedler.core.mesh.geometry.closest_points_on_triangles`): exact for points
+    closer to the surface than about a triangle's size, as the relaxation's always are.
 
     Parameters
     ----------
     vertices : (n, 3) float64
     faces : (m, 3) int64
+    k : int
     """
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
-        if np.asarray(faces).shape[0] == 0:
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, k: int = 12) -> None:
+        from scipy.spatial import cKDTree
+
+        f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+        if f.shape[0] == 0:
             raise FiedlerError("cannot project onto a surface without triangles")
-        self._scene = _open3d_scene(vertices, faces)
+        v = np.asarray(vertices, dtype=np.float64)
+        self.a, self.b, self.c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+        self.k = int(min(k, f.shape[0]))
+        self._kd = cKDTree((self.a + self.b + self.c) / 3.0)
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
-        """Closest surface point of every point, (k, 3) float64 (single-precision accurate)."""
-        import open3d as o3d
-
-        q = o3d.core.Tensor(np.ascontiguousarray(points, dtype=np.float32))
-        return self._scene.compute_closest_points(q, nthreads=1)["points"].numpy().astype(np.float64)
+        """Closest surface point of every point, (q, 3) float64."""
+        q = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if q.shape[0] == 0:
+            return q.copy()
+        _, idx = self._kd.query(q, k=self.k)
+        idx = idx.reshape(q.shape[0], -1)
+        rep = np.repeat(q, idx.shape[1], axis=0)
+        t = idx.ravel()
+        close = closest_points_on_triangles(rep, self.a[t], self.b[t], self.c[t]).reshape(q.shape[0], -1, 3)
+        d = np.einsum("ijk,ijk->ij", close - q[:, None, :], close - q[:, None, :])
+        return close[np.arange(q.shape[0]), np.argmin(d, axis=1)]
 
 
 class BoundaryProjector:

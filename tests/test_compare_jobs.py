@@ -98,14 +98,15 @@ def test_cancel_closes_the_build_and_its_helper(spot, monkeypatch):
     monkeypatch.delenv("FIEDLER_WORKERS", raising=False)
     tree = build_tree(*spot, 1)
     v, f = spot
+    before = set(helpers())  # helpers of other tests in this process are not this job's
     job = compare_jobs.CompareJob(tree, vertices=v, faces=f, source="copy", levels=8)
     gen = job.run()
     for step in gen:
         if step.build is not None and step.build.level >= 1:
             break
-    running = helpers()
+    running = set(helpers()) - before
     job.close()
-    assert helpers() == [] and (running or len(os.sched_getaffinity(0)) < 2)
+    assert not (set(helpers()) - before) and (running or len(os.sched_getaffinity(0)) < 2)
     with pytest.raises(StopIteration):
         next(job._gen)  # closed: nothing more comes
 

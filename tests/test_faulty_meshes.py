@@ -229,9 +229,6 @@ def _ends_in_a_short_face(data: bytes) -> bool:
     return bool(last) and last[0] == b"f" and len(last) < 4
 
 
-@pytest.mark.xfail(strict=True, reason="issue 14: the OBJ reader skips a face statement with fewer than 3 "
-                                       "vertices (a cut last line), losing the face silently; fix in "
-                                       "core/formats/obj.py")
 @pytest.mark.parametrize("last", ["f", "f 1", "f 1 2"])
 def test_a_cut_obj_face_statement_is_refused(tmp_path, last):
     path = tmp_path / "cut.obj"
@@ -240,8 +237,6 @@ def test_a_cut_obj_face_statement_is_refused(tmp_path, last):
         load_mesh(path)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 14: the ASCII STL reader accepts a file cut before 'endsolid' "
-                                       "(a truncated file the README says is refused); fix in core/formats/stl.py")
 def test_truncated_ascii_stl_is_refused_until_endsolid(tmp_path):
     data = VALID["ascii.stl"]
     end = data.index(b"endsolid") + len(b"endsolid")

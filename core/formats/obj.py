@@ -54,6 +54,12 @@ def read_obj(data: bytes, path: str) -> RawMesh:
     if any(b"#" in t for t in ftext):  # trailing comments
         ftext = [t.split(b"#", 1)[0] for t in ftext]
     counts = np.fromiter((len(t.split()) for t in ftext), dtype=np.int64, count=len(ftext))
+    last = lines[-1].split()
+    if last[:1] == [b"f"] and len(last) < 4 and not data.endswith((b"\n", b"\r")):
+        # a short face statement is dropped (and reported) inside a file, but as the file's
+        # unterminated last line it is where the file was cut
+        raise MeshError(path, f"truncated file: its last line (a face) ends after {len(last) - 1} "
+                              "of at least 3 vertices")
     joined = b" ".join(ftext)
     if b"/" in joined:
         joined = _SLASH_TAIL.sub(b"", joined)

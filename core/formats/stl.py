@@ -42,6 +42,9 @@ def read_stl(data: bytes, path: str) -> RawMesh:
             raise MeshError(path, "truncated or malformed ASCII STL file (a facet without 3 vertices)")
         corners = _floats(tokens[at[:, None] + np.arange(1, 4)].ravel(), path, "STL vertex").reshape(-1, 3)
         facets = int(np.count_nonzero(lower == b"facet"))
+        ends = np.flatnonzero(lower == b"endsolid")
+        if not len(ends) or (len(at) and ends[-1] < at[-1]):
+            raise MeshError(path, "truncated ASCII STL file (no 'endsolid' after the last facet)")
         if facets * 3 != len(corners):
             raise MeshError(path, "truncated or malformed ASCII STL file (a facet without 3 vertices)")
         kind = "ASCII"

@@ -41,6 +41,8 @@ def test_readme_example_runs(tmp_path, monkeypatch, capsys):
 
 
 def test_import_is_light_and_libraries_load_only_when_passed():
+    # No GUI library and no foreign mesh library unless such an object is passed; Open3D is
+    # the core's own dependency (the uniform mesh's projection onto the input uses it).
     code = """
 import sys
 import fiedler
@@ -50,7 +52,7 @@ from fiedler.core.mesh.shapes import icosphere
 tree = fiedler.build_tree(icosphere(1), levels=2)
 mesh = tree.uniform_mesh(2)
 mesh.vertices, mesh.faces
-print(",".join(m for m in heavy[2:] if m in sys.modules))
+print(",".join(m for m in heavy[2:] if m in sys.modules and m != "open3d"))
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split("\n")[:2] == ["", ""], out
@@ -206,3 +208,17 @@ def test_genus_of_a_torus_kept(tmp_path):
     tree = fiedler.build_tree(torus(n_major=32, n_minor=12), levels=6)
     mesh = tree.uniform_mesh(6)
     assert mesh.n_vertices - mesh.to_pyvista().extract_all_edges().n_cells + mesh.n_faces == 0
+
+
+def test_huge_coordinates_in_arrays_get_the_same_refusal_as_in_a_file(tmp_path):
+    v, f = icosphere(1)
+    v = v.copy()
+    v[0, 0] = 1e200
+    path = tmp_path / "huge.off"
+    save_mesh(path, v, f)
+    with pytest.raises(fiedler.MeshError) as from_file:
+        fiedler.load_mesh(path)
+    with pytest.raises(fiedler.MeshError) as from_arrays:
+        fiedler.build_tree((v, f), levels=2)
+    assert from_arrays.value.problem == from_file.value.problem
+    assert "coordinates range from" in from_arrays.value.problem

@@ -149,6 +149,7 @@ def checked_mesh(mesh: object) -> loading.LoadedMesh:
     validate(V, F, name)
     with np.errstate(all="ignore"):
         result = repair(V, F, name)
+    loading.check_coordinates(result.vertices, name)
     return loading.LoadedMesh(
         vertices=result.vertices, faces=result.faces, path=name, repairs=result.repairs,
         n_components=result.n_components, n_boundary_loops=result.n_boundary_loops,

@@ -29,6 +29,7 @@ import numpy as np
 
 from fiedler.core.errors import FiedlerError, TreeFileError
 from fiedler.core.formats.atomic import write_atomically
+from fiedler.core.mesh.geometry import face_areas
 from fiedler.core.tree.tree import FiedlerTree, SplitKind, StopReason, level_of
 
 FORMAT = "fiedler-tree"
@@ -255,7 +256,7 @@ def _check_consistent(path: Path, c: dict, levels: int, n_input: int) -> None:
     if nf:
         # every triangle's area belongs to its leaf: a shuffled or altered mesh breaks the sums
         with np.errstate(all="ignore"):
-            tri = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+            tri = face_areas(V, F)
         sums = np.bincount(labels.astype(np.int64), weights=tri, minlength=n_nodes)[:n_nodes]
         leaves = np.flatnonzero(sums > 0)
         scale = max(float(area[1]) if n_nodes > 1 else 0.0, float(tri.sum()), 1e-300)

@@ -41,8 +41,6 @@ def test_readme_example_runs(tmp_path, monkeypatch, capsys):
 
 
 def test_import_is_light_and_libraries_load_only_when_passed():
-    # No GUI library and no foreign mesh library unless such an object is passed; Open3D is
-    # the core's own dependency (the uniform mesh's projection onto the input uses it).
     code = """
 import sys
 import fiedler
@@ -52,7 +50,7 @@ from fiedler.core.mesh.shapes import icosphere
 tree = fiedler.build_tree(icosphere(1), levels=2)
 mesh = tree.uniform_mesh(2)
 mesh.vertices, mesh.faces
-print(",".join(m for m in heavy[2:] if m in sys.modules and m != "open3d"))
+print(",".join(m for m in heavy[2:] if m in sys.modules))
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split("\n")[:2] == ["", ""], out

@@ -68,6 +68,10 @@ class Side:
         self.faces: np.ndarray | None = None
         self.source = ""
         self.scene: LevelScene | None = None
+        #: The newest scene of a running build, not drawn yet: installing a scene redraws the whole
+        #: refined mesh, so while the view shows a level the build has passed, newer scenes wait
+        #: here until a level needs them (or the build ends) instead of blocking the GUI thread.
+        self.pending: LevelScene | None = None
         self.build_worker = None
         self.levels_requested = 0
         self.duals: dict[tuple[int, float], object] = {}
@@ -83,6 +87,12 @@ class Side:
     @property
     def building(self) -> bool:
         return self.build_worker is not None
+
+    @property
+    def levels_built(self) -> int:
+        """Deepest level built so far (drawn or pending)."""
+        newest = self.pending if self.pending is not None else self.scene
+        return newest.max_level if newest is not None else 0
 
     def set_scene(self, scene: LevelScene) -> None:
         if self.scene is None or scene.tree is not self.scene.tree:
@@ -566,6 +576,7 @@ class MainWindow(QtWidgets.QMainWindow):
         side.faces = np.asarray(faces, dtype=np.int64)
         side.source = str(source)
         side.scene = None
+        side.pending = None
         side.duals = {}
         side.adaptive = None
         side.view.show_mesh(side.vertices, side.faces)  # on screen now; level 0 follows when built
@@ -646,12 +657,19 @@ class MainWindow(QtWidgets.QMainWindow):
                                    f"{update.nodes_total} nodes")
             self.model.build_progress = update.fraction
             if update.scene is not None:
-                self._apply_scene(side, update.scene, reset_camera=side.scene is None)
+                following = self._follow_build and key == "original" and update.scene.max_level <= FOLLOW_LEVELS
+                if side.scene is None or following or self.level > side.scene.max_level:
+                    side.pending = None
+                    self._apply_scene(side, update.scene, reset_camera=side.scene is None)
+                else:
+                    side.pending = update.scene
+                    self._update_slider_range()
 
         def done(scene: LevelScene) -> None:
             if side.build_worker is not worker:
                 return
             side.build_worker = None
+            side.pending = None
             self._apply_scene(side, scene, reset_camera=side.scene is None)
             # The same number as the statistics' "Build time": the tree's own level times.
             seconds = scene.stats(0)["build_seconds"]
@@ -668,6 +686,9 @@ class MainWindow(QtWidgets.QMainWindow):
             if side.build_worker is not worker:
                 return
             side.build_worker = None
+            if side.pending is not None:
+                scene, side.pending = side.pending, None
+                self._apply_scene(side, scene, reset_camera=False)
             built = side.scene.max_level if side.scene is not None else 0
             side.status = f"Build cancelled; levels 0–{built} can be explored."
             self._build_ended(side.status)
@@ -757,7 +778,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _update_slider_range(self) -> None:
         sides = self._shown_sides()
-        available = max((s.scene.max_level for s in sides), default=0)
+        available = max((s.levels_built for s in sides), default=0)
         requested = max([s.levels_requested for s in self.sides.values() if s.building] + [available])
         self._following = True
         try:
@@ -784,6 +805,9 @@ class MainWindow(QtWidgets.QMainWindow):
         if not self._following:
             self._follow_build = False
         for side in self._shown_sides():
+            if side.pending is not None and side.scene is not None and level > side.scene.max_level:
+                scene, side.pending = side.pending, None
+                self._apply_scene(side, scene, reset_camera=False)
             if side.adaptive is not None:
                 self._end_adaptive_preview(side)
             side.view.renderer.set_level(self.level)
@@ -1053,6 +1077,7 @@ class MainWindow(QtWidgets.QMainWindow):
         noisy = self.sides["noisy"]
         self._cancel(noisy, detach=True)
         noisy.scene = None
+        noisy.pending = None
         noisy.duals = {}
         noisy.view.clear()
 
@@ -1079,6 +1104,7 @@ class MainWindow(QtWidgets.QMainWindow):
             self.view_b.hide()
             self.view_b.clear()
         noisy.scene = None
+        noisy.pending = None
         noisy.vertices = None
         noisy.duals = {}
         noisy.status = ""

@@ -171,3 +171,33 @@ def test_input_mesh_is_on_screen_before_its_tree(qtbot, window, small_mesh, stan
     assert wait_build(qtbot, window) == "done"
     assert renderer.scene is not None
     assert window.view_a.plotter.renderer.GetActiveCamera().GetPosition() == camera  # no jump
+
+
+def test_levels_built_past_the_view_wait_until_a_level_needs_them(qtbot, window, small_mesh, standin, monkeypatch):
+    """Issue 11: installing every new level's scene redrew the whole refined mesh on the GUI
+    thread while the user looked at a coarser level. Now a newer scene waits (the slider still
+    offers its levels) until the user steps to one of them, or the build ends."""
+    from fiedler.app import workers
+
+    def slow_build(vertices, faces, levels, seed=0, source=""):
+        return (yield from standin.iter_build(vertices, faces, levels, seed=seed, source=source, delay=0.01))
+
+    monkeypatch.setattr(workers, "ITER_BUILD", slow_build)
+    window.levels_spin.setValue(9)
+    window.set_mesh(*small_mesh, "ellipsoid")
+    side = window.sides["original"]
+    qtbot.waitUntil(lambda: side.scene is not None and side.scene.max_level >= 2, timeout=30000)
+    window.slider.slider.setFocus()
+    qtbot.keyClick(window.slider.slider, QtCore.Qt.Key.Key_Home)  # the user picks level 0: stop following
+    assert window.level == 0
+    drawn = side.scene
+    qtbot.waitUntil(lambda: side.pending is not None and side.pending.max_level > drawn.max_level + 1,
+                    timeout=30000)
+    assert side.scene is drawn and window.view_a.renderer.scene is drawn  # not redrawn meanwhile
+    assert window.slider.available() == side.pending.max_level  # but its levels are offered
+    newest = side.pending.max_level
+    qtbot.keyClick(window.slider.slider, QtCore.Qt.Key.Key_End)  # to the newest level: now drawn
+    assert window.level >= newest and side.scene.max_level >= newest
+    assert window.view_a.renderer.scene is side.scene
+    assert wait_build(qtbot, window) == "done"
+    assert side.pending is None and side.scene.final and side.scene.max_level == 9

@@ -186,8 +186,12 @@ def test_play_steps_through_levels(qtbot, built):
 
 
 def test_noisy_comparison(qtbot, built):
+    built.noise_amount.setValue(0.5)
+    built.noise_region.setCurrentText("half")
+    built.noise_seed.setValue(3)
+    left = QtCore.Qt.MouseButton.LeftButton
     with qtbot.waitSignal(built.buildFinished, timeout=60000, check_params_cb=lambda k, r: k == "noisy"):
-        built.start_comparison(0.5, "half", 3)
+        qtbot.mouseClick(built.compare_button, left)
     qtbot.waitUntil(lambda: not built.busy(), timeout=20000)
     noisy = built.sides["noisy"]
     original = built.sides["original"]
@@ -201,7 +205,7 @@ def test_noisy_comparison(qtbot, built):
     assert built.view_b.renderer.mode == "fiedler"
     assert built.stats.cells[("patches", 1)].isVisibleTo(built.stats)
     assert built.stats.text("patches", 1) == f"{np.unique(noisy.scene.labels(3)).size:,}"
-    built.close_comparison()
+    qtbot.mouseClick(built.close_compare_button, left)
     assert not built.view_b.isVisible()
     assert built.view_b.plotter.renderer.GetActiveCamera() is not built.view_a.plotter.renderer.GetActiveCamera()
 

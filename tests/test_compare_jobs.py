@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import shared_mesh_path
+from processes import helper_pids
 
 from fiedler.app import compare_jobs
 from fiedler.core.analysis.noise import add_noise
@@ -43,22 +43,6 @@ def drive(gen):
             steps.append(next(gen))
         except StopIteration as stop:
             return steps, stop.value
-
-
-def helpers() -> list[int]:
-    """Live child processes of this test running the build's helper."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except (OSError, IndexError, ValueError):
-            continue
-        if ppid == os.getpid() and "fiedler.core.tree.worker" in cmd:
-            found.append(int(entry.name))
-    return found
 
 
 def test_job_builds_b_like_a_and_compares(tree_a, noisy_file):
@@ -98,15 +82,15 @@ def test_cancel_closes_the_build_and_its_helper(spot, monkeypatch):
     monkeypatch.delenv("FIEDLER_WORKERS", raising=False)
     tree = build_tree(*spot, 1)
     v, f = spot
-    before = set(helpers())  # helpers of other tests in this process are not this job's
+    before = set(helper_pids())  # helpers of other tests in this process are not this job's
     job = compare_jobs.CompareJob(tree, vertices=v, faces=f, source="copy", levels=8)
     gen = job.run()
     for step in gen:
         if step.build is not None and step.build.level >= 1:
             break
-    running = set(helpers()) - before
+    running = set(helper_pids()) - before
     job.close()
-    assert not (set(helpers()) - before) and (running or len(os.sched_getaffinity(0)) < 2)
+    assert not (set(helper_pids()) - before) and (running or len(os.sched_getaffinity(0)) < 2)
     with pytest.raises(StopIteration):
         next(job._gen)  # closed: nothing more comes
 

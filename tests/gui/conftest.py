@@ -197,3 +197,14 @@ def click(qtbot, widget, pos, button=None) -> None:
 
     button = QtCore.Qt.MouseButton.LeftButton if button is None else button
     qtbot.mouseClick(widget, button, QtCore.Qt.KeyboardModifier.NoModifier, pos)
+
+
+def click_front_face(qtbot, view, scene) -> int:
+    """Click, with the real mouse path, the centroid of :func:`front_face`; returns that triangle."""
+    widget = view.plotter.interactor
+    qtbot.waitExposed(widget)
+    view.render()
+    face = front_face(view, scene)
+    centroid = np.asarray(scene.vertices)[np.asarray(scene.faces)[face]].mean(axis=0)
+    click(qtbot, widget, qt_point(view, centroid))
+    return face

@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from processes import alive, helper_pids
 
-from .conftest import click, front_face, qt_point
+from .conftest import click_front_face
 
 pytestmark = pytest.mark.gui
 
@@ -15,13 +16,8 @@ def test_click_picks_the_patch_under_the_mouse(qtbot, built):
     built.slider.set_value(3)
     view = built.view_a
     scene = built.sides["original"].scene
-    widget = view.plotter.interactor
-    qtbot.waitExposed(widget)
-    view.render()
-    face = front_face(view, scene)
-    centroid = np.asarray(scene.vertices)[np.asarray(scene.faces)[face]].mean(axis=0)
     with qtbot.waitSignal(view.facePicked, timeout=5000) as blocker:
-        click(qtbot, widget, qt_point(view, centroid))
+        face = click_front_face(qtbot, view, scene)
     assert blocker.args == [face]
     expected = int(scene.labels(3)[face])
     info = built.patch_info.info
@@ -54,36 +50,6 @@ def test_drag_does_not_pick(qtbot, built):
     assert picked == [] and built.patch_info.info is None
 
 
-def _helper_pids() -> list[int]:
-    """Pids of this process's build helpers (``python -m fiedler.core.tree.worker``), from /proc."""
-    import os
-
-    pids = []
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as stat:
-                ppid = int(stat.read().rsplit(")", 1)[1].split()[1])
-            with open(f"/proc/{entry}/cmdline", "rb") as cmd:
-                argv = cmd.read().split(b"\0")
-        except (OSError, IndexError, ValueError):
-            continue
-        if ppid == os.getpid() and b"fiedler.core.tree.worker" in argv:
-            pids.append(int(entry))
-    return pids
-
-
-def _alive(pid: int) -> bool:
-    import os
-
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
-
-
 def test_cancel_kills_the_helper_and_clears_the_progress(qtbot, window):
     from qtpy import QtCore
 
@@ -93,15 +59,15 @@ def test_cancel_kills_the_helper_and_clears_the_progress(qtbot, window):
     window.levels_spin.setValue(12)
     with qtbot.waitSignal(window.sceneChanged, timeout=60000):
         window.set_mesh(vertices, faces, "ellipsoid")
-    qtbot.waitUntil(lambda: _helper_pids() != [], timeout=30000)
-    pids = _helper_pids()
+    qtbot.waitUntil(lambda: helper_pids() != [], timeout=30000)
+    pids = helper_pids()
     assert window.sides["original"].building and window.progress.cancel.isEnabled()
     assert "(building 12)" in window.slider.label.text()
     with qtbot.waitSignal(window.buildFinished, timeout=60000) as blocker:
         qtbot.mouseClick(window.progress.cancel, QtCore.Qt.MouseButton.LeftButton)
     assert blocker.args == ["original", "cancelled"]
     qtbot.waitUntil(lambda: not window.busy(), timeout=30000)
-    qtbot.waitUntil(lambda: not any(_alive(pid) for pid in pids), timeout=3000)
+    qtbot.waitUntil(lambda: not any(alive(pid) for pid in pids), timeout=3000)
     # Nothing still says a build is running.
     assert "building" not in window.slider.label.text()
     assert window.progress.bar.value() in (window.progress.bar.minimum() - 1, 0)

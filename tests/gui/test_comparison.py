@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from .conftest import click, front_face, qt_point
+from .conftest import click, click_front_face
 
 pytestmark = pytest.mark.gui
 
@@ -149,13 +149,8 @@ def test_a_click_in_either_view_outlines_the_partner_in_the_other(qtbot, views, 
     comparison = pair[2]
     view, scene = (view_b, shown_b) if picked == "b" else (view_a, shown_a)
     other_view, other_scene = (view_a, shown_a) if picked == "b" else (view_b, shown_b)
-    widget = view.plotter.interactor
-    qtbot.waitExposed(widget)
-    view.render()
-    face = front_face(view, scene)
-    centroid = np.asarray(scene.vertices)[np.asarray(scene.faces)[face]].mean(axis=0)
     with qtbot.waitSignal(link.partnerPicked, timeout=5000) as blocker:
-        click(qtbot, widget, qt_point(view, centroid))
+        face = click_front_face(qtbot, view, scene)
     side, level, label, partner = blocker.args
     assert (side, level) == (picked, 3) and label == int(scene.labels(3)[face])
     assert partner == comparison.partner(picked, label, 3) and partner > 0
@@ -325,13 +320,8 @@ def test_a_moved_copy_is_aligned_for_viewing_and_picked_partners_are_outlined(qt
     # a click on B's view outlines the patch and its partner in A's view
     window.slider.set_value(2)
     view = window.view_b
-    widget = view.plotter.interactor
-    qtbot.waitExposed(widget)
-    view.render()
-    face = front_face(view, scene_b)
-    centroid = np.asarray(scene_b.vertices)[np.asarray(scene_b.faces)[face]].mean(axis=0)
     with qtbot.waitSignal(controller.link.partnerPicked, timeout=5000) as blocker:
-        click(qtbot, widget, qt_point(view, centroid))
+        face = click_front_face(qtbot, view, scene_b)
     side, level, label, partner = blocker.args
     assert side == "b" and level == 2 and partner > 0
     assert f"Patch {label} of B at level 2 ↔ patch {partner} of A" in window.statusBar().currentMessage()

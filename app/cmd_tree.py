@@ -52,26 +52,28 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     p.set_defaults(func=_info)
 
 
-def peak_rss_mb() -> float:
-    """Peak resident memory of this process so far plus that of its helper process, in MiB.
+def peak_rss_mb(helpers: int = 1) -> float:
+    """Peak resident memory of this process so far plus that of its helper processes, in MiB.
 
-    The sum bounds the two processes' peak together from above (their peaks need not coincide).
+    The system gives the largest helper's peak only, so that peak counts ``helpers``
+    times: the sum bounds the processes' peak together from above (their peaks need
+    not coincide).
     """
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     helper = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return (own + helper) / 1024.0
+    return (own + max(1, helpers) * helper) / 1024.0
 
 
 def _build(args: argparse.Namespace) -> int:
     check_outputs([args.output], [args.mesh], {args.output: (".npz",)})
     from fiedler.core.formats.loading import load_mesh
     from fiedler.core.tree.treefile import save_tree
-    from fiedler.core.tree.worker import SolveWorker
+    from fiedler.core.tree.worker import SolvePool
 
     start = time.perf_counter()
-    # The helper process imports its solvers while the mesh is read.
+    # The helper processes import their solvers while the mesh is read.
     with c_output_captured():
-        worker = SolveWorker.start() if args.levels >= 2 else None
+        worker = SolvePool.start() if args.levels >= 2 else None
     try:
         with step("reading the mesh", args.mesh):
             mesh = load_mesh(args.mesh)
@@ -98,7 +100,7 @@ def _build(args: argparse.Namespace) -> int:
         "seconds": round(time.perf_counter() - start, 4),
         "build_seconds": round(build_seconds, 4),
         "level_seconds": [round(float(s), 4) for s in tree.level_seconds],
-        "peak_rss_mb": round(peak_rss_mb(), 1),
+        "peak_rss_mb": round(peak_rss_mb(len(worker.workers) if worker is not None else 0), 1),
         "repairs": list(mesh.repairs),
         "output": str(args.output),
     }

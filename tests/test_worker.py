@@ -1,4 +1,5 @@
-"""The helper process that takes half of a level's solves: same results with it, without it, or when it fails."""
+"""The helper processes that take their share of a level's solves: same results with any number of them
+(none included), or when one fails."""
 
 import gc
 import os
@@ -10,12 +11,20 @@ from fiedler.core.errors import BuildCancelled
 from fiedler.core.mesh import shapes
 from fiedler.core.mesh.operators import corner_cotangents
 from fiedler.core.tree.builder import build_tree
-from fiedler.core.tree.patches import SPLIT_MIN_FACES, PatchSolution, level_fiedler, patch_fiedler
-from fiedler.core.tree.worker import SolveWorker, WorkerFailed
+from fiedler.core.tree.patches import (
+    MAX_PARTS,
+    PART_FACES,
+    SPLIT_MIN_FACES,
+    PatchSolution,
+    level_fiedler,
+    level_parts,
+    patch_fiedler,
+)
+from fiedler.core.tree.worker import SolvePool, SolveWorker, WorkerFailed
 
 
 def _problem():
-    """A sphere cut in eight patches by octant: enough triangles to be solved in two halves."""
+    """A sphere cut in eight patches by octant: enough triangles to be solved in several parts."""
     v, f = shapes.icosphere(5)
     c = v[f].mean(axis=1)
     labels = 8 + (c[:, 0] > 0) * 4 + (c[:, 1] > 0) * 2 + (c[:, 2] > 0)
@@ -43,8 +52,9 @@ def worker():
     w.close()
 
 
-def test_halves_with_and_without_the_helper_are_bit_identical(worker):
+def test_parts_with_and_without_the_helper_are_bit_identical(worker):
     v, f, labels = _problem()
+    assert len(level_parts(np.bincount(labels)[8:])) - 1 == len(f) // PART_FACES  # 5 parts of 8 octants
     local = level_fiedler(v, f, labels, seed=5)
     helped = level_fiedler(v, f, labels, seed=5, worker=worker, vertex_token="t")
     assert worker.ready
@@ -72,7 +82,7 @@ def test_a_dead_helper_is_replaced_by_local_work(worker):
 
 def test_a_helper_that_dies_mid_request_fails_cleanly(worker):
     v, f, labels = _problem()
-    pending = worker.submit("patch_fiedler_tail", token="", start=0, tail=v, faces=f, labels=labels)
+    pending = worker.submit("patch_fiedler_parts", token="", start=0, tail=v, parts=[{"faces": f, "labels": labels}])
     worker._process.kill()
     with pytest.raises(WorkerFailed):
         pending.result()
@@ -85,26 +95,41 @@ def test_bad_requests_are_answered_with_an_error(worker):
     w2 = SolveWorker.start()
     assert w2.wait_ready(60)
     with pytest.raises(WorkerFailed, match="holds 0 vertices"):
-        w2.submit("patch_fiedler_tail", token="x", start=5, tail=np.zeros((0, 3))).result()
+        w2.submit("patch_fiedler_parts", token="x", start=5, tail=np.zeros((0, 3)), parts=[]).result()
     w2.close()
 
 
-def test_tree_is_the_same_with_and_without_the_helper(monkeypatch, worker):
-    v, f = shapes.torus(1.0, 0.4, 100, 44)
-    assert len(f) >= SPLIT_MIN_FACES
-    used = []
-    submit = worker.submit
-    monkeypatch.setattr(worker, "submit", lambda *a, **k: used.append(1) or submit(*a, **k))
-    monkeypatch.setattr(SolveWorker, "start", classmethod(lambda cls: worker))
-    with_helper = build_tree(v, f, 7, seed=1)
-    assert used, "the helper took no part"
-    monkeypatch.undo()
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_tree_is_bit_identical_for_any_number_of_helpers(monkeypatch, n):
+    """FIEDLER_WORKERS=N for N = 0..3 gives the same tree, each helper taking part."""
+    v, f = shapes.torus(1.0, 0.4, 200, 88)  # 35,200 triangles: 8 parts at the big levels
+    assert len(level_parts(np.full(16, len(f) // 16))) - 1 == min(MAX_PARTS, len(f) // PART_FACES) == 8
     monkeypatch.setenv("FIEDLER_WORKERS", "0")
-    assert SolveWorker.start() is None
-    without = build_tree(v, f, 7, seed=1)
-    assert np.array_equal(with_helper.labels, without.labels)
-    assert np.array_equal(with_helper.vertices, without.vertices)
-    assert np.array_equal(with_helper.node_eigenvalue, without.node_eigenvalue, equal_nan=True)
+    assert SolvePool.start() is None
+    serial = build_tree(v, f, 6, seed=1)
+    monkeypatch.setenv("FIEDLER_WORKERS", str(n))
+    pool = SolvePool.start()
+    assert pool is not None and len(pool.workers) == n and pool.wait_ready(60)
+    used = []
+    submit = SolveWorker.submit
+    monkeypatch.setattr(SolveWorker, "submit", lambda self, *a, **k: used.append(self) or submit(self, *a, **k))
+    helped = build_tree(v, f, 6, seed=1, worker=pool)
+    assert {id(w) for w in used} == {id(w) for w in pool.workers}, "a helper took no part"
+    assert not pool.alive  # the build closes its helpers
+    for name in ("labels", "vertices", "faces"):
+        assert np.array_equal(getattr(helped, name), getattr(serial, name)), name
+    assert np.array_equal(helped.node_eigenvalue, serial.node_eigenvalue, equal_nan=True)
+
+
+def test_parts_depend_on_the_level_alone():
+    """Part bounds fall on patch boundaries near equal shares, never below SPLIT_MIN_FACES in all."""
+    counts = np.array([3000, 500, 4500, 2000, 6000, 1000, 3000])
+    bounds = level_parts(counts)
+    assert bounds[0] == 0 and bounds[-1] == len(counts) and np.all(np.diff(bounds) > 0)
+    assert len(bounds) - 1 == 5  # 20,000 triangles in parts of about 4,000
+    assert np.array_equal(level_parts(np.array([SPLIT_MIN_FACES - 1])), [0, 1])
+    assert np.array_equal(level_parts(np.full(10, (SPLIT_MIN_FACES - 1) // 10)), [0, 10])
+    assert len(level_parts(np.full(1000, 1000))) - 1 == MAX_PARTS
 
 
 def test_cotangents_given_or_not_give_the_same_answer():
@@ -160,5 +185,16 @@ def test_a_cancelled_build_stops_its_helper(worker):
 
 
 def test_no_helper_on_a_single_cpu(monkeypatch):
+    monkeypatch.delenv("FIEDLER_WORKERS", raising=False)
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
-    assert SolveWorker.start() is None
+    assert SolveWorker.start() is None and SolvePool.start() is None
+
+
+def test_one_helper_per_cpu_but_one_by_default(monkeypatch):
+    from fiedler.core.tree.worker import helper_count
+
+    monkeypatch.delenv("FIEDLER_WORKERS", raising=False)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(16)), raising=False)
+    assert helper_count() == 15
+    monkeypatch.setenv("FIEDLER_WORKERS", "3")
+    assert helper_count() == 3

@@ -1,8 +1,9 @@
 """Build the Fiedler tree of a surface, one whole level at a time (paper, section 3.1).
 
-Every level solves the Fiedler vectors of all its patches together, in two halves,
-the second one in a helper process when there is one (:mod:`fiedler.core.tree.patches`,
-:mod:`fiedler.core.tree.worker`; the tree is the same without it), cuts all of them
+Every level solves the Fiedler vectors of all its patches together, in parts shared
+out between this process and the helper processes there are
+(:mod:`fiedler.core.tree.patches`, :mod:`fiedler.core.tree.worker`; the tree is the
+same for any number of them, none included), cuts all of them
 along their zero sets in one vectorised pass (:mod:`fiedler.core.tree.cut`) and
 relabels the triangles: the child of larger area of node ``k`` is ``2k``, the
 other ``2k + 1``.
@@ -40,7 +41,7 @@ from fiedler.core.tree.cut import cut_mesh
 from fiedler.core.tree.patches import SPLIT_MIN_FACES, level_fiedler
 from fiedler.core.tree.tree import FiedlerTree, SplitKind, StopReason, level_seed
 from fiedler.core.tree.treefile import check_seed
-from fiedler.core.tree.worker import SolveWorker
+from fiedler.core.tree.worker import SolvePool, SolveWorker
 
 __all__ = ["MIN_FACES", "MAX_LEVELS", "Progress", "build_tree", "iter_build"]
 
@@ -83,7 +84,7 @@ class Progress:
 def build_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
                progress: Callable[[Progress], object] | None = None,
                cancel: Callable[[], bool] | None = None, source: str = "",
-               worker: SolveWorker | None = None) -> FiedlerTree:
+               worker: SolveWorker | SolvePool | None = None) -> FiedlerTree:
     """Build the Fiedler tree of a mesh to ``levels`` levels.
 
     Parameters
@@ -101,9 +102,10 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
         Polled between steps; when it returns True the build raises :class:`BuildCancelled`.
     source : str
         Name of the input, stored in the tree.
-    worker : SolveWorker, optional
-        A helper process started ahead (say, before the mesh was read), used and then
-        closed; by default one is started when the mesh is large enough to gain.
+    worker : SolvePool or SolveWorker, optional
+        Helper processes started ahead (say, before the mesh was read), used and then
+        closed; by default :meth:`SolvePool.start` starts them when the mesh is large
+        enough to gain.
 
     Returns
     -------
@@ -124,7 +126,7 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
 
 def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
                source: str = "", snapshots: bool = True,
-               worker: SolveWorker | None = None) -> Generator[Progress, None, FiedlerTree]:
+               worker: SolveWorker | SolvePool | None = None) -> Generator[Progress, None, FiedlerTree]:
     """Generator form of :func:`build_tree`: yields progress, returns the tree.
 
     With ``snapshots`` (the default) the progress of every finished level carries the
@@ -140,9 +142,9 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
         # machine, slows them by an order of magnitude. Limited during each step only.
         blas = ThreadpoolController()
         state = _State(V, F, levels, seed, source)
-        # A helper process takes half of every big level's solves (same results without it).
+        # Helper processes take their share of every big level's solves (same results without).
         if worker is None and levels >= 2 and len(F) >= SPLIT_MIN_FACES // 4:
-            worker = SolveWorker.start()
+            worker = SolvePool.start()
         state.worker = worker
         total_work = float(sum(2.0 ** (0.35 * j) for j in range(levels))) or 1.0
         done_work = 0.0
@@ -200,7 +202,7 @@ class _State:
         self.levels = int(levels)
         self.seed = int(seed)
         self.source = source
-        self.worker: SolveWorker | None = None
+        self.worker: SolveWorker | SolvePool | None = None
         self.token = f"{id(self):x}-{time.perf_counter_ns():x}"
         self.labels = np.ones(len(F), dtype=np.int64)
         n = 1 << (self.levels + 1)

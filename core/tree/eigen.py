@@ -94,8 +94,8 @@ def block_fiedler(L: sp.spmatrix, mass: np.ndarray, ptr: np.ndarray, points: np.
 
 
 def edge_fiedler(rows: np.ndarray, cols: np.ndarray, weights: np.ndarray, mass: np.ndarray, ptr: np.ndarray,
-                 points: np.ndarray, seed: int = 0, dense_max: int = DENSE_MAX, tol: float = 1e-5,
-                 max_iter: int = 60) -> BlockSolution:
+                 points: np.ndarray, seed: int | tuple[int, ...] = 0, dense_max: int = DENSE_MAX,
+                 tol: float = 1e-5, max_iter: int = 60) -> BlockSolution:
     """Fiedler vector of every block of the Laplacian ``sum_e w_e (x_r - x_c)^2``.
 
     Parameters
@@ -111,8 +111,8 @@ def edge_fiedler(rows: np.ndarray, cols: np.ndarray, weights: np.ndarray, mass: 
         Row offsets of the blocks, increasing, ``ptr[0] == 0``, ``ptr[-1] == n``.
     points : (n, 3) float64
         Position of the vertex of every row (used for the start vectors).
-    seed : int
-        Seed of the random start vector.
+    seed : int or tuple of int
+        Seed of the random start vector (anything ``numpy.random.default_rng`` takes).
     dense_max : int
         Blocks with at most this many rows are solved densely.
     tol : float
@@ -207,7 +207,8 @@ def _solve_dense(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray, 
 
 
 def _solve_sparse(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray, ptr: np.ndarray,
-                  sizes: np.ndarray, blocks: np.ndarray, points: np.ndarray, seed: int, tol: float, max_iter: int,
+                  sizes: np.ndarray, blocks: np.ndarray, points: np.ndarray, seed: int | tuple[int, ...], tol: float,
+                  max_iter: int,
                   vectors: np.ndarray, eigenvalues: np.ndarray) -> int:
     """Inverse subspace iteration on the union of the large blocks; returns the iteration count."""
     in_big = np.zeros(len(sizes), dtype=bool)

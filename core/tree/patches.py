@@ -2,11 +2,12 @@
 
 Each patch gets its own copy of its vertices (free boundary on its border), the
 cotangent Laplacian and lumped mass of its triangles, and its Fiedler vector
-from :func:`fiedler.core.tree.eigen.edge_fiedler`. :func:`level_fiedler` splits a
-level's patches in two halves of similar size and gives the second to a helper
-process (:mod:`fiedler.core.tree.worker`) when there is one; each half is a problem
-of its own, with its own seeds, so the answer is the same with or without the
-helper.
+from :func:`fiedler.core.tree.eigen.edge_fiedler`. :func:`level_fiedler` groups a
+big level's patches into parts of similar size (:func:`level_parts`: up to
+``MAX_PARTS``, fixed by the level alone) and shares them out between this process
+and the helper processes (:mod:`fiedler.core.tree.worker`) there are; each part is
+a problem of its own, with its own seeds, so the answer is the same for any number
+of helpers, none included.
 
 Near-zero values: where a cut would pass within ``NEAR_ZERO`` of an edge's length
 from a vertex, that vertex's value is pushed away from zero, keeping its sign, by
@@ -22,11 +23,15 @@ import numpy as np
 from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.operators import stiffness_triplets
 from fiedler.core.tree.eigen import edge_fiedler
-from fiedler.core.tree.worker import SolveWorker, WorkerFailed
+from fiedler.core.tree.worker import SolvePool, SolveWorker, WorkerFailed
 
 NEAR_ZERO = 0.05
-#: Levels whose patches have at least this many triangles in all are solved as two halves.
+#: Levels whose patches have at least this many triangles in all are solved in parts ...
 SPLIT_MIN_FACES = 8000
+#: ... of about this many triangles each ...
+PART_FACES = 4000
+#: ... and at most this many (so up to this many processes find work).
+MAX_PARTS = 16
 
 
 @dataclass(frozen=True)
@@ -53,7 +58,7 @@ class PatchSolution:
 
 
 def patch_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
-                  cotangents: tuple[np.ndarray, np.ndarray] | None = None, seed: int = 0,
+                  cotangents: tuple[np.ndarray, np.ndarray] | None = None, seed: int | tuple[int, ...] = 0,
                   push_seed: tuple[int, ...] | None = None) -> PatchSolution:
     """Fiedler vector of every patch, each on its own triangles.
 
@@ -66,7 +71,7 @@ def patch_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
         Patch of every triangle.
     cotangents : ((m, 3) float64, (m,) float64), optional
         :func:`fiedler.core.mesh.operators.corner_cotangents` of ``faces``, when known.
-    seed : int
+    seed : int or tuple of int
         Seed of the solver's random start vector.
     push_seed : tuple of int, optional
         When given, near-zero values are pushed away from zero with a generator
@@ -95,15 +100,45 @@ def patch_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
                          corner_values=values[rows])
 
 
+def level_parts(counts: np.ndarray) -> np.ndarray:
+    """How a level's patches are grouped into the parts solved on their own.
+
+    The parts depend on the level alone (never on the processes at hand), so the
+    tree is the same for any number of helpers: about one part per ``PART_FACES``
+    triangles, at most ``MAX_PARTS``, none below ``SPLIT_MIN_FACES`` triangles in all,
+    each ending at the patch boundary closest to its share of the triangles.
+
+    Parameters
+    ----------
+    counts : (b,) int64
+        Triangles of every patch, in increasing label order.
+
+    Returns
+    -------
+    (p + 1,) int64
+        Patch offsets of the parts: part ``i`` holds patches ``bounds[i]:bounds[i+1]``.
+    """
+    counts = np.asarray(counts, dtype=np.int64)
+    m = int(counts.sum())
+    n_parts = min(MAX_PARTS, len(counts), max(1, m // PART_FACES)) if m >= SPLIT_MIN_FACES else 1
+    if n_parts < 2:
+        return np.array([0, len(counts)], dtype=np.int64)
+    inner = np.cumsum(counts)[:-1]
+    target = np.arange(1, n_parts) * (m / n_parts)
+    right = np.minimum(np.searchsorted(inner, target), len(inner) - 1)
+    left = np.maximum(right - 1, 0)
+    best = np.where(np.abs(inner[left] - target) <= np.abs(inner[right] - target), left, right)
+    return np.unique(np.concatenate([[0], best + 1, [len(counts)]])).astype(np.int64)
+
+
 def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
                   cotangents: tuple[np.ndarray, np.ndarray] | None = None, seed: int = 0, push: bool = True,
-                  worker: SolveWorker | None = None, vertex_token: str = "") -> PatchSolution:
-    """:func:`patch_fiedler` of a level's patches, in two halves.
+                  worker: SolveWorker | SolvePool | None = None, vertex_token: str = "") -> PatchSolution:
+    """:func:`patch_fiedler` of a level's patches, in parts (:func:`level_parts`).
 
-    The halves are the patches below and from the label that best halves the
-    triangles; the first is solved with seeds derived from
-    ``(seed, 0)``, the second from ``(seed, 1)``. With a ready ``worker``, the
-    second half is solved there while this process solves the first.
+    Part ``i`` is solved with seeds derived from ``(seed, i)``. With ready helper
+    processes, the parts are shared out between them and this process (largest
+    first, to the least loaded), and all are solved at once.
 
     Parameters
     ----------
@@ -114,11 +149,11 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     push : bool
         Push near-zero values away from zero (the builder does; a viewer showing the
         functions does not need to).
-    worker : SolveWorker, optional
-        The helper process.
+    worker : SolveWorker or SolvePool, optional
+        The helper process(es).
     vertex_token : str
-        Names the growing vertex array of one build: the helper keeps its copy and
-        is sent only the vertices added since the last request with the same token.
+        Names the growing vertex array of one build: each helper keeps its copy and
+        is sent only the vertices added since its last request with the same token.
 
     Returns
     -------
@@ -127,53 +162,82 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     """
     labels = np.asarray(labels, dtype=np.int64)
     F = np.asarray(faces, dtype=np.int64)
-    m = len(F)
     present, index, counts = unique_ints(labels, return_inverse=True, return_counts=True)
-    seeds = [_seeds(seed, 0, push), _seeds(seed, 1, push)]
-    if m < SPLIT_MIN_FACES or len(present) < 2:
-        return patch_fiedler(vertices, F, labels, cotangents, seed=seeds[0][0], push_seed=seeds[0][1])
-    # The patch boundary closest to half the triangles.
-    split = 1 + int(np.argmin(np.abs(np.cumsum(counts)[:-1] - m / 2)))
-    upper = index >= split
-    lower = ~upper
-    part = {"faces": F[upper], "labels": labels[upper], "seed": seeds[1][0], "push_seed": seeds[1][1],
-            "cotangents": _rows(cotangents, upper)}
-    pending = None
-    if worker is not None and worker.ready:
+    bounds = level_parts(counts)
+    if len(bounds) <= 2:
+        solver_seed, push_seed = _seeds(seed, 0, push)
+        return patch_fiedler(vertices, F, labels, cotangents, seed=solver_seed, push_seed=push_seed)
+    part_of_face = np.searchsorted(bounds, index, side="right") - 1
+    by_part = np.argsort(part_of_face, kind="stable")
+    face_ptr = np.searchsorted(part_of_face[by_part], np.arange(len(bounds)))
+    members = [by_part[face_ptr[i]:face_ptr[i + 1]] for i in range(len(bounds) - 1)]
+    parts = []
+    for i, rows in enumerate(members):
+        solver_seed, push_seed = _seeds(seed, i, push)
+        parts.append({"faces": F[rows], "labels": labels[rows], "seed": solver_seed, "push_seed": push_seed,
+                      "cotangents": _rows(cotangents, rows)})
+
+    helpers = [w for w in _workers(worker) if w.ready]
+    loads = [len(rows) for rows in members]
+    share = _share_out(loads, 1 + len(helpers))
+    pending = {}
+    for h, w in enumerate(helpers):
+        mine = share[h + 1]
+        if not mine:
+            continue
         try:
-            start = worker.vertices_sent.get(vertex_token, 0) if vertex_token else 0
-            pending = worker.submit("patch_fiedler_tail", token=vertex_token, start=start,
-                                    tail=np.asarray(vertices)[start:], **part)
+            start = w.vertices_sent.get(vertex_token, 0) if vertex_token else 0
+            pending[h] = (mine, w.submit("patch_fiedler_parts", token=vertex_token, start=start,
+                                         tail=np.asarray(vertices)[start:], parts=[parts[i] for i in mine]))
             if vertex_token:
-                worker.vertices_sent = {vertex_token: len(vertices)}
+                w.vertices_sent = {vertex_token: len(vertices)}
         except WorkerFailed:
-            pending = None
-    first = patch_fiedler(vertices, F[lower], labels[lower], _rows(cotangents, lower), seed=seeds[0][0],
-                          push_seed=seeds[0][1])
-    second = None
-    if pending is not None:
+            share[0].extend(mine)
+    solved: dict[int, PatchSolution] = {i: patch_fiedler(vertices, **parts[i]) for i in share[0]}
+    for mine, answer in pending.values():
         try:
-            second = pending.result()
+            result = answer.result()
         except WorkerFailed:
-            second = None
-    if not isinstance(second, PatchSolution):
-        second = patch_fiedler(vertices, **part)
-    corner_values = np.empty((m, 3))
-    corner_values[lower] = first.corner_values
-    corner_values[upper] = second.corner_values
-    return PatchSolution(labels=np.concatenate([first.labels, second.labels]),
-                         eigenvalues=np.concatenate([first.eigenvalues, second.eigenvalues]),
-                         ok=np.concatenate([first.ok, second.ok]), corner_values=corner_values)
+            result = None
+        if isinstance(result, list) and len(result) == len(mine) and all(isinstance(r, PatchSolution)
+                                                                         for r in result):
+            solved.update(zip(mine, result, strict=True))
+    corner_values = np.empty((len(F), 3))
+    for i, rows in enumerate(members):
+        if i not in solved:  # its helper failed: the same computation here
+            solved[i] = patch_fiedler(vertices, **parts[i])
+        corner_values[rows] = solved[i].corner_values
+    ordered = [solved[i] for i in range(len(members))]
+    return PatchSolution(labels=np.concatenate([s.labels for s in ordered]),
+                         eigenvalues=np.concatenate([s.eigenvalues for s in ordered]),
+                         ok=np.concatenate([s.ok for s in ordered]), corner_values=corner_values)
+
+
+def _workers(worker: SolveWorker | SolvePool | None) -> list[SolveWorker]:
+    if worker is None:
+        return []
+    return list(worker.workers) if isinstance(worker, SolvePool) else [worker]
+
+
+def _share_out(loads: list[int], n_processes: int) -> list[list[int]]:
+    """Parts per process, largest part first to the least loaded (this process, 0, on ties)."""
+    share: list[list[int]] = [[] for _ in range(n_processes)]
+    total = [0] * n_processes
+    for i in sorted(range(len(loads)), key=lambda j: (-loads[j], j)):
+        p = min(range(n_processes), key=lambda q: (total[q], q))
+        share[p].append(i)
+        total[p] += loads[i]
+    return share
 
 
 _HELPER_VERTICES: dict[str, np.ndarray] = {}
 
 
-def patch_fiedler_tail(token: str, start: int, tail: np.ndarray, **kwargs: object) -> PatchSolution:
-    """:func:`patch_fiedler` in the helper process, on vertices it keeps between requests.
+def _held_vertices(token: str, start: int, tail: np.ndarray) -> np.ndarray:
+    """The vertices of a request in the helper process, from those it keeps between requests.
 
-    The vertices are those of the previous request with the same ``token`` (the
-    first ``start`` of them) followed by ``tail``; without a token, ``tail`` alone.
+    They are those of the previous request with the same ``token`` (the first
+    ``start`` of them) followed by ``tail``; without a token, ``tail`` alone.
     """
     held = _HELPER_VERTICES.get(token) if token else None
     if start == 0:
@@ -185,15 +249,21 @@ def patch_fiedler_tail(token: str, start: int, tail: np.ndarray, **kwargs: objec
     _HELPER_VERTICES.clear()
     if token:
         _HELPER_VERTICES[token] = vertices
-    return patch_fiedler(vertices, **kwargs)
+    return vertices
+
+
+def patch_fiedler_parts(token: str, start: int, tail: np.ndarray, parts: list[dict]) -> list[PatchSolution]:
+    """:func:`patch_fiedler` of several parts of a level in a helper process, in order."""
+    vertices = _held_vertices(token, start, tail)
+    return [patch_fiedler(vertices, **part) for part in parts]
 
 
 def _rows(cotangents: tuple[np.ndarray, np.ndarray] | None, mask: np.ndarray):
     return None if cotangents is None else (cotangents[0][mask], cotangents[1][mask])
 
 
-def _seeds(seed: int, half: int, push: bool) -> tuple[int, tuple[int, ...] | None]:
-    return int(seed) * 2 + half, ((int(seed), half) if push else None)
+def _seeds(seed: int, part: int, push: bool) -> tuple[tuple[int, int], tuple[int, int] | None]:
+    return (int(seed), part), ((int(seed), part) if push else None)
 
 
 def _push_from_zero(values: np.ndarray, rows: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -1,9 +1,10 @@
-"""A helper process that takes half of the solves of every level.
+"""Helper processes that take their share of the solves of every level.
 
 The Fiedler vectors of one level are independent per patch, and the dense LAPACK
 calls that dominate the deep levels hold Python's GIL, so threads cannot share
-them out; a second process can. :class:`SolveWorker` starts
-``python -m fiedler.core.tree.worker``, which imports the solver and then answers
+them out; other processes can. :class:`SolvePool` starts one helper per usable CPU
+but one (``FIEDLER_WORKERS=N`` chooses ``N``, 0 for none), each a
+:class:`SolveWorker`: ``python -m fiedler.core.tree.worker``, which imports the solver and then answers
 requests read from its standard input: a length-prefixed pickle of the name of a
 whitelisted core function and its keyword arguments (numpy arrays), answered by
 the pickled result on standard output.
@@ -35,9 +36,9 @@ class WorkerFailed(RuntimeError):
 
 
 def _functions() -> dict[str, Callable[..., Any]]:
-    from fiedler.core.tree.patches import patch_fiedler_tail
+    from fiedler.core.tree.patches import patch_fiedler_parts
 
-    return {"patch_fiedler_tail": patch_fiedler_tail}
+    return {"patch_fiedler_parts": patch_fiedler_parts}
 
 
 def _warm_up() -> None:
@@ -133,10 +134,14 @@ class SolveWorker:
     def start(cls) -> SolveWorker | None:
         """Start a helper, or return None where processes are unavailable, disabled or useless.
 
-        ``FIEDLER_WORKERS=0`` in the environment disables the helper; so does a single CPU.
+        ``FIEDLER_WORKERS=0`` in the environment disables helpers; so does a single CPU.
         """
-        if os.environ.get("FIEDLER_WORKERS", "1").strip() == "0" or _usable_cpus() < 2:
+        if helper_count() == 0:
             return None
+        return cls._spawn()
+
+    @classmethod
+    def _spawn(cls) -> SolveWorker | None:
         env = dict(os.environ)
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             env[var] = "1"
@@ -210,6 +215,56 @@ class SolveWorker:
             self.close()
         except Exception:  # noqa: BLE001 - interpreter shutdown
             pass
+
+
+def helper_count() -> int:
+    """Helper processes a build starts: ``FIEDLER_WORKERS`` if set (0 for none), else usable CPUs - 1."""
+    value = os.environ.get("FIEDLER_WORKERS", "").strip()
+    if value:
+        try:
+            return max(0, int(value))
+        except ValueError:
+            pass
+    return max(0, _usable_cpus() - 1)
+
+
+class SolvePool:
+    """The helper processes of one build (possibly none); stop them with :meth:`close`.
+
+    Parameters
+    ----------
+    workers : list of SolveWorker
+    """
+
+    def __init__(self, workers: list[SolveWorker]) -> None:
+        self.workers = list(workers)
+
+    @classmethod
+    def start(cls, n: int | None = None) -> SolvePool | None:
+        """Start ``n`` helpers (default :func:`helper_count`); None when there are none to start."""
+        n = helper_count() if n is None else max(0, int(n))
+        workers = [w for w in (SolveWorker._spawn() for _ in range(n)) if w is not None]
+        return cls(workers) if workers else None
+
+    @property
+    def alive(self) -> bool:
+        """Whether any helper is still running."""
+        return any(w.alive for w in self.workers)
+
+    def wait_ready(self, timeout: float | None = None) -> bool:
+        """Wait until every helper is ready (or ``timeout`` seconds each); whether all are."""
+        return all([w.wait_ready(timeout) for w in self.workers])
+
+    def close(self) -> None:
+        """Stop every helper (idempotent)."""
+        for w in self.workers:
+            w.close()
+
+    def __enter__(self) -> SolvePool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def serve() -> None:

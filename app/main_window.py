@@ -17,7 +17,7 @@ import numpy as np
 from qtpy import QtCore, QtGui, QtWidgets
 from superqt.utils import create_worker
 
-from fiedler.app import export, workers
+from fiedler.app import export, memory, workers
 from fiedler.app.compare_controller import CompareController
 from fiedler.app.settings import Settings
 from fiedler.core.errors import FiedlerError
@@ -94,6 +94,17 @@ class Side:
         newest = self.pending if self.pending is not None else self.scene
         return newest.max_level if newest is not None else 0
 
+    def forget(self) -> None:
+        """Drop the mesh, the tree and everything computed from them (the view is cleared apart)."""
+        self.vertices = self.faces = None
+        self.scene = self.pending = None
+        self.duals = {}
+        self.dual_failed = set()
+        self.dual_pending = None
+        self.fiedler_failed = set()
+        self.adaptive = None
+        self.status = ""
+
     def set_scene(self, scene: LevelScene) -> None:
         if self.scene is None or scene.tree is not self.scene.tree:
             self.duals = {}
@@ -122,6 +133,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self.setWindowTitle(APP_NAME)
         self.setAcceptDrops(True)
         self._workers: set = set()
+        #: Builds replaced before they ended (a new mesh, a closed comparison): their memory is
+        #: given back when they stop.
+        self._detached: set = set()
         self._closing = False
         mode = self.settings.color_mode()
         #: The viewer's state (GUI-free); widgets and renderers are bound to it below.
@@ -494,8 +508,17 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _worker_done(self, worker, what: str) -> None:
         self._workers.discard(worker)
+        # Once every slot of ``finished`` has run: drop the worker's closures, arguments and
+        # result (Qt holds them from C++, out of the garbage collector's sight).
+        QtCore.QTimer.singleShot(0, lambda: self._release_worker(worker))
         if not self._closing:
             self.jobFinished.emit(what)
+
+    def _release_worker(self, worker) -> None:
+        memory.release_worker(worker)
+        if worker in self._detached:  # a replaced build ended late: its tree has just been dropped
+            self._detached.discard(worker)
+            memory.give_memory_back()
 
     def busy(self) -> bool:
         """Whether any background job is still running."""
@@ -546,7 +569,7 @@ class MainWindow(QtWidgets.QMainWindow):
         """Load a tree file in the background and show it."""
         def loaded(scene: LevelScene) -> None:
             self._remember(str(path))
-            self.close_comparison()
+            self._close_comparison()
             self.cancel_builds(detach=True)
             side = self.sides["original"]
             side.vertices = np.asarray(scene.tree.input_vertices)
@@ -560,6 +583,7 @@ class MainWindow(QtWidgets.QMainWindow):
             self._apply_scene(side, scene, reset_camera=True)
             side.status = f"Loaded tree: {scene.max_level} levels (built in {scene.stats(0)['build_seconds']:.2f} s)"
             self._build_ended(side.status, done=True)
+            memory.give_memory_back()  # the tree this one replaced
 
         self._start(workers.load_tree_job, str(path), what="Opening the tree", returned=loaded, errored=on_error)
 
@@ -569,17 +593,18 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def set_mesh(self, vertices: np.ndarray, faces: np.ndarray, source: str, build: bool = True) -> None:
         """Make (vertices, faces) the current mesh (GUI thread)."""
-        self.close_comparison()
+        self._close_comparison()
         self.cancel_builds(detach=True)
         side = self.sides["original"]
+        side.forget()
+        side.view.renderer.clear()
         side.vertices = np.asarray(vertices, dtype=np.float64)
         side.faces = np.asarray(faces, dtype=np.int64)
         side.source = str(source)
-        side.scene = None
-        side.pending = None
-        side.duals = {}
-        side.adaptive = None
         side.view.show_mesh(side.vertices, side.faces)  # on screen now; level 0 follows when built
+        # The old tree, its scene and its actors are gone (the render released their buffers): so
+        # is their memory.
+        memory.give_memory_back()
         self.patch_info.clear_info()
         self._show_source(side)
         self._refresh_stats()
@@ -725,6 +750,7 @@ class MainWindow(QtWidgets.QMainWindow):
         if worker is not None:
             worker.quit()
             if detach:
+                self._detached.add(worker)
                 side.build_worker = None
                 side.status = "Build stopped."
                 self._build_ended(side.status)
@@ -1097,17 +1123,18 @@ class MainWindow(QtWidgets.QMainWindow):
                     what="Adding noise", returned=made)
 
     def close_comparison(self) -> None:
+        """Hide the second view and forget its mesh and tree; their memory goes back to the system."""
+        self._close_comparison()
+        memory.give_memory_back()
+
+    def _close_comparison(self) -> None:
         noisy = self.sides["noisy"]
         self._cancel(noisy, detach=True)
         if self._comparing:
             self.view_a.unlink_cameras()
             self.view_b.hide()
-            self.view_b.clear()
-        noisy.scene = None
-        noisy.pending = None
-        noisy.vertices = None
-        noisy.duals = {}
-        noisy.status = ""
+        self.view_b.clear()
+        noisy.forget()
         original = self.sides["original"]
         if not original.building:
             self._build_ended(original.status or "No build running")

@@ -93,6 +93,7 @@ class SceneRenderer:
         self.note = ""
         self._surface_bar = None
         self._bar_key = None
+        self._dual_mesh: pv.PolyData | None = None
         self._n_edges = (0, 0)
         #: Per-triangle colours already computed for this tree: (mode, level, fiedler ready) -> ...
         self._color_cache: dict = {}
@@ -135,6 +136,14 @@ class SceneRenderer:
         self.surface = self.lines = self.new_lines = self.picked_lines = None
         self.surface_actor = self.lines_actor = self.new_lines_actor = self.picked_actor = self.dual_actor = None
         self.wireframe_actor = None
+        self._dual_mesh = None
+        self._rgb = None
+        self._surface_bar = None
+        # pyvista keeps the last mesh and mapper it added ("for legacy behavior"): without this
+        # a cleared view would hold on to the old tree's dual or lines (and their arrays).
+        for attr in ("mesh", "mapper"):
+            if getattr(self.plotter, attr, None) is not None:
+                setattr(self.plotter, attr, None)
         self._bar.VisibilityOff()
         self.note = ""
         self._note.VisibilityOff()
@@ -305,6 +314,7 @@ class SceneRenderer:
         """Install a :class:`fiedler.widgets.model.scene.DualResult` (new actor: it changes with the level)."""
         self.plotter.remove_actor("dual", render=False)
         self.dual_actor = None
+        self._dual_mesh = None
         self.dual = dual
         if dual is None or dual.faces.shape[0] == 0 or self.scene is None:
             self.update(colors=False, lines=False, outline=False)

@@ -185,8 +185,8 @@ def _side_of(active: np.ndarray, pos: np.ndarray) -> np.ndarray:
 
 def _corner_value(pf: np.ndarray, pvals: np.ndarray, vertex: np.ndarray) -> np.ndarray:
     """Value of the parent triangle's function at one of its corners (given by vertex id)."""
-    match = pf == vertex[:, None]
-    return np.where(match, pvals, 0.0).sum(axis=1)
+    corner = np.where(pf[:, 0] == vertex, 0, np.where(pf[:, 1] == vertex, 1, 2))
+    return pvals[np.arange(len(pf)), corner]
 
 
 def _columns(*cols: np.ndarray) -> np.ndarray:

@@ -177,6 +177,8 @@ def big_mesh(times: int) -> Path:
 
 
 def main() -> None:
+    from fiedler.core.tree.worker import helper_count
+
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="rocker-arm only")
     parser.add_argument("--repeat", type=int, default=2, help="builds per mesh and mode; the fastest is kept")
@@ -228,9 +230,10 @@ def main() -> None:
         "",
         f"Build = fastest of {args.repeat} `fiedler build --json` run(s), `build_seconds` (all levels, loading "
         "excluded; this",
-        "virtual machine's timings vary by 10-20 % from run to run), with its helper process",
-        "(half of every level's solves); one process = the same with `FIEDLER_WORKERS=0` (bit-identical tree).",
-        "Peak MB = peak resident memory of the build process plus that of its helper.",
+        "virtual machine's timings vary by 10-20 % from run to run), with its default helper processes",
+        f"({helper_count()} here: a level's parts shared out between the build and them); one process = the same "
+        "with `FIEDLER_WORKERS=0` (bit-identical tree).",
+        "Peak MB = peak resident memory of the build process plus the largest helper's peak once per helper.",
         "Reference = one plain whole-mesh Fiedler solve: `splu(L - sigma M)` then `eigsh(k=2, sigma, OPinv)`.",
         "Disconnected = leaves of the finished tree whose triangles form more than one piece.",
         "Child area ratio = smaller / larger child over all splits (5 %, median, 95 %).",

@@ -62,10 +62,17 @@ def face_pairs(faces: np.ndarray, n: int) -> FacePairs:
     """
     src, dst = half_edges(faces)
     key = edge_keys(src, dst, n)
-    order = np.argsort(key, kind="stable")  # faster than the default on these partly ordered keys
+    order = np.argsort(key)
     ks = key[order]
-    same = np.flatnonzero(ks[1:] == ks[:-1])
-    return FacePairs(order[same] // 3, order[same + 1] // 3)
+    equal = ks[1:] == ks[:-1]
+    if (equal[1:] & equal[:-1]).any():  # an edge of three triangles or more: its first two, in order
+        order = np.argsort(key, kind="stable")
+        same = np.flatnonzero(ks[1:] == ks[:-1])
+        return FacePairs(order[same] // 3, order[same + 1] // 3)
+    # Every edge has at most two half-edges: the lower one first, as a stable sort gives.
+    same = np.flatnonzero(equal)
+    a, b = order[same], order[same + 1]
+    return FacePairs(np.minimum(a, b) // 3, np.maximum(a, b) // 3)
 
 
 def components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Generator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,6 +48,7 @@ __all__ = ["MIN_FACES", "MAX_LEVELS", "Progress", "build_tree", "iter_build"]
 
 MIN_FACES = 2
 MAX_LEVELS = 20
+_THREADS = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fiedler-cut")
 
 
 @dataclass(frozen=True)
@@ -271,6 +273,8 @@ class _State:
         result = cut_mesh(self.V, self.F, labels, plan.corner_values, active)
         self.V, self.F = result.vertices, result.faces
         parent = result.parent
+        # The adjacency is updated on a second thread (numpy lets go of the GIL in its loops).
+        pairs = _THREADS.submit(_updated_pairs, self.pairs, parent, result.n_kept, self.F, len(self.V))
         labels = labels[parent]
         side = result.side
         # Triangles the cut left alone keep their cotangents and areas.
@@ -307,7 +311,7 @@ class _State:
             new_labels[mask] = 2 * labels[mask] + grouped[mask]
 
         cut_ok = np.setdiff1d(plan.fiedler, empty)
-        self.pairs = _updated_pairs(self.pairs, parent, result.n_kept, self.F, len(self.V))
+        self.pairs = pairs.result()
         comp = face_components(self.F, len(self.V), new_labels, self.pairs)
         absorbed = _absorb_fragments(self.pairs, new_labels, self.face_area, cut_ok, comp)
         if absorbed is not new_labels and level + 1 < self.levels:  # the last level's are not used

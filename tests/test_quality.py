@@ -89,3 +89,26 @@ def test_unique_helpers_match_numpy(rng):
     rows = rng.integers(0, 5, size=(200, 3))
     keys = row_keys(rows)
     assert unique_ints(keys).size == np.unique(rows, axis=0).shape[0]
+
+
+def _pairs_by_definition(faces: np.ndarray) -> set[tuple[int, int]]:
+    """Every shared edge's first two triangles (in triangle order), from a plain dictionary."""
+    seen: dict[tuple[int, int], list[int]] = {}
+    for t, (a, b, c) in enumerate(faces.tolist()):
+        for u, v in ((a, b), (b, c), (c, a)):
+            seen.setdefault((min(u, v), max(u, v)), []).append(t)
+    return {(ts[i], ts[i + 1]) for ts in seen.values() for i in range(len(ts) - 1)}
+
+
+@pytest.mark.parametrize("non_manifold", [False, True])
+def test_face_pairs_match_their_definition(rng, non_manifold):
+    from fiedler.core.mesh.topology import face_pairs
+
+    v, f = shapes.icosphere(2)
+    f = f[rng.permutation(len(f))]
+    if non_manifold:  # a fin: two more triangles on one edge
+        f = np.concatenate([f, [[f[0, 0], f[0, 1], len(v)], [f[0, 1], f[0, 0], len(v) + 1]]])
+    first, second = face_pairs(f, len(v) + 2)
+    got = list(zip(first.tolist(), second.tolist(), strict=True))
+    assert len(got) == len(set(got)) and set(got) == _pairs_by_definition(f)
+    assert all(a < b for a, b in got)

@@ -168,7 +168,7 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
         solver_seed, push_seed = _seeds(seed, 0, push)
         return patch_fiedler(vertices, F, labels, cotangents, seed=solver_seed, push_seed=push_seed)
     part_of_face = np.searchsorted(bounds, index, side="right") - 1
-    by_part = np.argsort(part_of_face, kind="stable")
+    by_part = np.argsort(part_of_face.astype(np.int16), kind="stable")  # radix sort: fewer than 2**15 parts
     face_ptr = np.searchsorted(part_of_face[by_part], np.arange(len(bounds)))
     members = [by_part[face_ptr[i]:face_ptr[i + 1]] for i in range(len(bounds) - 1)]
     parts = []

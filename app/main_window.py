@@ -129,6 +129,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def __init__(self, settings: Settings | None = None, parent: QtWidgets.QWidget | None = None) -> None:
         super().__init__(parent)
+        memory.freeze_long_lived()  # later collections skip the libraries' objects (100+ ms each)
         self.settings = settings if settings is not None else Settings()
         self.setWindowTitle(APP_NAME)
         self.setAcceptDrops(True)
@@ -142,6 +143,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.model = ViewerModel(color_mode=mode if mode in COLOR_MODES else "patches")
         self._follow_build = True  # show each new level while building, until the user picks one
         self._following = False
+        self._installing: Side | None = None  # the side whose new scene _apply_scene is drawing
         self._build_ui()
         self.sides: dict[str, Side] = {
             "original": Side("original", self.view_a),
@@ -558,7 +560,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
         def loaded(result: workers.LoadedInput) -> None:
             self._remember(result.path)
-            self.set_mesh(result.vertices, result.faces, result.path, build=build)
+            self.set_mesh(result.vertices, result.faces, result.path, build=build, normals=result.normals)
             if result.repairs:
                 self.statusBar().showMessage(f"Loaded {Path(result.path).name}; repaired: "
                                              + "; ".join(result.repairs), 10000)
@@ -591,8 +593,21 @@ class MainWindow(QtWidgets.QMainWindow):
         """Open the bundled sample mesh and build its tree."""
         self.open_mesh(sample_input())
 
-    def set_mesh(self, vertices: np.ndarray, faces: np.ndarray, source: str, build: bool = True) -> None:
-        """Make (vertices, faces) the current mesh (GUI thread)."""
+    def set_mesh(self, vertices: np.ndarray, faces: np.ndarray, source: str, build: bool = True,
+                 normals: np.ndarray | None = None) -> None:
+        """Make (vertices, faces) the current mesh (GUI thread).
+
+        Parameters
+        ----------
+        vertices : (nv, 3) float
+        faces : (nf, 3) int
+        source : str
+            The file (or a name) the mesh came from.
+        build : bool
+            Start building its tree.
+        normals : (nv, 3) float32, optional
+            Its smooth-shading normals, when a worker made them (else computed here).
+        """
         self._close_comparison()
         self.cancel_builds(detach=True)
         side = self.sides["original"]
@@ -601,7 +616,7 @@ class MainWindow(QtWidgets.QMainWindow):
         side.vertices = np.asarray(vertices, dtype=np.float64)
         side.faces = np.asarray(faces, dtype=np.int64)
         side.source = str(source)
-        side.view.show_mesh(side.vertices, side.faces)  # on screen now; level 0 follows when built
+        side.view.show_mesh(side.vertices, side.faces, normals)  # on screen now; level 0 follows when built
         # The old tree, its scene and its actors are gone (the render released their buffers): so
         # is their memory.
         memory.give_memory_back()
@@ -768,13 +783,19 @@ class MainWindow(QtWidgets.QMainWindow):
             self.start_build("noisy")
 
     def _apply_scene(self, side: Side, scene: LevelScene, reset_camera: bool) -> None:
+        """Draw a new scene on a side: one render (the level it follows is set first, without
+        drawing the old scene at it)."""
+        side.pending = None
+        side.set_scene(scene)
         if self._follow_build and side.key == "original":
+            self._update_slider_range()  # the new scene's levels can be chosen
             self._following = True
+            self._installing = side  # _on_level leaves this side to set_scene below
             try:
                 self.model.level = min(scene.max_level, FOLLOW_LEVELS)
             finally:
                 self._following = False
-        side.set_scene(scene)
+                self._installing = None
         side.adaptive = None
         model = self.model
         side.view.renderer.highlight_newest = model.playing
@@ -830,18 +851,22 @@ class MainWindow(QtWidgets.QMainWindow):
                 return
         if not self._following:
             self._follow_build = False
+        installing = self._installing
         for side in self._shown_sides():
-            if side.pending is not None and side.scene is not None and level > side.scene.max_level:
-                scene, side.pending = side.pending, None
-                self._apply_scene(side, scene, reset_camera=False)
+            if side is installing:
+                continue  # its new scene is drawn at this level next, in one render
             if side.adaptive is not None:
                 self._end_adaptive_preview(side)
+            if side.pending is not None and side.scene is not None and level > side.scene.max_level:
+                self._apply_scene(side, side.pending, reset_camera=False)  # drawn at this level
+                continue
             side.view.renderer.set_level(self.level)
             side.view.render()
         if self.patch_info.info is not None:
             self.patch_info.clear_info()
-        self._refresh_stats()
-        self._schedule_duals()
+        if installing is None:  # else _apply_scene refreshes them once the scene is drawn
+            self._refresh_stats()
+            self._schedule_duals()
 
     def _end_adaptive_preview(self, side: Side) -> None:
         side.adaptive = None

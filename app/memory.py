@@ -61,6 +61,20 @@ def _malloc_trim():
 _TRIM = _malloc_trim()
 
 
+def freeze_long_lived() -> None:
+    """Exempt what is alive now (modules, classes, Qt and VTK wrappers) from later collections.
+
+    A full collection walks every tracked object: with Qt, VTK and pyvista loaded that is
+    about 240,000 objects and 100-120 ms of the GUI thread (and any thread that triggers one
+    holds the GIL that long). What exists when the window is made lives as long as the
+    process, so it is collected once here and frozen (:func:`gc.freeze`); later collections,
+    automatic ones and :func:`give_memory_back`'s, only walk what the window made since.
+    Reference counting still frees frozen objects; only cycles among them are kept.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def give_memory_back() -> None:
     """Collect the garbage, then hand the freed heap back to the operating system.
 

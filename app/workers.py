@@ -17,7 +17,7 @@ import numpy as np
 from fiedler.core.analysis import noise
 from fiedler.core.formats import loading as mesh_io
 from fiedler.core.tree import builder, treefile
-from fiedler.widgets.model.scene import DualResult, LevelScene, compute_dual, dual_result
+from fiedler.widgets.model.scene import DualResult, LevelScene, compute_dual, dual_result, vertex_normals
 
 #: The generator used to build trees; tests may replace it (same contract as
 #: ``fiedler.core.tree.builder.iter_build``). None means the core builder.
@@ -95,13 +95,15 @@ class LoadedInput:
     vertices: np.ndarray
     faces: np.ndarray
     repairs: tuple[str, ...] = ()
+    #: (nv, 3) float32 smooth-shading normals, made here so the GUI thread only draws the mesh.
+    normals: np.ndarray | None = None
 
 
 def load_mesh_job(path: str) -> LoadedInput:
     """Read a mesh with :func:`fiedler.core.formats.loading.load_mesh` (raises MeshError)."""
     mesh = mesh_io.load_mesh(path)
-    return LoadedInput(str(path), np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64),
-                       tuple(mesh.repairs))
+    vertices, faces = np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)
+    return LoadedInput(str(path), vertices, faces, tuple(mesh.repairs), vertex_normals(vertices, faces))
 
 
 def load_tree_job(path: str) -> LevelScene:

@@ -114,9 +114,10 @@ class MeshView(QtWidgets.QWidget):
             self.plotter.camera.zoom(1.25)
         self.render()
 
-    def show_mesh(self, vertices, faces) -> None:
-        """Draw the input mesh at once (plain, shaded) until its first tree level arrives."""
-        self.renderer.show_mesh(vertices, faces)
+    def show_mesh(self, vertices, faces, normals=None) -> None:
+        """Draw the input mesh at once (plain, shaded) until its first tree level arrives
+        (``normals``: its (nv, 3) point normals when a worker made them)."""
+        self.renderer.show_mesh(vertices, faces, normals)
         self.plotter.camera.zoom(1.25)
         self.render()
 

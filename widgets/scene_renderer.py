@@ -15,6 +15,7 @@ from vtkmodules.vtkRenderingAnnotation import vtkScalarBarActor
 from vtkmodules.vtkRenderingCore import vtkTextActor
 
 from fiedler.widgets.model.colors import PLAIN, colormap_table, map_values, side_colors
+from fiedler.widgets.model.scene import vertex_normals
 
 DUAL_MODES = {
     "hidden": "The dual mesh of the current level is not drawn.",
@@ -46,6 +47,26 @@ def _line_mesh(vertices: np.ndarray) -> pv.PolyData:
     mesh.points = np.asarray(vertices, dtype=np.float64)
     mesh.lines = _lines_array(np.zeros((0, 2), np.int64))
     return mesh
+
+
+def _surface(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None) -> pv.PolyData:
+    """The drawn surface: points, triangles and smooth-shading point normals, wrapping the arrays.
+
+    Parameters
+    ----------
+    vertices : (nv, 3) float
+    faces : (nf, 3) int
+    normals : (nv, 3) float32 or None
+        Point normals not split at edges (the refined mesh must stay one piece); None computes
+        them here, which for a large mesh takes tens of milliseconds (workers pass them).
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    surface = pv.PolyData.from_regular_faces(np.asarray(vertices, np.float64), faces)
+    if normals is None:
+        normals = vertex_normals(surface.points, faces)
+    surface.point_data["Normals"] = np.asarray(normals, dtype=np.float32)
+    surface.point_data.active_normals_name = "Normals"
+    return surface
 
 
 def _lookup_table(name: str, lo: float, hi: float) -> vtkLookupTable:
@@ -157,13 +178,8 @@ class SceneRenderer:
             self.level = scene.clamp(level)
         else:
             self.level = scene.clamp(self.level)
-        surface = pv.PolyData.from_regular_faces(np.asarray(scene.vertices), np.asarray(scene.faces))
+        surface = _surface(scene.vertices, scene.faces, getattr(scene, "point_normals", None))
         surface.cell_data["rgb"] = np.zeros((scene.faces.shape[0], 3), dtype=np.uint8)
-        # Point normals (not split at edges: the refined mesh must stay one piece) for smooth shading.
-        normals = surface.compute_normals(cell_normals=False, point_normals=True, split_vertices=False,
-                                          consistent_normals=False, auto_orient_normals=False)
-        surface.point_data["Normals"] = np.asarray(normals.point_data["Normals"])
-        surface.point_data.active_normals_name = "Normals"
         self.surface = surface
         self._rgb = surface.GetCellData().GetArray("rgb")
         self.surface_actor = self.plotter.add_mesh(
@@ -196,15 +212,20 @@ class SceneRenderer:
         if reset_camera and not keep_camera:
             self.default_camera()
 
-    def show_mesh(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+    def show_mesh(self, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None) -> None:
         """The input mesh alone, plain and smooth-shaded, while its tree is still being built
-        (replaced by :meth:`set_scene`, which keeps this camera)."""
+        (replaced by :meth:`set_scene`, which keeps this camera).
+
+        Parameters
+        ----------
+        vertices : (nv, 3) float
+        faces : (nf, 3) int
+        normals : (nv, 3) float32, optional
+            Smooth-shading normals (:func:`fiedler.widgets.model.scene.vertex_normals`), made on
+            a worker; computed here when not given.
+        """
         self.clear()
-        surface = pv.PolyData.from_regular_faces(np.asarray(vertices, np.float64), np.asarray(faces, np.int64))
-        normals = surface.compute_normals(cell_normals=False, point_normals=True, split_vertices=False,
-                                          consistent_normals=False, auto_orient_normals=False)
-        surface.point_data["Normals"] = np.asarray(normals.point_data["Normals"])
-        surface.point_data.active_normals_name = "Normals"
+        surface = _surface(vertices, faces, normals)
         self.surface = surface
         self.surface_actor = self.plotter.add_mesh(surface, color=tuple(c / 255.0 for c in PLAIN), name="surface",
                                                    reset_camera=False, render=False, pickable=False)

@@ -41,6 +41,7 @@ from fiedler.core.mesh.geometry import face_areas
 from fiedler.core.mesh.quality import mesh_quality
 from fiedler.core.tree.tree import FiedlerTree
 from fiedler.widgets.model.colors import node_colors
+from fiedler.widgets.model.scene import vertex_normals
 
 __all__ = ["MATCH_THRESHOLD", "UNMATCHED_GREY", "QUALITY_KEYS", "LevelMatch", "Comparison", "iter_comparison",
            "build_comparison", "level_matching", "ViewAlignment", "view_alignment", "apply_transform",
@@ -552,6 +553,7 @@ class MatchedScene:
         self.side = side
         self._level = 0
         self.transform = None
+        self._normals: np.ndarray | None = None
         if transform is not None and not np.array_equal(transform, np.eye(4)):
             # Shown where the alignment puts it: the tree's points moved (dual meshes computed
             # from ``tree`` follow); labels, areas and eigenvalues are the tree's own.
@@ -562,6 +564,15 @@ class MatchedScene:
     def vertices(self) -> np.ndarray:
         """(nv, 3) float64: the refined mesh's vertices, where they are shown."""
         return self.tree.vertices
+
+    @property
+    def point_normals(self) -> np.ndarray:
+        """(nv, 3) float32: smooth-shading normals where the mesh is shown (moved with it)."""
+        if self.transform is None:
+            return self.base.point_normals
+        if self._normals is None:
+            self._normals = vertex_normals(self.tree.vertices, self.tree.faces)
+        return self._normals
 
     def __getattr__(self, name):
         return getattr(self.base, name)

@@ -18,7 +18,7 @@ from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.geometry import radius_ratio
 from fiedler.core.mesh.topology import edge_keys
 from fiedler.core.tree.patches import level_fiedler
-from fiedler.core.tree.tree import FiedlerTree, common_ancestor, level_of, level_seed
+from fiedler.core.tree.tree import FiedlerTree, ancestor_at, common_ancestor, level_of, level_seed
 from fiedler.widgets.model.colors import node_colors
 
 #: Colour modes, in menu order, with the one sentence a tooltip shows for each.
@@ -37,6 +37,40 @@ COLOR_LABELS = {
     "patches": "Patches", "details": "Detail magnitude", "fiedler": "Fiedler vector (next cut)",
     "quality": "Dual mesh quality", "plain": "Plain shading",
 }
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Smooth-shading normals, as VTK's ``vtkPolyDataNormals`` makes them without splitting.
+
+    The sum of the unit normals of the triangles around each vertex, made unit; computed
+    with numpy so that a worker can prepare them (on the GUI thread VTK takes 50-70 ms for
+    armadillo's refined mesh).
+
+    Parameters
+    ----------
+    vertices : (nv, 3) float
+    faces : (nf, 3) int
+
+    Returns
+    -------
+    (nv, 3) float32
+        Unit normals (zero for a vertex of no triangle or only degenerate ones), float32 as
+        VTK keeps them.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    out = np.zeros((v.shape[0], 3), dtype=np.float64)
+    if f.shape[0] == 0:
+        return out.astype(np.float32)
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    length = np.linalg.norm(n, axis=1)
+    n /= np.where(length > 0, length, 1.0)[:, None]
+    corners = f.ravel()
+    for k in range(3):
+        out[:, k] = np.bincount(corners, weights=np.repeat(n[:, k], 3), minlength=v.shape[0])
+    length = np.linalg.norm(out, axis=1)
+    out /= np.where(length > 0, length, 1.0)[:, None]
+    return out.astype(np.float32)
 
 
 def divergence_level(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -207,6 +241,15 @@ class LevelScene:
         self._feature: np.ndarray | None = None
         self._coefficients = None
         self._fiedler: dict[int, np.ndarray] = {}
+        #: (nv, 3) float32 smooth-shading normals of the refined mesh, made here (on the worker
+        #: that makes the scene) so that drawing a new tree does not compute them on the GUI thread.
+        self.point_normals = vertex_normals(tree.vertices, tree.faces)
+        self.point_normals.setflags(write=False)
+        #: (max_level + 1,) int64: number of patches at every level (the statistics panel's, which
+        #: counted the labels of all refined triangles on the GUI thread at every step).
+        leaves = np.unique(np.asarray(tree.labels, dtype=np.int64))
+        self._patch_counts = np.array([np.unique(ancestor_at(leaves, level)).size
+                                       for level in range(self.max_level + 1)], dtype=np.int64)
 
     # ------------------------------------------------------------------ geometry
     def _nodal_edges(self) -> tuple[np.ndarray, np.ndarray]:
@@ -376,6 +419,6 @@ class LevelScene:
             "refined_F": int(tree.faces.shape[0]),
             "level": self.clamp(level),
             "levels": self.max_level,
-            "patches": int(np.unique(self.labels(level)).size),
+            "patches": int(self._patch_counts[self.clamp(level)]),
             "build_seconds": float(np.sum(tree.level_seconds)),
         }

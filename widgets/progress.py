@@ -46,6 +46,7 @@ class BuildProgress(QtWidgets.QWidget):
         self._timer.timeout.connect(self._tick)
         self._last = ""
         self._status = "No build running"
+        self._fraction: float | None = None  # the bar's next value, shown at the next tick
 
     # ---------------------------------------------------------------- bound to the viewer model
     def set_running(self, running: bool) -> None:
@@ -57,14 +58,27 @@ class BuildProgress(QtWidgets.QWidget):
             self._timer.start()
         elif not running:
             self._timer.stop()
+            if self._fraction is not None:  # the last value the model holds, not shown yet
+                self.bar.setValue(int(round(1000 * self._fraction)))
+                self._fraction = None
             self.text.setText(self._status)
             self.text.setToolTip(self._status)
 
     def set_fraction(self, fraction: float | None) -> None:
-        """``model.build_progress``: the bar (empty for None)."""
+        """``model.build_progress``: the bar (empty for None).
+
+        While a build runs the bar moves at the next tick (4 times a second) instead of at
+        once: ``QProgressBar.setValue`` repaints synchronously, and a repaint of a window that
+        holds OpenGL views is a composition of the whole window (15-40 ms with software
+        OpenGL), which a build's hundreds of steps would each cost the GUI thread.
+        """
         if fraction is None:
+            self._fraction = None
             self.bar.reset()
+        elif self._timer.isActive():
+            self._fraction = float(fraction)
         else:
+            self._fraction = None
             self.bar.setValue(int(round(1000 * fraction)))
 
     def set_status(self, text: str) -> None:
@@ -78,9 +92,11 @@ class BuildProgress(QtWidgets.QWidget):
             self.text.setToolTip(text)
 
     def set_step(self, text: str) -> None:
-        """The current step of the running build ("level 3 of 8 · 12 / 16 nodes")."""
+        """The current step of the running build ("level 3 of 8 · 12 / 16 nodes"), shown at the
+        next tick (each new text repaints the window: see :meth:`set_fraction`)."""
         self._last = text
-        self._tick()
+        if not self._timer.isActive():
+            self._tick()
 
     # ---------------------------------------------------------------- direct use
     def start(self, what: str) -> None:
@@ -101,6 +117,9 @@ class BuildProgress(QtWidgets.QWidget):
         self._tick()
 
     def _tick(self) -> None:
+        if self._fraction is not None:
+            self.bar.setValue(int(round(1000 * self._fraction)))
+            self._fraction = None
         self.text.setText(f"{self._what}: {self._last} · {self.elapsed():.1f} s")
 
     def finish(self, message: str, done: bool = False) -> None:

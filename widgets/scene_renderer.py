@@ -170,18 +170,59 @@ class SceneRenderer:
         self._note.VisibilityOff()
 
     def set_scene(self, scene, level: int | None = None, reset_camera: bool = True) -> None:
-        """Make the actors of a new tree (GUI thread only)."""
+        """Draw a new tree (GUI thread only).
+
+        When a tree is already drawn (the next level of a build, a comparison's colours), its
+        actors are kept and given the new tree's meshes; otherwise they are made.
+        """
         keep_camera = (not reset_camera or self.scene is None) and self.surface is not None
+        if self.scene is not None and self.surface_actor is not None and self.lines_actor is not None:
+            self._swap_scene(scene, level)
+        else:
+            self._make_scene(scene, level)
+        self.update()
+        if self.show_wireframe:
+            self.set_wireframe_visible(True)
+        if reset_camera and not keep_camera:
+            self.default_camera()
+
+    def _new_surface(self, scene) -> pv.PolyData:
+        surface = _surface(scene.vertices, scene.faces, getattr(scene, "point_normals", None))
+        surface.cell_data["rgb"] = np.zeros((scene.faces.shape[0], 3), dtype=np.uint8)
+        surface.cell_data.active_scalars_name = "rgb"
+        self.surface = surface
+        self._rgb = surface.GetCellData().GetArray("rgb")
+        return surface
+
+    def _swap_scene(self, scene, level: int | None) -> None:
+        """Another tree in the actors already made: new meshes under the same actors (adding
+        four actors through pyvista costs 15-20 ms of the GUI thread at every new level)."""
+        for name in ("dual", "input-wireframe"):
+            self.plotter.remove_actor(name, render=False)
+        self.dual = self._dual_mesh = self.dual_actor = self.wireframe_actor = None
+        self.picked_face = None
+        self._color_cache = {}
+        self._surface_bar = None
+        self.scene = scene
+        self.level = scene.clamp(self.level if level is None else level)
+        self.surface_actor.mapper.dataset = self._new_surface(scene)  # pyvista's setter: its pipeline too
+        for attr, actor in (("lines", self.lines_actor), ("new_lines", self.new_lines_actor),
+                            ("picked_lines", self.picked_actor)):
+            mesh = _line_mesh(scene.vertices)
+            setattr(self, attr, mesh)
+            actor.mapper.dataset = mesh
+        for attr in ("mesh", "mapper"):  # pyvista's "last mesh added" must not keep an old tree
+            if getattr(self.plotter, attr, None) is not None:
+                setattr(self.plotter, attr, None)
+
+    def _make_scene(self, scene, level: int | None) -> None:
         self.clear()
         self.scene = scene
         if level is not None:
             self.level = scene.clamp(level)
         else:
             self.level = scene.clamp(self.level)
-        surface = _surface(scene.vertices, scene.faces, getattr(scene, "point_normals", None))
-        surface.cell_data["rgb"] = np.zeros((scene.faces.shape[0], 3), dtype=np.uint8)
-        self.surface = surface
-        self._rgb = surface.GetCellData().GetArray("rgb")
+        surface = self._new_surface(scene)
         self.surface_actor = self.plotter.add_mesh(
             surface, scalars="rgb", rgb=True, name="surface", show_scalar_bar=False,
             reset_camera=False, render=False, pickable=True,
@@ -206,11 +247,6 @@ class SceneRenderer:
             self.picked_lines, color=PICK_COLOR, line_width=4, name="picked", reset_camera=False,
             render=False, pickable=False, lighting=False,
         )
-        self.update()
-        if self.show_wireframe:
-            self.set_wireframe_visible(True)
-        if reset_camera and not keep_camera:
-            self.default_camera()
 
     def show_mesh(self, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None) -> None:
         """The input mesh alone, plain and smooth-shaded, while its tree is still being built

@@ -203,8 +203,11 @@ class SceneRenderer:
         self.picked_face = None
         self._color_cache = {}
         self._surface_bar = None
+        same_mesh = scene.vertices is self.scene.vertices and scene.faces is self.scene.faces
         self.scene = scene
         self.level = scene.clamp(self.level if level is None else level)
+        if same_mesh:  # the same refined mesh in other colours (a comparison's): nothing to upload again
+            return
         self.surface_actor.mapper.dataset = self._new_surface(scene)  # pyvista's setter: its pipeline too
         for attr, actor in (("lines", self.lines_actor), ("new_lines", self.new_lines_actor),
                             ("picked_lines", self.picked_actor)):

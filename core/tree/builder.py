@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Generator
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +35,7 @@ from threadpoolctl import ThreadpoolController
 
 from fiedler.core.errors import BuildCancelled, FiedlerError
 from fiedler.core.mesh.arrays import unique_ints
+from fiedler.core.mesh.geometry import face_areas
 from fiedler.core.mesh.operators import corner_cotangents
 from fiedler.core.mesh.topology import face_components, face_pairs
 from fiedler.core.tree.cut import cut_mesh
@@ -48,7 +48,6 @@ __all__ = ["MIN_FACES", "MAX_LEVELS", "Progress", "build_tree", "iter_build"]
 
 MIN_FACES = 2
 MAX_LEVELS = 20
-_THREADS = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fiedler-cut")
 
 
 @dataclass(frozen=True)
@@ -160,6 +159,7 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
             yield Progress(level, plan.n_solved, n_total, (done_work + 0.6 * 2.0 ** (0.35 * level)) / total_work,
                            "cut", time.perf_counter() - start)
             state.cut(level, plan)
+            del plan  # its (m, 3) corner values would stay alive through the next level's solve
             state.level_seconds[level] = time.perf_counter() - t0
             done_work += 2.0 ** (0.35 * level)
             yield Progress(level, n_total, n_total, done_work / total_work, "level done",
@@ -273,14 +273,17 @@ class _State:
         result = cut_mesh(self.V, self.F, labels, plan.corner_values, active)
         self.V, self.F = result.vertices, result.faces
         parent = result.parent
-        # The adjacency is updated on a second thread (numpy lets go of the GIL in its loops).
-        pairs = _THREADS.submit(_updated_pairs, self.pairs, parent, result.n_kept, self.F, len(self.V))
         labels = labels[parent]
         side = result.side
-        # Triangles the cut left alone keep their cotangents and areas.
+        # Triangles the cut left alone keep their cotangents and areas; after the last level
+        # nothing is solved, so only areas are made (and the cotangents let go).
         kept = parent[: result.n_kept]
-        new_cot, new_area = corner_cotangents(self.V, self.F[result.n_kept:])
-        self.face_cot = np.concatenate([self.face_cot[kept], new_cot])
+        if level + 1 < self.levels:
+            new_cot, new_area = corner_cotangents(self.V, self.F[result.n_kept:])
+            self.face_cot = np.concatenate([self.face_cot[kept], new_cot])
+        else:
+            new_area = face_areas(self.V, self.F[result.n_kept:])
+            self.face_cot = np.zeros((0, 3))
         self.face_area = np.concatenate([self.face_area[kept], new_area])
         chord = np.bincount(self.labels[active], weights=result.chord_length[active], minlength=2 * lo)
 
@@ -311,7 +314,7 @@ class _State:
             new_labels[mask] = 2 * labels[mask] + grouped[mask]
 
         cut_ok = np.setdiff1d(plan.fiedler, empty)
-        self.pairs = pairs.result()
+        self.pairs = _updated_pairs(self.pairs, parent, result.n_kept, self.F, len(self.V))
         comp = face_components(self.F, len(self.V), new_labels, self.pairs)
         absorbed = _absorb_fragments(self.pairs, new_labels, self.face_area, cut_ok, comp)
         if absorbed is not new_labels and level + 1 < self.levels:  # the last level's are not used

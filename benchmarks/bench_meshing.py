@@ -200,9 +200,12 @@ def main(names: list[str]) -> None:
             base = uniform_mesh(tree, level, clean=False)
             for label, options in (
                 ("in-patch clean-up only (clean_dual)", None),
-                ("relax: area-weighted centroids, quality flips", RelaxOptions(valence=False)),
-                ("relax: ODT (circumcentres), valence flips", RelaxOptions(method="odt")),
-                ("relax: area-weighted centroids, valence flips (kept)", RelaxOptions()),
+                ("relax: smoothing only (20 rounds, no Lloyd rounds; before)",
+                 RelaxOptions(lloyd=0, iterations=20, guard=False)),
+                ("relax: 15 Lloyd rounds on the input only", RelaxOptions(iterations=0)),
+                ("relax: Lloyd, then smoothing without the guard", RelaxOptions(guard=False)),
+                ("relax: Lloyd, then guarded ODT polish", RelaxOptions(method="odt")),
+                ("relax: Lloyd, then guarded smoothing (kept)", RelaxOptions()),
             ):
                 start = time.perf_counter()
                 out = clean_dual(tree, base)[0]
@@ -244,8 +247,11 @@ def main(names: list[str]) -> None:
         "grandchildren or merge into the parents, fewest vertices changed; then split the largest or merge",
         "the smallest patches back to the level's size; a level no repair helps is made from the first finer",
         "level that repairs), the in-patch clean-up, then the relaxation on the input surface",
-        "(`core/dual/surface.py`: 20 rounds of valence flips and tangential area-weighted smoothing,",
-        "projected back onto the input, folds undone, then a worst-triangle repair).",
+        "(`core/dual/surface.py`: 15 Lloyd rounds on the input, each vertex to the area-weighted centroid",
+        "of the tree patches (64 per vertex) nearest it, then 10 rounds of valence flips and tangential",
+        "area-weighted smoothing whose moves are undone where they leave an input point farther from the",
+        "mesh than the Lloyd rounds left the farthest; every move projected back onto the input, folds",
+        "undone, then a worst-triangle repair).",
         "",
         "Levels in the promised range (2^j >= 16 (g + b + 1)) that miss a target (manifold, the input's Euler",
         "characteristic, V within 5 % or 4 of 2^j, rr mean >= 0.95, min >= 0.5): "

@@ -3,29 +3,42 @@
 The dual of a level (:mod:`fiedler.core.dual.uniform`) has the right size and topology but
 triangles of mean radius ratio about 0.84 (0.93 after the in-patch clean-up of
 :mod:`fiedler.core.dual.cleanup`). :func:`relax_dual` goes further, as an isotropic remesher
-does, without changing the vertex count or the topology: rounds of quality-improving edge
-flips (:func:`~fiedler.core.dual.cleanup.improve_by_flips`) and tangential moves of every
-vertex towards the area-weighted centre of its one-ring (``"centroid"``, tangential
-area-weighted smoothing) or towards the area-weighted mean of its triangles' circumcentres
-(``"odt"``, the optimal-Delaunay / CVT-like Lloyd step), each vertex then projected back onto
-the input surface (its closest point; not restricted to its own patch). Moves that would fold
-a triangle are undone. Boundary vertices move along the boundary only. Everything is
-vectorised and deterministic.
+does, without changing the vertex count or the topology, in two phases:
+
+1. Lloyd rounds on the input surface (a restricted centroidal Voronoi tessellation, what
+   pyacvd computes): every input triangle goes to its nearest mesh vertex (facing its way),
+   every vertex moves to the area-weighted centroid of the input triangles it got. That
+   spreads the vertices by the *input's* area, so protrusions and tips, whose area the coarse
+   mesh cuts off, get their vertices (the largest distance of the input to the mesh drops by
+   a third to a half against smoothing alone).
+2. Polish rounds: valence-improving edge flips
+   (:func:`~fiedler.core.dual.cleanup.improve_by_flips`) and tangential moves of every vertex
+   towards the area-weighted centre of its one-ring (``"centroid"``) or the area-weighted mean
+   of its triangles' circumcentres (``"odt"``); a move that leaves an input point farther from
+   the mesh than the Lloyd rounds left the farthest one is undone (``guard``), so the polish
+   raises the radius ratios without giving the coverage back.
+
+Each vertex is projected back onto the input surface after every move (its closest point; not
+restricted to its own patch); moves that would fold a triangle are undone; boundary vertices
+move along the boundary only. Everything is vectorised and deterministic.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from fiedler.core.dual.cleanup import improve_by_flips, repair_worst, tree_normals
 from fiedler.core.dual.complex import DualMesh
+from fiedler.core.dual.embedding import node_moments
 from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.geometry import (
     closest_points_on_triangles,
     face_areas,
+    face_areas_normals,
     face_cross,
     face_normals,
     radius_ratio,
@@ -33,8 +46,8 @@ from fiedler.core.mesh.geometry import (
 from fiedler.core.mesh.topology import edge_keys, half_edges
 from fiedler.core.tree.tree import FiedlerTree
 
-__all__ = ["RelaxOptions", "SurfaceProjector", "BoundaryProjector", "surface_projector", "boundary_projector",
-           "relax_dual", "distance_to_surface"]
+__all__ = ["RelaxOptions", "ClosestPoints", "SurfaceSamples", "SurfaceProjector", "surface_samples",
+           "BoundaryProjector", "surface_projector", "boundary_projector", "relax_dual", "distance_to_surface"]
 
 
 @dataclass(frozen=True)
@@ -44,26 +57,77 @@ class RelaxOptions:
     Attributes
     ----------
     method : str
-        ``"centroid"`` (tangential area-weighted smoothing) or ``"odt"`` (area-weighted
-        circumcentres: the optimal-Delaunay-triangulation / Lloyd-like step).
+        Polish move: ``"centroid"`` (tangential area-weighted smoothing) or ``"odt"``
+        (area-weighted circumcentres: the optimal-Delaunay-triangulation step).
     iterations : int
-        Rounds of flips and moves.
+        Polish rounds of flips and moves.
     step : float
-        Fraction of the way to the target moved per round.
+        Fraction of the way to the target moved per polish round.
+    lloyd : int
+        Lloyd rounds on the input surface before the polish (0: polish only), each after
+        quality-improving flips.
+    guard : bool
+        Undo the polish moves that leave an input point farther from the mesh than the
+        farthest one before the polish.
+    samples_per_vertex : int
+        The Lloyd rounds use about this many points of the surface per mesh vertex
+        (:func:`surface_samples`: the patches of a finer tree level), at most ``max_samples``;
+        the guard watches an eighth as many input vertices (every k-th one).
+    max_samples : int
     valence : bool
         Each round starts with valence-improving flips (towards 6, 4 on the boundary) before
         the quality-improving ones.
     repair_below : float
         Afterwards, the vertices of triangles below this radius ratio try the points of
         their patch (:func:`~fiedler.core.dual.cleanup.repair_worst`); 0 skips it.
+    snap_boundary : bool
+        Project boundary vertices onto the input's boundary curves instead of its surface.
     """
 
     method: str = "centroid"
-    iterations: int = 20
+    iterations: int = 10
     step: float = 1.0
+    lloyd: int = 15
+    guard: bool = True
+    samples_per_vertex: int = 64
+    max_samples: int = 2 ** 18
     valence: bool = True
     repair_below: float = 0.5
     snap_boundary: bool = False
+
+
+class ClosestPoints(NamedTuple):
+    """Closest points on a triangle mesh (:meth:`SurfaceProjector.closest`).
+
+    Attributes
+    ----------
+    triangle : (q,) int64
+        The triangle each closest point lies on.
+    point : (q, 3) float64
+    """
+
+    triangle: np.ndarray
+    point: np.ndarray
+
+
+class SurfaceSamples(NamedTuple):
+    """The input surface as weighted points, for the Lloyd rounds of :func:`relax_dual`.
+
+    Attributes
+    ----------
+    points : (m, 3) float64
+        Area-weighted centroids of pieces of the surface (tree patches or refined triangles).
+    areas : (m,) float64
+    normals : (m, 3) float64
+        Their unit (area-weighted mean) normals.
+    vertices : (n, 3) float64
+        The input's vertices (the points whose distance to the mesh the guard bounds).
+    """
+
+    points: np.ndarray
+    areas: np.ndarray
+    normals: np.ndarray
+    vertices: np.ndarray
 
 
 class SurfaceProjector:
@@ -92,18 +156,24 @@ class SurfaceProjector:
         self.k = int(min(k, f.shape[0]))
         self._kd = cKDTree((self.a + self.b + self.c) / 3.0)
 
-    def __call__(self, points: np.ndarray) -> np.ndarray:
-        """Closest surface point of every point, (q, 3) float64."""
+    def closest(self, points: np.ndarray) -> ClosestPoints:
+        """Closest surface point of every point, and the triangle it lies on."""
         q = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         if q.shape[0] == 0:
-            return q.copy()
+            return ClosestPoints(np.zeros(0, dtype=np.int64), q.copy())
         _, idx = self._kd.query(q, k=self.k)
         idx = idx.reshape(q.shape[0], -1)
         rep = np.repeat(q, idx.shape[1], axis=0)
         t = idx.ravel()
         close = closest_points_on_triangles(rep, self.a[t], self.b[t], self.c[t]).reshape(q.shape[0], -1, 3)
         d = np.einsum("ijk,ijk->ij", close - q[:, None, :], close - q[:, None, :])
-        return close[np.arange(q.shape[0]), np.argmin(d, axis=1)]
+        best = np.argmin(d, axis=1)
+        rows = np.arange(q.shape[0])
+        return ClosestPoints(idx[rows, best].astype(np.int64), close[rows, best])
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """Closest surface point of every point, (q, 3) float64."""
+        return self.closest(points).point
 
 
 class BoundaryProjector:
@@ -157,6 +227,91 @@ def surface_projector(tree: FiedlerTree) -> SurfaceProjector:
     if proj is None:
         proj = tree._cache["dual.projector"] = SurfaceProjector(tree.input_vertices, tree.input_faces)
     return proj
+
+
+def surface_samples(tree: FiedlerTree, n: int) -> SurfaceSamples:
+    """About ``n`` points of a tree's surface with their areas, for the Lloyd rounds of :func:`relax_dual`.
+
+    The patches of the first tree level with at least ``n`` nodes (their area-weighted
+    centroids, areas and normals: points spread evenly by area), or past the deepest level
+    the refined triangles (every k-th one, at most ``n``).
+    """
+    level = max(int(np.ceil(np.log2(max(int(n), 1)))), 0)
+    if level <= tree.depth:
+        key = f"dual.surface_samples.{level}"
+        out = tree._cache.get(key)
+        if out is None:
+            moments = tree._cache.get("dual.node_moments")
+            if moments is None:
+                moments = tree._cache["dual.node_moments"] = node_moments(tree)
+            ids = np.arange(2 ** level, 2 ** (level + 1))
+            ids = ids[ids < moments.shape[0]]
+            ids = ids[moments[ids, 0] > 0]
+            normals = tree_normals(tree)[ids]
+            normals = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
+            out = tree._cache[key] = SurfaceSamples(moments[ids, 1:] / moments[ids, :1], moments[ids, 0], normals,
+                                                    tree.input_vertices)
+        return out
+    f = np.asarray(tree.faces, dtype=np.int64)[_stride(tree.faces.shape[0], n)]
+    areas, normals = face_areas_normals(tree.vertices, f)
+    return SurfaceSamples(tree.vertices[f].mean(axis=1), areas, normals, tree.input_vertices)
+
+
+def _stride(n: int, cap: int) -> slice:
+    """Every k-th of ``n`` items, k the smallest that keeps at most ``cap`` of them."""
+    return slice(None, None, max(1, -(-int(n) // max(int(cap), 1))))
+
+
+def _lloyd_targets(x: np.ndarray, vn: np.ndarray, points: np.ndarray, areas: np.ndarray,
+                   normals: np.ndarray, k: int = 4) -> np.ndarray:
+    """One Lloyd step on the input: the area-weighted centroid of the input points nearest each vertex, (p, 3).
+
+    Each point goes to the nearest of its ``k`` nearest vertices whose normal (``vn``,
+    (p, 3)) faces its own (``normals``), so the two sides of a thin part do not trade
+    points; a vertex without points keeps its place.
+    """
+    from scipy.spatial import cKDTree
+
+    p = x.shape[0]
+    kd = cKDTree(x)
+    owner = kd.query(points)[1]
+    other = np.flatnonzero(np.einsum("ij,ij->i", vn[owner], normals) <= 0)  # facing away: try the next ones
+    if other.size and p > 1:
+        near = kd.query(points[other], k=min(int(k), p))[1]
+        agree = np.einsum("ijk,ik->ij", vn[near], normals[other]) > 0
+        pick = np.where(agree.any(axis=1), agree.argmax(axis=1), 0)
+        owner[other] = near[np.arange(other.size), pick]
+    weight = np.bincount(owner, weights=areas, minlength=p)
+    target = _scatter(owner, points * areas[:, None], p) / np.maximum(weight, 1e-300)[:, None]
+    target[weight <= 0] = x[weight <= 0]
+    return target
+
+
+def _uncovering(x: np.ndarray, y: np.ndarray, f: np.ndarray, points: np.ndarray, bound: float,
+                radius: float) -> np.ndarray:
+    """The moves from ``x`` to ``y`` ((p, 3) each) that leave some of ``points`` farther than ``bound`` from the mesh.
+
+    For every point farther than ``bound`` from the mesh at ``y``: the corners of its closest
+    triangle and every vertex within ``radius`` of it (before or after its move) that moved.
+
+    Returns
+    -------
+    (p,) bool
+    """
+    from scipy.spatial import cKDTree
+
+    out = np.zeros(x.shape[0], dtype=bool)
+    if points.shape[0] == 0:
+        return out
+    close = SurfaceProjector(y, f, k=6).closest(points)
+    far = np.einsum("ij,ij->i", close.point - points, close.point - points) > bound * bound
+    if not far.any():
+        return out
+    out[f[close.triangle[far]].ravel()] = True
+    kd = cKDTree(points[far])
+    for z in (x, y):
+        out |= np.isfinite(kd.query(z, distance_upper_bound=radius)[0])
+    return out & np.any(y != x, axis=1)
 
 
 def distance_to_surface(points: np.ndarray, projector: SurfaceProjector) -> np.ndarray:
@@ -267,14 +422,15 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
         vertex on the input surface; ``face_zero_cell`` -1 where a triangle changed.
     stats : dict
         ``flips``, ``moved`` (vertices that moved), ``reverted`` (moves undone because they
-        would fold a triangle), ``repaired`` (moves of the final repair), ``distance_mean``
+        would fold a triangle), ``guarded`` (polish moves undone because they uncovered the
+        input), ``repaired`` (moves of the final repair), ``distance_mean``
         and ``distance_max`` (of the vertices to the input surface, over the input's
         bounding-box diagonal).
     """
     o = options if options is not None else RelaxOptions()
     if o.method not in ("centroid", "odt"):
         raise FiedlerError(f"unknown relaxation method {o.method!r}; choose centroid or odt")
-    stats = {"flips": 0, "moved": 0, "reverted": 0, "repaired": 0}
+    stats = {"flips": 0, "moved": 0, "reverted": 0, "guarded": 0, "repaired": 0}
     if not mesh.report.ok or mesh.faces.shape[0] == 0:
         return mesh, stats
     surface, curve = surface_projector(tree), boundary_projector(tree)
@@ -293,27 +449,49 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
     x, undone = _safe_move(x, project(x), f)
     stats["reverted"] += undone
     moved = np.zeros(p, dtype=bool)
-    for _ in range(int(o.iterations)):
+    cap = min(int(o.samples_per_vertex) * p, int(o.max_samples))
+    points, areas, normals, watch = surface_samples(tree, cap)
+    watch = watch[_stride(watch.shape[0], cap // 8)]
+    bound, near = None, watch[:0]
+    for it in range(int(o.lloyd) + int(o.iterations)):
+        lloyd = it < int(o.lloyd)
         try:
-            f, n_flips = improve_by_flips(x, f, max_passes=8, vertex_normals=ref, valence=o.valence)
+            f, n_flips = improve_by_flips(x, f, max_passes=8, vertex_normals=ref, valence=o.valence and not lloyd)
         except FiedlerError:
             break
         stats["flips"] += n_flips
-        area = face_areas(x, f)
-        centre = _circumcentres(x, f) if o.method == "odt" else x[f].mean(axis=1)
-        w = np.repeat(area, 3)
-        corner = f.ravel()
-        target = _scatter(corner, np.repeat(centre, 3, axis=0) * w[:, None], p)
-        wsum = np.bincount(corner, weights=w, minlength=p)
-        target /= np.maximum(wsum, 1e-300)[:, None]
-        vn = _scatter(corner, np.repeat(face_cross(x, f), 3, axis=0), p)
+        vn = _scatter(f.ravel(), np.repeat(face_cross(x, f), 3, axis=0), p)
         vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
+        if lloyd:
+            target, step = _lloyd_targets(x, vn, points, areas, normals), 1.0
+        else:
+            if o.guard:
+                # the farthest input point from the mesh the Lloyd rounds left bounds the polish;
+                # the moves of this round are checked against the points beyond a quarter of it
+                gap = watch - SurfaceProjector(x, f, k=6).closest(watch).point
+                d = np.sqrt(np.einsum("ij,ij->i", gap, gap))
+                bound = float(d.max()) if bound is None else bound
+                near = watch[d > 0.25 * bound]
+            area = face_areas(x, f)
+            centre = _circumcentres(x, f) if o.method == "odt" else x[f].mean(axis=1)
+            w = np.repeat(area, 3)
+            corner = f.ravel()
+            target = _scatter(corner, np.repeat(centre, 3, axis=0) * w[:, None], p)
+            target /= np.maximum(np.bincount(corner, weights=w, minlength=p), 1e-300)[:, None]
+            step = o.step
         if on_bnd.any():
             target[on_bnd] = _boundary_targets(x, vn, b_src, b_dst, f)[on_bnd]
-        delta = o.step * (target - x)
+        delta = step * (target - x)
         delta -= np.einsum("ij,ij->i", delta, vn)[:, None] * vn
         y, undone = _safe_move(x, project(x + delta), f)
         stats["reverted"] += undone
+        if bound is not None:
+            for _round in range(3):
+                back = _uncovering(x, y, f, near, bound, 1.5 * float(np.sqrt(area.mean() * 4.0 / np.sqrt(3.0))))
+                if not back.any():
+                    break
+                y[back] = x[back]
+                stats["guarded"] += int(np.count_nonzero(back))
         moved |= np.abs(y - x).max(axis=1) > 0
         x = y
     f, n_flips = improve_by_flips(x, f, vertex_normals=ref)

@@ -21,11 +21,12 @@ from fiedler.core.dual.complex import ClosedBallReport
 from fiedler.core.dual.extraction import level_topology, tree_mesh
 from fiedler.core.dual.repair import balance_antichain, coarsest_merged_ancestor, repair_antichain  # noqa: F401
 from fiedler.core.dual.result import MeshResult
-from fiedler.core.dual.surface import distance_to_surface, relax_dual, surface_projector
+from fiedler.core.dual.surface import RelaxOptions, distance_to_surface, relax_dual, surface_projector
 from fiedler.core.mesh.geometry import radius_ratio
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
-__all__ = ["UniformRepair", "coarsest_merged_ancestor", "within_tolerance", "finish_uniform", "uniform_mesh"]
+__all__ = ["QUALITY_TARGET", "SMOOTHING_ONLY", "UniformRepair", "coarsest_merged_ancestor", "within_tolerance",
+           "finish_uniform", "uniform_mesh"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,10 +184,26 @@ def _repaired_antichain(tree: FiedlerTree, level: int, plain, target: int, max_r
     return fp, topo, rounds, choices, source, balanced
 
 
+#: The quality a relaxed uniform mesh aims at: radius ratio mean and smallest (issue 13).
+QUALITY_TARGET = (0.95, 0.5)
+
+#: The relaxation without the Lloyd rounds (smoothing only), tried where the Lloyd rounds miss
+#: :data:`QUALITY_TARGET`: on the coarsest levels, where a few vertices cover each handle.
+SMOOTHING_ONLY = RelaxOptions(lloyd=0, iterations=20, guard=False)
+
+
+def _meets(rr: np.ndarray) -> bool:
+    """Whether radius ratios ((m,) float64) meet :data:`QUALITY_TARGET`."""
+    return bool(rr.size) and float(rr.mean()) >= QUALITY_TARGET[0] and float(rr.min()) >= QUALITY_TARGET[1]
+
+
 def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
     """The clean-up of a uniform mesh.
 
-    :func:`~fiedler.core.dual.cleanup.clean_dual`, then :func:`~fiedler.core.dual.surface.relax_dual`.
+    :func:`~fiedler.core.dual.cleanup.clean_dual`, then :func:`~fiedler.core.dual.surface.relax_dual`
+    (Lloyd rounds on the input, then the guarded polish). Where that misses
+    :data:`QUALITY_TARGET`, the relaxation by smoothing only (:data:`SMOOTHING_ONLY`) is tried
+    too and the one with the higher mean radius ratio is kept.
 
     Parameters
     ----------
@@ -202,18 +219,26 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
     stats : dict
         The clean-up's counts, plus the relaxation's prefixed ``relax_`` and its
         ``distance_mean`` / ``distance_max`` to the input (bounding-box diagonals);
+        ``relax_lloyd`` is False where the smoothing-only relaxation was kept;
         ``relax_kept`` is False where the relaxed mesh had a triangle below
         ``min(0.5, the clean-up's worst)`` and the cleaned mesh was kept instead.
     """
     out, stats = clean_dual(tree, mesh)
     if relax and out.report.ok and out.faces.shape[0]:
+        # the relaxation must not leave a triangle worse than min(0.5, the clean-up's worst)
+        floor = min(0.5, float(radius_ratio(out.vertices, out.faces).min())) - 1e-12
         relaxed, more = relax_dual(tree, out)
+        rr = radius_ratio(relaxed.vertices, relaxed.faces)
+        more["lloyd"] = True
+        if not _meets(rr):
+            plain, plain_more = relax_dual(tree, out, SMOOTHING_ONLY)
+            plain_rr = radius_ratio(plain.vertices, plain.faces)
+            if (plain_rr.min() >= floor, plain_rr.mean()) > (rr.min() >= floor, rr.mean()):
+                relaxed, more, rr = plain, dict(plain_more, lloyd=False), plain_rr
         stats = dict(stats)
         for key, value in more.items():
             stats[key if key.startswith("distance") else f"relax_{key}"] = value
-        # the relaxation must not leave a triangle worse than min(0.5, the clean-up's worst)
-        floor = min(0.5, float(radius_ratio(out.vertices, out.faces).min()))
-        stats["relax_kept"] = bool(radius_ratio(relaxed.vertices, relaxed.faces).min() >= floor - 1e-12)
+        stats["relax_kept"] = bool(rr.min() >= floor)
         if stats["relax_kept"]:
             out = relaxed
         else:
@@ -252,8 +277,9 @@ def uniform_mesh(tree: FiedlerTree, level: int, repair: bool = True, clean: bool
         Repair rounds tried.
     relax : bool
         With ``clean``: relax the mesh on the input surface
-        (:func:`~fiedler.core.dual.surface.relax_dual`: flips and tangential smoothing, no
-        longer restricted to the patches), for radius ratios of about 0.95.
+        (:func:`~fiedler.core.dual.surface.relax_dual`: Lloyd rounds on the input, then flips
+        and guarded tangential smoothing, no longer restricted to the patches), for radius
+        ratios of about 0.95 and the input covered as a CVT remesher covers it.
 
     Returns
     -------

@@ -73,6 +73,7 @@ class Side:
         #: here until a level needs them (or the build ends) instead of blocking the GUI thread.
         self.pending: LevelScene | None = None
         self.build_worker = None
+        self.build_job: workers.BuildJob | None = None
         self.levels_requested = 0
         self.duals: dict[tuple[int, float], object] = {}
         self.dual_failed: set[tuple[int, float]] = set()
@@ -690,8 +691,8 @@ class MainWindow(QtWidgets.QMainWindow):
         what = "Building the tree" if key == "original" else "Building the noisy tree"
         self.model.update(building=True, build_progress=0.0, build_status=what)
 
-        def step(update: workers.BuildStep) -> None:
-            if side.build_worker is not worker:
+        def step(update: workers.BuildStep | None) -> None:
+            if update is None or side.build_worker is not worker:  # None: a killed build's last word
                 return
             self.progress.set_step(f"level {update.level + 1} of {levels} · {update.nodes_done} / "
                                    f"{update.nodes_total} nodes")
@@ -709,6 +710,7 @@ class MainWindow(QtWidgets.QMainWindow):
             if side.build_worker is not worker:
                 return
             side.build_worker = None
+            side.build_job = None
             side.pending = None
             self._apply_scene(side, scene, reset_camera=side.scene is None)
             # The same number as the statistics' "Build time": the tree's own level times.
@@ -726,6 +728,7 @@ class MainWindow(QtWidgets.QMainWindow):
             if side.build_worker is not worker:
                 return
             side.build_worker = None
+            side.build_job = None
             if side.pending is not None:
                 scene, side.pending = side.pending, None
                 self._apply_scene(side, scene, reset_camera=False)
@@ -741,6 +744,7 @@ class MainWindow(QtWidgets.QMainWindow):
             if side.build_worker is not worker:
                 return
             side.build_worker = None
+            side.build_job = None
             side.status = "Build failed."
             self._build_ended(side.status)
             self._update_slider_range()
@@ -749,8 +753,12 @@ class MainWindow(QtWidgets.QMainWindow):
 
         job = workers.BuildJob(side.vertices, side.faces, levels, 0, side.source)
         worker = self._start(job.run, what=what, yielded=step, returned=done, aborted=stopped, errored=failed)
-        worker.finished.connect(job.close)  # a cancelled build's helper process is killed now, not at exit
+        # A cancelled build's helper process is killed now, not at exit. A closure, not the bound
+        # method: Qt keeps only a weak reference to a bound method's object, and nothing else
+        # holds the job once its generator has ended (release_worker lets the closure go).
+        worker.finished.connect(lambda: job.close())
         side.build_worker = worker
+        side.build_job = job
         self._update_slider_range()
         self._update_enabled()
 
@@ -764,6 +772,9 @@ class MainWindow(QtWidgets.QMainWindow):
         worker = side.build_worker
         if worker is not None:
             worker.quit()
+            if side.build_job is not None:
+                side.build_job.cancel()  # a build in its own process stops now, not after its step
+            side.build_job = None
             if detach:
                 self._detached.add(worker)
                 side.build_worker = None

@@ -64,27 +64,53 @@ def build_job(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 
     return LevelScene(tree, final=True)
 
 
+#: Meshes of at least this many triangles are built in a process of their own
+#: (:mod:`fiedler.app.build_process`): the core build holds the GIL for up to a second at a
+#: time (orderings, sparse assembly), which on a thread of the viewer froze the window. Smaller
+#: ones build in a fraction of a second, less than the child process takes to start.
+PROCESS_MIN_FACES = 20_000
+
+
 class BuildJob:
-    """A build that can be closed from the GUI thread once its worker has stopped.
+    """A build that can be stopped from the GUI thread, on a worker thread or in a child process.
 
     superqt's generator worker stops iterating a generator when it is aborted (Cancel) but
     does not close it, so the builder's ``finally`` (which kills its helper process) would
     wait for the garbage collector. The window runs :meth:`run` in the worker and calls
     :meth:`close` when the worker's ``finished`` arrives: the builder's generator is closed
-    and its helper process is killed and reaped at once.
+    and its helper process is killed and reaped at once. A build in a child process
+    (:data:`PROCESS_MIN_FACES`, or ``in_process=True``) is also stopped at once by
+    :meth:`cancel`, instead of at the end of the step it is in.
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
-                 source: str = "") -> None:
-        self._gen = build_job(vertices, faces, levels, seed=seed, source=source)
+                 source: str = "", in_process: bool | None = None) -> None:
+        if in_process is None:  # a test's stand-in builder (ITER_BUILD) runs where the test put it
+            in_process = ITER_BUILD is None and np.asarray(faces).shape[0] >= PROCESS_MIN_FACES
+        self.process = None
+        if in_process:
+            from fiedler.app.build_process import ProcessBuild
 
-    def run(self) -> Generator[BuildStep, None, LevelScene]:
-        """The generator the worker drives (progress steps; returns the final scene)."""
+            self.process = ProcessBuild(vertices, faces, levels, seed=seed, source=source)
+            self._gen = self.process.run()
+        else:
+            self._gen = build_job(vertices, faces, levels, seed=seed, source=source)
+
+    def run(self) -> Generator[BuildStep | None, None, LevelScene]:
+        """The generator the worker drives (progress steps; returns the final scene). After
+        :meth:`cancel` a child process's build yields one None, so that the worker sees its abort."""
         return (yield from self._gen)
+
+    def cancel(self) -> None:
+        """Stop a build in a child process now (the worker must have been asked to quit too)."""
+        if self.process is not None:
+            self.process.kill()
 
     def close(self) -> None:
         """Close the build (and its helper); call only when the worker has stopped."""
         self._gen.close()
+        if self.process is not None:
+            self.process.close()
 
 
 @dataclass(frozen=True)

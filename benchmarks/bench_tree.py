@@ -177,7 +177,9 @@ def big_mesh(times: int) -> Path:
 
 
 def main() -> None:
-    from fiedler.core.tree.worker import helper_count
+    from fiedler.core.tree.worker import _usable_cpus, helper_count
+
+    cpus = _usable_cpus()
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="rocker-arm only")
@@ -213,6 +215,7 @@ def main() -> None:
         rows.append(
             f"| {name} | {build['input']['V']:,} | {levels} | {build['build_seconds']:.2f} | "
             f"{'-' if single is None else format(single['build_seconds'], '.2f')} | "
+            f"{'-' if single is None else format(single['build_seconds'] / cpus, '.2f')} | "
             f"{ref['solve']:.2f} ({ref['factor']:.2f} + {ref['eigsh']:.2f}) | "
             f"{build['build_seconds'] / ref['solve']:.1f} | {build['peak_rss_mb']:.0f} | "
             f"{build['refined']['F']:,} ({ratio:.1f}x) | {stats['disconnected']}/{stats['leaves']} | "
@@ -223,7 +226,7 @@ def main() -> None:
                            + ", ".join(f"{s:.2f}" for s in single["level_seconds"]))
         print(rows[-1], flush=True)
     text = "\n".join([
-        "## Tree build (issue 2)",
+        "## Tree build (issues 2 and 12)",
         "",
         machine_line() + f" Load average before: {load_before}, after: "
         + " / ".join(f"{x:.1f}" for x in os.getloadavg()) + ".",
@@ -239,15 +242,18 @@ def main() -> None:
         "Child area ratio = smaller / larger child over all splits (5 %, median, 95 %).",
         "First version (one process, edge-split rounds without own-points-first): 2.69 / 13.98 / 44.2 s.",
         "",
-        "| mesh | V | levels | build s | one process s | reference s (factor + eigsh) | build / reference | peak MB | "
-        "refined F (x input) | disconnected leaves | child area ratio |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        f"Perfect-split bound = one process / {cpus} CPUs: the build's time if all of its work (the cut too) were",
+        "shared out evenly with no overhead, the floor of this design on this machine.",
+        "",
+        "| mesh | V | levels | build s | one process s | perfect-split bound s | reference s (factor + eigsh) | "
+        "build / reference | peak MB | refined F (x input) | disconnected leaves | child area ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
         *details,
     ])
     if args.big:
-        text = text.replace("## Tree build (issue 2)", "## Tree build on big meshes (issue 12)", 1)
+        text = text.replace("## Tree build (issues 2 and 12)", "## Tree build on big meshes (issue 12)", 1)
     write_section("tree-big" if args.big else "tree", text)
     print(text)
 

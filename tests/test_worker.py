@@ -198,3 +198,7 @@ def test_one_helper_per_cpu_but_one_by_default(monkeypatch):
     assert helper_count() == 15
     monkeypatch.setenv("FIEDLER_WORKERS", "3")
     assert helper_count() == 3
+    monkeypatch.setenv("FIEDLER_WORKERS", "1000")  # a level has at most MAX_PARTS parts to share out
+    assert helper_count() == MAX_PARTS - 1
+    monkeypatch.setenv("FIEDLER_WORKERS", "-2")
+    assert helper_count() == 0

@@ -23,7 +23,7 @@ import numpy as np
 from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.operators import stiffness_triplets
 from fiedler.core.tree.eigen import edge_fiedler
-from fiedler.core.tree.worker import SolvePool, SolveWorker, WorkerFailed
+from fiedler.core.tree.worker import MAX_PROCESSES, SolvePool, SolveWorker, WorkerFailed
 
 NEAR_ZERO = 0.05
 #: Levels whose patches have at least this many triangles in all are solved in parts ...
@@ -31,7 +31,7 @@ SPLIT_MIN_FACES = 8000
 #: ... of about this many triangles each ...
 PART_FACES = 4000
 #: ... and at most this many (so up to this many processes find work).
-MAX_PARTS = 16
+MAX_PARTS = MAX_PROCESSES
 
 
 @dataclass(frozen=True)

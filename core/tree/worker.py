@@ -28,6 +28,8 @@ from typing import Any
 import numpy as np
 
 _HEADER = struct.Struct("<Q")
+#: Processes (the build and its helpers) that a level's parts can keep busy.
+MAX_PROCESSES = 16
 _READY = "ready"
 
 
@@ -218,14 +220,17 @@ class SolveWorker:
 
 
 def helper_count() -> int:
-    """Helper processes a build starts: ``FIEDLER_WORKERS`` if set (0 for none), else usable CPUs - 1."""
+    """Helper processes a build starts: ``FIEDLER_WORKERS`` if set (0 for none), else usable CPUs - 1.
+
+    At most ``MAX_PROCESSES - 1``: a level never has more parts than ``MAX_PROCESSES``.
+    A value that is not an integer is ignored.
+    """
     value = os.environ.get("FIEDLER_WORKERS", "").strip()
-    if value:
-        try:
-            return max(0, int(value))
-        except ValueError:
-            pass
-    return max(0, _usable_cpus() - 1)
+    try:
+        wanted = int(value) if value else _usable_cpus() - 1
+    except ValueError:
+        wanted = _usable_cpus() - 1
+    return min(max(0, wanted), MAX_PROCESSES - 1)
 
 
 class SolvePool:

@@ -106,9 +106,9 @@ def _rss_mb(pid: int) -> float:
 
 
 def _tree_rss_mb() -> float:
-    """Resident MB of this process and its children (the build helper), from /proc."""
-    me = os.getpid()
-    total = _rss_mb(me)
+    """Resident MB of this process and all its descendants (the build process and its
+    helpers), from /proc."""
+    children: dict[int, list[int]] = {}
     for entry in os.listdir("/proc"):
         if entry.isdigit():
             try:
@@ -116,8 +116,12 @@ def _tree_rss_mb() -> float:
                     ppid = int(stat.read().rsplit(")", 1)[1].split()[1])
             except (OSError, IndexError, ValueError):
                 continue
-            if ppid == me:
-                total += _rss_mb(int(entry))
+            children.setdefault(ppid, []).append(int(entry))
+    total, stack = 0.0, [os.getpid()]
+    while stack:
+        pid = stack.pop()
+        total += _rss_mb(pid)
+        stack.extend(children.get(pid, []))
     return total
 
 
@@ -169,6 +173,52 @@ class Heartbeat:
         self.timer.stop()
         gaps = [b - a for a, b in zip(self.ticks, self.ticks[1:], strict=False)]
         return max(gaps) if gaps else float("nan")
+
+    def longest(self) -> tuple[float, float]:
+        """(start, end) of the longest gap of the last run."""
+        pairs = list(zip(self.ticks, self.ticks[1:], strict=False))
+        return max(pairs, key=lambda p: p[1] - p[0]) if pairs else (0.0, 0.0)
+
+
+class RenderLog:
+    """Start and end of every frame VTK draws in the given plotters (StartEvent / EndEvent)."""
+
+    def __init__(self, *plotters) -> None:
+        self.frames: list[list[float]] = []
+        for plotter in plotters:
+            window = plotter.render_window
+            window.AddObserver("StartEvent", lambda *_: self.frames.append([time.perf_counter(), None]))
+            window.AddObserver("EndEvent", lambda *_: self._end())
+
+    def _end(self) -> None:
+        if self.frames and self.frames[-1][1] is None:
+            self.frames[-1][1] = time.perf_counter()
+
+    def within(self, start: float, end: float) -> list[float]:
+        """Seconds of every frame drawn between ``start`` and ``end``."""
+        return [b - a for a, b in self.frames if b is not None and a >= start - 1e-3 and b <= end + 1e-3]
+
+
+def bare_redraw(plotter, repeats: int = 5) -> float:
+    """Median seconds of one ``Render()`` of what a view shows now (the software renderer's floor)."""
+    render = plotter.render_window.Render
+    render()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        render()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def block_note(beat: Heartbeat, renders: RenderLog, plotter) -> str:
+    """The longest GUI-thread block, the frames drawn inside it, and a bare redraw of the scene shown."""
+    start, end = beat.longest()
+    frames = renders.within(start, end)
+    drawn = ", ".join(f"{f * 1000:.0f}" for f in frames) or "none"
+    return (f"longest GUI-thread block {(end - start) * 1000:.0f} ms (10 ms QTimer heartbeat), holding "
+            f"{len(frames)} render(s) of {drawn} ms; a bare redraw of the final scene takes "
+            f"{bare_redraw(plotter) * 1000:.0f} ms")
 
 
 def window_benchmark(repeats: int = 10) -> list[str]:
@@ -285,20 +335,28 @@ def window_benchmark(repeats: int = 10) -> list[str]:
         from fiedler.core.formats.loading import load_mesh
 
         beat = Heartbeat(QtCore)
+        renders = RenderLog(window.view_a.plotter, window.view_b.plotter)
         mesh = load_mesh(MESH)
         window.levels_spin.setValue(LEVELS)
         beat.start()
         t0 = time.perf_counter()
         window.set_mesh(mesh.vertices, mesh.faces, str(MESH))
         wait_idle(600)
-        gap = beat.stop()
+        beat.stop()
         notes.append(f"armadillo build of {LEVELS} levels in the window: {time.perf_counter() - t0:.1f} s, "
-                     f"longest GUI-thread block {gap * 1000:.0f} ms (10 ms QTimer heartbeat)")
+                     + block_note(beat, renders, view.plotter))
         notes.append(f"RSS after armadillo's build: {_tree_rss_mb():.0f} MB")
 
         # igea: time to the first picture (the input mesh), to level 0/1, and memory.
         igea = MESH.parent / "igea.ply"
         if igea.exists():
+            from fiedler.core.mesh.shapes import icosphere
+
+            # The reference: the same window with a small mesh, before igea is opened.
+            window.levels_spin.setValue(3)
+            window.set_mesh(*icosphere(3), "small sphere")
+            wait_idle()
+            rss_small = _tree_rss_mb()
             renderer = view.renderer
             window.levels_spin.setValue(LEVELS)
             beat.start()
@@ -319,21 +377,50 @@ def window_benchmark(repeats: int = 10) -> list[str]:
                 if not window.busy() and first is not None:
                     break
                 time.sleep(0.002)
-            gap = beat.stop()
+            beat.stop()
             built = time.perf_counter() - t0
+            wait_idle()
             rss_built = _tree_rss_mb()
             notes.append(f"igea (134K vertices): input mesh on screen {first:.1f} s after open_mesh, level 1 at "
-                         f"{level1:.1f} s, {LEVELS} levels built at {built:.1f} s; longest GUI-thread block "
-                         f"{gap * 1000:.0f} ms; RSS of the viewer and its helper with 12 levels: {rss_built:.0f} MB")
-            from fiedler.core.mesh.shapes import icosphere
+                         f"{level1:.1f} s, {LEVELS} levels built at {built:.1f} s; "
+                         + block_note(beat, renders, view.plotter))
+            notes.append(f"RSS of the viewer and its helper: {rss_small:.0f} MB with a small mesh, "
+                         f"{rss_built:.0f} MB with igea's {LEVELS} levels")
+            # The noisy comparison: Compare with noisy copy, clicked; then Close comparison.
+            controller = window.compare
+            ready = []
+            controller.comparisonReady.connect(lambda: ready.append(True))
+            left, none = Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier
+            peak = [0.0]
 
+            def sample_peak() -> None:
+                peak[0] = max(peak[0], _tree_rss_mb())
+
+            sampler = QtCore.QTimer()
+            sampler.setInterval(500)
+            sampler.timeout.connect(sample_peak)
+            sampler.start()
+            t0 = time.perf_counter()
+            QTest.mouseClick(window.compare_button, left, none, window.compare_button.rect().center())
+            end = t0 + 900
+            while not ready and time.perf_counter() < end:
+                app.processEvents()
+                time.sleep(0.005)
+            wait_idle()
+            sampler.stop()
+            rss_compared = _tree_rss_mb()
+            notes.append(f"igea beside its noisy copy (amount {window.noise_amount.value():g}, {LEVELS} levels each, "
+                         f"compared in {time.perf_counter() - t0:.1f} s): {rss_compared:.0f} MB "
+                         f"(peak while it built {max(peak[0], rss_compared):.0f} MB; target < 3 GB)")
+            QTest.mouseClick(window.close_compare_button, left, none, window.close_compare_button.rect().center())
+            wait_idle()
+            notes.append(f"RSS after closing the comparison: {_tree_rss_mb():.0f} MB (was {rss_compared:.0f} MB; "
+                         f"igea alone {rss_built:.0f} MB)")
             window.levels_spin.setValue(3)
             window.set_mesh(*icosphere(3), "small sphere")
             wait_idle()
-            import gc
-
-            gc.collect()
-            notes.append(f"RSS after opening a small mesh: {_tree_rss_mb():.0f} MB (was {rss_built:.0f} MB)")
+            notes.append(f"RSS after opening a small mesh: {_tree_rss_mb():.0f} MB (was {rss_built:.0f} MB; "
+                         f"{rss_small:.0f} MB with the small mesh before igea)")
     finally:
         window.close()
         app.processEvents()

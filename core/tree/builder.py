@@ -270,20 +270,21 @@ class _State:
         at_level = (labels >= lo) & (labels < 2 * lo)
         active = at_level & is_f[np.minimum(labels, 2 * lo - 1)]
 
-        result = cut_mesh(self.V, self.F, labels, plan.corner_values, active)
+        last = level + 1 == self.levels
+        if last:  # nothing is solved after the last level: its cotangents go before the cut's peak
+            self.face_cot = np.zeros((0, 3))
+        result = cut_mesh(self.V, self.F, labels, plan.corner_values, active, overwrite_values=True)
         self.V, self.F = result.vertices, result.faces
         parent = result.parent
         labels = labels[parent]
         side = result.side
-        # Triangles the cut left alone keep their cotangents and areas; after the last level
-        # nothing is solved, so only areas are made (and the cotangents let go).
+        # Triangles the cut left alone keep their cotangents and areas (after the last level, areas only).
         kept = parent[: result.n_kept]
-        if level + 1 < self.levels:
+        if not last:
             new_cot, new_area = corner_cotangents(self.V, self.F[result.n_kept:])
             self.face_cot = np.concatenate([self.face_cot[kept], new_cot])
         else:
             new_area = face_areas(self.V, self.F[result.n_kept:])
-            self.face_cot = np.zeros((0, 3))
         self.face_area = np.concatenate([self.face_area[kept], new_area])
         chord = np.bincount(self.labels[active], weights=result.chord_length[active], minlength=2 * lo)
 

@@ -57,7 +57,7 @@ class CutResult:
 
 
 def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_values: np.ndarray,
-             active: np.ndarray) -> CutResult:
+             active: np.ndarray, overwrite_values: bool = False) -> CutResult:
     """Cut every active patch along the zero set of its function.
 
     Parameters
@@ -72,6 +72,9 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
         exactly zero on active triangles.
     active : (nf,) bool
         Triangles of the patches being cut.
+    overwrite_values : bool
+        Let the cut use ``corner_values`` as its scratch array (it is then changed)
+        instead of a copy: one (nf, 3) array less at the peak of a build's last level.
 
     Returns
     -------
@@ -79,7 +82,11 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
     """
     nv = len(vertices)
     nf = len(faces)
-    vals = np.where(active[:, None], corner_values, 1.0)
+    if overwrite_values:
+        vals = corner_values
+        vals[~active] = 1.0
+    else:
+        vals = np.where(active[:, None], corner_values, 1.0)
     pos = vals > 0
     nxt = [1, 2, 0]
     crossed = pos != pos[:, nxt]  # (nf, 3): edge i runs from corner i to corner i+1

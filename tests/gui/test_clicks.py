@@ -3,9 +3,11 @@ key presses on the window, menus through their shortcuts. No handler is called d
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
-from processes import alive, helper_pids
+from processes import alive
 
 from .conftest import click_front_face
 
@@ -50,17 +52,43 @@ def test_drag_does_not_pick(qtbot, built):
     assert picked == [] and built.patch_info.info is None
 
 
+def build_pids() -> list[int]:
+    """Pids of the processes doing this process's builds: its descendants running the viewer's
+    build process (``fiedler.app.build_process``) or the core's helpers (``fiedler.core.tree.worker``)."""
+    children: dict[int, list[int]] = {}
+    argv: dict[int, list[bytes]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as stat:
+                ppid = int(stat.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{entry}/cmdline", "rb") as cmd:
+                argv[int(entry)] = cmd.read().split(b"\0")
+        except (OSError, IndexError, ValueError):
+            continue
+        children.setdefault(ppid, []).append(int(entry))
+    found, stack = [], list(children.get(os.getpid(), []))
+    while stack:
+        pid = stack.pop()
+        stack.extend(children.get(pid, []))
+        if any(name in argv.get(pid, []) for name in (b"fiedler.app.build_process", b"fiedler.core.tree.worker")):
+            found.append(pid)
+    return found
+
+
 def test_cancel_kills_the_helper_and_clears_the_progress(qtbot, window):
     from qtpy import QtCore
 
     from fiedler.core.mesh.shapes import ellipsoid
 
-    vertices, faces = ellipsoid(1.0, 0.7, 0.5, 5)  # 20K triangles: the build starts its helper
+    # 20K triangles: built in a process of its own, which starts the core's helper
+    vertices, faces = ellipsoid(1.0, 0.7, 0.5, 5)
     window.levels_spin.setValue(12)
     with qtbot.waitSignal(window.sceneChanged, timeout=60000):
         window.set_mesh(vertices, faces, "ellipsoid")
-    qtbot.waitUntil(lambda: helper_pids() != [], timeout=30000)
-    pids = helper_pids()
+    qtbot.waitUntil(lambda: len(build_pids()) >= 2, timeout=30000)  # the build process and its helper
+    pids = build_pids()
     assert window.sides["original"].building and window.progress.cancel.isEnabled()
     assert "(building 12)" in window.slider.label.text()
     with qtbot.waitSignal(window.buildFinished, timeout=60000) as blocker:

@@ -185,9 +185,9 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="rocker-arm only")
     parser.add_argument("--repeat", type=int, default=2, help="builds per mesh and mode; the fastest is kept")
     parser.add_argument("--ordering", action="store_true", help="measure the sparse orderings instead")
-    parser.add_argument("--big", type=int, default=0, metavar="K",
-                        help="instead: igea Loop-subdivided once (K=1, 16 levels) or once and twice (K=2, 18 levels), "
-                             "with the helper only (section tree-big)")
+    parser.add_argument("--big", type=int, default=0, metavar="K", choices=(1, 2),
+                        help="instead: igea Loop-subdivided once (K=1, 537K vertices, 16 levels) or twice (K=2, 2.1M "
+                             "vertices, 18 levels), with the default helpers only (section tree-big-K)")
     args = parser.parse_args()
     OUT.mkdir(exist_ok=True)
     cases = CASES[:1] if args.quick else CASES
@@ -197,7 +197,7 @@ def main() -> None:
         print(text)
         return
     if args.big:
-        cases = [(str(big_mesh(k)), 16 if k == 1 else 18) for k in range(1, args.big + 1)]
+        cases = [(str(big_mesh(args.big)), 16 if args.big == 1 else 18)]
     load_before = " / ".join(f"{x:.1f}" for x in os.getloadavg())
     rows, details = [], []
     for name, levels in cases:
@@ -254,7 +254,7 @@ def main() -> None:
     ])
     if args.big:
         text = text.replace("## Tree build (issues 2 and 12)", "## Tree build on big meshes (issue 12)", 1)
-    write_section("tree-big" if args.big else "tree", text)
+    write_section(f"tree-big-{args.big}" if args.big else "tree", text)
     print(text)
 
 

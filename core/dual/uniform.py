@@ -17,16 +17,23 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fiedler.core.dual.cleanup import clean_dual
-from fiedler.core.dual.complex import ClosedBallReport
+from fiedler.core.dual.complex import ClosedBallReport, DualMesh
 from fiedler.core.dual.extraction import level_topology, tree_mesh
+from fiedler.core.dual.rebalance import boundary_loops, rebalance_boundary
 from fiedler.core.dual.repair import balance_antichain, coarsest_merged_ancestor, repair_antichain  # noqa: F401
 from fiedler.core.dual.result import MeshResult
-from fiedler.core.dual.surface import RelaxOptions, distance_to_surface, relax_dual, surface_projector
-from fiedler.core.mesh.geometry import radius_ratio
+from fiedler.core.dual.surface import (
+    RelaxOptions,
+    boundary_projector,
+    distance_to_surface,
+    relax_dual,
+    surface_projector,
+)
+from fiedler.core.mesh.geometry import closest_triangles, radius_ratio
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
-__all__ = ["QUALITY_TARGET", "SMOOTHING_ONLY", "UniformRepair", "coarsest_merged_ancestor", "within_tolerance",
-           "finish_uniform", "uniform_mesh"]
+__all__ = ["QUALITY_TARGET", "SMOOTHING_ONLY", "REBALANCE_RATIOS", "REBALANCE_ROUNDS", "REBALANCE_GAP", "UniformRepair",
+           "coarsest_merged_ancestor", "within_tolerance", "finish_uniform", "uniform_mesh"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,10 +198,93 @@ QUALITY_TARGET = (0.95, 0.5)
 #: :data:`QUALITY_TARGET`: on the coarsest levels, where a few vertices cover each handle.
 SMOOTHING_ONLY = RelaxOptions(lloyd=0, iterations=20, guard=False)
 
+#: Boundary edge lengths (in mean edge lengths) the boundary rebalancing of an open mesh aims
+#: at, one candidate each (:func:`~fiedler.core.dual.rebalance.rebalance_boundary`).
+REBALANCE_RATIOS = (1.0, 1.15)
+
+#: Rounds of the boundary rebalancing, each from the best mesh of the round before.
+REBALANCE_ROUNDS = 2
+
+#: A rebalanced mesh is kept only if no input vertex is farther from it than this many times
+#: the farthest one from the mesh before.
+REBALANCE_GAP = 1.1
+
 
 def _meets(rr: np.ndarray) -> bool:
     """Whether radius ratios ((m,) float64) meet :data:`QUALITY_TARGET`."""
     return bool(rr.size) and float(rr.mean()) >= QUALITY_TARGET[0] and float(rr.min()) >= QUALITY_TARGET[1]
+
+
+def _relax_best(tree: FiedlerTree, mesh: DualMesh, floor: float) -> tuple[DualMesh, dict, np.ndarray]:
+    """:func:`~fiedler.core.dual.surface.relax_dual`, and by smoothing only where that misses the target.
+
+    Returns the relaxed mesh, its stats (``lloyd`` False where the smoothing-only one was
+    kept: the higher mean radius ratio of the two among those with no triangle below
+    ``floor``) and its radius ratios, (m,) float64.
+    """
+    relaxed, more = relax_dual(tree, mesh)
+    rr = radius_ratio(relaxed.vertices, relaxed.faces)
+    more["lloyd"] = True
+    if not _meets(rr):
+        plain, plain_more = relax_dual(tree, mesh, SMOOTHING_ONLY)
+        plain_rr = radius_ratio(plain.vertices, plain.faces)
+        if (plain_rr.min() >= floor, plain_rr.mean()) > (rr.min() >= floor, rr.mean()):
+            relaxed, more, rr = plain, dict(plain_more, lloyd=False), plain_rr
+    return relaxed, more, rr
+
+
+def _input_gap(tree: FiedlerTree, vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Largest distance of the input's vertices to a mesh ((p, 3) float64, (m, 3) int64), float."""
+    v = np.asarray(tree.input_vertices, dtype=np.float64)
+    return float(np.linalg.norm(closest_triangles(v, vertices, faces)[1] - v, axis=1).max())
+
+
+def _rebalance_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray,
+                    floor: float) -> tuple[DualMesh, dict, np.ndarray]:
+    """A relaxed open mesh with boundary vertices moved inside and relaxed again, where that pays.
+
+    For each ratio of :data:`REBALANCE_RATIOS`, :func:`~fiedler.core.dual.rebalance.rebalance_boundary`
+    then :func:`_relax_best`, for :data:`REBALANCE_ROUNDS` rounds (each from the best mesh so
+    far, while one improves); the candidate with the highest mean radius ratio is kept if it
+    beats ``mesh`` (``rr``, (m,) float64), keeps every triangle at ``floor`` or above where
+    ``mesh`` did and leaves no input vertex farther from it than :data:`REBALANCE_GAP` times the
+    farthest one from ``mesh``. A mesh without boundary is returned as it is. ``more`` gains
+    ``rebalanced``: the boundary edges collapsed (and interior edges split) in the mesh kept.
+    """
+    more = dict(more, rebalanced=0)
+    if not boundary_loops(mesh.faces, mesh.vertices.shape[0]).n_loops:
+        return mesh, more, rr
+    gap = None
+    best = (bool(rr.min() >= floor), float(rr.mean()))
+    keep = (mesh, more, rr)
+    total = 0
+    for _round in range(REBALANCE_ROUNDS):
+        start, found = keep[0], False
+        for ratio in REBALANCE_RATIOS:
+            r = rebalance_boundary(start.vertices, start.faces, surface_projector(tree), boundary_projector(tree),
+                                   ratio)
+            if r.collapsed == 0:
+                continue
+            order = np.argsort(start.patch_ids[r.source], kind="stable")  # patch ids stay sorted
+            rank = np.empty_like(order)
+            rank[order] = np.arange(order.size)
+            bad = start.bad_patches[r.source[order]] if start.bad_patches.size else start.bad_patches
+            moved = DualMesh(vertices=r.vertices[order], faces=rank[r.faces],
+                             patch_ids=start.patch_ids[r.source[order]], report=start.report,
+                             face_zero_cell=np.full(r.faces.shape[0], -1, dtype=np.int64), bad_patches=bad)
+            cand, cand_more, cand_rr = _relax_best(tree, moved, floor)
+            key = (bool(cand_rr.min() >= floor), float(cand_rr.mean()))
+            if key <= best or (best[0] and not key[0]):
+                continue
+            gap = _input_gap(tree, mesh.vertices, mesh.faces) if gap is None else gap
+            if _input_gap(tree, cand.vertices, cand.faces) > REBALANCE_GAP * gap:
+                continue
+            best, found = key, True
+            keep = (cand, dict(cand_more, rebalanced=total + r.collapsed), cand_rr)
+        if not found:
+            break
+        total = keep[1]["rebalanced"]
+    return keep
 
 
 def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
@@ -203,7 +293,11 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
     :func:`~fiedler.core.dual.cleanup.clean_dual`, then :func:`~fiedler.core.dual.surface.relax_dual`
     (Lloyd rounds on the input, then the guarded polish). Where that misses
     :data:`QUALITY_TARGET`, the relaxation by smoothing only (:data:`SMOOTHING_ONLY`) is tried
-    too and the one with the higher mean radius ratio is kept.
+    too and the one with the higher mean radius ratio is kept. On an open mesh, boundary
+    vertices are then moved into the interior (boundary edges collapsed, as many interior
+    edges split: :func:`~fiedler.core.dual.rebalance.rebalance_boundary`) and the mesh relaxed
+    again, kept where that raises the mean radius ratio (:func:`_rebalance_best`); the vertex
+    count, Euler characteristic and boundary loops stay, and closed meshes are not touched.
 
     Parameters
     ----------
@@ -220,6 +314,7 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
         The clean-up's counts, plus the relaxation's prefixed ``relax_`` and its
         ``distance_mean`` / ``distance_max`` to the input (bounding-box diagonals);
         ``relax_lloyd`` is False where the smoothing-only relaxation was kept;
+        ``relax_rebalanced`` counts the boundary edges collapsed in the mesh kept (0: none);
         ``relax_kept`` is False where the relaxed mesh had a triangle below
         ``min(0.5, the clean-up's worst)`` and the cleaned mesh was kept instead.
     """
@@ -227,14 +322,8 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
     if relax and out.report.ok and out.faces.shape[0]:
         # the relaxation must not leave a triangle worse than min(0.5, the clean-up's worst)
         floor = min(0.5, float(radius_ratio(out.vertices, out.faces).min())) - 1e-12
-        relaxed, more = relax_dual(tree, out)
-        rr = radius_ratio(relaxed.vertices, relaxed.faces)
-        more["lloyd"] = True
-        if not _meets(rr):
-            plain, plain_more = relax_dual(tree, out, SMOOTHING_ONLY)
-            plain_rr = radius_ratio(plain.vertices, plain.faces)
-            if (plain_rr.min() >= floor, plain_rr.mean()) > (rr.min() >= floor, rr.mean()):
-                relaxed, more, rr = plain, dict(plain_more, lloyd=False), plain_rr
+        relaxed, more, rr = _relax_best(tree, out, floor)
+        relaxed, more, rr = _rebalance_best(tree, relaxed, more, rr, floor)
         stats = dict(stats)
         for key, value in more.items():
             stats[key if key.startswith("distance") else f"relax_{key}"] = value

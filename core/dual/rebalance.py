@@ -1,0 +1,236 @@
+"""Boundary vertices moved into the interior: collapses on the boundary, splits inside.
+
+The dual of a tree level on an open surface has too many vertices on its boundary for the
+boundary's length: one per patch along it, where a patch's share of the boundary is shorter
+than its diameter. After the relaxation its boundary edges are 0.75-0.88 of the mean edge
+length and the triangles touching the boundary average radius ratio 0.82-0.87 against 0.94-0.97
+inside. :func:`rebalance_boundary` collapses the shortest boundary edges of every loop with
+more vertices than its length needs and splits as many of the longest interior edges, so the
+vertex count, the Euler characteristic, the boundary loops and manifoldness are kept (the
+boundary has one edge fewer per collapse, so the mesh one triangle more); the
+relaxation (:func:`~fiedler.core.dual.surface.relax_dual`) runs again afterwards. A mesh
+without boundary is returned unchanged.
+
+- A boundary edge ``a -> b`` with its triangle ``(a, b, c)`` collapses into a vertex on the
+  input's boundary near its midpoint (V - 1, E - 2, F - 1) when ``a`` and ``b`` have ``c`` as
+  their only common neighbour (the link condition: the result is manifold and the loop keeps
+  at least three edges) and no triangle around them turns by over 60 degrees or flattens.
+- An interior edge ``u - v`` with triangles ``(u, v, w)`` and ``(v, u, z)`` splits at its
+  midpoint, projected onto the input surface, into four triangles (V + 1, E + 3, F + 2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+from fiedler.core.mesh.geometry import face_normals, radius_ratio
+from fiedler.core.mesh.topology import components, edge_keys, half_edges
+
+__all__ = ["BoundaryLoops", "boundary_loops", "Rebalanced", "rebalance_boundary"]
+
+
+class BoundaryLoops(NamedTuple):
+    """The boundary of a manifold triangle mesh as half-edges and loops.
+
+    Attributes
+    ----------
+    src, dst : (k,) int64
+        Start and end vertex of every boundary half-edge (the mesh on its left).
+    loop : (k,) int64
+        The loop of every boundary half-edge, 0 .. ``n_loops - 1``.
+    n_loops : int
+    """
+
+    src: np.ndarray
+    dst: np.ndarray
+    loop: np.ndarray
+    n_loops: int
+
+
+def boundary_loops(faces: np.ndarray, n: int) -> BoundaryLoops:
+    """Boundary half-edges of a manifold mesh of ``n`` vertices, grouped into loops.
+
+    Parameters
+    ----------
+    faces : (m, 3) int64
+    n : int
+
+    Returns
+    -------
+    BoundaryLoops
+    """
+    src, dst = half_edges(faces)
+    keys = edge_keys(src, dst, n)
+    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    lone = counts[inverse] == 1
+    src, dst = src[lone], dst[lone]
+    if src.size == 0:
+        return BoundaryLoops(src, dst, np.zeros(0, dtype=np.int64), 0)
+    comp = components(n, src, dst)
+    labels, loop = np.unique(comp[src], return_inverse=True)
+    return BoundaryLoops(src, dst, loop.astype(np.int64), int(labels.size))
+
+
+class Rebalanced(NamedTuple):
+    """Result of :func:`rebalance_boundary`.
+
+    Attributes
+    ----------
+    vertices : (p, 3) float64
+        Same count as the input mesh.
+    faces : (m + collapsed, 3) int64
+        Same orientation, Euler characteristic and boundary loops; one triangle more per
+        collapse (``F = 2 V - 2 chi - boundary edges``).
+    source : (p,) int64
+        The input vertex each vertex replaces or was split next to (for per-vertex data such
+        as patch ids).
+    collapsed : int
+        Boundary edges collapsed (= interior edges split).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    source: np.ndarray
+    collapsed: int
+
+
+def _edge_lengths_mean(x: np.ndarray, f: np.ndarray) -> float:
+    """Mean length of the triangles' sides (each interior edge twice), float."""
+    src, dst = half_edges(f)
+    return float(np.linalg.norm(x[src] - x[dst], axis=1).mean())
+
+
+def _excess(x: np.ndarray, b: BoundaryLoops, h: float, ratio: float) -> np.ndarray:
+    """Boundary vertices per loop beyond its length over ``ratio * h``, (n_loops,) int64 (>= 0)."""
+    length = np.bincount(b.loop, weights=np.linalg.norm(x[b.src] - x[b.dst], axis=1), minlength=b.n_loops)
+    count = np.bincount(b.loop, minlength=b.n_loops)
+    want = np.maximum(np.rint(length / (ratio * h)), 3)
+    return np.maximum(count - want, 0).astype(np.int64)
+
+
+def _try_collapse(x: np.ndarray, f: np.ndarray, a: int, b: int, point: np.ndarray) -> np.ndarray | None:
+    """Faces after collapsing boundary edge ``a -> b`` into ``a`` at ``point`` (``b`` left unused), or None.
+
+    None where the link condition fails or a triangle around ``a`` or ``b`` would turn by over
+    60 degrees or fall below radius ratio 0.05.
+    """
+    star = np.flatnonzero((f == a).any(axis=1) | (f == b).any(axis=1))
+    around_a = np.unique(f[(f == a).any(axis=1)])
+    around_b = np.unique(f[(f == b).any(axis=1)])
+    common = np.setdiff1d(np.intersect1d(around_a, around_b), [a, b])
+    if common.size != 1:
+        return None
+    gone = star[(f[star] == a).any(axis=1) & (f[star] == b).any(axis=1)]
+    if gone.size != 1:
+        return None
+    keep = np.setdiff1d(star, gone)
+    before = face_normals(x, f[keep])
+    g = f[keep].copy()
+    g[g == b] = a
+    y = x.copy()
+    y[a] = point
+    after = face_normals(y, g)
+    if (np.einsum("ij,ij->i", before, after) < 0.5).any() or (radius_ratio(y, g) < 0.05).any():
+        return None
+    out = f.copy()
+    out[keep] = g
+    return np.delete(out, gone, axis=0)
+
+
+def _split(x: np.ndarray, f: np.ndarray, u: int, v: int, m: int) -> np.ndarray:
+    """Faces after splitting interior edge ``u - v`` at new vertex ``m``, (m + 2, 3) int64."""
+    rows = np.flatnonzero((f == u).any(axis=1) & (f == v).any(axis=1))
+    new = []
+    out = f.copy()
+    for t in rows:
+        tri = f[t]
+        i = int(np.flatnonzero((tri != u) & (tri != v))[0])
+        w, p, q = tri[i], tri[(i + 1) % 3], tri[(i + 2) % 3]  # the triangle is (w, p, q), edge p -> q
+        out[t] = (w, p, m)
+        new.append((w, m, q))
+    return np.concatenate([out, np.asarray(new, dtype=np.int64)])
+
+
+def rebalance_boundary(vertices: np.ndarray, faces: np.ndarray, on_surface: Callable[[np.ndarray], np.ndarray],
+                       on_boundary: Callable[[np.ndarray], np.ndarray], ratio: float = 1.0,
+                       max_moves: int | None = None) -> Rebalanced:
+    """Move boundary vertices of over-full loops into the interior, keeping V and the topology.
+
+    Per boundary loop, the vertices beyond ``length / (ratio * h)`` (``h`` the mean edge
+    length) are removed by collapsing its shortest boundary edges (one at a time, the lengths
+    updated, skipping collapses that break the link condition or fold a triangle); as many of
+    the mesh's longest interior edges are then split at their midpoints.
+
+    Parameters
+    ----------
+    vertices : (p, 3) float64
+    faces : (m, 3) int64
+        A manifold, consistently oriented mesh.
+    on_surface, on_boundary : callable
+        ``(k, 3) float64 -> (k, 3) float64``: closest points on the input surface and on its
+        boundary curves (the new vertices are placed there).
+    ratio : float
+        Boundary edge length aimed at, in mean edge lengths.
+    max_moves : int, optional
+        At most this many collapses (default: a quarter of the boundary vertices).
+
+    Returns
+    -------
+    Rebalanced
+        The input itself (``collapsed == 0``) where there is no boundary or nothing to do.
+    """
+    x = np.array(vertices, dtype=np.float64, copy=True)
+    f = np.array(faces, dtype=np.int64, copy=True)
+    p = x.shape[0]
+    source = np.arange(p, dtype=np.int64)
+    b = boundary_loops(f, p)
+    if b.n_loops == 0:
+        return Rebalanced(x, f, source, 0)
+    h = _edge_lengths_mean(x, f)
+    excess = _excess(x, b, h, ratio)
+    budget = int(excess.sum()) if max_moves is None else min(int(excess.sum()), int(max_moves))
+    budget = min(budget, b.src.size // 4)
+    removed = np.zeros(p, dtype=bool)
+    done = 0
+    blocked: set[int] = set()
+    while done < budget:
+        b = boundary_loops(f, p)
+        excess = _excess(x, b, h, ratio)
+        length = np.linalg.norm(x[b.src] - x[b.dst], axis=1)
+        order = np.argsort(length, kind="stable")
+        order = order[excess[b.loop[order]] > 0]
+        hit = False
+        for e in order:
+            a, c = int(b.src[e]), int(b.dst[e])
+            key = a * p + c
+            if key in blocked:
+                continue
+            point = on_boundary(0.5 * (x[a] + x[c])[None, :])[0]
+            g = _try_collapse(x, f, a, c, point)
+            if g is None:
+                blocked.add(key)
+                continue
+            x[a], f = point, g
+            removed[c] = True
+            hit = True
+            break
+        if not hit:
+            break
+        done += 1
+    # the removed vertices' slots take the split points
+    free = list(np.flatnonzero(removed))
+    for m in free:
+        src, dst = half_edges(f)
+        keys = edge_keys(src, dst, p)
+        uniq, first, counts = np.unique(keys, return_index=True, return_counts=True)
+        inner = first[counts == 2]
+        length = np.linalg.norm(x[src[inner]] - x[dst[inner]], axis=1)
+        e = inner[int(np.argmax(length))]
+        u, v = int(src[e]), int(dst[e])
+        x[m] = on_surface(0.5 * (x[u] + x[v])[None, :])[0]
+        source[m] = u
+        f = _split(x, f, u, v, int(m))
+    return Rebalanced(x, f, source, done)

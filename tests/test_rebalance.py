@@ -46,8 +46,8 @@ def test_rebalancing_keeps_size_topology_and_the_surface():
     r = rebalance_boundary(u.vertices, u.faces, surface_projector(tree), boundary_projector(tree))
     q = mesh_quality(r.vertices, r.faces)
     assert r.collapsed > 0 and r.source.shape == (q0["V"],)
-    # a boundary edge fewer per collapse: one triangle more (F = 2 V - 2 chi - boundary edges)
-    assert (q["V"], q["F"], q["euler"]) == (q0["V"], q0["F"] + r.collapsed, q0["euler"]) and q["manifold"]
+    # a boundary edge fewer per collapse, one more per boundary split: F = 2 V - 2 chi - boundary edges
+    assert (q["V"], q["F"], q["euler"]) == (q0["V"], q0["F"] + r.collapsed - r.grown, q0["euler"]) and q["manifold"]
     assert q["nonmanifold_edges"] == 0 and boundary_loops(r.faces, len(r.vertices)).n_loops == 5
     assert np.bincount(r.faces.ravel(), minlength=len(r.vertices)).min() >= 2  # every slot is used
     diag = float(np.linalg.norm(np.ptp(v, axis=0)))

@@ -91,10 +91,9 @@ def test_uniform_mesh_falls_back_to_smoothing_where_the_lloyd_rounds_miss_the_ta
         with_lloyd = radius_ratio(*(lambda m: (m.vertices, m.faces))(relax_dual(tree, cleaned)[0]))
         meets = with_lloyd.mean() >= QUALITY_TARGET[0] and with_lloyd.min() >= QUALITY_TARGET[1]
         assert stats["relax_kept"]
-        if stats["relax_rebalanced"]:  # boundary vertices moved inside and relaxed again: kept only where it pays
-            assert rr.mean() > with_lloyd.mean() and rr.size == with_lloyd.size + stats["relax_rebalanced"]
-        elif meets:
+        if meets:  # nothing more to do: no boundary rebalancing either
             assert stats["relax_lloyd"] and rr.mean() == pytest.approx(with_lloyd.mean())
-        else:
+            assert stats["relax_rebalanced"] == 0
+        else:  # the best relaxation, then boundary vertices moved inside where that pays
             smooth = relax_dual(tree, cleaned, SMOOTHING_ONLY)[0]
             assert rr.mean() >= max(with_lloyd.mean(), radius_ratio(smooth.vertices, smooth.faces).mean()) - 1e-12

@@ -7,7 +7,8 @@ length and the triangles touching the boundary average radius ratio 0.82-0.87 ag
 inside. :func:`rebalance_boundary` collapses the shortest boundary edges of every loop with
 more vertices than its length needs and splits as many of the longest interior edges, so the
 vertex count, the Euler characteristic, the boundary loops and manifoldness are kept (the
-boundary has one edge fewer per collapse, so the mesh one triangle more); the
+boundary has one edge fewer per collapse, so the mesh one triangle more); loops with too few
+vertices get them the other way round; the
 relaxation (:func:`~fiedler.core.dual.surface.relax_dual`) runs again afterwards. A mesh
 without boundary is returned unchanged.
 
@@ -81,20 +82,24 @@ class Rebalanced(NamedTuple):
     ----------
     vertices : (p, 3) float64
         Same count as the input mesh.
-    faces : (m + collapsed, 3) int64
+    faces : (m + collapsed - grown, 3) int64
         Same orientation, Euler characteristic and boundary loops; one triangle more per
-        collapse (``F = 2 V - 2 chi - boundary edges``).
+        boundary edge collapsed, one fewer per boundary edge split
+        (``F = 2 V - 2 chi - boundary edges``).
     source : (p,) int64
         The input vertex each vertex replaces or was split next to (for per-vertex data such
         as patch ids).
     collapsed : int
-        Boundary edges collapsed (= interior edges split).
+        Boundary edges collapsed (and as many interior edges split).
+    grown : int
+        Boundary edges split (and as many interior edges collapsed).
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     source: np.ndarray
     collapsed: int
+    grown: int = 0
 
 
 def _edge_lengths_mean(x: np.ndarray, f: np.ndarray) -> float:
@@ -103,28 +108,28 @@ def _edge_lengths_mean(x: np.ndarray, f: np.ndarray) -> float:
     return float(np.linalg.norm(x[src] - x[dst], axis=1).mean())
 
 
-def _excess(x: np.ndarray, b: BoundaryLoops, h: float, ratio: float) -> np.ndarray:
-    """Boundary vertices per loop beyond its length over ``ratio * h``, (n_loops,) int64 (>= 0)."""
+def _balance(x: np.ndarray, b: BoundaryLoops, h: float, ratio: float) -> np.ndarray:
+    """Boundary vertices per loop minus its length over ``ratio * h`` (at least 3), (n_loops,) int64."""
     length = np.bincount(b.loop, weights=np.linalg.norm(x[b.src] - x[b.dst], axis=1), minlength=b.n_loops)
     count = np.bincount(b.loop, minlength=b.n_loops)
     want = np.maximum(np.rint(length / (ratio * h)), 3)
-    return np.maximum(count - want, 0).astype(np.int64)
+    return (count - want).astype(np.int64)
 
 
 def _try_collapse(x: np.ndarray, f: np.ndarray, a: int, b: int, point: np.ndarray) -> np.ndarray | None:
-    """Faces after collapsing boundary edge ``a -> b`` into ``a`` at ``point`` (``b`` left unused), or None.
+    """Faces after collapsing edge ``a - b`` into ``a`` at ``point`` (``b`` left unused), or None.
 
-    None where the link condition fails or a triangle around ``a`` or ``b`` would turn by over
-    60 degrees or fall below radius ratio 0.05.
+    A boundary edge (one triangle) or an edge between interior vertices (two). None where the
+    link condition fails (``a`` and ``b`` share more neighbours than the edge's opposite
+    corners) or a triangle around ``a`` or ``b`` would turn by over 60 degrees or fall below
+    radius ratio 0.05.
     """
     star = np.flatnonzero((f == a).any(axis=1) | (f == b).any(axis=1))
     around_a = np.unique(f[(f == a).any(axis=1)])
     around_b = np.unique(f[(f == b).any(axis=1)])
     common = np.setdiff1d(np.intersect1d(around_a, around_b), [a, b])
-    if common.size != 1:
-        return None
     gone = star[(f[star] == a).any(axis=1) & (f[star] == b).any(axis=1)]
-    if gone.size != 1:
+    if gone.size not in (1, 2) or common.size != gone.size:
         return None
     keep = np.setdiff1d(star, gone)
     before = face_normals(x, f[keep])
@@ -138,6 +143,13 @@ def _try_collapse(x: np.ndarray, f: np.ndarray, a: int, b: int, point: np.ndarra
     out = f.copy()
     out[keep] = g
     return np.delete(out, gone, axis=0)
+
+
+def _edges(f: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every edge once as a half-edge, ``(src, dst, triangles)``: (e,) int64 each (triangles 1 or 2)."""
+    src, dst = half_edges(f)
+    _, first, counts = np.unique(edge_keys(src, dst, n), return_index=True, return_counts=True)
+    return src[first], dst[first], counts
 
 
 def _split(x: np.ndarray, f: np.ndarray, u: int, v: int, m: int) -> np.ndarray:
@@ -162,7 +174,9 @@ def rebalance_boundary(vertices: np.ndarray, faces: np.ndarray, on_surface: Call
     Per boundary loop, the vertices beyond ``length / (ratio * h)`` (``h`` the mean edge
     length) are removed by collapsing its shortest boundary edges (one at a time, the lengths
     updated, skipping collapses that break the link condition or fold a triangle); as many of
-    the mesh's longest interior edges are then split at their midpoints.
+    the mesh's longest interior edges are then split at their midpoints. Loops with fewer
+    vertices than that get them the other way: the shortest edge between interior vertices
+    collapses, the loop's longest boundary edge splits (on the input's boundary curve).
 
     Parameters
     ----------
@@ -175,12 +189,12 @@ def rebalance_boundary(vertices: np.ndarray, faces: np.ndarray, on_surface: Call
     ratio : float
         Boundary edge length aimed at, in mean edge lengths.
     max_moves : int, optional
-        At most this many collapses (default: a quarter of the boundary vertices).
+        At most this many collapses each way (default: a quarter of the boundary vertices).
 
     Returns
     -------
     Rebalanced
-        The input itself (``collapsed == 0``) where there is no boundary or nothing to do.
+        The input itself (``collapsed == grown == 0``) where there is no boundary or nothing to do.
     """
     x = np.array(vertices, dtype=np.float64, copy=True)
     f = np.array(faces, dtype=np.int64, copy=True)
@@ -188,30 +202,29 @@ def rebalance_boundary(vertices: np.ndarray, faces: np.ndarray, on_surface: Call
     source = np.arange(p, dtype=np.int64)
     b = boundary_loops(f, p)
     if b.n_loops == 0:
-        return Rebalanced(x, f, source, 0)
+        return Rebalanced(x, f, source, 0, 0)
     h = _edge_lengths_mean(x, f)
-    excess = _excess(x, b, h, ratio)
-    budget = int(excess.sum()) if max_moves is None else min(int(excess.sum()), int(max_moves))
-    budget = min(budget, b.src.size // 4)
+    balance = _balance(x, b, h, ratio)
+    cap = b.src.size // 4 if max_moves is None else int(max_moves)
+    budget = min(int(np.maximum(balance, 0).sum()), cap)
     removed = np.zeros(p, dtype=bool)
     done = 0
     blocked: set[int] = set()
-    while done < budget:
+    while done < budget:  # over-full loops: collapse their shortest boundary edges
         b = boundary_loops(f, p)
-        excess = _excess(x, b, h, ratio)
+        over = _balance(x, b, h, ratio)
         length = np.linalg.norm(x[b.src] - x[b.dst], axis=1)
         order = np.argsort(length, kind="stable")
-        order = order[excess[b.loop[order]] > 0]
+        order = order[over[b.loop[order]] > 0]
         hit = False
         for e in order:
             a, c = int(b.src[e]), int(b.dst[e])
-            key = a * p + c
-            if key in blocked:
+            if a * p + c in blocked:
                 continue
             point = on_boundary(0.5 * (x[a] + x[c])[None, :])[0]
             g = _try_collapse(x, f, a, c, point)
             if g is None:
-                blocked.add(key)
+                blocked.add(a * p + c)
                 continue
             x[a], f = point, g
             removed[c] = True
@@ -220,17 +233,48 @@ def rebalance_boundary(vertices: np.ndarray, faces: np.ndarray, on_surface: Call
         if not hit:
             break
         done += 1
-    # the removed vertices' slots take the split points
-    free = list(np.flatnonzero(removed))
-    for m in free:
-        src, dst = half_edges(f)
-        keys = edge_keys(src, dst, p)
-        uniq, first, counts = np.unique(keys, return_index=True, return_counts=True)
-        inner = first[counts == 2]
-        length = np.linalg.norm(x[src[inner]] - x[dst[inner]], axis=1)
-        e = inner[int(np.argmax(length))]
+    for m in np.flatnonzero(removed):  # the removed vertices' slots take the split points
+        src, dst, counts = _edges(f, p)
+        inner = np.flatnonzero(counts == 2)
+        e = inner[int(np.argmax(np.linalg.norm(x[src[inner]] - x[dst[inner]], axis=1)))]
         u, v = int(src[e]), int(dst[e])
         x[m] = on_surface(0.5 * (x[u] + x[v])[None, :])[0]
         source[m] = u
         f = _split(x, f, u, v, int(m))
-    return Rebalanced(x, f, source, done)
+    # under-full loops: collapse the shortest interior edges, split their longest boundary edges
+    budget = min(int(np.maximum(-_balance(x, boundary_loops(f, p), h, ratio), 0).sum()), cap)
+    blocked.clear()
+    grown = 0
+    while grown < budget:
+        b = boundary_loops(f, p)
+        under = -_balance(x, b, h, ratio)
+        if not (under > 0).any():
+            break
+        on = np.zeros(p, dtype=bool)
+        on[b.src] = True
+        src, dst, counts = _edges(f, p)
+        inner = np.flatnonzero((counts == 2) & ~on[src] & ~on[dst])
+        inner = inner[np.argsort(np.linalg.norm(x[src[inner]] - x[dst[inner]], axis=1), kind="stable")]
+        hit = False
+        for e in inner:
+            u, v = int(src[e]), int(dst[e])
+            if u * p + v in blocked:
+                continue
+            point = on_surface(0.5 * (x[u] + x[v])[None, :])[0]
+            g = _try_collapse(x, f, u, v, point)
+            if g is None:
+                blocked.add(u * p + v)
+                continue
+            x[u], f = point, g
+            hit = True
+            break
+        if not hit:
+            break
+        length = np.where(under[b.loop] > 0, np.linalg.norm(x[b.src] - x[b.dst], axis=1), -1.0)
+        e = int(np.argmax(length))
+        a, c = int(b.src[e]), int(b.dst[e])
+        x[v] = on_boundary(0.5 * (x[a] + x[c])[None, :])[0]
+        source[v] = a
+        f = _split(x, f, a, c, v)
+        grown += 1
+    return Rebalanced(x, f, source, done, grown)

@@ -200,10 +200,10 @@ SMOOTHING_ONLY = RelaxOptions(lloyd=0, iterations=20, guard=False)
 
 #: Boundary edge lengths (in mean edge lengths) the boundary rebalancing of an open mesh aims
 #: at, one candidate each (:func:`~fiedler.core.dual.rebalance.rebalance_boundary`).
-REBALANCE_RATIOS = (1.0, 1.15)
+REBALANCE_RATIOS = (1.0, 1.15, 1.3)
 
 #: Rounds of the boundary rebalancing, each from the best mesh of the round before.
-REBALANCE_ROUNDS = 2
+REBALANCE_ROUNDS = 4
 
 #: A rebalanced mesh is kept only if no input vertex is farther from it than this many times
 #: the farthest one from the mesh before.
@@ -248,11 +248,12 @@ def _rebalance_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarra
     far, while one improves); the candidate with the highest mean radius ratio is kept if it
     beats ``mesh`` (``rr``, (m,) float64), keeps every triangle at ``floor`` or above where
     ``mesh`` did and leaves no input vertex farther from it than :data:`REBALANCE_GAP` times the
-    farthest one from ``mesh``. A mesh without boundary is returned as it is. ``more`` gains
-    ``rebalanced``: the boundary edges collapsed (and interior edges split) in the mesh kept.
+    farthest one from ``mesh``. A mesh without boundary, or one that meets :data:`QUALITY_TARGET`
+    already, is returned as it is (each round costs up to three relaxations). ``more`` gains
+    ``rebalanced``: the collapse-and-split pairs made in the mesh kept.
     """
     more = dict(more, rebalanced=0)
-    if not boundary_loops(mesh.faces, mesh.vertices.shape[0]).n_loops:
+    if _meets(rr) or not boundary_loops(mesh.faces, mesh.vertices.shape[0]).n_loops:
         return mesh, more, rr
     gap = None
     best = (bool(rr.min() >= floor), float(rr.mean()))
@@ -263,7 +264,7 @@ def _rebalance_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarra
         for ratio in REBALANCE_RATIOS:
             r = rebalance_boundary(start.vertices, start.faces, surface_projector(tree), boundary_projector(tree),
                                    ratio)
-            if r.collapsed == 0:
+            if r.collapsed + r.grown == 0:
                 continue
             order = np.argsort(start.patch_ids[r.source], kind="stable")  # patch ids stay sorted
             rank = np.empty_like(order)
@@ -280,7 +281,7 @@ def _rebalance_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarra
             if _input_gap(tree, cand.vertices, cand.faces) > REBALANCE_GAP * gap:
                 continue
             best, found = key, True
-            keep = (cand, dict(cand_more, rebalanced=total + r.collapsed), cand_rr)
+            keep = (cand, dict(cand_more, rebalanced=total + r.collapsed + r.grown), cand_rr)
         if not found:
             break
         total = keep[1]["rebalanced"]
@@ -296,7 +297,8 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
     too and the one with the higher mean radius ratio is kept. On an open mesh, boundary
     vertices are then moved into the interior (boundary edges collapsed, as many interior
     edges split: :func:`~fiedler.core.dual.rebalance.rebalance_boundary`) and the mesh relaxed
-    again, kept where that raises the mean radius ratio (:func:`_rebalance_best`); the vertex
+    again where the relaxed mesh misses :data:`QUALITY_TARGET`, kept where that raises the mean
+    radius ratio (:func:`_rebalance_best`); the vertex
     count, Euler characteristic and boundary loops stay, and closed meshes are not touched.
 
     Parameters
@@ -314,7 +316,7 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
         The clean-up's counts, plus the relaxation's prefixed ``relax_`` and its
         ``distance_mean`` / ``distance_max`` to the input (bounding-box diagonals);
         ``relax_lloyd`` is False where the smoothing-only relaxation was kept;
-        ``relax_rebalanced`` counts the boundary edges collapsed in the mesh kept (0: none);
+        ``relax_rebalanced`` counts the collapse-and-split pairs of the mesh kept (0: none);
         ``relax_kept`` is False where the relaxed mesh had a triangle below
         ``min(0.5, the clean-up's worst)`` and the cleaned mesh was kept instead.
     """

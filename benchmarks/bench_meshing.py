@@ -252,6 +252,10 @@ def main(names: list[str]) -> None:
         "area-weighted smoothing whose moves are undone where they leave an input point farther from the",
         "mesh than the Lloyd rounds left the farthest; every move projected back onto the input, folds",
         "undone, then a worst-triangle repair).",
+        "On an open mesh that still misses 0.95 / 0.5, the boundary is rebalanced",
+        "(`core/dual/rebalance.py`: over-full loops lose their shortest boundary edges and as many longest",
+        "interior edges are split, under-full loops the reverse, V, Euler and loops kept), then relaxed again,",
+        "kept only where the mean rises and the input distance stays within 1.1x.",
         "",
         "Levels in the promised range (2^j >= 16 (g + b + 1)) that miss a target (manifold, the input's Euler",
         "characteristic, V within 5 % or 4 of 2^j, rr mean >= 0.95, min >= 0.5): "

@@ -112,3 +112,19 @@ def test_triangle_with_points_on_all_three_edges_keeps_its_own_segment_as_an_edg
     p, q = [i + len(v) for i, x in enumerate(own) if np.isclose(x[1], 0) or np.isclose(x[0] + x[1], 1)][:2]
     edges = {tuple(sorted(e)) for t in res.faces for e in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0]))}
     assert (min(p, q), max(p, q)) in edges
+
+
+def test_overwriting_the_values_gives_the_same_cut():
+    """The builder lets the cut use its corner-value array as scratch: same result, bit for bit."""
+    v, f = shapes.icosphere(4)
+    c = v[f].mean(axis=1)
+    patch = (c[:, 0] > 0) * 2 + (c[:, 1] > 0)
+    active = patch != 3  # one patch is not cut: its values are overwritten
+    corner = v[f][:, :, 2] - 0.1 * (patch[:, None] - 1.5)
+    corner[corner == 0] = 1e-9
+    kept = cut_mesh(v, f, patch, corner.copy(), active)
+    scratch = corner.copy()
+    overwritten = cut_mesh(v, f, patch, scratch, active, overwrite_values=True)
+    for name in ("vertices", "faces", "parent", "side", "chord_length", "n_kept"):
+        assert np.array_equal(getattr(kept, name), getattr(overwritten, name)), name
+    assert np.array_equal(scratch[active], corner[active]) and (scratch[~active] == 1.0).all()

@@ -74,9 +74,10 @@ def test_every_level_is_cut_exactly_on_the_zero_sets(monkeypatch):
     cut = builder.cut_mesh
     found = []
 
-    def checked(vertices, faces, patch, corner_values, active):
-        res = cut(vertices, faces, patch, corner_values, active)
-        found.append(straddling_triangles(vertices, faces, corner_values, active, res))
+    def checked(vertices, faces, patch, corner_values, active, **options):
+        values = corner_values.copy()  # the builder lets the cut overwrite its array
+        res = cut(vertices, faces, patch, corner_values, active, **options)
+        found.append(straddling_triangles(vertices, faces, values, active, res))
         return res
 
     monkeypatch.setattr(builder, "cut_mesh", checked)

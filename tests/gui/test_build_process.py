@@ -46,7 +46,8 @@ def test_a_build_in_its_own_process_gives_the_core_tree(qtbot, window, small_mes
 
     window.levels_spin.setValue(4)
     seen = []
-    window.sceneChanged.connect(lambda key: seen.append((window.sides[key].scene.max_level, build_pids())))
+    window.sceneChanged.connect(lambda key: seen.append(window.sides[key].scene.max_level))
+    window.buildFinished.connect(lambda key, outcome: seen.append(outcome))
 
     def start():
         window.set_mesh(*small_mesh, "ellipsoid")
@@ -59,7 +60,9 @@ def test_a_build_in_its_own_process_gives_the_core_tree(qtbot, window, small_mes
     reference = build_tree(*small_mesh, 4)
     np.testing.assert_array_equal(scene.tree.labels, reference.labels)
     np.testing.assert_array_equal(scene.tree.vertices, reference.vertices)
-    assert seen and seen[0][1], "levels were shown while the build process ran"
+    # Levels were shown while the child built: a scene of a level below 4 came before the build
+    # ended (the signals are queued in order, so this does not depend on how fast the child is).
+    assert "done" in seen and any(level < 4 for level in seen[:seen.index("done")]), seen
     assert window.view_a.renderer.scene is scene
 
 

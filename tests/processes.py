@@ -1,14 +1,19 @@
-"""The build's helper processes seen from a test: pids of this process's children running
-``python -m fiedler.core.tree.worker`` (read from /proc), and whether a pid is still alive."""
+"""The build's processes seen from a test, read from /proc: pids of this process's children
+(or all descendants) running ``python -m`` one of the build's modules, and whether a pid is alive."""
 
 from __future__ import annotations
 
 import os
 
+#: The viewer's build process and the core build's helpers (``python -m <module>``).
+BUILD_PROCESS = b"fiedler.app.build_process"
+HELPER = b"fiedler.core.tree.worker"
 
-def helper_pids() -> list[int]:
-    """Pids of this process's live build helpers."""
-    pids = []
+
+def process_pids(*modules: bytes, descendants: bool = False) -> list[int]:
+    """Pids of this process's children (all descendants with ``descendants``) running one of ``modules``."""
+    children: dict[int, list[int]] = {}
+    argv: dict[int, list[bytes]] = {}
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
             continue
@@ -16,12 +21,23 @@ def helper_pids() -> list[int]:
             with open(f"/proc/{entry}/stat") as stat:
                 ppid = int(stat.read().rsplit(")", 1)[1].split()[1])
             with open(f"/proc/{entry}/cmdline", "rb") as cmd:
-                argv = cmd.read().split(b"\0")
+                argv[int(entry)] = cmd.read().split(b"\0")
         except (OSError, IndexError, ValueError):
             continue
-        if ppid == os.getpid() and b"fiedler.core.tree.worker" in argv:
-            pids.append(int(entry))
-    return pids
+        children.setdefault(ppid, []).append(int(entry))
+    found, stack = [], list(children.get(os.getpid(), []))
+    while stack:
+        pid = stack.pop()
+        if descendants:
+            stack.extend(children.get(pid, []))
+        if any(name in argv.get(pid, []) for name in modules):
+            found.append(pid)
+    return sorted(found)
+
+
+def helper_pids() -> list[int]:
+    """Pids of this process's live build helpers."""
+    return process_pids(HELPER)
 
 
 def alive(pid: int) -> bool:

@@ -6,10 +6,9 @@ the build process at once."""
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
+from processes import BUILD_PROCESS, process_pids
 
 from .conftest import click, wait_build
 
@@ -18,20 +17,7 @@ pytestmark = pytest.mark.gui
 
 def build_pids() -> list[int]:
     """Pids of this process's children running ``python -m fiedler.app.build_process``."""
-    pids = []
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as stat:
-                ppid = int(stat.read().rsplit(")", 1)[1].split()[1])
-            with open(f"/proc/{entry}/cmdline", "rb") as cmd:
-                argv = cmd.read().split(b"\0")
-        except (OSError, IndexError, ValueError):
-            continue
-        if ppid == os.getpid() and b"fiedler.app.build_process" in argv:
-            pids.append(int(entry))
-    return pids
+    return process_pids(BUILD_PROCESS)
 
 
 @pytest.fixture

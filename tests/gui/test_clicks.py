@@ -3,11 +3,9 @@ key presses on the window, menus through their shortcuts. No handler is called d
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
-from processes import alive
+from processes import BUILD_PROCESS, HELPER, alive, process_pids
 
 from .conftest import click_front_face
 
@@ -54,27 +52,8 @@ def test_drag_does_not_pick(qtbot, built):
 
 def build_pids() -> list[int]:
     """Pids of the processes doing this process's builds: its descendants running the viewer's
-    build process (``fiedler.app.build_process``) or the core's helpers (``fiedler.core.tree.worker``)."""
-    children: dict[int, list[int]] = {}
-    argv: dict[int, list[bytes]] = {}
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as stat:
-                ppid = int(stat.read().rsplit(")", 1)[1].split()[1])
-            with open(f"/proc/{entry}/cmdline", "rb") as cmd:
-                argv[int(entry)] = cmd.read().split(b"\0")
-        except (OSError, IndexError, ValueError):
-            continue
-        children.setdefault(ppid, []).append(int(entry))
-    found, stack = [], list(children.get(os.getpid(), []))
-    while stack:
-        pid = stack.pop()
-        stack.extend(children.get(pid, []))
-        if any(name in argv.get(pid, []) for name in (b"fiedler.app.build_process", b"fiedler.core.tree.worker")):
-            found.append(pid)
-    return found
+    build process or the core's helpers."""
+    return process_pids(BUILD_PROCESS, HELPER, descendants=True)
 
 
 def test_cancel_kills_the_helper_and_clears_the_progress(qtbot, window):

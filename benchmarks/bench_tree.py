@@ -177,9 +177,9 @@ def big_mesh(times: int) -> Path:
 
 
 def main() -> None:
-    from fiedler.core.tree.worker import _usable_cpus, helper_count
+    from fiedler.core.tree.worker import helper_count, usable_cpus
 
-    cpus = _usable_cpus()
+    cpus = usable_cpus()
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="rocker-arm only")

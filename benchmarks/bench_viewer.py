@@ -285,41 +285,29 @@ def window_benchmark(repeats: int = 10) -> list[str]:
                 lambda: QTest.mouseClick(window.lines_check, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier,
                                                 QtCore.QPoint(8, window.lines_check.height() // 2)))
         measure("reset camera (R)", lambda: QTest.keyClick(window, Qt.Key.Key_R))
-        combo = window.color_combo
-        for mode in ("details", "fiedler", "plain", "patches"):
-            def choose(mode=mode):
-                combo.setFocus()
-                index = combo.findData(mode)
-                QTest.keyClick(combo, Qt.Key.Key_Down if index > combo.currentIndex() else Qt.Key.Key_Up)
-            # step the combo one entry at a time towards ``mode``, timing each arrival
+        def combo_step(combo, mode: str, name: str) -> None:
+            """Time one key on ``combo`` from the entry next to ``mode`` onto it, ``repeats`` times."""
             times = []
             for _ in range(repeats):
                 target = combo.findData(mode)
-                # start from the neighbour entry, then one key to the target
                 start_index = target - 1 if target > 0 else target + 1
                 combo.setCurrentIndex(start_index)
                 wait_idle()
                 key = Qt.Key.Key_Down if target > start_index else Qt.Key.Key_Up
+                combo.setFocus()
                 times.append(clock.time(lambda key=key: QTest.keyClick(combo, key)))
                 wait_idle()
-            rows.append((f"colour mode -> {mode} (key on the combo)", times))
-            print(f"  {rows[-1][0]}: median {statistics.median(times) * 1000:.0f} ms", flush=True)
+            rows.append((name, times))
+            print(f"  {name}: median {statistics.median(times) * 1000:.0f} ms", flush=True)
+
+        combo = window.color_combo
+        for mode in ("details", "fiedler", "plain", "patches"):
+            combo_step(combo, mode, f"colour mode -> {mode} (key on the combo)")
         combo.setCurrentIndex(combo.findData("patches"))
         wait_idle()
         dual = window.dual_combo
         for mode in ("wireframe", "alone", "hidden"):
-            times = []
-            for _ in range(repeats):
-                target = dual.findData(mode)
-                start_index = target - 1 if target > 0 else target + 1
-                dual.setCurrentIndex(start_index)
-                wait_idle()
-                key = Qt.Key.Key_Down if target > start_index else Qt.Key.Key_Up
-                dual.setFocus()
-                times.append(clock.time(lambda key=key: QTest.keyClick(dual, key)))
-                wait_idle()
-            rows.append((f"dual mode -> {mode} (key on the combo, dual cached)", times))
-            print(f"  {rows[-1][0]}: median {statistics.median(times) * 1000:.0f} ms", flush=True)
+            combo_step(dual, mode, f"dual mode -> {mode} (key on the combo, dual cached)")
         dual.setCurrentIndex(dual.findData("hidden"))
         wait_idle()
         slider.setFocus()

@@ -37,17 +37,23 @@ def _same(a: PatchSolution, b: PatchSolution) -> bool:
             and np.array_equal(a.eigenvalues, b.eigenvalues, equal_nan=True) and np.array_equal(a.ok, b.ok))
 
 
-@pytest.fixture
-def worker():
-    from fiedler.core.tree.worker import _usable_cpus
+def _started_helper() -> SolveWorker:
+    """A ready helper (skips where the machine gives one CPU: there no helper is right)."""
+    from fiedler.core.tree.worker import usable_cpus
 
-    if _usable_cpus() < 2:  # the one case where no helper is right: it would only compete
+    if usable_cpus() < 2:  # the one case where no helper is right: it would only compete
         pytest.skip("this machine gives the process one CPU; the build uses no helper there")
     with pytest.MonkeyPatch.context() as patch:
         patch.delenv("FIEDLER_WORKERS", raising=False)  # the tests are about the helper itself
         w = SolveWorker.start()
-    assert w is not None, f"no helper process started on a machine with {_usable_cpus()} CPUs"
-    assert w.wait_ready(60), "the helper process did not start"
+    assert w is not None, f"no helper process started on a machine with {usable_cpus()} CPUs"
+    assert w.wait_ready(60), "the helper process did not start"  # until then its start-up thread holds it
+    return w
+
+
+@pytest.fixture
+def worker():
+    w = _started_helper()
     yield w
     w.close()
 
@@ -139,15 +145,7 @@ def test_cotangents_given_or_not_give_the_same_answer():
 
 
 def test_a_helper_dropped_without_close_is_stopped():
-    from fiedler.core.tree.worker import _usable_cpus
-
-    if _usable_cpus() < 2:  # the one case where no helper is right: it would only compete
-        pytest.skip("this machine gives the process one CPU; the build uses no helper there")
-    with pytest.MonkeyPatch.context() as patch:
-        patch.delenv("FIEDLER_WORKERS", raising=False)  # the tests are about the helper itself
-        w = SolveWorker.start()
-    assert w is not None, f"no helper process started on a machine with {_usable_cpus()} CPUs"
-    assert w.wait_ready(60)  # until then its start-up thread holds it
+    w = _started_helper()
     process = w._process
     del w
     gc.collect()

@@ -162,7 +162,7 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     """
     labels = np.asarray(labels, dtype=np.int64)
     F = np.asarray(faces, dtype=np.int64)
-    present, index, counts = unique_ints(labels, return_inverse=True, return_counts=True)
+    _, index, counts = unique_ints(labels, return_inverse=True, return_counts=True)
     bounds = level_parts(counts)
     if len(bounds) <= 2:
         solver_seed, push_seed = _seeds(seed, 0, push)

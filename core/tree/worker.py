@@ -54,7 +54,8 @@ def _warm_up() -> None:
     patch_fiedler(v, f, 8 + ((c[:, 0] > 0) * 4 + (c[:, 1] > 0) * 2 + (c[:, 2] > 0)).astype(np.int64))
 
 
-def _usable_cpus() -> int:
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the system has one)."""
     try:
         return len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
@@ -227,9 +228,9 @@ def helper_count() -> int:
     """
     value = os.environ.get("FIEDLER_WORKERS", "").strip()
     try:
-        wanted = int(value) if value else _usable_cpus() - 1
+        wanted = int(value) if value else usable_cpus() - 1
     except ValueError:
-        wanted = _usable_cpus() - 1
+        wanted = usable_cpus() - 1
     return min(max(0, wanted), MAX_PROCESSES - 1)
 
 

@@ -6,14 +6,23 @@ its closed-ball violations counted) and the mesh ``fiedler remesh`` writes (``un
 violations repaired at the level's size, the in-patch clean-up and the relaxation on the input
 surface), with the vertices asked for and given, radius ratio (mean / min / % >= 0.5), Euler
 characteristic, manifoldness, distance to the input (mean and largest distance of the vertices
-to the input surface, and the largest distance of the input's vertices to the mesh: both in
-units of the input's bounding-box diagonal) and seconds; then, at the same vertex count in the
-same run, pyacvd (a CVT remesher; benchmark only, skipped when it is not installed) and Open3D
-QEM. A second table compares the designs of the quality step on a few levels.
+to the input surface, exact in float64 (``_distances.py``), and the largest distance of the
+input's vertices to the mesh (Open3D): both in units of the input's bounding-box diagonal) and
+seconds; then, at the same vertex count in the same run, pyacvd (a CVT remesher; benchmark only,
+skipped when it is not installed) and Open3D QEM. A promised level misses when it is not
+manifold, changes the Euler characteristic, misses the size or the radius-ratio target, or when
+its vertices are farther from the input than pyacvd's (*d max*, beyond 1e-9 round-off). A second
+table compares the designs of the quality step on a few levels.
+
+Two sets of meshes: ``CASES`` (the benchmark meshes) and ``HELD_OUT`` (meshes no test uses:
+real meshes, a generated genus-3 surface, a real mesh with holes cut), each with its own table
+and miss list.
 
 Built trees are cached in ``benchmarks/out/`` (git-ignored). Usage::
 
-    python benchmarks/bench_meshing.py [mesh ...]   # default: all meshes
+    python benchmarks/bench_meshing.py               # both sets
+    python benchmarks/bench_meshing.py --held-out    # the held-out set only
+    python benchmarks/bench_meshing.py mesh ...      # just these meshes, from either set
 """
 
 from __future__ import annotations
@@ -26,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
+from _distances import ExactDistance  # noqa: E402
 from _results import machine_line, write_section  # noqa: E402
 
 from fiedler.core.analysis.decimate import decimate  # noqa: E402
@@ -33,6 +43,7 @@ from fiedler.core.dual.cleanup import clean_dual  # noqa: E402
 from fiedler.core.dual.extraction import closed_ball_levels, level_mesh  # noqa: E402
 from fiedler.core.dual.surface import RelaxOptions, relax_dual  # noqa: E402
 from fiedler.core.dual.uniform import uniform_mesh, within_tolerance  # noqa: E402
+from fiedler.core.errors import MeshError  # noqa: E402
 from fiedler.core.formats.loading import load_mesh  # noqa: E402
 from fiedler.core.mesh import shapes  # noqa: E402
 from fiedler.core.mesh.geometry import closest_triangles  # noqa: E402
@@ -54,11 +65,110 @@ CASES = {  # name: (source, tree levels)
     "sphere-5-holes": ("sphere_with_holes", 10),
     "torus-6-holes": ("torus+holes", 10),
 }
+HELD_OUT = {  # meshes that no test uses (issue 13: "open and high-genus meshes that are not in the tests")
+    "bunny": ("bunny.off", 10),
+    "spot": ("spot.obj", 10),
+    "fandisk": ("fandisk.off", 11),
+    "bumpy-cube": ("bumpy-cube.obj", 13),
+    "genus3-plate": ("genus3_plate", 11),
+    "bunny-holes": ("bunny.off+holes", 10),
+    "beetle": ("faulty/beetle.obj", 9),
+}
+ALL_CASES = {**CASES, **HELD_OUT}
+ROUND_OFF = 1e-9  # distances below this many diagonals are float64 round-off: shown as 0, compared as equal
 DESIGN_LEVELS = {"rocker-arm": (8, 11), "armadillo": (10, 13), "camelhead-holes": (9, 11)}
 
 
+def genus3_plate(h: float = 0.035, thickness: float = 0.08, rings: int = 7):
+    """A closed genus-3 surface: an elliptical plate with three round holes, its edges rounded.
+
+    The plate's plan is a grid triangulation (``shapes.rectangle``) cropped to the ellipse
+    ``((x - 1.5) / 1.75)^2 + ((y - 0.5) / 0.6)^2 <= 1`` with three holes of radius 0.25 at
+    x = 0.5, 1.5, 2.5 cut by ``shapes.cut_holes``; its boundary vertices are moved onto the exact
+    ellipse and circles and the interior smoothed (5 Laplacian rounds). A top copy at
+    z = +thickness and a flipped bottom copy at z = -thickness are joined along every boundary loop
+    by a half tube of radius ``thickness`` (``rings`` segments), so the surface is smooth apart
+    from the creases where the flat plates meet the tubes.
+    """
+    v, f = shapes.rectangle(3.5, 1.2, int(round(3.5 / h)), int(round(1.2 / h)))
+    v[:, 0] -= 0.25
+    v[:, 1] -= 0.1
+    a, b, cx, cy = 1.75, 0.6, 1.5, 0.5
+    mid = v[f].mean(axis=1)
+    f = f[((mid[:, 0] - cx) / a) ** 2 + ((mid[:, 1] - cy) / b) ** 2 <= 1.0]
+    centres = np.array([[0.5, 0.5, 0.0], [1.5, 0.5, 0.0], [2.5, 0.5, 0.0]])
+    v, f = shapes.cut_holes(v, f, centres, 0.25)
+    # boundary half-edges in face order (the face on their left, normals +z)
+    he = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    key = np.sort(he, axis=1)
+    _, inv, counts = np.unique(key[:, 0] * len(v) + key[:, 1], return_inverse=True, return_counts=True)
+    bnd = he[counts[inv] == 1]
+    nxt = np.full(len(v), -1)
+    nxt[bnd[:, 0]] = bnd[:, 1]
+    prv = np.full(len(v), -1)
+    prv[bnd[:, 1]] = bnd[:, 0]
+    on = nxt >= 0
+    # boundary onto the exact curves
+    p = v[on, :2]
+    dc = np.linalg.norm(p[:, None, :] - centres[None, :, :2], axis=2)
+    hole = dc.min(axis=1) < 0.25 + 3 * h
+    c = centres[dc.argmin(axis=1), :2]
+    p_hole = c + 0.25 * (p - c) / dc.min(axis=1)[:, None]
+    s = np.sqrt(((p[:, 0] - cx) / a) ** 2 + ((p[:, 1] - cy) / b) ** 2)
+    p_out = np.array([cx, cy]) + (p - [cx, cy]) / s[:, None]
+    v[on, :2] = np.where(hole[:, None], p_hole, p_out)
+    # interior: uniform Laplacian smoothing in the plane
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    deg = np.bincount(e[:, 0], minlength=len(v)) + np.bincount(e[:, 1], minlength=len(v))
+    for _ in range(5):
+        acc = np.zeros_like(v)
+        np.add.at(acc, e[:, 0], v[e[:, 1]])
+        np.add.at(acc, e[:, 1], v[e[:, 0]])
+        v = np.where(on[:, None], v, acc / deg[:, None])
+    area = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])[:, 2]
+    if not (area > 0).all():
+        raise RuntimeError("genus3_plate: the plan triangulation folded")
+    # outward (away from the material) in-plane normal per boundary vertex
+    def edge_normal(t0, t1):
+        d = v[t1, :2] - v[t0, :2]
+        nn = np.stack([d[:, 1], -d[:, 0]], axis=1)
+        return nn / np.linalg.norm(nn, axis=1)[:, None]
+    bi = np.flatnonzero(on)
+    nrm = edge_normal(bi, nxt[bi]) + edge_normal(prv[bi], bi)
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    nv = len(v)
+    top = v + [0.0, 0.0, thickness]
+    bottom = v - [0.0, 0.0, thickness]
+    verts = [top, bottom]
+    base = 2 * nv
+    rings_idx = [np.arange(nv)]  # ring 0 = top ids
+    for k in range(1, rings):
+        th = np.pi / 2 - k * np.pi / rings
+        pos = v[bi].copy()
+        pos[:, :2] += thickness * np.cos(th) * nrm
+        pos[:, 2] = thickness * np.sin(th)
+        verts.append(pos)
+        ids = np.full(nv, -1)
+        ids[bi] = base + np.arange(bi.size)
+        base += bi.size
+        rings_idx.append(ids)
+    rings_idx.append(nv + np.arange(nv))  # bottom ids
+    faces = [f, f[:, ::-1] + nv]
+    ta, tb = bnd[:, 0], bnd[:, 1]
+    for k in range(rings):
+        r0, r1 = rings_idx[k], rings_idx[k + 1]
+        faces.append(np.stack([r0[tb], r0[ta], r1[ta]], axis=1))
+        faces.append(np.stack([r0[tb], r1[ta], r1[tb]], axis=1))
+    return np.concatenate(verts), np.concatenate(faces).astype(np.int64)
+
+
 def _input(name: str):
-    file, _ = CASES[name]
+    file, _ = ALL_CASES[name]
+    if file == "genus3_plate":
+        return genus3_plate()
+    if file.startswith("faulty/"):
+        m = load_mesh(SHARED.parent / file)  # raises MeshError when the loader cannot make it manifold
+        return m.vertices, m.faces
     if file == "sphere_with_holes":
         return shapes.sphere_with_holes(5, 0.3, 5)
     if file == "torus+holes":
@@ -98,22 +208,40 @@ def boundary_loops(v, f) -> int:
 
 
 class Distances:
-    """Distances between a mesh and the input, in bounding-box diagonals."""
+    """Distances between a mesh and the input, in bounding-box diagonals.
+
+    Mesh vertices to the input: exact, float64 (:class:`_distances.ExactDistance`); Open3D's
+    single-precision closest points are computed too, as a cross-check (``worst_gap``: the largest
+    amount by which the exact distance exceeds Open3D's, which must stay at Open3D's precision).
+    Input vertices to the mesh: Open3D (a large quantity, single precision is enough).
+    """
+
+    worst_gap = 0.0  # over all meshes measured in this run, in diagonals
+    searched = 0  # vertices that needed the ball search beyond the k nearest triangles
+    measured = 0
 
     def __init__(self, v, f):
         self.v, self.f = v, f
         self.diag = float(np.linalg.norm(np.ptp(v, axis=0)))
+        self.exact = ExactDistance(v, f, k=16)
 
     def __call__(self, mv, mf):
-        # Open3D's exact closest points (single precision), independent of the relaxation's projector
-        d_out = np.linalg.norm(closest_triangles(mv, self.v, self.f)[1] - mv, axis=1) / self.diag
+        d_out = self.exact(mv) / self.diag
+        o3d = np.linalg.norm(closest_triangles(mv, self.v, self.f)[1] - mv, axis=1) / self.diag
+        Distances.worst_gap = max(Distances.worst_gap, float((d_out - o3d).max()))
+        Distances.searched += self.exact.searched
+        Distances.measured += len(mv)
         d_in = np.linalg.norm(closest_triangles(self.v, mv, mf)[1] - self.v, axis=1) / self.diag
         return float(d_out.mean()), float(d_out.max()), float(d_in.max())
 
 
+def _d(x: float) -> str:
+    return f"{x:.1e}" if x >= ROUND_OFF else "0"
+
+
 def _row(name, level, method, asked, q, dist, seconds):
     ok = q["manifold"] and q["nonmanifold_edges"] == 0
-    d = f"{dist[0]:.1e} | {dist[1]:.1e} | {dist[2]:.4f}" if dist is not None else "- | - | -"
+    d = f"{_d(dist[0])} | {_d(dist[1])} | {dist[2]:.4f}" if dist is not None else "- | - | -"
     return (f"| {name} | {level} | {method} | {asked} | {q['V']} | {q['rr_mean']:.3f} | {q['rr_min']:.3f} | "
             f"{q['rr_good_pct']:.1f} | {q['euler']} | {'yes' if ok else 'no'} | {d} | {seconds:.2f} |")
 
@@ -151,97 +279,186 @@ def _pyacvd(v, f, n):
     return np.asarray(out.points, dtype=np.float64), faces, seconds
 
 
-def main(names: list[str]) -> None:
-    rows, design_rows, notes, dec_rows, misses = [], [], [], [], []
-    total = time.perf_counter()
-    for name in names:
+class Set:
+    """What one set of meshes (the benchmark meshes or the held-out ones) gives: rows, misses, notes."""
+
+    def __init__(self) -> None:
+        self.rows: list[str] = []
+        self.design_rows: list[str] = []
+        self.dec_rows: list[str] = []
+        self.notes: list[str] = []
+        self.misses: list[str] = []
+        self.d_in: list[tuple[float, float]] = []  # (tree, pyacvd) d input max at promised levels
+        self.left_out: list[str] = []
+        self.seconds = 0.0
+
+
+def _mesh(name: str, out: Set) -> None:
+    start_mesh = time.perf_counter()
+    try:
         v, f = _input(name)
-        tree, build_seconds = _tree(name, v, f, CASES[name][1])
-        inp = topology(v, f)
-        b = boundary_loops(v, f)
-        genus = (2 - b - inp["euler"]) // 2
-        promised = math.ceil(math.log2(16 * (genus + b + 1)))
-        cb = closed_ball_levels(tree)
-        first = min(promised, cb.first_good_level if cb.first_good_level is not None else tree.depth)
-        dist = Distances(v, f)
-        t_uniform = 0.0
-        for level in range(first, tree.depth + 1):
-            asked = 2 ** level
-            start = time.perf_counter()
-            raw = level_mesh(tree, level)
-            raw_seconds = time.perf_counter() - start
-            ok = "closed-ball ok" if raw.report.ok else f"{raw.report.violations} violations"
-            rows.append(_row(name, level, f"level dual, raw ({ok})", asked, mesh_quality(raw.vertices, raw.faces),
+    except MeshError as error:
+        out.left_out.append(f"- {name} ({ALL_CASES[name][0]}) left out: `load_mesh` refuses it ({error}); "
+                            "the loader offers no repair for non-manifold edges (`core/formats/repair.py` "
+                            "refuses them), so it cannot be loaded into a manifold.")
+        print(out.left_out[-1], flush=True)
+        return
+    tree, build_seconds = _tree(name, v, f, ALL_CASES[name][1])
+    inp = topology(v, f)
+    b = boundary_loops(v, f)
+    genus = (2 * inp["components"] - b - inp["euler"]) // 2
+    promised = math.ceil(math.log2(16 * (genus + b + 1)))
+    cb = closed_ball_levels(tree)
+    first = min(promised, cb.first_good_level if cb.first_good_level is not None else tree.depth)
+    dist = Distances(v, f)
+    t_uniform = 0.0
+    for level in range(first, tree.depth + 1):
+        asked = 2 ** level
+        start = time.perf_counter()
+        raw = level_mesh(tree, level)
+        raw_seconds = time.perf_counter() - start
+        ok = "closed-ball ok" if raw.report.ok else f"{raw.report.violations} violations"
+        out.rows.append(_row(name, level, f"level dual, raw ({ok})", asked, mesh_quality(raw.vertices, raw.faces),
                              None, raw_seconds))
-            start = time.perf_counter()
-            u = uniform_mesh(tree, level)
-            seconds = time.perf_counter() - start
-            t_uniform += seconds
-            q = mesh_quality(u.vertices, u.faces)
-            r = u.details
-            how = ("repaired: " + ", ".join(f"{k} {n}" for k, n in r.choices.items() if n)
-                   + (f" from level {r.source_level}" if r.source_level not in (-1, level) else "")
-                   if r.repaired else ("repair failed" if r.failed else "no repair"))
-            rows.append(_row(name, level, f"**tree uniform** ({how})", asked, q, dist(u.vertices, u.faces), seconds))
-            good = (q["manifold"] and q["euler"] == inp["euler"] and within_tolerance(q["V"], asked)
-                    and q["rr_mean"] >= 0.95 and q["rr_min"] >= 0.5)
-            if level >= promised and not good:
-                misses.append(f"{name} {level} ({q['V']} V, {q['rr_mean']:.3f} / {q['rr_min']:.3f}, "
-                              f"Euler {q['euler']})")
-            n = q["V"]
-            acvd = _pyacvd(v, f, n)
-            if acvd is not None:
-                av, af, a_seconds = acvd
-                rows.append(_row(name, level, "pyacvd", n, mesh_quality(av, af), dist(av, af), a_seconds))
-            ov, of, o_seconds = _open3d(v, f, q["F"])
-            rows.append(_row(name, level, "Open3D QEM", n, mesh_quality(ov, of), dist(ov, of), o_seconds))
-            print(*rows[-4:], sep="\n", flush=True)
-        for level in DESIGN_LEVELS.get(name, ()):
-            base = uniform_mesh(tree, level, clean=False)
-            for label, options in (
-                ("in-patch clean-up only (clean_dual)", None),
-                ("relax: smoothing only (20 rounds, no Lloyd rounds; before)",
-                 RelaxOptions(lloyd=0, iterations=20, guard=False)),
-                ("relax: 15 Lloyd rounds on the input only", RelaxOptions(iterations=0)),
-                ("relax: Lloyd, then smoothing without the guard", RelaxOptions(guard=False)),
-                ("relax: Lloyd, then guarded ODT polish", RelaxOptions(method="odt")),
-                ("relax: Lloyd, then guarded smoothing (kept)", RelaxOptions()),
-            ):
-                start = time.perf_counter()
-                out = clean_dual(tree, base)[0]
-                if options is not None:
-                    out = relax_dual(tree, out, options)[0]
-                seconds = time.perf_counter() - start
-                design_rows.append(_row(name, level, label, 2 ** level, mesh_quality(out.vertices, out.faces),
-                                        dist(out.vertices, out.faces), seconds))
-                print(design_rows[-1], flush=True)
-        if name in ("rocker-arm", "fertility"):
-            for target in (1024, 4096):
-                start = time.perf_counter()
-                result = decimate(tree, target, alpha=0.0)
-                full, _ = clean_dual(tree, result)
-                seconds = time.perf_counter() - start
-                lv = level_of(result.details.nodes)
-                dec_rows.append(_row(name, f"{lv.min()}-{lv.max()}", f"decimate N={target} + clean-up", target,
-                                     mesh_quality(full.vertices, full.faces), None, seconds))
-        notes.append(f"- {name}: input V={inp['V']}, genus {genus}, {b} boundary loops, Euler {inp['euler']}; "
+        start = time.perf_counter()
+        u = uniform_mesh(tree, level)
+        seconds = time.perf_counter() - start
+        t_uniform += seconds
+        q = mesh_quality(u.vertices, u.faces)
+        r = u.details
+        how = ("repaired: " + ", ".join(f"{k} {n}" for k, n in r.choices.items() if n)
+               + (f" from level {r.source_level}" if r.source_level not in (-1, level) else "")
+               if r.repaired else ("repair failed" if r.failed else "no repair"))
+        d_tree = dist(u.vertices, u.faces)
+        out.rows.append(_row(name, level, f"**tree uniform** ({how})", asked, q, d_tree, seconds))
+        n = q["V"]
+        acvd = _pyacvd(v, f, n)
+        d_acvd = None
+        if acvd is not None:
+            av, af, a_seconds = acvd
+            d_acvd = dist(av, af)
+            out.rows.append(_row(name, level, "pyacvd", n, mesh_quality(av, af), d_acvd, a_seconds))
+        ov, of, o_seconds = _open3d(v, f, q["F"])
+        out.rows.append(_row(name, level, "Open3D QEM", n, mesh_quality(ov, of), dist(ov, of), o_seconds))
+        print(*out.rows[-4 if acvd is not None else -3:], sep="\n", flush=True)
+        if level < promised:
+            continue
+        why = []
+        if not (q["manifold"] and q["nonmanifold_edges"] == 0):
+            why.append("not manifold")
+        if q["euler"] != inp["euler"]:
+            why.append(f"Euler {q['euler']}")
+        if not within_tolerance(q["V"], asked):
+            why.append(f"{q['V']} V")
+        if q["rr_mean"] < 0.95 or q["rr_min"] < 0.5:
+            why.append(f"rr {q['rr_mean']:.3f} / {q['rr_min']:.3f}")
+        if d_acvd is not None:
+            if max(d_tree[1], ROUND_OFF) > max(d_acvd[1], ROUND_OFF) + ROUND_OFF:
+                why.append(f"d max {_d(d_tree[1])} > pyacvd {_d(d_acvd[1])}")
+            out.d_in.append((d_tree[2], d_acvd[2]))
+        if why:
+            out.misses.append(f"{name} {level} ({', '.join(why)})")
+    if name in DESIGN_LEVELS:
+        _designs(name, tree, dist, out)
+    if name in ("rocker-arm", "fertility"):
+        _decimations(name, tree, out)
+    out.notes.append(f"- {name}: input V={inp['V']}, genus {genus}, {b} boundary loops, Euler {inp['euler']}; "
                      f"promised from level {promised}; first closed-ball plain level {cb.first_good_level}; "
-                     f"uniform meshes of levels {first}-{tree.depth} in {t_uniform:.1f} s in all"
-                     + (f"; tree built in {build_seconds:.1f} s" if build_seconds is not None else " (cached tree)"))
+                     f"tree depth {tree.depth}; uniform meshes of levels {first}-{tree.depth} in "
+                     f"{t_uniform:.1f} s in all"
+                     + (f"; tree built in {build_seconds:.1f} s" if build_seconds is not None else " (cached tree)")
+                     + f"; {time.perf_counter() - start_mesh:.0f} s for the mesh with pyacvd, QEM and distances")
+
+
+def _designs(name, tree, dist, out: Set) -> None:
+    for level in DESIGN_LEVELS[name]:
+        base = uniform_mesh(tree, level, clean=False)
+        for label, options in (
+            ("in-patch clean-up only (clean_dual)", None),
+            ("relax: smoothing only (20 rounds, no Lloyd rounds; before)",
+             RelaxOptions(lloyd=0, iterations=20, guard=False)),
+            ("relax: 15 Lloyd rounds on the input only", RelaxOptions(iterations=0)),
+            ("relax: Lloyd, then smoothing without the guard", RelaxOptions(guard=False)),
+            ("relax: Lloyd, then guarded ODT polish", RelaxOptions(method="odt")),
+            ("relax: Lloyd, then guarded smoothing (kept)", RelaxOptions()),
+        ):
+            start = time.perf_counter()
+            mesh = clean_dual(tree, base)[0]
+            if options is not None:
+                mesh = relax_dual(tree, mesh, options)[0]
+            seconds = time.perf_counter() - start
+            out.design_rows.append(_row(name, level, label, 2 ** level, mesh_quality(mesh.vertices, mesh.faces),
+                                        dist(mesh.vertices, mesh.faces), seconds))
+            print(out.design_rows[-1], flush=True)
+
+
+def _decimations(name, tree, out: Set) -> None:
+    for target in (1024, 4096):
+        start = time.perf_counter()
+        result = decimate(tree, target, alpha=0.0)
+        full, _ = clean_dual(tree, result)
+        seconds = time.perf_counter() - start
+        lv = level_of(result.details.nodes)
+        out.dec_rows.append(_row(name, f"{lv.min()}-{lv.max()}", f"decimate N={target} + clean-up", target,
+                                 mesh_quality(full.vertices, full.faces), None, seconds))
+
+
+def _miss_lines(out: Set, have_pyacvd: bool) -> list[str]:
+    lines = [
+        "Levels in the promised range (2^j >= 16 (g + b + 1)) that miss a target (manifold, the input's Euler",
+        "characteristic, V within 5 % or 4 of 2^j, rr mean >= 0.95, min >= 0.5, *d max* no larger than",
+        "pyacvd's at the same size beyond the 1e-9 round-off): "
+        + ("; ".join(out.misses) if out.misses else "none") + ".",
+    ]
+    if not have_pyacvd:
+        lines += ["", "pyacvd is not installed: the *d max* target was not tested and *d input max* not compared."]
+    elif out.d_in:
+        tree, acvd = np.array(out.d_in).T
+        ratio = float(np.median(tree / np.maximum(acvd, ROUND_OFF)))
+        at_or_below = int(np.count_nonzero(tree <= acvd + ROUND_OFF))
+        lines += ["", f"*d input max* (reported, not a target): the tree mesh's is at or below pyacvd's at "
+                      f"{at_or_below} of {len(out.d_in)} promised levels; median ratio tree / pyacvd {ratio:.2f}."]
+    return lines
+
+
+def _have_pyacvd() -> bool:
+    try:
+        import pyacvd  # noqa: F401
+        import pyvista  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def main(names: list[str]) -> None:
+    total = time.perf_counter()
+    bench, held = Set(), Set()
+    for name in names:
+        _mesh(name, held if name in HELD_OUT else bench)
+    have_pyacvd = _have_pyacvd()
     head = ("| mesh | level | method | V asked | V | rr mean | rr min | % >= 0.5 | Euler | manifold | "
             "d mean | d max | d input max | seconds |")
     sep = "|---" * 14 + "|"
+    not_run = ["_Not run in this invocation._"]
     text = "\n".join([
         "## Meshing: uniform meshes from the tree at every level, beside pyacvd and Open3D QEM",
         "",
         machine_line(),
         "",
-        head, sep, *rows,
+        *([head, sep, *bench.rows] if bench.rows else not_run),
         "",
-        "Distances (Open3D's closest points, single precision: about 1e-8 is zero) in units of the input's",
-        "bounding-box diagonal: *d mean* / *d max* of the mesh's vertices to",
-        "the input surface, *d input max* of the input's vertices to the mesh (a one-sided Hausdorff distance:",
-        "what the mesh misses, e.g. the strip along a boundary that the dual stops short of). pyacvd and QEM",
+        "Distances in units of the input's bounding-box diagonal. *d mean* / *d max*: the mesh's vertices",
+        "to the input surface, exact in float64 (`benchmarks/_distances.py`: the closest point on the 16",
+        "triangles with the nearest centroids (`SurfaceProjector`), certified when the 16th centroid is",
+        "farther than that distance plus the largest triangle's centroid-to-corner radius, otherwise",
+        "searched on every triangle that can be closer; checked against a brute-force search over all",
+        "triangles on spot, fandisk and bunny: equal to the last bit). Values below 1e-9 are round-off,",
+        "shown as 0 and compared as equal; the tree mesh's vertices are projected onto the input, pyacvd's",
+        "and QEM's are not. Open3D's single-precision closest points are computed as a cross-check: the",
+        f"exact distance exceeded Open3D's by at most {Distances.worst_gap:.1e} in this run "
+        f"({Distances.searched} of {Distances.measured} vertices needed the search beyond the 16 nearest).",
+        "*d input max*: the input's vertices to the mesh (Open3D; a one-sided Hausdorff distance: what",
+        "the mesh misses, e.g. the strip along a boundary that the dual stops short of). pyacvd and QEM",
         "are asked for the tree mesh's vertex count (QEM: its triangle count). *tree uniform* is what",
         "`fiedler remesh` writes: the level's closed-ball violations repaired (per violation: children,",
         "grandchildren or merge into the parents, fewest vertices changed; then split the largest or merge",
@@ -257,19 +474,33 @@ def main(names: list[str]) -> None:
         "interior edges are split, under-full loops the reverse, V, Euler and loops kept), then relaxed again,",
         "kept only where the mean rises and the input distance stays within 1.1x.",
         "",
-        "Levels in the promised range (2^j >= 16 (g + b + 1)) that miss a target (manifold, the input's Euler",
-        "characteristic, V within 5 % or 4 of 2^j, rr mean >= 0.95, min >= 0.5): "
-        + ("; ".join(misses) if misses else "none") + ".",
+        *(_miss_lines(bench, have_pyacvd) if bench.rows else []),
         "",
         "### Designs of the quality step (same repaired level, same run)",
         "",
-        head, sep, *design_rows,
+        *([head, sep, *bench.design_rows] if bench.design_rows else not_run),
         "",
         "### Quadric-error meshing on the tree (`decimate`, in-patch clean-up)",
         "",
-        head, sep, *dec_rows,
+        *([head, sep, *bench.dec_rows] if bench.dec_rows else not_run),
         "",
-        *notes,
+        *bench.notes,
+        "",
+        "### Held-out meshes (not in the tests)",
+        "",
+        "Meshes that no test uses, measured the same way: bunny, spot, fandisk and bumpy-cube from",
+        "`shared/meshes/real`; *genus3-plate*, generated here (`genus3_plate`: an elliptical plate with",
+        "three round holes whose edges are rounded by half tubes, closed, genus 3, creases where the flat",
+        "faces meet the tubes); *bunny-holes*, bunny with 7 disks cut (`shapes.cut_holes`, like",
+        "camelhead-holes; two of them merge, 6 boundary loops); and `faulty/beetle.obj` if the loader can",
+        "make it manifold.",
+        "",
+        *([head, sep, *held.rows] if held.rows else not_run),
+        "",
+        *(_miss_lines(held, have_pyacvd) if held.rows else []),
+        "",
+        *held.left_out,
+        *held.notes,
         "",
         f"_Total {time.perf_counter() - total:.0f} s (trees from benchmarks/out when cached)._",
     ])
@@ -278,4 +509,11 @@ def main(names: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:] or list(CASES))
+    args = sys.argv[1:]
+    chosen = [a for a in args if a != "--held-out"]
+    unknown = [a for a in chosen if a not in ALL_CASES]
+    if unknown:
+        sys.exit(f"unknown mesh {', '.join(unknown)}; known: {', '.join(ALL_CASES)}")
+    if "--held-out" in args:
+        chosen += [n for n in HELD_OUT if n not in chosen]
+    main(chosen or list(ALL_CASES))

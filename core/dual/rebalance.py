@@ -1,4 +1,4 @@
-"""Boundary vertices moved into the interior: collapses on the boundary, splits inside.
+"""Edge collapses and splits on a dual mesh: boundary vertices moved inside, and a mesh coarsened to a size.
 
 The dual of a tree level on an open surface has too many vertices on its boundary for the
 boundary's length: one per patch along it, where a patch's share of the boundary is shorter
@@ -18,6 +18,10 @@ without boundary is returned unchanged.
   at least three edges) and no triangle around them turns by over 60 degrees or flattens.
 - An interior edge ``u - v`` with triangles ``(u, v, w)`` and ``(v, u, z)`` splits at its
   midpoint, projected onto the input surface, into four triangles (V + 1, E + 3, F + 2).
+
+:func:`collapse_to_size` uses the same collapse on interior edges, shortest first, to bring a
+mesh with too many vertices (a repaired coarse level) down to the size asked for, keeping its
+topology.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ import numpy as np
 from fiedler.core.mesh.geometry import face_normals, radius_ratio
 from fiedler.core.mesh.topology import components, edge_keys, half_edges
 
-__all__ = ["BoundaryLoops", "boundary_loops", "Rebalanced", "rebalance_boundary"]
+__all__ = ["BoundaryLoops", "boundary_loops", "Rebalanced", "rebalance_boundary", "Collapsed", "collapse_to_size"]
 
 
 class BoundaryLoops(NamedTuple):
@@ -166,6 +170,34 @@ def _split(x: np.ndarray, f: np.ndarray, u: int, v: int, m: int) -> np.ndarray:
     return np.concatenate([out, np.asarray(new, dtype=np.int64)])
 
 
+def _collapse_shortest_inner(x: np.ndarray, f: np.ndarray, b: BoundaryLoops, blocked: set[int],
+                            on_surface: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, int] | None:
+    """Collapse the shortest edge between interior vertices that can collapse, into its kept end ``u``.
+
+    ``x`` is updated in place (``u`` moves to the edge's midpoint on the surface) and the edges
+    found unable to collapse are added to ``blocked`` (keys ``u * p + v``). Returns the new faces
+    and the vertex ``v`` left unused, or None where no edge can collapse.
+    """
+    p = x.shape[0]
+    on = np.zeros(p, dtype=bool)
+    on[b.src] = True
+    src, dst, counts = _edges(f, p)
+    inner = np.flatnonzero((counts == 2) & ~on[src] & ~on[dst])
+    inner = inner[np.argsort(np.linalg.norm(x[src[inner]] - x[dst[inner]], axis=1), kind="stable")]
+    for e in inner:
+        u, v = int(src[e]), int(dst[e])
+        if u * p + v in blocked:
+            continue
+        point = on_surface(0.5 * (x[u] + x[v])[None, :])[0]
+        g = _try_collapse(x, f, u, v, point)
+        if g is None:
+            blocked.add(u * p + v)
+            continue
+        x[u] = point
+        return g, v
+    return None
+
+
 def rebalance_boundary(vertices: np.ndarray, faces: np.ndarray, on_surface: Callable[[np.ndarray], np.ndarray],
                        on_boundary: Callable[[np.ndarray], np.ndarray], ratio: float = 1.0,
                        max_moves: int | None = None) -> Rebalanced:
@@ -250,26 +282,10 @@ def rebalance_boundary(vertices: np.ndarray, faces: np.ndarray, on_surface: Call
         under = -_balance(x, b, h, ratio)
         if not (under > 0).any():
             break
-        on = np.zeros(p, dtype=bool)
-        on[b.src] = True
-        src, dst, counts = _edges(f, p)
-        inner = np.flatnonzero((counts == 2) & ~on[src] & ~on[dst])
-        inner = inner[np.argsort(np.linalg.norm(x[src[inner]] - x[dst[inner]], axis=1), kind="stable")]
-        hit = False
-        for e in inner:
-            u, v = int(src[e]), int(dst[e])
-            if u * p + v in blocked:
-                continue
-            point = on_surface(0.5 * (x[u] + x[v])[None, :])[0]
-            g = _try_collapse(x, f, u, v, point)
-            if g is None:
-                blocked.add(u * p + v)
-                continue
-            x[u], f = point, g
-            hit = True
+        step = _collapse_shortest_inner(x, f, b, blocked, on_surface)
+        if step is None:
             break
-        if not hit:
-            break
+        f, v = step
         length = np.where(under[b.loop] > 0, np.linalg.norm(x[b.src] - x[b.dst], axis=1), -1.0)
         e = int(np.argmax(length))
         a, c = int(b.src[e]), int(b.dst[e])
@@ -278,3 +294,62 @@ def rebalance_boundary(vertices: np.ndarray, faces: np.ndarray, on_surface: Call
         f = _split(x, f, a, c, v)
         grown += 1
     return Rebalanced(x, f, source, done, grown)
+
+
+class Collapsed(NamedTuple):
+    """A mesh after :func:`collapse_to_size`.
+
+    Attributes
+    ----------
+    vertices : (q, 3) float64
+    faces : (m, 3) int64
+    source : (q,) int64
+        The input vertex each vertex is (the one an edge collapsed into keeps its index's row).
+    collapsed : int
+        Edges collapsed (``p - q``).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    source: np.ndarray
+    collapsed: int
+
+
+def collapse_to_size(vertices: np.ndarray, faces: np.ndarray, target: int,
+                     on_surface: Callable[[np.ndarray], np.ndarray]) -> Collapsed:
+    """Collapse the shortest interior edges until the mesh has ``target`` vertices.
+
+    One edge at a time, shortest first among those between interior vertices (the lengths
+    updated), into a point on the input surface near its midpoint; collapses that break the
+    link condition or fold a triangle are skipped, so the mesh stays manifold with the same
+    Euler characteristic and boundary. Stops early where no edge can collapse.
+
+    Parameters
+    ----------
+    vertices : (p, 3) float64
+    faces : (m, 3) int64
+        A manifold, consistently oriented mesh.
+    target : int
+    on_surface : callable
+        ``(k, 3) float64 -> (k, 3) float64``: closest points on the input surface.
+
+    Returns
+    -------
+    Collapsed
+        The unused vertices removed and the faces renumbered (in the order of the kept vertices).
+    """
+    x = np.array(vertices, dtype=np.float64, copy=True)
+    f = np.array(faces, dtype=np.int64, copy=True)
+    p = x.shape[0]
+    alive = np.ones(p, dtype=bool)
+    blocked: set[int] = set()
+    while int(alive.sum()) > int(target):
+        done = _collapse_shortest_inner(x, f, boundary_loops(f, p), blocked, on_surface)
+        if done is None:
+            break
+        f, v = done
+        alive[v] = False
+    keep = np.flatnonzero(alive)
+    rank = np.full(p, -1, dtype=np.int64)
+    rank[keep] = np.arange(keep.size)
+    return Collapsed(x[keep], rank[f], keep, int(p - keep.size))

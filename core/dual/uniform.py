@@ -16,10 +16,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fiedler.core.dual.cleanup import clean_dual
+from fiedler.core.dual.cleanup import clean_dual, tree_normals
 from fiedler.core.dual.complex import ClosedBallReport, DualMesh
 from fiedler.core.dual.extraction import level_topology, tree_mesh
-from fiedler.core.dual.rebalance import boundary_loops, rebalance_boundary
+from fiedler.core.dual.optimize import optimize_quality
+from fiedler.core.dual.rebalance import boundary_loops, collapse_to_size, rebalance_boundary
 from fiedler.core.dual.repair import balance_antichain, coarsest_merged_ancestor, repair_antichain  # noqa: F401
 from fiedler.core.dual.result import MeshResult
 from fiedler.core.dual.surface import (
@@ -77,6 +78,11 @@ class UniformRepair:
     balanced : int
         Splits and merges of :func:`~fiedler.core.dual.repair.balance_antichain` that brought
         the repaired antichain to the level's number of patches.
+    collapsed : int
+        Edges collapsed (:func:`~fiedler.core.dual.rebalance.collapse_to_size`) where the
+        repaired antichain was still off the level's size by more than :func:`within_tolerance`
+        allows: its dual (or, with too few patches, the repaired dual of the first finer level
+        with enough, ``source_level``) brought down to the level's number of patches.
     clean_stats : dict | None
         :func:`~fiedler.core.dual.cleanup.clean_dual`'s statistics when the clean-up ran.
     """
@@ -96,6 +102,7 @@ class UniformRepair:
     choices: dict = field(default_factory=dict)
     source_level: int = -1
     balanced: int = 0
+    collapsed: int = 0
     clean_stats: dict | None = None
 
     @property
@@ -105,8 +112,8 @@ class UniformRepair:
 
     @property
     def vertices_given(self) -> int:
-        """Vertices of the mesh: the level's patches, less the merged, plus the refined ones."""
-        return int(self.level_patches - self.merges + self.splits)
+        """Vertices of the mesh: the level's patches, less the merged, plus the refined ones, less the collapsed."""
+        return int(self.level_patches - self.merges + self.splits - self.collapsed)
 
     def summary(self) -> str:
         """One line describing the repair ("" when the level needed none)."""
@@ -116,6 +123,8 @@ class UniformRepair:
                 parts.append(f"{self.refined} patches replaced by their children ({self.splits} vertices more)")
             if self.replaced:
                 parts.append(f"{self.replaced} patches merged into their parents ({self.merges} vertices fewer)")
+            if self.collapsed:
+                parts.append(f"{self.collapsed} edges collapsed")
             return (f"repaired: {' and '.join(parts)} to keep the closed-ball property; "
                     f"{self.vertices_given} vertices for {self.vertices_asked} asked")
         if self.failed:
@@ -132,7 +141,7 @@ class UniformRepair:
                 "level_patches": self.level_patches, "level_bad_patches": self.bad_patches,
                 "level_violations": self.level_report.violations, "rounds": self.rounds, "failed": self.failed,
                 "choices": {k: int(v) for k, v in self.choices.items()}, "source_level": self.source_level,
-                "balanced": self.balanced,
+                "balanced": self.balanced, "collapsed": self.collapsed,
                 "level_closed_ball": self.level_report.as_dict()}
 
 
@@ -233,6 +242,44 @@ def _relax_best(tree: FiedlerTree, mesh: DualMesh, floor: float) -> tuple[DualMe
     return relaxed, more, rr
 
 
+#: The quality optimisation watches at most this many of the input's vertices (every k-th).
+GUARD_POINTS = 20000
+
+
+def _optimize_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray,
+                   floor: float) -> tuple[DualMesh, dict, np.ndarray]:
+    """A relaxed mesh that misses :data:`QUALITY_TARGET`, its radius ratios raised directly.
+
+    :func:`~fiedler.core.dual.optimize.optimize_quality`: every vertex tries points of the input
+    around it and takes the one that most raises its triangles' radius ratios, without leaving
+    any of :data:`GUARD_POINTS` input vertices farther from the mesh than the farthest one was.
+    Kept where the mean radius ratio rises and no triangle falls below ``floor``; ``more``
+    gains ``optimized``, the vertex moves made (0: not run or not kept).
+    """
+    more = dict(more, optimized=0)
+    if _meets(rr):
+        return mesh, more, rr
+    on_bnd = np.zeros(mesh.vertices.shape[0], dtype=bool)
+    on_bnd[boundary_loops(mesh.faces, mesh.vertices.shape[0]).src] = True
+    watch = np.asarray(tree.input_vertices, dtype=np.float64)
+    watch = watch[::max(1, -(-watch.shape[0] // GUARD_POINTS))]
+    out = optimize_quality(mesh.vertices, mesh.faces, surface_projector(tree), boundary_projector(tree), on_bnd,
+                           guard_points=watch, vertex_normals=tree_normals(tree)[mesh.patch_ids])
+    new_rr = radius_ratio(out.vertices, out.faces)
+    if not out.moves or new_rr.mean() <= rr.mean() or (rr.min() >= floor and new_rr.min() < floor):
+        return mesh, more, rr
+    zc = mesh.face_zero_cell
+    if zc.size:
+        zc = np.where((out.faces == mesh.faces).all(axis=1), zc, -1)
+    moved = DualMesh(vertices=out.vertices, faces=out.faces, patch_ids=mesh.patch_ids, report=mesh.report,
+                     face_zero_cell=zc, bad_patches=mesh.bad_patches)
+    diag = float(np.linalg.norm(np.ptp(tree.input_vertices, axis=0))) or 1.0
+    dist = distance_to_surface(out.vertices, surface_projector(tree)) / diag
+    more.update(optimized=out.moves, flips=more.get("flips", 0) + out.flips,
+                distance_mean=float(dist.mean()), distance_max=float(dist.max()))
+    return moved, more, new_rr
+
+
 def _input_gap(tree: FiedlerTree, vertices: np.ndarray, faces: np.ndarray) -> float:
     """Largest distance of the input's vertices to a mesh ((p, 3) float64, (m, 3) int64), float."""
     v = np.asarray(tree.input_vertices, dtype=np.float64)
@@ -288,7 +335,7 @@ def _rebalance_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarra
     return keep
 
 
-def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
+def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True, in_patches: bool | None = None) -> tuple:
     """The clean-up of a uniform mesh.
 
     :func:`~fiedler.core.dual.cleanup.clean_dual`, then :func:`~fiedler.core.dual.surface.relax_dual`
@@ -308,6 +355,10 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
         Without closed-ball violations (else returned unchanged).
     relax : bool
         Run the relaxation on the input surface after the in-patch clean-up.
+    in_patches : bool, optional
+        False skips the in-patch clean-up: for a mesh whose vertices no longer stand for an
+        antichain covering the surface (after :func:`~fiedler.core.dual.rebalance.collapse_to_size`).
+        Default: False for a :func:`uniform_mesh` result whose ``details.collapsed`` > 0.
 
     Returns
     -------
@@ -320,12 +371,18 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
         ``relax_kept`` is False where the relaxed mesh had a triangle below
         ``min(0.5, the clean-up's worst)`` and the cleaned mesh was kept instead.
     """
-    out, stats = clean_dual(tree, mesh)
+    if in_patches is None:
+        in_patches = not getattr(getattr(mesh, "details", None), "collapsed", 0)
+    if in_patches:
+        out, stats = clean_dual(tree, mesh)
+    else:
+        out, stats = mesh, {"flips": 0, "moved": 0, "repaired": 0}
     if relax and out.report.ok and out.faces.shape[0]:
         # the relaxation must not leave a triangle worse than min(0.5, the clean-up's worst)
         floor = min(0.5, float(radius_ratio(out.vertices, out.faces).min())) - 1e-12
         relaxed, more, rr = _relax_best(tree, out, floor)
         relaxed, more, rr = _rebalance_best(tree, relaxed, more, rr, floor)
+        relaxed, more, rr = _optimize_best(tree, relaxed, more, rr, floor)
         stats = dict(stats)
         for key, value in more.items():
             stats[key if key.startswith("distance") else f"relax_{key}"] = value
@@ -337,6 +394,40 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True) -> tuple:
             dist = distance_to_surface(out.vertices, surface_projector(tree)) / diag
             stats["distance_mean"], stats["distance_max"] = float(dist.mean()), float(dist.max())
     return out, stats
+
+
+def _collapsed_dual(mesh: DualMesh, vertices: np.ndarray, faces: np.ndarray, source: np.ndarray) -> DualMesh:
+    """The dual ``mesh`` after collapses: its rows ``source`` ((q,) int64) at new positions and faces."""
+    bad = mesh.bad_patches[source] if mesh.bad_patches.size else mesh.bad_patches
+    return DualMesh(vertices=vertices, faces=faces, patch_ids=mesh.patch_ids[source], report=mesh.report,
+                    face_zero_cell=np.full(faces.shape[0], -1, dtype=np.int64), bad_patches=bad)
+
+
+def _collapsed_to_size(tree: FiedlerTree, level: int, mesh: DualMesh, target: int, alpha: float,
+                       max_rounds: int) -> tuple[DualMesh, dict]:
+    """A repaired dual that is off ``target`` vertices brought to it by edge collapses.
+
+    With too many vertices, ``mesh`` itself; with too few, the repaired (uncleaned) uniform
+    mesh of the first finer level (at most two finer) with at least ``target``. Returns the
+    mesh and the fields of :class:`UniformRepair` that change (empty, and ``mesh`` as it
+    was, where the collapses do not come within :func:`within_tolerance` of ``target``);
+    ``"antichain"`` holds the patch ids before the collapses.
+    """
+    source, start = level, mesh
+    if mesh.vertices.shape[0] < target:
+        start = None
+        for finer in range(level + 1, min(level + 2, tree.depth) + 1):
+            m = uniform_mesh(tree, finer, clean=False, alpha=alpha, max_rounds=max_rounds)
+            if m.report.ok and m.vertices.shape[0] >= target:
+                source, start = finer, m
+                break
+        if start is None:
+            return mesh, {}
+    c = collapse_to_size(start.vertices, start.faces, target, surface_projector(tree))
+    if not within_tolerance(c.vertices.shape[0], target):
+        return mesh, {}
+    out = _collapsed_dual(start, c.vertices, c.faces, c.source)
+    return out, dict(collapsed=c.collapsed, source_level=source, antichain=np.asarray(start.patch_ids))
 
 
 def uniform_mesh(tree: FiedlerTree, level: int, repair: bool = True, clean: bool = True, alpha: float = 0.0,
@@ -390,10 +481,17 @@ def uniform_mesh(tree: FiedlerTree, level: int, repair: bool = True, clean: bool
         if topo.report.ok:
             mesh = tree_mesh(tree, topo, alpha)
             result.update(repaired=True, balanced=balanced, **_changes(tree, level, level_ids, topo.patch_ids))
+            target = int(level_ids.size)
+            if not within_tolerance(mesh.vertices.shape[0], target):
+                mesh, more = _collapsed_to_size(tree, level, mesh, target, alpha, max_rounds)
+                if more:
+                    result.update(more)
+                    result.update(_changes(tree, level, level_ids, more.pop("antichain")))
+                    result.pop("antichain", None)
         else:
             result.update(failed=True)
     stats = None
     if clean and mesh.report.ok:
-        mesh, stats = finish_uniform(tree, mesh, relax)
+        mesh, stats = finish_uniform(tree, mesh, relax, in_patches=not result.get("collapsed"))
     return MeshResult.from_dual(mesh, kind="uniform", target=2 ** level,
                                 details=UniformRepair(clean_stats=stats, **result))

@@ -9,7 +9,7 @@ import pytest
 
 from fiedler.core.dual.cleanup import clean_dual
 from fiedler.core.dual.surface import RelaxOptions, SurfaceProjector, relax_dual, surface_samples
-from fiedler.core.dual.uniform import QUALITY_TARGET, SMOOTHING_ONLY, uniform_mesh
+from fiedler.core.dual.uniform import GAP_STEPS, QUALITY_TARGET, SMOOTHING_ONLY, uniform_mesh
 from fiedler.core.formats.loading import load_mesh
 from fiedler.core.mesh.geometry import closest_points_on_triangles, face_areas, radius_ratio
 from fiedler.core.mesh.quality import mesh_quality
@@ -80,20 +80,27 @@ def test_relaxation_is_deterministic_with_lloyd_rounds(shared_mesh):
     assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
 
 
-def test_uniform_mesh_falls_back_to_smoothing_where_the_lloyd_rounds_miss_the_target(shared_mesh):
-    """Coarse levels (a few vertices per ear) keep whichever relaxation has the higher mean."""
+def test_uniform_mesh_meets_the_target_where_the_lloyd_rounds_miss_it(shared_mesh):
+    """Coarse levels (a few vertices per ear): the direct quality step brings them to 0.95 / 0.5.
+
+    The input stays as covered as the relaxation left it, or at most :data:`GAP_STEPS`' last
+    factor less where the target needs it.
+    """
     v, f, tree = _camelhead(str(shared_mesh("real", "camelhead.off")))
     for j in (5, 9):
         u = uniform_mesh(tree, j)
         stats = u.details.clean_stats
         cleaned = clean_dual(tree, uniform_mesh(tree, j, clean=False))[0]
         rr = radius_ratio(u.vertices, u.faces)
-        with_lloyd = radius_ratio(*(lambda m: (m.vertices, m.faces))(relax_dual(tree, cleaned)[0]))
+        lloyd = relax_dual(tree, cleaned)[0]
+        with_lloyd = radius_ratio(lloyd.vertices, lloyd.faces)
         meets = with_lloyd.mean() >= QUALITY_TARGET[0] and with_lloyd.min() >= QUALITY_TARGET[1]
         assert stats["relax_kept"]
-        if meets:  # nothing more to do: no boundary rebalancing either
+        assert rr.mean() >= QUALITY_TARGET[0] and rr.min() >= QUALITY_TARGET[1], (j, rr.mean(), rr.min())
+        if meets:  # nothing more to do: no boundary rebalancing, no direct step
             assert stats["relax_lloyd"] and rr.mean() == pytest.approx(with_lloyd.mean())
-            assert stats["relax_rebalanced"] == 0
-        else:  # the best relaxation, then boundary vertices moved inside where that pays
+            assert stats["relax_rebalanced"] == 0 and stats["relax_optimized"] == 0
+        else:
+            assert stats["relax_optimized"] > 0 or stats["relax_rebalanced"] > 0
             smooth = relax_dual(tree, cleaned, SMOOTHING_ONLY)[0]
-            assert rr.mean() >= max(with_lloyd.mean(), radius_ratio(smooth.vertices, smooth.faces).mean()) - 1e-12
+            assert _uncovered(v, u) <= GAP_STEPS[-1] * max(_uncovered(v, lloyd), _uncovered(v, smooth)) + 1e-9

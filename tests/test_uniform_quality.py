@@ -89,6 +89,20 @@ def test_holed_surfaces_keep_size_and_topology_at_every_level(name, levels):
     assert meshes, "no level in the promised range"
 
 
+@pytest.mark.parametrize("name", ["sphere-5-holes", "torus-6-holes"])
+def test_holed_surfaces_reach_the_quality_target_at_the_promised_levels(name):
+    """With the clean-up (relaxation, boundary rebalancing, direct quality step): rr mean >= 0.95, min >= 0.5."""
+    from fiedler.core.mesh.quality import mesh_quality
+
+    v, f, tree = _case(name, 8)
+    for j in (7, 8):  # 2^j >= 16 (g + b + 1) from level 7 on both
+        u = uniform_mesh(tree, j)
+        q = mesh_quality(u.vertices, u.faces)
+        assert q["V"] == 2 ** j and q["manifold"] and q["euler"] == topology(v, f)["euler"], (j, q)
+        assert boundary_loops(u.vertices, u.faces) == boundary_loops(v, f), j
+        assert q["rr_mean"] >= 0.95 and q["rr_min"] >= 0.5, (j, q["rr_mean"], q["rr_min"])
+
+
 def test_holed_real_mesh_repairs_boundary_pinches(shared_mesh):
     """Camelhead with 6 boundary loops: its coarse levels pinch patches against the boundary; repaired at size."""
     path = str(shared_mesh("real", "camelhead.off"))

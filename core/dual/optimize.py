@@ -23,7 +23,7 @@ from fiedler.core.dual.cleanup import improve_by_flips
 from fiedler.core.dual.surface import SurfaceProjector
 from fiedler.core.mesh.geometry import closest_points_on_triangles, face_cross, face_normals
 
-__all__ = ["SOFT_FLOOR", "OptimizeResult", "optimize_quality"]
+__all__ = ["SOFT_FLOOR", "OptimizeResult", "largest_gap", "optimize_quality"]
 
 #: Radius ratios below this are penalised (four times their shortfall) in a vertex's score.
 SOFT_FLOOR = 0.6
@@ -83,6 +83,12 @@ class _Cover(NamedTuple):
 def _cover(x: np.ndarray, f: np.ndarray, points: np.ndarray) -> _Cover:
     close = SurfaceProjector(x, f, k=6).closest(points)
     return _Cover(close.triangle, np.linalg.norm(close.point - points, axis=1))
+
+
+def largest_gap(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> float:
+    """Largest distance of points ((q, 3) float64) to a mesh, as :func:`optimize_quality`'s guard measures it."""
+    return float(_cover(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64),
+                        np.asarray(points, dtype=np.float64)).distance.max())
 
 
 def _covered_flips(x: np.ndarray, f: np.ndarray, vertex_normals: np.ndarray | None, points: np.ndarray | None,

@@ -19,7 +19,7 @@ import numpy as np
 from fiedler.core.dual.cleanup import clean_dual, tree_normals
 from fiedler.core.dual.complex import ClosedBallReport, DualMesh
 from fiedler.core.dual.extraction import level_topology, tree_mesh
-from fiedler.core.dual.optimize import optimize_quality
+from fiedler.core.dual.optimize import largest_gap, optimize_quality
 from fiedler.core.dual.rebalance import boundary_loops, collapse_to_size, rebalance_boundary
 from fiedler.core.dual.repair import balance_antichain, coarsest_merged_ancestor, repair_antichain  # noqa: F401
 from fiedler.core.dual.result import MeshResult
@@ -33,8 +33,9 @@ from fiedler.core.dual.surface import (
 from fiedler.core.mesh.geometry import closest_triangles, radius_ratio
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
-__all__ = ["QUALITY_TARGET", "SMOOTHING_ONLY", "REBALANCE_RATIOS", "REBALANCE_ROUNDS", "REBALANCE_GAP", "UniformRepair",
-           "coarsest_merged_ancestor", "within_tolerance", "finish_uniform", "uniform_mesh"]
+__all__ = ["QUALITY_TARGET", "SMOOTHING_ONLY", "GAP_STEPS", "GUARD_POINTS", "REBALANCE_RATIOS", "REBALANCE_ROUNDS",
+           "REBALANCE_GAP", "UniformRepair", "coarsest_merged_ancestor", "within_tolerance", "finish_uniform",
+           "uniform_mesh"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -224,26 +225,22 @@ def _meets(rr: np.ndarray) -> bool:
     return bool(rr.size) and float(rr.mean()) >= QUALITY_TARGET[0] and float(rr.min()) >= QUALITY_TARGET[1]
 
 
-def _relax_best(tree: FiedlerTree, mesh: DualMesh, floor: float) -> tuple[DualMesh, dict, np.ndarray]:
-    """:func:`~fiedler.core.dual.surface.relax_dual`, and by smoothing only where that misses the target.
-
-    Returns the relaxed mesh, its stats (``lloyd`` False where the smoothing-only one was
-    kept: the higher mean radius ratio of the two among those with no triangle below
-    ``floor``) and its radius ratios, (m,) float64.
-    """
-    relaxed, more = relax_dual(tree, mesh)
-    rr = radius_ratio(relaxed.vertices, relaxed.faces)
-    more["lloyd"] = True
-    if not _meets(rr):
-        plain, plain_more = relax_dual(tree, mesh, SMOOTHING_ONLY)
-        plain_rr = radius_ratio(plain.vertices, plain.faces)
-        if (plain_rr.min() >= floor, plain_rr.mean()) > (rr.min() >= floor, rr.mean()):
-            relaxed, more, rr = plain, dict(plain_more, lloyd=False), plain_rr
-    return relaxed, more, rr
+def _relax(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None = None,
+           ) -> tuple[DualMesh, dict, np.ndarray]:
+    """:func:`~fiedler.core.dual.surface.relax_dual`: the relaxed mesh, its stats (``lloyd``: whether
+    the Lloyd rounds ran) and its radius ratios, (m,) float64."""
+    relaxed, more = relax_dual(tree, mesh, options)
+    more["lloyd"] = options is None or options.lloyd > 0
+    return relaxed, more, radius_ratio(relaxed.vertices, relaxed.faces)
 
 
 #: The quality optimisation watches at most this many of the input's vertices (every k-th).
 GUARD_POINTS = 20000
+
+#: Where the direct quality step misses :data:`QUALITY_TARGET` keeping the input as covered as
+#: the relaxation left it, it goes on with the farthest input vertex allowed this many times
+#: farther, one step after the other, until the target is met.
+GAP_STEPS = (1.0, 1.25, 1.5, 2.0)
 
 
 def _optimize_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray,
@@ -252,7 +249,8 @@ def _optimize_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray
 
     :func:`~fiedler.core.dual.optimize.optimize_quality`: every vertex tries points of the input
     around it and takes the one that most raises its triangles' radius ratios, without leaving
-    any of :data:`GUARD_POINTS` input vertices farther from the mesh than the farthest one was.
+    any of :data:`GUARD_POINTS` input vertices farther from the mesh than the farthest one was
+    (then, where the target is still missed, :data:`GAP_STEPS` times that).
     Kept where the mean radius ratio rises and no triangle falls below ``floor``; ``more``
     gains ``optimized``, the vertex moves made (0: not run or not kept).
     """
@@ -263,9 +261,16 @@ def _optimize_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray
     on_bnd[boundary_loops(mesh.faces, mesh.vertices.shape[0]).src] = True
     watch = np.asarray(tree.input_vertices, dtype=np.float64)
     watch = watch[::max(1, -(-watch.shape[0] // GUARD_POINTS))]
-    out = optimize_quality(mesh.vertices, mesh.faces, surface_projector(tree), boundary_projector(tree), on_bnd,
-                           guard_points=watch, vertex_normals=tree_normals(tree)[mesh.patch_ids])
-    new_rr = radius_ratio(out.vertices, out.faces)
+    start = largest_gap(mesh.vertices, mesh.faces, watch)
+    x, f, moves, flips = mesh.vertices, mesh.faces, 0, 0
+    for factor in GAP_STEPS:
+        out = optimize_quality(x, f, surface_projector(tree), boundary_projector(tree), on_bnd, guard_points=watch,
+                               bound=factor * start, vertex_normals=tree_normals(tree)[mesh.patch_ids])
+        x, f, moves, flips = out.vertices, out.faces, moves + out.moves, flips + out.flips
+        new_rr = radius_ratio(x, f)
+        if _meets(new_rr):
+            break
+    out = out._replace(moves=moves, flips=flips)
     if not out.moves or new_rr.mean() <= rr.mean() or (rr.min() >= floor and new_rr.min() < floor):
         return mesh, more, rr
     zc = mesh.face_zero_cell
@@ -286,12 +291,12 @@ def _input_gap(tree: FiedlerTree, vertices: np.ndarray, faces: np.ndarray) -> fl
     return float(np.linalg.norm(closest_triangles(v, vertices, faces)[1] - v, axis=1).max())
 
 
-def _rebalance_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray,
-                    floor: float) -> tuple[DualMesh, dict, np.ndarray]:
+def _rebalance_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray, floor: float,
+                    options: RelaxOptions | None = None) -> tuple[DualMesh, dict, np.ndarray]:
     """A relaxed open mesh with boundary vertices moved inside and relaxed again, where that pays.
 
     For each ratio of :data:`REBALANCE_RATIOS`, :func:`~fiedler.core.dual.rebalance.rebalance_boundary`
-    then :func:`_relax_best`, for :data:`REBALANCE_ROUNDS` rounds (each from the best mesh so
+    then :func:`_relax` (with ``options``), for :data:`REBALANCE_ROUNDS` rounds (each from the best mesh so
     far, while one improves); the candidate with the highest mean radius ratio is kept if it
     beats ``mesh`` (``rr``, (m,) float64), keeps every triangle at ``floor`` or above where
     ``mesh`` did and leaves no input vertex farther from it than :data:`REBALANCE_GAP` times the
@@ -320,7 +325,7 @@ def _rebalance_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarra
             moved = DualMesh(vertices=r.vertices[order], faces=rank[r.faces],
                              patch_ids=start.patch_ids[r.source[order]], report=start.report,
                              face_zero_cell=np.full(r.faces.shape[0], -1, dtype=np.int64), bad_patches=bad)
-            cand, cand_more, cand_rr = _relax_best(tree, moved, floor)
+            cand, cand_more, cand_rr = _relax(tree, moved, options)
             key = (bool(cand_rr.min() >= floor), float(cand_rr.mean()))
             if key <= best or (best[0] and not key[0]):
                 continue
@@ -335,18 +340,48 @@ def _rebalance_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarra
     return keep
 
 
+def _best_relaxation(tree: FiedlerTree, mesh: DualMesh, floor: float) -> tuple[DualMesh, dict, np.ndarray]:
+    """The relaxed mesh :func:`finish_uniform` keeps: its stats and radius ratios, (m,) float64.
+
+    The relaxation with Lloyd rounds where it meets :data:`QUALITY_TARGET`. Otherwise, from
+    that relaxation and from the one by smoothing only (:data:`SMOOTHING_ONLY`): the radius
+    ratios raised directly (:func:`_optimize_best`), and on an open mesh also the boundary
+    rebalanced (:func:`_rebalance_best`) then raised. Of the candidates that meet the target,
+    the one the input is closest to (the largest distance of its vertices to the mesh) is
+    kept; if none does, the highest mean radius ratio with no triangle below ``floor``.
+    """
+    relaxed, more, rr = _relax(tree, mesh)
+    if _meets(rr):
+        return relaxed, dict(more, rebalanced=0, optimized=0), rr
+    candidates = []
+    is_open = bool(boundary_loops(mesh.faces, mesh.vertices.shape[0]).n_loops)
+    for options in (None, SMOOTHING_ONLY):
+        if options is not None:
+            relaxed, more, rr = _relax(tree, mesh, options)
+        candidates.append(_optimize_best(tree, relaxed, dict(more, rebalanced=0), rr, floor))
+        if is_open:
+            moved, moved_more, moved_rr = _rebalance_best(tree, relaxed, more, rr, floor, options)
+            if moved_more["rebalanced"]:
+                candidates.append(_optimize_best(tree, moved, moved_more, moved_rr, floor))
+    meeting = [c for c in candidates if _meets(c[2])]
+    if meeting:
+        gaps = [_input_gap(tree, c[0].vertices, c[0].faces) for c in meeting]
+        return meeting[int(np.argmin(gaps))]
+    return max(candidates, key=lambda c: (bool(c[2].min() >= floor), float(c[2].mean())))
+
+
 def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True, in_patches: bool | None = None) -> tuple:
     """The clean-up of a uniform mesh.
 
     :func:`~fiedler.core.dual.cleanup.clean_dual`, then :func:`~fiedler.core.dual.surface.relax_dual`
     (Lloyd rounds on the input, then the guarded polish). Where that misses
-    :data:`QUALITY_TARGET`, the relaxation by smoothing only (:data:`SMOOTHING_ONLY`) is tried
-    too and the one with the higher mean radius ratio is kept. On an open mesh, boundary
-    vertices are then moved into the interior (boundary edges collapsed, as many interior
-    edges split: :func:`~fiedler.core.dual.rebalance.rebalance_boundary`) and the mesh relaxed
-    again where the relaxed mesh misses :data:`QUALITY_TARGET`, kept where that raises the mean
-    radius ratio (:func:`_rebalance_best`); the vertex
-    count, Euler characteristic and boundary loops stay, and closed meshes are not touched.
+    :data:`QUALITY_TARGET`, the radius ratios are raised directly
+    (:func:`~fiedler.core.dual.optimize.optimize_quality`, the input no less covered), on an
+    open mesh also after moving boundary vertices into the interior (boundary edges collapsed,
+    as many interior edges split: :func:`~fiedler.core.dual.rebalance.rebalance_boundary`), and
+    where that is not enough from the relaxation by smoothing only (:data:`SMOOTHING_ONLY`);
+    the candidate meeting the target that covers the input best is kept
+    (:func:`_best_relaxation`). The vertex count, Euler characteristic and boundary loops stay.
 
     Parameters
     ----------
@@ -380,9 +415,7 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True, in_patches: bool
     if relax and out.report.ok and out.faces.shape[0]:
         # the relaxation must not leave a triangle worse than min(0.5, the clean-up's worst)
         floor = min(0.5, float(radius_ratio(out.vertices, out.faces).min())) - 1e-12
-        relaxed, more, rr = _relax_best(tree, out, floor)
-        relaxed, more, rr = _rebalance_best(tree, relaxed, more, rr, floor)
-        relaxed, more, rr = _optimize_best(tree, relaxed, more, rr, floor)
+        relaxed, more, rr = _best_relaxation(tree, out, floor)
         stats = dict(stats)
         for key, value in more.items():
             stats[key if key.startswith("distance") else f"relax_{key}"] = value

@@ -6,8 +6,8 @@ its closed-ball violations counted) and the mesh ``fiedler remesh`` writes (``un
 violations repaired at the level's size, the in-patch clean-up and the relaxation on the input
 surface), with the vertices asked for and given, radius ratio (mean / min / % >= 0.5), Euler
 characteristic, manifoldness, distance to the input (mean and largest distance of the vertices
-to the input surface, exact in float64 (``_distances.py``), and the largest distance of the
-input's vertices to the mesh (Open3D): both in units of the input's bounding-box diagonal) and
+to the input surface, and the largest distance of the input's vertices to the mesh, both
+exact in float64: both in units of the input's bounding-box diagonal) and
 seconds; then, at the same vertex count in the same run, pyacvd (a CVT remesher; benchmark only,
 skipped when it is not installed) and Open3D QEM. A promised level misses when it is not
 manifold, changes the Euler characteristic, misses the size or the radius-ratio target, or when
@@ -35,18 +35,18 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _distances import ExactDistance  # noqa: E402
 from _results import machine_line, write_section  # noqa: E402
 
+import fiedler.core.dual.uniform as uniform_module  # noqa: E402
 from fiedler.core.analysis.decimate import decimate  # noqa: E402
 from fiedler.core.dual.cleanup import clean_dual  # noqa: E402
 from fiedler.core.dual.extraction import closed_ball_levels, level_mesh  # noqa: E402
 from fiedler.core.dual.surface import RelaxOptions, relax_dual  # noqa: E402
-from fiedler.core.dual.uniform import uniform_mesh, within_tolerance  # noqa: E402
+from fiedler.core.dual.uniform import finish_uniform, uniform_mesh, within_tolerance  # noqa: E402
 from fiedler.core.errors import MeshError  # noqa: E402
 from fiedler.core.formats.loading import load_mesh  # noqa: E402
 from fiedler.core.mesh import shapes  # noqa: E402
-from fiedler.core.mesh.geometry import closest_triangles  # noqa: E402
+from fiedler.core.mesh.geometry import closest_triangles, distances_to_mesh, largest_distance_to_mesh  # noqa: E402
 from fiedler.core.mesh.quality import mesh_quality, topology  # noqa: E402
 from fiedler.core.mesh.topology import components  # noqa: E402
 from fiedler.core.tree.builder import build_tree  # noqa: E402
@@ -76,7 +76,7 @@ HELD_OUT = {  # meshes that no test uses (issue 13: "open and high-genus meshes 
 }
 ALL_CASES = {**CASES, **HELD_OUT}
 ROUND_OFF = 1e-9  # distances below this many diagonals are float64 round-off: shown as 0, compared as equal
-DESIGN_LEVELS = {"rocker-arm": (8, 11), "armadillo": (10, 13), "camelhead-holes": (9, 11)}
+DESIGN_LEVELS = {"rocker-arm": (6, 8, 11), "armadillo": (6, 10, 13), "camelhead-holes": (7, 9, 11)}
 
 
 def genus3_plate(h: float = 0.035, thickness: float = 0.08, rings: int = 7):
@@ -210,29 +210,24 @@ def boundary_loops(v, f) -> int:
 class Distances:
     """Distances between a mesh and the input, in bounding-box diagonals.
 
-    Mesh vertices to the input: exact, float64 (:class:`_distances.ExactDistance`); Open3D's
-    single-precision closest points are computed too, as a cross-check (``worst_gap``: the largest
-    amount by which the exact distance exceeds Open3D's, which must stay at Open3D's precision).
-    Input vertices to the mesh: Open3D (a large quantity, single precision is enough).
+    Both ways exact, float64 (:func:`~fiedler.core.mesh.geometry.distances_to_mesh` and
+    :func:`~fiedler.core.mesh.geometry.largest_distance_to_mesh`); Open3D's single-precision
+    closest points of the mesh vertices are computed too, as a cross-check (``worst_gap``: the
+    largest amount by which the exact distance exceeds Open3D's, which must stay at Open3D's precision).
     """
 
     worst_gap = 0.0  # over all meshes measured in this run, in diagonals
-    searched = 0  # vertices that needed the ball search beyond the k nearest triangles
-    measured = 0
 
     def __init__(self, v, f):
         self.v, self.f = v, f
         self.diag = float(np.linalg.norm(np.ptp(v, axis=0)))
-        self.exact = ExactDistance(v, f, k=16)
 
     def __call__(self, mv, mf):
-        d_out = self.exact(mv) / self.diag
+        d_out = distances_to_mesh(mv, self.v, self.f) / self.diag
         o3d = np.linalg.norm(closest_triangles(mv, self.v, self.f)[1] - mv, axis=1) / self.diag
         Distances.worst_gap = max(Distances.worst_gap, float((d_out - o3d).max()))
-        Distances.searched += self.exact.searched
-        Distances.measured += len(mv)
-        d_in = np.linalg.norm(closest_triangles(self.v, mv, mf)[1] - self.v, axis=1) / self.diag
-        return float(d_out.mean()), float(d_out.max()), float(d_in.max())
+        d_in = largest_distance_to_mesh(self.v, mv, mf) / self.diag
+        return float(d_out.mean()), float(d_out.max()), float(d_in)
 
 
 def _d(x: float) -> str:
@@ -380,12 +375,23 @@ def _designs(name, tree, dist, out: Set) -> None:
             ("relax: 15 Lloyd rounds on the input only", RelaxOptions(iterations=0)),
             ("relax: Lloyd, then smoothing without the guard", RelaxOptions(guard=False)),
             ("relax: Lloyd, then guarded ODT polish", RelaxOptions(method="odt")),
-            ("relax: Lloyd, then guarded smoothing (kept)", RelaxOptions()),
+            ("relax: Lloyd, then guarded smoothing", RelaxOptions()),
+            ("finish_uniform without the coverage step: relax, then (below 0.95 / 0.5) the direct quality "
+             "step on the candidates", "no-cover"),
+            ("finish_uniform (kept): relax, direct quality step where needed, then the coverage step", "all"),
         ):
             start = time.perf_counter()
-            mesh = clean_dual(tree, base)[0]
-            if options is not None:
-                mesh = relax_dual(tree, mesh, options)[0]
+            if isinstance(options, str):
+                rounds = uniform_module.COVER_ROUNDS
+                uniform_module.COVER_ROUNDS = 0 if options == "no-cover" else rounds
+                try:
+                    mesh = finish_uniform(tree, base)[0]
+                finally:
+                    uniform_module.COVER_ROUNDS = rounds
+            else:
+                mesh = clean_dual(tree, base)[0]
+                if options is not None:
+                    mesh = relax_dual(tree, mesh, options)[0]
             seconds = time.perf_counter() - start
             out.design_rows.append(_row(name, level, label, 2 ** level, mesh_quality(mesh.vertices, mesh.faces),
                                         dist(mesh.vertices, mesh.faces), seconds))
@@ -448,16 +454,16 @@ def main(names: list[str]) -> None:
         *([head, sep, *bench.rows] if bench.rows else not_run),
         "",
         "Distances in units of the input's bounding-box diagonal. *d mean* / *d max*: the mesh's vertices",
-        "to the input surface, exact in float64 (`benchmarks/_distances.py`: the closest point on the 16",
-        "triangles with the nearest centroids (`SurfaceProjector`), certified when the 16th centroid is",
-        "farther than that distance plus the largest triangle's centroid-to-corner radius, otherwise",
-        "searched on every triangle that can be closer; checked against a brute-force search over all",
-        "triangles on spot, fandisk and bunny: equal to the last bit). Values below 1e-9 are round-off,",
-        "shown as 0 and compared as equal; the tree mesh's vertices are projected onto the input, pyacvd's",
-        "and QEM's are not. Open3D's single-precision closest points are computed as a cross-check: the",
-        f"exact distance exceeded Open3D's by at most {Distances.worst_gap:.1e} in this run "
-        f"({Distances.searched} of {Distances.measured} vertices needed the search beyond the 16 nearest).",
-        "*d input max*: the input's vertices to the mesh (Open3D; a one-sided Hausdorff distance: what",
+        "to the input surface, exact in float64 (`fiedler.core.mesh.geometry.distances_to_mesh`: the",
+        "closest point on the 16 triangles with the nearest centroids, certain when the 16th centroid is",
+        "farther than that distance plus the largest triangle's centroid-to-corner radius, otherwise four",
+        "times as many, up to every triangle; checked against a brute-force search in the tests). Values",
+        "below 1e-9 are round-off, shown as 0 and compared as equal; the tree mesh's vertices are",
+        "projected onto the input, pyacvd's and QEM's are not. Open3D's single-precision closest points",
+        f"are computed as a cross-check: the exact distance exceeded Open3D's by at most {Distances.worst_gap:.1e}",
+        "in this run.",
+        "*d input max*: the input's vertices to the mesh (exact, `largest_distance_to_mesh`; a one-sided",
+        "Hausdorff distance: what",
         "the mesh misses, e.g. the strip along a boundary that the dual stops short of). pyacvd and QEM",
         "are asked for the tree mesh's vertex count (QEM: its triangle count). *tree uniform* is what",
         "`fiedler remesh` writes: the level's closed-ball violations repaired (per violation: children,",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from fiedler.core.dual.optimize import optimize_quality
 from fiedler.core.dual.rebalance import boundary_loops, collapse_to_size
@@ -91,3 +92,50 @@ def test_collapse_to_size_keeps_the_boundary():
     out = collapse_to_size(v, f, 60, lambda p: np.c_[p[:, :2], np.zeros(len(p))])
     t = topology(out.vertices, out.faces)
     assert t["V"] == 60 and t["euler"] == t0["euler"] and t["boundary_edges"] == t0["boundary_edges"]
+
+
+def test_improve_cover_brings_the_mesh_closer_to_the_input_keeping_the_quality():
+    """The corners nearest the farthest input points move towards them: the gap drops, the faces
+    and the quality target stay, every vertex stays on the surface."""
+    from fiedler.core.dual.optimize import improve_cover
+
+    v, f, fine_v, fine_f, surface = _noisy_torus()
+    none = np.zeros(len(v), dtype=bool)
+    edge = BoundaryProjector(fine_v, fine_f)
+    good = optimize_quality(v, f, surface, edge, none, guard_points=fine_v)
+    rr0 = radius_ratio(good.vertices, good.faces)
+    target = (float(rr0.mean()) - 0.02, 0.5)
+    out = improve_cover(good.vertices, good.faces, surface, edge, none, fine_v, target=target)
+    rr = radius_ratio(out.vertices, out.faces)
+    assert out.moves > 0 and np.array_equal(out.faces, good.faces)
+    assert _gap(fine_v, out.vertices, out.faces) < _gap(fine_v, good.vertices, good.faces) - 1e-6
+    assert rr.mean() >= target[0] - 1e-12 and rr.min() >= min(rr0.min(), 0.5) - 1e-12
+    assert np.linalg.norm(surface(out.vertices) - out.vertices, axis=1).max() < 1e-12
+    again = improve_cover(good.vertices, good.faces, surface, edge, none, fine_v, target=target)
+    assert np.array_equal(again.vertices, out.vertices)
+
+
+def _brute_force(points, v, f):
+    """Distance of every point to every triangle, the smallest (for checking on small meshes)."""
+    from fiedler.core.mesh.geometry import closest_points_on_triangles
+
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    out = np.empty(len(points))
+    for i, q in enumerate(points):
+        close = closest_points_on_triangles(np.ascontiguousarray(np.broadcast_to(q, a.shape)), a, b, c)
+        out[i] = np.linalg.norm(close - q, axis=1).min()
+    return out
+
+
+def test_exact_distances_to_a_mesh_equal_a_brute_force_search():
+    """Near, far and inside points, on a coarse mesh whose big triangles defeat the nearest centroids."""
+    from fiedler.core.mesh.geometry import distances_to_mesh, largest_distance_to_mesh
+
+    v, f, fine_v, fine_f, _surface = _noisy_torus()
+    rng = np.random.default_rng(11)
+    q = np.concatenate([fine_v[::7], rng.normal(scale=1.5, size=(300, 3)), 0.3 * rng.normal(size=(100, 3))])
+    exact = _brute_force(q, v, f)
+    d = distances_to_mesh(q, v, f, k=4)
+    assert np.abs(d - exact).max() <= 1e-12
+    assert largest_distance_to_mesh(q, v, f) == pytest.approx(exact.max(), abs=1e-12)
+    assert largest_distance_to_mesh(fine_v, v, f) == pytest.approx(_brute_force(fine_v, v, f).max(), abs=1e-12)

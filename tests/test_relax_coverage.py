@@ -84,7 +84,7 @@ def test_uniform_mesh_meets_the_target_where_the_lloyd_rounds_miss_it(shared_mes
     """Coarse levels (a few vertices per ear): the direct quality step brings them to 0.95 / 0.5.
 
     The input stays as covered as the relaxation left it, or at most :data:`GAP_STEPS`' last
-    factor less where the target needs it.
+    factor less where the target needs it; the coverage step then covers it better or is not kept.
     """
     v, f, tree = _camelhead(str(shared_mesh("real", "camelhead.off")))
     for j in (5, 9):
@@ -97,9 +97,12 @@ def test_uniform_mesh_meets_the_target_where_the_lloyd_rounds_miss_it(shared_mes
         meets = with_lloyd.mean() >= QUALITY_TARGET[0] and with_lloyd.min() >= QUALITY_TARGET[1]
         assert stats["relax_kept"]
         assert rr.mean() >= QUALITY_TARGET[0] and rr.min() >= QUALITY_TARGET[1], (j, rr.mean(), rr.min())
-        if meets:  # nothing more to do: no boundary rebalancing, no direct step
-            assert stats["relax_lloyd"] and rr.mean() == pytest.approx(with_lloyd.mean())
-            assert stats["relax_rebalanced"] == 0 and stats["relax_optimized"] == 0
+        if meets:  # no boundary rebalancing, no direct step; the coverage step only where it covers better
+            assert stats["relax_lloyd"] and stats["relax_rebalanced"] == 0 and stats["relax_optimized"] == 0
+            if stats["relax_covered"]:
+                assert _uncovered(v, u) < _uncovered(v, lloyd)
+            else:
+                assert rr.mean() == pytest.approx(with_lloyd.mean())
         else:
             assert stats["relax_optimized"] > 0 or stats["relax_rebalanced"] > 0
             smooth = relax_dual(tree, cleaned, SMOOTHING_ONLY)[0]

@@ -21,9 +21,9 @@ import numpy as np
 
 from fiedler.core.dual.cleanup import improve_by_flips
 from fiedler.core.dual.surface import SurfaceProjector
-from fiedler.core.mesh.geometry import closest_points_on_triangles, face_cross, face_normals
+from fiedler.core.mesh.geometry import closest_points_on_triangles, face_cross, face_normals, radius_ratio
 
-__all__ = ["SOFT_FLOOR", "OptimizeResult", "largest_gap", "optimize_quality"]
+__all__ = ["SOFT_FLOOR", "OptimizeResult", "largest_gap", "optimize_quality", "improve_cover"]
 
 #: Radius ratios below this are penalised (four times their shortfall) in a vertex's score.
 SOFT_FLOOR = 0.6
@@ -106,28 +106,26 @@ def _covered_flips(x: np.ndarray, f: np.ndarray, vertex_normals: np.ndarray | No
     return g, n, cover
 
 
-def _keeps_covered(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.ndarray, cover: _Cover,
-                   bound: float) -> np.ndarray:
-    """Which candidates ((p, k, 3) float64) keep the points within ``bound`` of their triangle, (p, k) bool.
+def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.ndarray, cover: _Cover,
+                    threshold: float) -> np.ndarray:
+    """Largest squared distance of a corner's points to its moved triangles, per candidate, (p, k) float64.
 
-    Every point beyond a quarter of ``bound`` from the mesh is paired with the corners of its
-    closest triangle; candidate ``k`` of a corner fails if the point ends farther than
-    ``bound`` from every triangle of that corner with the corner moved there (the point's own
-    triangle among them: an upper bound on its new distance, since the movers share no triangle).
+    Every point is paired with the corners of its closest triangle; for candidate ``k`` of a
+    corner, a point's new distance is bounded by its distance to the corner's triangles with
+    the corner moved there (its own triangle among them: an upper bound, since the movers share
+    no triangle). Only points that can end beyond ``threshold`` are paired (a corner moved by
+    ``s`` moves every point of its triangles by at most ``s``); ``-inf`` where a corner has none.
     """
     p, k = proj.shape[:2]
-    ok = np.ones((p, k), dtype=bool)
+    out = np.full((p, k), -np.inf)
     d = cover.distance
-    # a corner moved by s moves every point of its triangles by at most s: only points within
-    # the largest step of a corner from the bound can leave it
     reach = np.linalg.norm(proj - x[:, None, :], axis=2).max(axis=1)
     pair_v = f[cover.triangle].ravel()
     pair_q = np.repeat(np.arange(points.shape[0]), 3)
-    keep = d[pair_q] + reach[pair_v] > bound
+    keep = d[pair_q] + reach[pair_v] > threshold
     if not keep.any():
-        return ok
+        return out
     pair_v, pair_q = pair_v[keep], pair_q[keep]
-    q = points
     corner_v = f.ravel()
     order = np.argsort(corner_v, kind="stable")
     ptr = np.concatenate([[0], np.cumsum(np.bincount(corner_v, minlength=p))])
@@ -138,23 +136,133 @@ def _keeps_covered(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.nd
     tri, slot = corner // 3, corner % 3
     b = x[f[tri, (slot + 1) % 3]]
     c = x[f[tri, (slot + 2) % 3]]
-    qq = q[pair_q[rep]]
+    qq = points[pair_q[rep]]
     near = np.empty((rep.size, k))
     for j in range(k):
-        a = proj[pair_v[rep], j]
-        cp = closest_points_on_triangles(qq, a, b, c)
+        cp = closest_points_on_triangles(qq, proj[pair_v[rep], j], b, c)
         near[:, j] = np.einsum("ij,ij->i", cp - qq, cp - qq)
     best = np.full((pair_v.size, k), np.inf)
     np.minimum.at(best, rep, near)
-    far = best > bound * bound
-    np.logical_and.at(ok, pair_v, ~far)
-    return ok
+    np.maximum.at(out, pair_v, best)
+    return out
+
+
+class _Corners(NamedTuple):
+    """Every corner of a mesh: its vertex, the next two corners' vertices and its triangle, (3m,) int64 each."""
+
+    v: np.ndarray
+    next1: np.ndarray
+    next2: np.ndarray
+    face: np.ndarray
+
+
+def _corners(f: np.ndarray) -> _Corners:
+    return _Corners(f.ravel(), f[:, [1, 2, 0]].ravel(), f[:, [2, 0, 1]].ravel(), np.repeat(np.arange(f.shape[0]), 3))
+
+
+def _ring_offsets() -> np.ndarray:
+    """The candidate steps in the tangent plane, in local edge lengths: (k, 2) float64, the first (0, 0)."""
+    theta = np.arange(_ANGLES) * (2.0 * np.pi / _ANGLES)
+    return np.concatenate([[(0.0, 0.0)], [(r * np.cos(t), r * np.sin(t)) for r in _RADII for t in theta]])
+
+
+def _candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Callable[[np.ndarray], np.ndarray],
+                project_boundary: Callable[[np.ndarray], np.ndarray], on_bnd: np.ndarray,
+                only: np.ndarray | None = None) -> np.ndarray:
+    """Candidate positions of every vertex, (p, k, 3) float64: tangent steps projected, the first its own place.
+
+    With ``only`` ((p,) bool), the other vertices' candidates are all their own place.
+    """
+    p = x.shape[0]
+    vn = _vertex_normals(x, f)
+    e_len = np.linalg.norm(x[cr.next1] - x[cr.v], axis=1)
+    h = np.bincount(cr.v, weights=e_len, minlength=p) / np.maximum(np.bincount(cr.v, minlength=p), 1)
+    t1 = np.cross(vn, np.where(np.abs(vn[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
+    t2 = np.cross(vn, t1)
+    ring = _ring_offsets()
+    k = ring.shape[0]
+    cand = x[:, None, :] + h[:, None, None] * (ring[None, :, :1] * t1[:, None, :] + ring[None, :, 1:] * t2[:, None, :])
+    sel = np.ones(p, dtype=bool) if only is None else np.asarray(only, dtype=bool)
+    proj = np.repeat(x[:, None, :], k, axis=1)
+    inner = np.flatnonzero(sel & ~on_bnd)
+    if inner.size:
+        proj[inner] = project(cand[inner].reshape(-1, 3)).reshape(inner.size, k, 3)
+    b = np.flatnonzero(sel & on_bnd)
+    if b.size:
+        proj[b] = project_boundary(cand[b].reshape(-1, 3)).reshape(b.size, k, 3)
+    proj[:, 0] = x
+    return proj
+
+
+class _Rings(NamedTuple):
+    """Per vertex and candidate, (p, k) each: its triangles' radius ratios summed, penalised, worst; folds."""
+
+    total: np.ndarray
+    score: np.ndarray
+    worst: np.ndarray
+    ok: np.ndarray
+
+
+def _rings(x: np.ndarray, f: np.ndarray, cr: _Corners, proj: np.ndarray, only: np.ndarray | None = None) -> _Rings:
+    """One-ring quality of every candidate; ``ok``: folds nothing, no triangle below ``min(0.5, the worst)``.
+
+    With ``only`` ((p,) bool), the rows of the other vertices are meaningless.
+    """
+    p, k = proj.shape[:2]
+    c = np.arange(cr.v.size) if only is None else np.flatnonzero(np.asarray(only, dtype=bool)[cr.v])
+    cv, n1, n2 = cr.v[c], x[cr.next1[c]][:, None, :], x[cr.next2[c]][:, None, :]
+    old_n = face_normals(x, f[cr.face[c]])
+    rr_c = _triangle_rr(proj[cv], n1, n2)  # (corners, k)
+    nrm = np.cross(n1 - proj[cv], n2 - proj[cv])
+    nn = np.linalg.norm(nrm, axis=2)
+    fold = (np.einsum("ijk,ik->ij", nrm, old_n) < 0.5 * nn) | (rr_c < 1e-3)
+    total = np.zeros((p, k))
+    np.add.at(total, cv, rr_c)
+    score = np.zeros((p, k))
+    np.add.at(score, cv, _score(rr_c))
+    worst = np.full((p, k), np.inf)
+    np.minimum.at(worst, cv, rr_c)
+    bad = np.zeros((p, k), dtype=bool)
+    np.logical_or.at(bad, cv, fold)
+    ok = ~bad & (worst >= np.minimum(worst[:, :1], 0.5) - 1e-12)
+    ok[:, 0] = True
+    return _Rings(total, score, worst, ok)
+
+
+def _independent(mover: np.ndarray, gain: np.ndarray, f: np.ndarray, cr: _Corners) -> np.ndarray:
+    """A maximal set of movers ((p,) bool) that share no triangle, the best ``gain`` first, (p,) bool."""
+    p = mover.size
+    pick = np.zeros(p, dtype=bool)
+    free = mover.copy()
+    while free.any():
+        g = np.where(free, gain, -np.inf)
+        top = np.full(f.shape[0], -np.inf)
+        np.maximum.at(top, cr.face, g[cr.v])
+        ring_top = np.full(p, -np.inf)
+        np.maximum.at(ring_top, cr.v, top[cr.face])
+        new = free & (g >= ring_top)
+        first = np.full(f.shape[0], p)  # ties: the lowest index of each triangle
+        np.minimum.at(first, cr.face, np.where(new[cr.v], cr.v, p))
+        alone = np.ones(p, dtype=bool)
+        np.logical_and.at(alone, cr.v, (first[cr.face] == cr.v) | ~new[cr.v])
+        new &= alone
+        if not new.any():
+            break
+        pick |= new
+        touched = np.zeros(f.shape[0], dtype=bool)
+        np.logical_or.at(touched, cr.face, new[cr.v])
+        blocked = np.zeros(p, dtype=bool)
+        np.logical_or.at(blocked, cr.v, touched[cr.face])
+        free &= ~blocked
+    return pick
 
 
 def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np.ndarray], np.ndarray],
                      project_boundary: Callable[[np.ndarray], np.ndarray], on_boundary: np.ndarray,
                      guard_points: np.ndarray | None = None, bound: float | None = None,
-                     vertex_normals: np.ndarray | None = None, sweeps: int = 40) -> OptimizeResult:
+                     vertex_normals: np.ndarray | None = None, sweeps: int = 40,
+                     active: np.ndarray | None = None) -> OptimizeResult:
     """Move vertices on the surface to raise their triangles' radius ratios.
 
     Parameters
@@ -180,6 +288,8 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
         Reference normals for the flips (:func:`~fiedler.core.dual.cleanup.improve_by_flips`).
     sweeps : int
         Rounds of flips and moves.
+    active : (p,) bool, optional
+        Only these vertices move (default: all).
 
     Returns
     -------
@@ -196,47 +306,15 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
             bound = float(_cover(x, f, guard_points).distance.max())
     else:
         bound = np.inf
-    theta = np.arange(_ANGLES) * (2.0 * np.pi / _ANGLES)
-    ring = np.concatenate([[(0.0, 0.0)], [(r * np.cos(t), r * np.sin(t)) for r in _RADII for t in theta]])
     for _sweep in range(int(sweeps)):
         f, n, cover = _covered_flips(x, f, vertex_normals, guard_points, bound)
         flips += n
-        vn = _vertex_normals(x, f)
-        # corners: vertex, the other two corners in order
-        cv = f.ravel()
-        co1 = f[:, [1, 2, 0]].ravel()
-        co2 = f[:, [2, 0, 1]].ravel()
-        cface = np.repeat(np.arange(f.shape[0]), 3)
-        e_len = np.linalg.norm(x[co1] - x[cv], axis=1)
-        h = np.bincount(cv, weights=e_len, minlength=p) / np.maximum(np.bincount(cv, minlength=p), 1)
-        # candidates: tangent ring, projected; boundary vertices along their boundary
-        t1 = np.cross(vn, np.where(np.abs(vn[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
-        t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
-        t2 = np.cross(vn, t1)
-        k = ring.shape[0]
-        cand = (x[:, None, :] + h[:, None, None] * (ring[None, :, :1] * t1[:, None, :]
-                                                     + ring[None, :, 1:] * t2[:, None, :]))
-        flat = cand.reshape(-1, 3)
-        proj = project(flat).reshape(p, k, 3)
-        if on_bnd.any():
-            b = np.flatnonzero(on_bnd)
-            proj[b] = project_boundary(cand[b].reshape(-1, 3)).reshape(b.size, k, 3)
-        proj[:, 0] = x
-        old_n = face_normals(x, f)
-        rr_c = _triangle_rr(proj[cv], x[co1][:, None, :], x[co2][:, None, :])  # (3m, k)
-        nrm = np.cross(x[co1][:, None, :] - proj[cv], x[co2][:, None, :] - proj[cv])
-        nn = np.linalg.norm(nrm, axis=2)
-        fold = (np.einsum("ijk,ik->ij", nrm, old_n[cface]) < 0.5 * nn) | (rr_c < 1e-3)
-        score = np.zeros((p, k))
-        np.add.at(score, cv, _score(rr_c))
-        worst = np.full((p, k), np.inf)
-        np.minimum.at(worst, cv, rr_c)
-        bad = np.zeros((p, k), dtype=bool)
-        np.logical_or.at(bad, cv, fold)
-        floor = np.minimum(worst[:, :1], 0.5)
-        ok = ~bad & (worst >= floor - 1e-12)
-        ok[:, 0] = True
-        score = np.where(ok, score, -np.inf)
+        cr = _corners(f)
+        proj = _candidates(x, f, cr, project, project_boundary, on_bnd, active)
+        rings = _rings(x, f, cr, proj, active)
+        score = np.where(rings.ok, rings.score, -np.inf)
+        if active is not None:
+            score[~np.asarray(active, dtype=bool), 1:] = -np.inf
         rows = np.arange(p)
         for _check in range(6):
             best = np.argmax(score, axis=1)
@@ -244,7 +322,8 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
             if cover is None or not mover.any():
                 break
             chosen = np.where(mover[:, None], proj[rows, best], x)
-            failed = mover & ~_keeps_covered(x, f, chosen[:, None, :], guard_points, cover, bound)[:, 0]
+            reach = _pair_distances(x, f, chosen[:, None, :], guard_points, cover, bound)[:, 0]
+            failed = mover & (reach > bound * bound)
             if not failed.any():
                 break
             score[failed, best[failed]] = -np.inf
@@ -252,35 +331,86 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
             mover &= ~failed
         if not mover.any():
             break
-        gain = np.where(mover, score[rows, best] - score[:, 0], -np.inf)
-        # a maximal set of movers that share no triangle, the best gains first
-        pick = np.zeros(p, dtype=bool)
-        free = mover.copy()
-        while free.any():
-            g = np.where(free, gain, -np.inf)
-            top = np.full(f.shape[0], -np.inf)
-            np.maximum.at(top, cface, g[cv])
-            ring_top = np.full(p, -np.inf)
-            np.maximum.at(ring_top, cv, top[cface])
-            new = free & (g >= ring_top)
-            # ties: the lowest index of each triangle
-            first = np.full(f.shape[0], p)
-            np.minimum.at(first, cface, np.where(new[cv], cv, p))
-            alone = np.ones(p, dtype=bool)
-            np.logical_and.at(alone, cv, (first[cface] == cv) | ~new[cv])
-            new &= alone
-            if not new.any():
-                break
-            pick |= new
-            touched = np.zeros(f.shape[0], dtype=bool)
-            np.logical_or.at(touched, cface, new[cv])
-            blocked = np.zeros(p, dtype=bool)
-            np.logical_or.at(blocked, cv, touched[cface])
-            free &= ~blocked
-        y = x.copy()
-        y[pick] = proj[pick, best[pick]]
+        pick = _independent(mover, np.where(mover, score[rows, best] - score[:, 0], -np.inf), f, cr)
+        x = x.copy()
+        x[pick] = proj[pick, best[pick]]
         moves += int(np.count_nonzero(pick))
-        x = y
     f, n, _ = _covered_flips(x, f, vertex_normals, guard_points, bound)
     flips += n
     return OptimizeResult(x, f, moves, flips)
+
+
+def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np.ndarray], np.ndarray],
+                  project_boundary: Callable[[np.ndarray], np.ndarray], on_boundary: np.ndarray,
+                  points: np.ndarray, target: tuple[float, float] = (0.95, 0.5), band: float = 0.9,
+                  sweeps: int = 15) -> OptimizeResult:
+    """Move the corners nearest the input points farthest from the mesh towards them, keeping the quality.
+
+    Each sweep takes the points ((q, 3) float64) farther from the mesh than ``band`` times the
+    farthest, and lets every corner of their closest triangles try the candidates of
+    :func:`optimize_quality`; a corner takes the one that most lowers the largest distance of
+    its points to its triangles, if that lowers it, leaves none of them farther than the
+    farthest point was, folds no triangle, lowers none below ``min(target[1], its worst)``
+    and keeps the mean radius ratio of the mesh at ``target[0]`` or above (the movers with the
+    largest gains first; vertices that share no triangle move together). The faces do not change.
+
+    Parameters
+    ----------
+    vertices : (p, 3) float64
+    faces : (m, 3) int64
+    project, project_boundary : callable
+        As for :func:`optimize_quality`.
+    on_boundary : (p,) bool
+    points : (q, 3) float64
+    target : (float, float)
+        The radius-ratio mean and smallest the mesh keeps (it should meet them on entry).
+    band : float
+    sweeps : int
+
+    Returns
+    -------
+    OptimizeResult
+        ``flips`` is 0.
+    """
+    x = np.array(vertices, dtype=np.float64, copy=True)
+    f = np.asarray(faces, dtype=np.int64)
+    pts = np.asarray(points, dtype=np.float64)
+    p = x.shape[0]
+    on_bnd = np.asarray(on_boundary, dtype=bool)
+    rr = radius_ratio(x, f)
+    slack = float(rr.sum()) - float(target[0]) * f.shape[0]
+    moves = 0
+    for _sweep in range(int(sweeps)):
+        if slack <= 0:
+            break
+        cover = _cover(x, f, pts)
+        gap = float(cover.distance.max())
+        mover = np.zeros(p, dtype=bool)
+        mover[f[cover.triangle[cover.distance > band * gap]].ravel()] = True
+        cr = _corners(f)
+        proj = _candidates(x, f, cr, project, project_boundary, on_bnd, mover)
+        rings = _rings(x, f, cr, proj, mover)
+        far = np.sqrt(np.maximum(_pair_distances(x, f, proj, pts, cover, band * gap), 0.0))
+        gain = far[:, :1] - far
+        valid = (rings.ok & (rings.worst >= np.minimum(rings.worst[:, :1], target[1]) - 1e-12)
+                 & (far <= gap) & (gain > 1e-9 * gap) & mover[:, None])
+        valid[:, 0] = False
+        gain = np.where(valid, gain, -np.inf)
+        best = np.argmax(gain, axis=1)
+        rows = np.arange(p)
+        best_gain = gain[rows, best]
+        can = np.isfinite(best_gain)
+        if not can.any():
+            break
+        pick = _independent(can, np.where(can, best_gain, -np.inf), f, cr)
+        idx = np.flatnonzero(pick)
+        idx = idx[np.lexsort((idx, -best_gain[idx], -far[idx, 0]))]  # the farthest points' corners first
+        cost = rings.total[idx, 0] - rings.total[idx, best[idx]]
+        take = idx[np.cumsum(cost) <= slack]
+        if take.size == 0:
+            break
+        slack -= float((rings.total[take, 0] - rings.total[take, best[take]]).sum())
+        x = x.copy()
+        x[take] = proj[take, best[take]]
+        moves += int(take.size)
+    return OptimizeResult(x, f.copy(), moves, 0)

@@ -19,23 +19,24 @@ import numpy as np
 from fiedler.core.dual.cleanup import clean_dual, tree_normals
 from fiedler.core.dual.complex import ClosedBallReport, DualMesh
 from fiedler.core.dual.extraction import level_topology, tree_mesh
-from fiedler.core.dual.optimize import largest_gap, optimize_quality
+from fiedler.core.dual.optimize import improve_cover, largest_gap, optimize_quality
 from fiedler.core.dual.rebalance import boundary_loops, collapse_to_size, rebalance_boundary
 from fiedler.core.dual.repair import balance_antichain, coarsest_merged_ancestor, repair_antichain  # noqa: F401
 from fiedler.core.dual.result import MeshResult
 from fiedler.core.dual.surface import (
     RelaxOptions,
+    SurfaceProjector,
     boundary_projector,
     distance_to_surface,
     relax_dual,
     surface_projector,
 )
-from fiedler.core.mesh.geometry import closest_triangles, radius_ratio
+from fiedler.core.mesh.geometry import largest_distance_to_mesh, radius_ratio
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
 __all__ = ["QUALITY_TARGET", "SMOOTHING_ONLY", "GAP_STEPS", "GUARD_POINTS", "REBALANCE_RATIOS", "REBALANCE_ROUNDS",
-           "REBALANCE_GAP", "UniformRepair", "coarsest_merged_ancestor", "within_tolerance", "finish_uniform",
-           "uniform_mesh"]
+           "REBALANCE_GAP", "COVER_ROUNDS", "UniformRepair", "coarsest_merged_ancestor", "within_tolerance",
+           "finish_uniform", "uniform_mesh"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -259,8 +260,7 @@ def _optimize_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray
         return mesh, more, rr
     on_bnd = np.zeros(mesh.vertices.shape[0], dtype=bool)
     on_bnd[boundary_loops(mesh.faces, mesh.vertices.shape[0]).src] = True
-    watch = np.asarray(tree.input_vertices, dtype=np.float64)
-    watch = watch[::max(1, -(-watch.shape[0] // GUARD_POINTS))]
+    watch = _guard_points(tree)
     start = largest_gap(mesh.vertices, mesh.faces, watch)
     x, f, moves, flips = mesh.vertices, mesh.faces, 0, 0
     for factor in GAP_STEPS:
@@ -287,8 +287,7 @@ def _optimize_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray
 
 def _input_gap(tree: FiedlerTree, vertices: np.ndarray, faces: np.ndarray) -> float:
     """Largest distance of the input's vertices to a mesh ((p, 3) float64, (m, 3) int64), float."""
-    v = np.asarray(tree.input_vertices, dtype=np.float64)
-    return float(np.linalg.norm(closest_triangles(v, vertices, faces)[1] - v, axis=1).max())
+    return largest_distance_to_mesh(tree.input_vertices, vertices, faces)
 
 
 def _rebalance_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray, floor: float,
@@ -338,6 +337,78 @@ def _rebalance_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarra
             break
         total = keep[1]["rebalanced"]
     return keep
+
+
+#: Rounds of the coverage step (:func:`_cover_better`) after the relaxation.
+COVER_ROUNDS = 2
+
+
+def _grow(mask: np.ndarray, faces: np.ndarray, rings: int) -> np.ndarray:
+    """The vertices within ``rings`` one-rings of ``mask`` ((p,) bool), (p,) bool."""
+    out = np.asarray(mask, dtype=bool).copy()
+    for _ in range(int(rings)):
+        out[faces[out[faces].any(axis=1)].ravel()] = True
+    return out
+
+
+def _cover_better(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray) -> tuple[DualMesh, dict, np.ndarray]:
+    """A mesh that meets :data:`QUALITY_TARGET` with the input's farthest points covered better.
+
+    :data:`COVER_ROUNDS` rounds of :func:`~fiedler.core.dual.optimize.improve_cover` (the corners
+    nearest the farthest input vertices move towards them, spending at most half of the mean
+    radius ratio above the target, no triangle below 0.6 that was not), then
+    :func:`~fiedler.core.dual.optimize.optimize_quality` on the vertices moved and their neighbours
+    (the input no less covered than after the move). Kept where the input's largest
+    distance to the mesh drops and the mesh still meets the target; ``more`` gains ``covered``,
+    the coverage moves kept.
+    """
+    more = dict(more, covered=0)
+    if not _meets(rr):
+        return mesh, more, rr
+    on_bnd = np.zeros(mesh.vertices.shape[0], dtype=bool)
+    on_bnd[boundary_loops(mesh.faces, mesh.vertices.shape[0]).src] = True
+    watch = _guard_points(tree)
+    # the points well inside the largest gap cannot reach it in these few moves (the result is checked on all)
+    near = _cover_distances(mesh.vertices, mesh.faces, watch)
+    watch = watch[near > 0.25 * near.max()]
+    surface, curve = surface_projector(tree), boundary_projector(tree)
+    ref = tree_normals(tree)[mesh.patch_ids]
+    x, f, moves, flips = mesh.vertices, mesh.faces, 0, 0
+    for _round in range(COVER_ROUNDS):
+        now = radius_ratio(x, f)
+        c = improve_cover(x, f, surface, curve, on_bnd, watch,
+                          target=(QUALITY_TARGET[0] + 0.5 * (float(now.mean()) - QUALITY_TARGET[0]), 0.6))
+        if not c.moves:
+            break
+        active = _grow(np.any(c.vertices != x, axis=1), f, 1)
+        o = optimize_quality(c.vertices, c.faces, surface, curve, on_bnd, guard_points=watch, vertex_normals=ref,
+                             sweeps=6, active=active)
+        if not _meets(radius_ratio(o.vertices, o.faces)):
+            break
+        x, f, moves, flips = o.vertices, o.faces, moves + c.moves + o.moves, flips + o.flips
+    if not moves or _input_gap(tree, x, f) >= _input_gap(tree, mesh.vertices, mesh.faces):
+        return mesh, more, rr
+    zc = mesh.face_zero_cell
+    if zc.size:
+        zc = np.where((f == mesh.faces).all(axis=1), zc, -1)
+    out = DualMesh(vertices=x, faces=f, patch_ids=mesh.patch_ids, report=mesh.report, face_zero_cell=zc,
+                   bad_patches=mesh.bad_patches)
+    diag = float(np.linalg.norm(np.ptp(tree.input_vertices, axis=0))) or 1.0
+    dist = distance_to_surface(x, surface) / diag
+    more.update(covered=moves, flips=more.get("flips", 0) + flips, distance_mean=float(dist.mean()),
+                distance_max=float(dist.max()))
+    return out, more, radius_ratio(x, f)
+
+
+def _cover_distances(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Distance of every point ((q, 3) float64) to a mesh, (q,) float64."""
+    return distance_to_surface(points, SurfaceProjector(vertices, faces, k=6))
+
+
+def _guard_points(tree: FiedlerTree) -> np.ndarray:
+    """At most :data:`GUARD_POINTS` of the input's vertices (every k-th), (q, 3) float64."""
+    watch = np.asarray(tree.input_vertices, dtype=np.float64)
+    return watch[::max(1, -(-watch.shape[0] // GUARD_POINTS))]
 
 
 def _best_relaxation(tree: FiedlerTree, mesh: DualMesh, floor: float) -> tuple[DualMesh, dict, np.ndarray]:
@@ -416,6 +487,7 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True, in_patches: bool
         # the relaxation must not leave a triangle worse than min(0.5, the clean-up's worst)
         floor = min(0.5, float(radius_ratio(out.vertices, out.faces).min())) - 1e-12
         relaxed, more, rr = _best_relaxation(tree, out, floor)
+        relaxed, more, rr = _cover_better(tree, relaxed, more, rr)
         stats = dict(stats)
         for key, value in more.items():
             stats[key if key.startswith("distance") else f"relax_{key}"] = value

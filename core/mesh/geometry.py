@@ -15,7 +15,8 @@ from fiedler.core.errors import FiedlerError
 
 __all__ = [
     "AreasNormals", "face_cross", "face_areas", "face_normals", "face_areas_normals",
-    "vertex_normals", "edge_lengths", "radius_ratio", "angles", "closest_points_on_triangles",
+    "vertex_normals", "edge_lengths", "radius_ratio", "angles", "closest_points_on_triangles", "distances_to_mesh",
+    "largest_distance_to_mesh",
     "closest_triangles",
 ]
 
@@ -212,3 +213,89 @@ def closest_triangles(points: np.ndarray, vertices: np.ndarray, faces: np.ndarra
     query = o3d.core.Tensor(np.ascontiguousarray(points, dtype=np.float32))
     answer = scene.compute_closest_points(query, nthreads=1)
     return answer["primitive_ids"].numpy().astype(np.int64), answer["points"].numpy().astype(np.float64)
+
+
+def distances_to_mesh(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, k: int = 16,
+                      batch: int = 1 << 21) -> np.ndarray:
+    """Exact (float64) distance of every point to a triangle mesh, numpy and scipy only.
+
+    Each point tries the ``k`` triangles with the nearest centroids; the answer is certain when
+    the ``k``-th centroid is farther than the distance found plus the largest centroid-to-corner
+    radius of a triangle (every other triangle then lies farther). The points left try four
+    times as many, and so on up to every triangle.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    vertices : (nv, 3) float64
+    faces : (nf, 3) int64
+    k : int
+    batch : int
+        At most this many point-triangle pairs at once (bounds the memory).
+
+    Returns
+    -------
+    (n,) float64
+    """
+    return _exact_distances(points, vertices, faces, k, batch)
+
+
+def largest_distance_to_mesh(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, k: int = 16,
+                             batch: int = 1 << 21) -> float:
+    """Exact largest distance of the points to a triangle mesh (:func:`distances_to_mesh`'s maximum), float.
+
+    Faster: a point whose distance on its nearest triangles is already no more than a certain
+    distance of another point is not refined.
+    """
+    q = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if q.shape[0] == 0:
+        return 0.0
+    # distances on the 4 nearest triangles bound every point's from above; exact ones from the
+    # largest bound down, until no bound left exceeds the largest exact distance
+    upper = _exact_distances(q, vertices, faces, 4, batch, rounds=1)
+    order = np.argsort(-upper, kind="stable")
+    best, chunk = 0.0, 256
+    for start in range(0, order.size, chunk):
+        idx = order[start:start + chunk]
+        if upper[idx[0]] <= best:
+            break
+        best = max(best, float(_exact_distances(q[idx], vertices, faces, k, batch).max()))
+    return best
+
+
+def _exact_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, k: int, batch: int,
+                     rounds: int = 64) -> np.ndarray:
+    """:func:`distances_to_mesh`; after ``rounds`` rounds the distances left are upper bounds."""
+    from scipy.spatial import cKDTree
+
+    q = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if f.shape[0] == 0:
+        raise FiedlerError("cannot find distances to a mesh without triangles")
+    corners = v[f]
+    centroids = corners.mean(axis=1)
+    reach = float(np.linalg.norm(corners - centroids[:, None, :], axis=2).max())
+    kd = cKDTree(centroids)
+    out = np.full(q.shape[0], np.inf)
+    todo = np.arange(q.shape[0])
+    kk = int(min(max(k, 1), f.shape[0]))
+    for _round in range(int(rounds)):
+        if not todo.size:
+            break
+        step = max(1, int(batch) // kk)
+        left = []
+        for start in range(0, todo.size, step):
+            idx = todo[start:start + step]
+            dist, tri = kd.query(q[idx], k=kk)
+            dist, tri = np.asarray(dist).reshape(idx.size, -1), np.asarray(tri).reshape(idx.size, -1)
+            t = tri.ravel()
+            rep = np.repeat(q[idx], kk, axis=0)
+            close = closest_points_on_triangles(rep, v[f[t, 0]], v[f[t, 1]], v[f[t, 2]])
+            d = np.sqrt(np.einsum("ij,ij->i", close - rep, close - rep)).reshape(idx.size, kk).min(axis=1)
+            out[idx] = d
+            if kk < f.shape[0]:
+                left.append(idx[dist[:, -1] <= d + reach])
+        todo = np.concatenate(left) if left else todo[:0]
+        kk = int(min(4 * kk, f.shape[0]))
+    return out

@@ -21,7 +21,13 @@ import numpy as np
 
 from fiedler.core.dual.cleanup import improve_by_flips
 from fiedler.core.dual.surface import SurfaceProjector
-from fiedler.core.mesh.geometry import closest_points_on_triangles, face_cross, face_normals, radius_ratio
+from fiedler.core.mesh.geometry import (
+    closest_points_on_triangles,
+    face_normals,
+    radius_ratio,
+    triangle_radius_ratio,
+    vertex_normals,
+)
 
 __all__ = ["SOFT_FLOOR", "OptimizeResult", "largest_gap", "optimize_quality", "improve_cover"]
 
@@ -50,27 +56,8 @@ class OptimizeResult(NamedTuple):
     flips: int
 
 
-def _triangle_rr(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Radius ratio of triangles given by their corners ((..., 3) float64 each), (...) float64."""
-    la = np.linalg.norm(b - c, axis=-1)
-    lb = np.linalg.norm(c - a, axis=-1)
-    lc = np.linalg.norm(a - b, axis=-1)
-    num = np.clip(lb + lc - la, 0.0, None) * np.clip(lc + la - lb, 0.0, None) * np.clip(la + lb - lc, 0.0, None)
-    den = la * lb * lc
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rr = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
-    return np.clip(rr, 0.0, 1.0)
-
-
 def _score(rr: np.ndarray) -> np.ndarray:
     return rr + 4.0 * np.minimum(rr - SOFT_FLOOR, 0.0)
-
-
-def _vertex_normals(x: np.ndarray, f: np.ndarray) -> np.ndarray:
-    p = x.shape[0]
-    cross = np.repeat(face_cross(x, f), 3, axis=0)
-    vn = np.stack([np.bincount(f.ravel(), weights=cross[:, k], minlength=p) for k in range(3)], axis=1)
-    return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
 
 
 class _Cover(NamedTuple):
@@ -174,7 +161,7 @@ def _candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Callable[[n
     With ``only`` ((p,) bool), the other vertices' candidates are all their own place.
     """
     p = x.shape[0]
-    vn = _vertex_normals(x, f)
+    vn = vertex_normals(x, f)
     e_len = np.linalg.norm(x[cr.next1] - x[cr.v], axis=1)
     h = np.bincount(cr.v, weights=e_len, minlength=p) / np.maximum(np.bincount(cr.v, minlength=p), 1)
     t1 = np.cross(vn, np.where(np.abs(vn[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
@@ -213,7 +200,7 @@ def _rings(x: np.ndarray, f: np.ndarray, cr: _Corners, proj: np.ndarray, only: n
     c = np.arange(cr.v.size) if only is None else np.flatnonzero(np.asarray(only, dtype=bool)[cr.v])
     cv, n1, n2 = cr.v[c], x[cr.next1[c]][:, None, :], x[cr.next2[c]][:, None, :]
     old_n = face_normals(x, f[cr.face[c]])
-    rr_c = _triangle_rr(proj[cv], n1, n2)  # (corners, k)
+    rr_c = triangle_radius_ratio(proj[cv], n1, n2)  # (corners, k)
     nrm = np.cross(n1 - proj[cv], n2 - proj[cv])
     nn = np.linalg.norm(nrm, axis=2)
     fold = (np.einsum("ijk,ik->ij", nrm, old_n) < 0.5 * nn) | (rr_c < 1e-3)

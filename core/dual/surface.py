@@ -39,9 +39,9 @@ from fiedler.core.mesh.geometry import (
     closest_points_on_triangles,
     face_areas,
     face_areas_normals,
-    face_cross,
     face_normals,
     radius_ratio,
+    vertex_normals,
 )
 from fiedler.core.mesh.topology import edge_keys, half_edges
 from fiedler.core.tree.tree import FiedlerTree
@@ -460,8 +460,7 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
         except FiedlerError:
             break
         stats["flips"] += n_flips
-        vn = _scatter(f.ravel(), np.repeat(face_cross(x, f), 3, axis=0), p)
-        vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
+        vn = vertex_normals(x, f)
         if lloyd:
             target, step = _lloyd_targets(x, vn, points, areas, normals), 1.0
         else:

@@ -14,10 +14,9 @@ import numpy as np
 from fiedler.core.errors import FiedlerError
 
 __all__ = [
-    "AreasNormals", "face_cross", "face_areas", "face_normals", "face_areas_normals",
-    "vertex_normals", "edge_lengths", "radius_ratio", "angles", "closest_points_on_triangles", "distances_to_mesh",
-    "largest_distance_to_mesh",
-    "closest_triangles",
+    "AreasNormals", "face_cross", "face_areas", "face_normals", "face_areas_normals", "vertex_normals",
+    "edge_lengths", "radius_ratio", "triangle_radius_ratio", "angles", "closest_points_on_triangles",
+    "distances_to_mesh", "largest_distance_to_mesh", "closest_triangles",
 ]
 
 
@@ -78,12 +77,10 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    cross = face_cross(v, f)
-    acc = np.zeros((v.shape[0], 3), dtype=np.float64)
-    for i in range(3):
-        np.add.at(acc, f[:, i], cross)
-    norm = np.linalg.norm(acc, axis=1)
-    return np.divide(acc, norm[:, None], out=np.zeros_like(acc), where=norm[:, None] > 0)
+    cross = np.repeat(face_cross(v, f), 3, axis=0)
+    corner = f.ravel()
+    acc = np.stack([np.bincount(corner, weights=cross[:, k], minlength=v.shape[0]) for k in range(3)], axis=1)
+    return acc / np.maximum(np.linalg.norm(acc, axis=1, keepdims=True), 1e-300)
 
 
 def edge_lengths(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -101,18 +98,27 @@ def edge_lengths(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 def radius_ratio(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Radius ratio ``2 r / R`` of every triangle (inradius over circumradius, times two).
 
-    Uses ``2 r / R = (b + c - a)(c + a - b)(a + b - c) / (a b c)`` for the side lengths
-    ``a, b, c``.
-
     Returns
     -------
     (m,) float64
         In ``[0, 1]``: 1 for an equilateral triangle, 0 for one with a zero-length side.
     """
-    lengths = edge_lengths(vertices, faces)
-    a, b, c = lengths[:, 0], lengths[:, 1], lengths[:, 2]
-    num = np.clip(b + c - a, 0.0, None) * np.clip(c + a - b, 0.0, None) * np.clip(a + b - c, 0.0, None)
-    den = a * b * c
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    return triangle_radius_ratio(v[f[:, 0]], v[f[:, 1]], v[f[:, 2]])
+
+
+def triangle_radius_ratio(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Radius ratio ``2 r / R`` of triangles given by their corners, ``(..., 3)`` float64 each, (...) float64.
+
+    Uses ``2 r / R = (b + c - a)(c + a - b)(a + b - c) / (a b c)`` for the side lengths
+    ``a, b, c``; 0 for a triangle with a zero-length side.
+    """
+    la = np.linalg.norm(c - b, axis=-1)
+    lb = np.linalg.norm(a - c, axis=-1)
+    lc = np.linalg.norm(b - a, axis=-1)
+    num = np.clip(lb + lc - la, 0.0, None) * np.clip(lc + la - lb, 0.0, None) * np.clip(la + lb - lc, 0.0, None)
+    den = la * lb * lc
     with np.errstate(divide="ignore", invalid="ignore"):
         rr = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
     return np.clip(rr, 0.0, 1.0)

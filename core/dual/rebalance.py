@@ -170,25 +170,19 @@ def _split(x: np.ndarray, f: np.ndarray, u: int, v: int, m: int) -> np.ndarray:
     return np.concatenate([out, np.asarray(new, dtype=np.int64)])
 
 
-def _collapse_shortest_inner(x: np.ndarray, f: np.ndarray, b: BoundaryLoops, blocked: set[int],
-                            on_surface: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, int] | None:
-    """Collapse the shortest edge between interior vertices that can collapse, into its kept end ``u``.
+def _collapse_first(x: np.ndarray, f: np.ndarray, src: np.ndarray, dst: np.ndarray, blocked: set[int],
+                    project: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, int] | None:
+    """Collapse the first edge ``src[i] -> dst[i]`` (in order) that can collapse, into its start ``u``.
 
-    ``x`` is updated in place (``u`` moves to the edge's midpoint on the surface) and the edges
+    ``x`` is updated in place (``u`` moves to the edge's midpoint, projected) and the edges
     found unable to collapse are added to ``blocked`` (keys ``u * p + v``). Returns the new faces
     and the vertex ``v`` left unused, or None where no edge can collapse.
     """
     p = x.shape[0]
-    on = np.zeros(p, dtype=bool)
-    on[b.src] = True
-    src, dst, counts = _edges(f, p)
-    inner = np.flatnonzero((counts == 2) & ~on[src] & ~on[dst])
-    inner = inner[np.argsort(np.linalg.norm(x[src[inner]] - x[dst[inner]], axis=1), kind="stable")]
-    for e in inner:
-        u, v = int(src[e]), int(dst[e])
+    for u, v in zip(src.tolist(), dst.tolist(), strict=True):
         if u * p + v in blocked:
             continue
-        point = on_surface(0.5 * (x[u] + x[v])[None, :])[0]
+        point = project(0.5 * (x[u] + x[v])[None, :])[0]
         g = _try_collapse(x, f, u, v, point)
         if g is None:
             blocked.add(u * p + v)
@@ -196,6 +190,18 @@ def _collapse_shortest_inner(x: np.ndarray, f: np.ndarray, b: BoundaryLoops, blo
         x[u] = point
         return g, v
     return None
+
+
+def _collapse_shortest_inner(x: np.ndarray, f: np.ndarray, b: BoundaryLoops, blocked: set[int],
+                            on_surface: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, int] | None:
+    """:func:`_collapse_first` over the edges between interior vertices, shortest first."""
+    p = x.shape[0]
+    on = np.zeros(p, dtype=bool)
+    on[b.src] = True
+    src, dst, counts = _edges(f, p)
+    inner = np.flatnonzero((counts == 2) & ~on[src] & ~on[dst])
+    inner = inner[np.argsort(np.linalg.norm(x[src[inner]] - x[dst[inner]], axis=1), kind="stable")]
+    return _collapse_first(x, f, src[inner], dst[inner], blocked, on_surface)
 
 
 def rebalance_boundary(vertices: np.ndarray, faces: np.ndarray, on_surface: Callable[[np.ndarray], np.ndarray],
@@ -248,22 +254,11 @@ def rebalance_boundary(vertices: np.ndarray, faces: np.ndarray, on_surface: Call
         length = np.linalg.norm(x[b.src] - x[b.dst], axis=1)
         order = np.argsort(length, kind="stable")
         order = order[over[b.loop[order]] > 0]
-        hit = False
-        for e in order:
-            a, c = int(b.src[e]), int(b.dst[e])
-            if a * p + c in blocked:
-                continue
-            point = on_boundary(0.5 * (x[a] + x[c])[None, :])[0]
-            g = _try_collapse(x, f, a, c, point)
-            if g is None:
-                blocked.add(a * p + c)
-                continue
-            x[a], f = point, g
-            removed[c] = True
-            hit = True
+        step = _collapse_first(x, f, b.src[order], b.dst[order], blocked, on_boundary)
+        if step is None:
             break
-        if not hit:
-            break
+        f, c = step
+        removed[c] = True
         done += 1
     for m in np.flatnonzero(removed):  # the removed vertices' slots take the split points
         src, dst, counts = _edges(f, p)

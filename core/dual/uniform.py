@@ -6,8 +6,10 @@ disk, a patch pinched against the surface boundary), the patches of each violati
 replaced by their children, grandchildren or parents, whichever removes it with the fewest
 vertices added or lost (:func:`~fiedler.core.dual.repair.repair_antichain`), so the dual of
 that nearly uniform antichain is a manifold with the input's Euler characteristic and close
-to ``2 ** level`` vertices; what changed is reported (:class:`UniformRepair`). Where no
-option helps, the plain level is kept, its violations counted.
+to ``2 ** level`` vertices; what changed is reported (:class:`UniformRepair`). Where the
+repaired antichain is still off the size, edge collapses bring its dual to it. Where no
+option helps, the plain level is kept, its violations counted. :func:`finish_uniform` then
+cleans, relaxes and (:mod:`fiedler.core.dual.optimize`) raises the quality and the coverage.
 """
 
 from __future__ import annotations
@@ -474,7 +476,8 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True, in_patches: bool
         ``distance_mean`` / ``distance_max`` to the input (bounding-box diagonals);
         ``relax_lloyd`` is False where the smoothing-only relaxation was kept;
         ``relax_rebalanced`` counts the collapse-and-split pairs of the mesh kept (0: none);
-        ``relax_kept`` is False where the relaxed mesh had a triangle below
+        ``relax_optimized`` the moves of the direct quality step, ``relax_covered`` those of the
+        coverage step (0: not run or not kept); ``relax_kept`` is False where the relaxed mesh had a triangle below
         ``min(0.5, the clean-up's worst)`` and the cleaned mesh was kept instead.
     """
     if in_patches is None:

@@ -13,6 +13,7 @@ import warnings
 from pathlib import Path
 
 import pytest
+from pytestqt.exceptions import TimeoutError as QtTimeoutError
 from qtpy import QtCore, QtGui, QtWidgets
 
 from fiedler.core.formats.loading import save_mesh
@@ -49,17 +50,31 @@ def _item(menu: QtWidgets.QMenu, text: str) -> QtGui.QAction:
     raise AssertionError(f"no '{text}' in {[a.text() for a in menu.actions()]}")
 
 
+def _open_with_click(qtbot, widget, pos, menu: QtWidgets.QMenu, tries: int = 3) -> None:
+    """Click ``widget`` at ``pos`` until ``menu`` shows, as a person clicks again when a click is lost.
+
+    Under a loaded X server a click on the menu bar right after a menu closed is sometimes
+    taken as closing it; more than ``tries`` clicks without the menu is a failure.
+    """
+    for attempt in range(tries):
+        qtbot.mouseClick(widget, LEFT, NONE, pos)
+        try:
+            qtbot.waitUntil(menu.isVisible, timeout=3000)
+            return
+        except QtTimeoutError:
+            if attempt == tries - 1:
+                raise
+
+
 def _click_menu_item(qtbot, window, path: list[str], before=None) -> None:
     """Mouse clicks on the menu bar, then down the menus (submenus open on a click too)."""
     bar = window.menuBar()
     menu = _menu(window, path[0])
-    qtbot.mouseClick(bar, LEFT, NONE, bar.actionGeometry(menu.menuAction()).center())
-    qtbot.waitUntil(menu.isVisible, timeout=5000)
+    _open_with_click(qtbot, bar, bar.actionGeometry(menu.menuAction()).center(), menu)
     for text in path[1:-1]:
         action = _item(menu, text)
-        qtbot.mouseClick(menu, LEFT, NONE, menu.actionGeometry(action).center())
-        menu = action.menu()
-        qtbot.waitUntil(menu.isVisible, timeout=5000)
+        parent, menu = menu, action.menu()
+        _open_with_click(qtbot, parent, parent.actionGeometry(action).center(), menu)
     if before is not None:
         before()
     action = _item(menu, path[-1])

@@ -82,7 +82,7 @@ def test_collapse_to_size_keeps_a_closed_surface():
     assert t["V"] == 100 and out.collapsed == len(v) - 100 and t["euler"] == 2
     assert t["manifold"] and t["nonmanifold_edges"] == 0 and t["degenerate_faces"] == 0
     assert np.allclose(np.linalg.norm(out.vertices, axis=1), 1.0)
-    assert np.array_equal(out.vertices, np.asarray(v)[out.source]) is False  # moved to midpoints
+    assert not np.array_equal(out.vertices, np.asarray(v)[out.source])  # moved to midpoints
     assert np.all(np.diff(out.source) > 0)
 
 

@@ -8,8 +8,10 @@ for boundary vertices) and takes the one whose triangles have the highest sum of
 ratios, with a penalty below :data:`SOFT_FLOOR`, that lowers none of them below ``min(0.5,
 their worst)`` and folds none; vertices that share no triangle move together (the best gain of
 their one-ring), so the score of the mesh never decreases. Flips between sweeps keep the
-connectivity Delaunay-like; a guard undoes moves that would leave an input point farther from
-the mesh than it was before.
+connectivity Delaunay-like; a guard refuses moves that would leave an input point farther from
+the mesh than the bound. :func:`improve_cover` uses the same candidates the other way round:
+the corners nearest the input points farthest from the mesh move towards them, within a budget
+of radius ratio.
 """
 
 from __future__ import annotations

@@ -246,6 +246,29 @@ GUARD_POINTS = 20000
 GAP_STEPS = (1.0, 1.25, 1.5, 2.0)
 
 
+def _boundary_mask(mesh: DualMesh) -> np.ndarray:
+    """The mesh's boundary vertices, (p,) bool."""
+    on = np.zeros(mesh.vertices.shape[0], dtype=bool)
+    on[boundary_loops(mesh.faces, mesh.vertices.shape[0]).src] = True
+    return on
+
+
+def _surface_distances(tree: FiedlerTree, vertices: np.ndarray) -> dict:
+    """``distance_mean`` and ``distance_max`` of vertices ((p, 3) float64) to the input, in bounding-box diagonals."""
+    diag = float(np.linalg.norm(np.ptp(tree.input_vertices, axis=0))) or 1.0
+    dist = distance_to_surface(vertices, surface_projector(tree)) / diag
+    return {"distance_mean": float(dist.mean()), "distance_max": float(dist.max())}
+
+
+def _moved(mesh: DualMesh, vertices: np.ndarray, faces: np.ndarray) -> DualMesh:
+    """``mesh`` with new positions and faces; ``face_zero_cell`` -1 where a triangle changed."""
+    zc = mesh.face_zero_cell
+    if zc.size:
+        zc = np.where((faces == mesh.faces).all(axis=1), zc, -1)
+    return DualMesh(vertices=vertices, faces=faces, patch_ids=mesh.patch_ids, report=mesh.report,
+                    face_zero_cell=zc, bad_patches=mesh.bad_patches)
+
+
 def _optimize_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray,
                    floor: float) -> tuple[DualMesh, dict, np.ndarray]:
     """A relaxed mesh that misses :data:`QUALITY_TARGET`, its radius ratios raised directly.
@@ -260,8 +283,7 @@ def _optimize_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray
     more = dict(more, optimized=0)
     if _meets(rr):
         return mesh, more, rr
-    on_bnd = np.zeros(mesh.vertices.shape[0], dtype=bool)
-    on_bnd[boundary_loops(mesh.faces, mesh.vertices.shape[0]).src] = True
+    on_bnd = _boundary_mask(mesh)
     watch = _guard_points(tree)
     start = largest_gap(mesh.vertices, mesh.faces, watch)
     x, f, moves, flips = mesh.vertices, mesh.faces, 0, 0
@@ -275,16 +297,8 @@ def _optimize_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray
     out = out._replace(moves=moves, flips=flips)
     if not out.moves or new_rr.mean() <= rr.mean() or (rr.min() >= floor and new_rr.min() < floor):
         return mesh, more, rr
-    zc = mesh.face_zero_cell
-    if zc.size:
-        zc = np.where((out.faces == mesh.faces).all(axis=1), zc, -1)
-    moved = DualMesh(vertices=out.vertices, faces=out.faces, patch_ids=mesh.patch_ids, report=mesh.report,
-                     face_zero_cell=zc, bad_patches=mesh.bad_patches)
-    diag = float(np.linalg.norm(np.ptp(tree.input_vertices, axis=0))) or 1.0
-    dist = distance_to_surface(out.vertices, surface_projector(tree)) / diag
-    more.update(optimized=out.moves, flips=more.get("flips", 0) + out.flips,
-                distance_mean=float(dist.mean()), distance_max=float(dist.max()))
-    return moved, more, new_rr
+    more.update(optimized=out.moves, flips=more.get("flips", 0) + out.flips, **_surface_distances(tree, out.vertices))
+    return _moved(mesh, out.vertices, out.faces), more, new_rr
 
 
 def _input_gap(tree: FiedlerTree, vertices: np.ndarray, faces: np.ndarray) -> float:
@@ -367,11 +381,10 @@ def _cover_better(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray)
     more = dict(more, covered=0)
     if not _meets(rr):
         return mesh, more, rr
-    on_bnd = np.zeros(mesh.vertices.shape[0], dtype=bool)
-    on_bnd[boundary_loops(mesh.faces, mesh.vertices.shape[0]).src] = True
+    on_bnd = _boundary_mask(mesh)
     watch = _guard_points(tree)
     # the points well inside the largest gap cannot reach it in these few moves (the result is checked on all)
-    near = _cover_distances(mesh.vertices, mesh.faces, watch)
+    near = distance_to_surface(watch, SurfaceProjector(mesh.vertices, mesh.faces, k=6))
     watch = watch[near > 0.25 * near.max()]
     surface, curve = surface_projector(tree), boundary_projector(tree)
     ref = tree_normals(tree)[mesh.patch_ids]
@@ -390,21 +403,8 @@ def _cover_better(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray)
         x, f, moves, flips = o.vertices, o.faces, moves + c.moves + o.moves, flips + o.flips
     if not moves or _input_gap(tree, x, f) >= _input_gap(tree, mesh.vertices, mesh.faces):
         return mesh, more, rr
-    zc = mesh.face_zero_cell
-    if zc.size:
-        zc = np.where((f == mesh.faces).all(axis=1), zc, -1)
-    out = DualMesh(vertices=x, faces=f, patch_ids=mesh.patch_ids, report=mesh.report, face_zero_cell=zc,
-                   bad_patches=mesh.bad_patches)
-    diag = float(np.linalg.norm(np.ptp(tree.input_vertices, axis=0))) or 1.0
-    dist = distance_to_surface(x, surface) / diag
-    more.update(covered=moves, flips=more.get("flips", 0) + flips, distance_mean=float(dist.mean()),
-                distance_max=float(dist.max()))
-    return out, more, radius_ratio(x, f)
-
-
-def _cover_distances(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Distance of every point ((q, 3) float64) to a mesh, (q,) float64."""
-    return distance_to_surface(points, SurfaceProjector(vertices, faces, k=6))
+    more.update(covered=moves, flips=more.get("flips", 0) + flips, **_surface_distances(tree, x))
+    return _moved(mesh, x, f), more, radius_ratio(x, f)
 
 
 def _guard_points(tree: FiedlerTree) -> np.ndarray:
@@ -498,9 +498,7 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True, in_patches: bool
         if stats["relax_kept"]:
             out = relaxed
         else:
-            diag = float(np.linalg.norm(np.ptp(tree.input_vertices, axis=0))) or 1.0
-            dist = distance_to_surface(out.vertices, surface_projector(tree)) / diag
-            stats["distance_mean"], stats["distance_max"] = float(dist.mean()), float(dist.max())
+            stats.update(_surface_distances(tree, out.vertices))
     return out, stats
 
 

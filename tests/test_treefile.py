@@ -75,3 +75,48 @@ def test_missing_file_and_unwritable_folder(tree, tmp_path):
         load_tree(tmp_path / "nope.npz")
     with pytest.raises(ExportError):
         save_tree(tmp_path / "missing" / "t.npz", tree)
+
+
+def _point_in_triangle_labels(tree, level):
+    """Independent oracle: for every input triangle, the label of the refined triangles whose
+    centroids lie in it, weighted by area, found by barycentric point location (not face_origin)."""
+    V, F = tree.vertices, tree.faces
+    labels = tree.labels_at(level)
+    centroids = V[F].mean(axis=1)
+    areas = tree.face_areas()
+    inp = tree.input_faces
+    a, b, c = (V[inp[:, i]] for i in range(3))
+    best = np.zeros(len(inp), dtype=np.int64)
+    for i in range(len(inp)):
+        e1, e2 = b[i] - a[i], c[i] - a[i]
+        n = np.cross(e1, e2)
+        d = centroids - a[i]
+        plane = np.abs(d @ n) <= 1e-9 * np.linalg.norm(n)
+        inv = np.linalg.pinv(np.stack([e1, e2], axis=1))
+        uv = d[plane] @ inv.T
+        inside = np.flatnonzero(plane)[(uv >= -1e-9).all(axis=1) & (uv.sum(axis=1) <= 1 + 1e-9)]
+        sums = np.bincount(labels[inside], weights=areas[inside])
+        best[i] = int(np.argmax(sums))
+    return best
+
+
+def test_input_labels_are_the_patch_holding_most_of_each_input_triangle(tmp_path):
+    v, f = shapes.rectangle(2.0, 1.0, 12, 6)
+    tree = build_tree(v, f, 4, seed=0)
+    assert tree.face_origin is not None and len(tree.face_origin) == len(tree.faces)
+    back = load_tree(save_tree(tmp_path / "r.npz", tree))
+    for level in (1, 3, 4):
+        assert np.array_equal(back.input_labels(level), _point_in_triangle_labels(tree, level))
+
+
+def test_altered_face_origin_is_refused(tree, tmp_path):
+    path = save_tree(tmp_path / "t.npz", tree)
+    with np.load(path) as data:
+        members = {name: data[name] for name in data.files}
+    origin = members["face_origin"].copy()
+    origin[[0, -1]] = origin[[-1, 0]] if origin[0] != origin[-1] else (origin[0] + 1) % len(tree.input_faces)
+    members["face_origin"] = origin
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **members)
+    with pytest.raises(TreeFileError, match="face_origin"):
+        load_tree(bad)

@@ -207,6 +207,7 @@ class _State:
         self.worker: SolveWorker | SolvePool | None = None
         self.token = f"{id(self):x}-{time.perf_counter_ns():x}"
         self.labels = np.ones(len(F), dtype=np.int64)
+        self.origin = np.arange(len(F), dtype=np.int64)
         n = 1 << (self.levels + 1)
         self.area = np.zeros(n)
         self.eigenvalue = np.full(n, np.nan)
@@ -277,6 +278,7 @@ class _State:
         self.V, self.F = result.vertices, result.faces
         parent = result.parent
         labels = labels[parent]
+        self.origin = self.origin[parent]
         side = result.side
         # Triangles the cut left alone keep their cotangents and areas (after the last level, areas only).
         kept = parent[: result.n_kept]
@@ -350,7 +352,7 @@ class _State:
             node_nodal_length=self.nodal_length[:n], node_split=self.split[:n],
             node_split_kind=self.split_kind[:n], node_reason=reason,
             level_seconds=self.level_seconds[:done_levels], seed=self.seed, source=self.source,
-            n_input_vertices=self.n_input_vertices,
+            n_input_vertices=self.n_input_vertices, face_origin=self.origin,
         )
 
 

@@ -163,6 +163,9 @@ class FiedlerTree:
         Seed of the random perturbation of near-zero Fiedler values.
     source : str
         Name of the input (a file path, or a description).
+    face_origin : (nf,) int64 or None
+        Index of the input triangle that holds each refined triangle; None for trees
+        made without it (files written before it was stored).
     """
 
     vertices: np.ndarray
@@ -180,6 +183,7 @@ class FiedlerTree:
     seed: int = 0
     source: str = ""
     n_input_vertices: int = field(default=0)
+    face_origin: np.ndarray | None = None
     #: Derived data computed once per tree (half-edges, boundaries, positions, normals of the
     #: dual meshes), owned by the tree so it lives and dies with it; not part of its value.
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
@@ -192,6 +196,10 @@ class FiedlerTree:
             array = np.array(getattr(self, name), copy=True)
             array.setflags(write=False)
             object.__setattr__(self, name, array)
+        if self.face_origin is not None:
+            origin = np.array(self.face_origin, dtype=np.int64, copy=True)
+            origin.setflags(write=False)
+            object.__setattr__(self, "face_origin", origin)
 
     # ------------------------------------------------------------------ queries
     @property
@@ -242,6 +250,41 @@ class FiedlerTree:
         if lo >= self.n_nodes:
             return np.zeros(0, dtype=np.int64)
         return lo + np.flatnonzero(self.node_exists[lo:hi]).astype(np.int64)
+
+    def input_labels(self, level: int) -> np.ndarray:
+        """Heap label of every input triangle at ``level``: the patch holding most of its area.
+
+        Ties go to the smaller label, so the result is deterministic.
+
+        Returns
+        -------
+        (nf0,) int64
+
+        Raises
+        ------
+        ValueError
+            The tree does not know which input triangle holds each refined one
+            (``face_origin`` is None: a tree file written before it was stored).
+        """
+        if self.face_origin is None:
+            raise ValueError("this tree does not record which input triangle holds each refined one "
+                             "(a tree file from an older version): build it again")
+        labels = self.labels_at(level)
+        origin = self.face_origin
+        n_input = int(self.input_faces.shape[0])
+        out = np.zeros(n_input, dtype=np.int64)
+        if not labels.size:
+            return out
+        order = np.lexsort((labels, origin))
+        o, lab = origin[order], labels[order]
+        start = np.flatnonzero(np.r_[True, (o[1:] != o[:-1]) | (lab[1:] != lab[:-1])])
+        pair_area = np.add.reduceat(self.face_areas()[order], start)
+        pair_origin, pair_label = o[start], lab[start]
+        # per origin the largest area, the smaller label first among equals (stable sort)
+        best = np.lexsort((pair_label, -pair_area, pair_origin))
+        first = np.r_[True, pair_origin[best][1:] != pair_origin[best][:-1]]
+        out[pair_origin[best][first]] = pair_label[best][first]
+        return out
 
     def face_areas(self) -> np.ndarray:
         """Area of every refined triangle, (nf,) float64."""

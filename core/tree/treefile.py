@@ -102,6 +102,8 @@ def save_tree(path: str | os.PathLike, tree: FiedlerTree) -> Path:
         ("source", np.array(str(tree.source))),
     ]
     members += [(name, np.asarray(getattr(tree, name))) for name in _ARRAYS if name not in _TIMINGS]
+    if tree.face_origin is not None:
+        members.append(("face_origin", np.asarray(tree.face_origin, dtype=np.int64)))
     members += [(name, np.asarray(getattr(tree, name))) for name in _TIMINGS]
     write_atomically(path, lambda stream: _write_npz(stream, members))
     return path
@@ -177,13 +179,39 @@ def load_tree(path: str | os.PathLike) -> FiedlerTree:
             raise TreeFileError(path, f"corrupt tree file: '{name}' has the wrong shape or type "
                                       f"({array.dtype} {array.shape}, expected {ndim}-D {_KIND_NAMES[kind]})")
     _check_consistent(path, content, levels, n_input)
+    origin = _face_origin(path, content) if "face_origin" in content else None
     return FiedlerTree(
         **{name: content[name] for name in _ARRAYS},
         levels=levels,
         seed=seed,
         source=str(source),
         n_input_vertices=n_input,
+        face_origin=origin,
     )
+
+
+def _face_origin(path: Path, c: dict) -> np.ndarray:
+    """The optional ``face_origin`` member, checked: one input triangle per refined triangle, and
+    each input triangle's area equal to the area of the refined triangles it holds."""
+    origin = c["face_origin"]
+    n_faces, n_input_faces = len(c["faces"]), len(c["input_faces"])
+    if origin.ndim != 1 or (origin.size and origin.dtype.kind not in "iu"):
+        raise TreeFileError(path, f"corrupt tree file: 'face_origin' has the wrong shape or type "
+                                  f"({origin.dtype} {origin.shape}, expected 1-D integers)")
+    if len(origin) != n_faces:
+        raise TreeFileError(path, f"corrupt tree file: 'face_origin' has {len(origin)} entries "
+                                  f"for {n_faces} triangles")
+    if n_faces and (origin.min() < 0 or origin.max() >= n_input_faces):
+        raise TreeFileError(path, "corrupt tree file: 'face_origin' refers to a missing input triangle")
+    if n_faces:
+        V = c["vertices"]
+        with np.errstate(all="ignore"):
+            refined = np.bincount(origin, weights=face_areas(V, c["faces"]), minlength=n_input_faces)
+            given = face_areas(V, c["input_faces"])
+        scale = max(float(given.sum()), 1e-300)
+        if not np.allclose(refined, given, rtol=1e-6, atol=1e-9 * scale):
+            raise TreeFileError(path, "corrupt tree file: 'face_origin' does not match the input triangles' areas")
+    return origin.astype(np.int64)
 
 
 _KIND_NAMES = {"f": "floats", "i": "integers", "b": "booleans"}

@@ -27,10 +27,9 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+from fiedler import DEFAULT_LEVELS  # levels built from a mesh input without --levels: the API's default too
 from fiedler.core.errors import FiedlerError
 
-#: Levels of the tree built from a mesh input when ``--levels`` is not given.
-DEFAULT_LEVELS = 10
 #: Seeds are 0 <= seed < 2**63 (stored as int64 in tree files).
 SEED_LIMIT = 2**63
 #: Deepest tree the builder makes (``fiedler.core.tree.builder.MAX_LEVELS``; a test keeps them equal).

@@ -11,6 +11,16 @@ class FiedlerError(Exception):
     """
 
 
+class ArgumentError(FiedlerError, ValueError):
+    """An argument of a library call is of the wrong type or out of its range.
+
+    A level outside the tree, a vertex count above the tree's leaves, a float or a
+    string where an integer is needed: the library's counterpart of the command line's
+    usage error. It is a ``ValueError`` (as numpy's and trimesh's errors for bad
+    arguments are) and a :class:`FiedlerError`.
+    """
+
+
 class MeshError(FiedlerError):
     """A mesh file cannot be read, or its content is not a usable surface."""
 

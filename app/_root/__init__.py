@@ -17,9 +17,20 @@ package is split in four parts:
 - :mod:`fiedler.resources`: the bundled sample mesh.
 """
 
+from __future__ import annotations
+
 import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+#: Levels of a tree built without ``levels=`` (``fiedler.build_tree``) or ``--levels`` (the command line).
+DEFAULT_LEVELS = 10
+
+if TYPE_CHECKING:  # what type checkers and IDEs see; at run time each name is imported on first use
+    from fiedler.api import MAX_LEVELS, Tree, adaptive_mesh, build_tree, decimate, haar, load_mesh, load_tree
+    from fiedler.core.errors import ArgumentError, BuildCancelled, ExportError, FiedlerError, MeshError, TreeFileError
+    from fiedler.mesh import Mesh
 
 #: Public name -> module that defines it, imported when the name is first read.
 _LAZY = {
@@ -30,15 +41,24 @@ _LAZY = {
     "adaptive_mesh": "fiedler.api",
     "haar": "fiedler.api",
     "Tree": "fiedler.api",
+    "MAX_LEVELS": "fiedler.api",
     "Mesh": "fiedler.mesh",
     "FiedlerError": "fiedler.core.errors",
+    "ArgumentError": "fiedler.core.errors",
     "MeshError": "fiedler.core.errors",
+    "TreeFileError": "fiedler.core.errors",
+    "ExportError": "fiedler.core.errors",
+    "BuildCancelled": "fiedler.core.errors",
 }
 
-__all__ = sorted(_LAZY)
+__all__ = [  # every name of _LAZY, and the two constants (a test keeps them equal)
+    "DEFAULT_LEVELS", "MAX_LEVELS", "ArgumentError", "BuildCancelled", "ExportError", "FiedlerError", "Mesh",
+    "MeshError", "Tree", "TreeFileError", "__version__", "adaptive_mesh", "build_tree", "decimate", "haar",
+    "load_mesh", "load_tree",
+]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'fiedler' has no attribute {name!r}")
@@ -47,5 +67,5 @@ def __getattr__(name: str):
     return value
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_LAZY))

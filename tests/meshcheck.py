@@ -51,3 +51,36 @@ def straddling_triangles(v, f, corner, active, res) -> tuple[int, int]:
     values = np.stack(values, axis=1)
     tol = 1e-9 * np.abs(corner[par]).max(axis=1)
     return int(((values.min(axis=1) < -tol) & (values.max(axis=1) > tol)).sum()), len(new)
+
+
+#: PLY type names -> numpy little-endian dtypes.
+_PLY_DTYPES = {"char": "i1", "uchar": "u1", "short": "<i2", "ushort": "<u2", "int": "<i4", "uint": "<u4",
+               "float": "<f4", "double": "<f8", "int8": "i1", "uint8": "u1", "int16": "<i2", "uint16": "<u2",
+               "int32": "<i4", "uint32": "<u4", "float32": "<f4", "float64": "<f8"}
+
+
+def binary_ply_elements(data: bytes) -> dict[str, np.ndarray]:
+    """The elements of a binary little-endian PLY of triangles, as numpy record arrays.
+
+    An independent reader for tests (not the project's): face index lists must all hold
+    three indices, which the project's writer guarantees for triangle meshes.
+    """
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    header = data[:end].decode("ascii").splitlines()
+    assert header[1] == "format binary_little_endian 1.0", header[1]
+    elements: list[tuple[str, int, list]] = []
+    for line in header:
+        words = line.split()
+        if words[0] == "element":
+            elements.append((words[1], int(words[2]), []))
+        elif words[0] == "property" and words[1] == "list":
+            elements[-1][2].extend([(f"{words[4]}_n", _PLY_DTYPES[words[2]]), (words[4], _PLY_DTYPES[words[3]], 3)])
+        elif words[0] == "property":
+            elements[-1][2].append((words[2], _PLY_DTYPES[words[1]]))
+    out, pos = {}, end
+    for name, count, fields in elements:
+        dtype = np.dtype(fields)
+        out[name] = np.frombuffer(data, dtype=dtype, count=count, offset=pos)
+        pos += dtype.itemsize * count
+    assert pos == len(data), "bytes left after the last element"
+    return out

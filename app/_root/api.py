@@ -438,7 +438,7 @@ def _library(obj: object) -> str:
     return ""
 
 
-def _arrays(mesh: Any) -> tuple[object, object, str]:
+def _arrays(mesh: Any) -> tuple[Any, Any, str]:
     """Vertices, faces and a name for messages, from any accepted kind of in-memory mesh."""
     library = _library(mesh)
     if library == "pyvista":

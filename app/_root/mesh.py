@@ -126,7 +126,8 @@ class Mesh:
     def from_record(cls, record: Any) -> Mesh:
         """The mesh of a core record: a ``LoadedMesh`` (no patch) or a ``MeshResult`` (patch per vertex)."""
         patch = getattr(record, "patch_ids", None)
-        kind = getattr(record, "kind", "mesh")
+        kinds: dict[str, MeshKind] = {"uniform": "uniform", "decimate": "decimate", "adaptive": "adaptive"}
+        kind = kinds.get(str(getattr(record, "kind", "")), "mesh")
         return cls(record.vertices, record.faces, patch=patch, patch_on="vertex", kind=kind, record=record)
 
     def __repr__(self) -> str:
@@ -269,8 +270,8 @@ class Mesh:
         """
         import pyvista
 
-        poly = pyvista.PolyData.from_regular_faces(np.array(self._vertices, dtype=np.float64),
-                                                   np.array(self._faces, dtype=np.int64))
+        faces: Any = np.array(self._faces, dtype=np.int64)
+        poly = pyvista.PolyData.from_regular_faces(np.array(self._vertices, dtype=np.float64), faces)
         if self._patch is not None:
             data = poly.point_data if self._patch_on == "vertex" else poly.cell_data
             data["patch"] = np.array(self._patch, dtype=np.int64)
@@ -293,12 +294,13 @@ class Mesh:
             rgb = self.patch_rgb
             assert rgb is not None
             rgba = np.concatenate([rgb, np.full((rgb.shape[0], 1), 255, np.uint8)], axis=1)
+            visual: Any = mesh.visual
             if self._patch_on == "vertex":
                 mesh.vertex_attributes["patch"] = np.array(self._patch)
-                mesh.visual.vertex_colors = rgba
+                visual.vertex_colors = rgba
             else:
                 mesh.face_attributes["patch"] = np.array(self._patch)
-                mesh.visual.face_colors = rgba
+                visual.face_colors = rgba
         return mesh
 
     def to_open3d(self) -> open3d.geometry.TriangleMesh:

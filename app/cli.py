@@ -16,7 +16,7 @@ import sys
 from collections.abc import Sequence
 
 from fiedler.app import cmd_analysis, cmd_mesh, cmd_render, cmd_tree
-from fiedler.app.cmd_common import UsageError, current_step, reset_steps
+from fiedler.app.cmd_common import UsageError, current_step, reset_steps, set_command
 from fiedler.core.errors import FiedlerError
 
 COMMAND_MODULES = (cmd_tree, cmd_mesh, cmd_analysis, cmd_render)
@@ -73,6 +73,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _command_parser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
+    """The parser of one sub-command."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return action.choices[command]
+    return parser
+
+
 def _say_error(command: str, text: str) -> None:
     print(f"fiedler {command}: error: {' '.join(str(text).split())}", file=sys.stderr)
 
@@ -94,11 +102,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit code (0, 1 runtime error, 2 usage error)."""
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # reported by the sub-command's parser, so the message names the command
+            _command_parser(parser, args.command).error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as stop:
         return int(stop.code or 0) if not isinstance(stop.code, str) else EXIT_USAGE
     reset_steps()
     command = args.command
+    set_command(command)
     try:
         return int(args.func(args) or 0)
     except UsageError as error:
@@ -139,6 +150,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_RUNTIME
     finally:
         reset_steps()
+        set_command(None)
 
 
 if __name__ == "__main__":

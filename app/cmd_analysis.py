@@ -115,16 +115,16 @@ def run_adaptive(args: argparse.Namespace) -> int:
     q = mesh_quality(dual.vertices, dual.faces)
     summary = {
         "input": str(args.input), "output": str(args.output), "by": args.by,
-        "target_vertices": int(args.vertices), "vertices": int(dual.vertices.shape[0]),
-        "faces": int(dual.faces.shape[0]),
+        "target": int(args.vertices), "V": int(dual.vertices.shape[0]), "F": int(dual.faces.shape[0]),
+        **_quality_brief(q),
         "patches_per_level": {int(j): int(n) for j, n in enumerate(np.bincount(result.levels())) if n},
         "deferred_merges": result.n_deferred, "unbalanced_merges": result.n_relaxed,
-        "quality": _quality_brief(q), "closed_ball": dual.report.as_dict(), "closed_ball_repair": repair_note,
+        "closed_ball": dual.report.as_dict(), "closed_ball_repair": repair_note,
     }
     if args.json:
         print_json(summary)
     else:
-        print(f"{args.output}: {summary['vertices']} vertices (target {args.vertices}), {summary['faces']} triangles, "
+        print(f"{args.output}: {summary['V']} vertices (target {args.vertices}), {summary['F']} triangles, "
               f"radius ratio mean {q['rr_mean']:.3f}, {q['rr_good_pct']:.1f} % >= 0.5"
               f"{'; ' + repair_note if repair_note else ''}")
     return 0
@@ -195,7 +195,8 @@ def run_noise(args: argparse.Namespace) -> int:
     save_mesh_output(args.output, noisy, faces)
     if args.json:
         print_json({"input": str(args.input), "output": str(args.output), "moved": moved,
-                    "V": int(vertices.shape[0]), "amount": args.amount, "region": args.region, "seed": args.seed})
+                    "V": int(vertices.shape[0]), "F": int(faces.shape[0]), "amount": args.amount,
+                    "region": args.region, "seed": args.seed})
     else:
         print(f"{args.output}: {moved} of {vertices.shape[0]} vertices moved (amount {args.amount} x mean edge "
               f"length, seed {args.seed})")
@@ -246,7 +247,8 @@ def run_compare(args: argparse.Namespace) -> int:
     finally:
         bar.finish()
     if args.json:
-        print_json({"mesh_a": str(args.mesh_a), "mesh_b": str(args.mesh_b), "levels": rows, "quality": quality})
+        print_json({"mesh_a": str(args.mesh_a), "mesh_b": str(args.mesh_b), "levels": int(levels), "seed": args.seed,
+                    "per_level": rows, "quality": quality})
         return 0
     print("| level | patches A | patches B | direct | matched | hierarchical | direct, outward order |")
     print("|---|---|---|---|---|---|---|")

@@ -21,8 +21,10 @@ import contextlib
 import json
 import math
 import os
+import shutil
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -243,11 +245,12 @@ def c_output_captured() -> Iterator[None]:
 class ProgressBar:
     """One progress bar on stderr for a whole command, only on a terminal and without ``-q``.
 
-    ``part(lo, hi, label)`` gives a callback for the builder's :class:`Progress` steps that
-    maps the build's own fraction into ``[lo, hi]`` of the bar.
+    The line is as wide as the terminal (:func:`shutil.get_terminal_size`, less one column so
+    the cursor never wraps), so every update rewrites it in place. ``part(lo, hi, label)``
+    gives a callback for the builder's :class:`Progress` steps that maps the build's own
+    fraction into ``[lo, hi]`` of the bar; :meth:`working` keeps the clock running through a
+    long step that reports no progress of its own (meshing, clean-up).
     """
-
-    width = 30
 
     def __init__(self, enabled: bool) -> None:
         try:
@@ -258,25 +261,76 @@ class ProgressBar:
         self.start = time.perf_counter()
         self.shown = False
         self._last = -1.0
+        self._at = 0.0
+        self._fraction = 0.0
+        self._label = ""
+        self._lock = threading.Lock()
 
     @classmethod
     def for_args(cls, args: argparse.Namespace) -> ProgressBar:
         return cls(not getattr(args, "quiet", False))
+
+    @staticmethod
+    def columns() -> int:
+        """Characters that fit on one line of the terminal (80 when it cannot tell)."""
+        return max(20, shutil.get_terminal_size(fallback=(80, 24)).columns - 1)
+
+    def line(self, fraction: float, label: str, now: float) -> str:
+        """The bar's text for ``fraction`` done, exactly :meth:`columns` characters wide."""
+        columns = self.columns()
+        tail = f" {100 * fraction:5.1f}% {now - self.start:6.1f} s"
+        width = max(5, min(30, columns - len(tail) - 12))
+        filled = int(round(width * fraction))
+        text = f"[{'#' * filled}{'.' * (width - filled)}]{tail}  {label}"
+        return text[:columns].ljust(columns)
+
+    def _draw(self, fraction: float, label: str, now: float) -> None:
+        with self._lock:
+            sys.stderr.write("\r" + self.line(fraction, label, now))
+            sys.stderr.flush()
+            self.shown = True
 
     def update(self, fraction: float, label: str = "") -> None:
         if not self.enabled:
             return
         fraction = min(max(float(fraction), 0.0), 1.0)
         now = time.perf_counter()
-        if fraction < 1.0 and fraction - self._last < 0.002 and now - getattr(self, "_at", 0.0) < 0.2:
+        if (fraction < 1.0 and label == self._label and fraction - self._last < 0.002
+                and now - self._at < 0.2):
             return
-        self._last, self._at = fraction, now
-        filled = int(round(self.width * fraction))
-        text = (f"\r[{'#' * filled}{'.' * (self.width - filled)}] {100 * fraction:5.1f}%  "
-                f"{now - self.start:6.1f} s  {label}")
-        sys.stderr.write(text[:100].ljust(100))
-        sys.stderr.flush()
-        self.shown = True
+        self._last, self._at, self._fraction, self._label = fraction, now, fraction, label
+        self._draw(fraction, label, now)
+
+    @contextlib.contextmanager
+    def working(self, fraction: float, label: str, until: float | None = None) -> Iterator[None]:
+        """Show ``label`` at ``fraction`` for a step without progress reports of its own.
+
+        The clock on the bar keeps running (redrawn twice a second from a helper thread), and
+        the bar creeps towards ``until`` (if given) so the step is seen to be alive.
+        """
+        self.update(fraction, label)
+        if not self.enabled:
+            yield
+            return
+        stop = threading.Event()
+        began = time.perf_counter()
+
+        def tick() -> None:
+            while not stop.wait(0.5):
+                shown = fraction
+                if until is not None:  # halfway in 10 s, three quarters in 20 s, ...
+                    shown = fraction + (until - fraction) * (1.0 - 0.5 ** ((time.perf_counter() - began) / 10.0))
+                self._draw(shown, label, time.perf_counter())
+
+        thread = threading.Thread(target=tick, name="fiedler-progress", daemon=True)
+        thread.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            thread.join()
+            if until is not None:
+                self.update(until, label)
 
     def part(self, lo: float, hi: float, label: str) -> Callable[[object], None]:
         def report(step) -> None:
@@ -290,9 +344,10 @@ class ProgressBar:
 
     def finish(self) -> None:
         if self.enabled and self.shown:
-            sys.stderr.write("\r" + " " * 100 + "\r")
-            sys.stderr.flush()
-            self.shown = False
+            with self._lock:
+                sys.stderr.write("\r" + " " * self.columns() + "\r")
+                sys.stderr.flush()
+                self.shown = False
 
 
 def say(args: argparse.Namespace, text: str) -> None:
@@ -320,8 +375,25 @@ def _clean(value):
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
+#: Version of the ``--json`` outputs (the ``"schema"`` key): raised when a key changes meaning or goes.
+JSON_SCHEMA = 1
+#: The sub-command being run (set by :func:`fiedler.app.cli.main`), named in its ``--json`` output.
+_COMMAND: list[str] = []
+
+
+def set_command(name: str | None) -> None:
+    """Name the sub-command under way (``None`` when none is), for :func:`print_json`."""
+    _COMMAND[:] = [] if name is None else [name]
+
+
 def print_json(data: dict) -> None:
-    """The one JSON format of the command line: one object, one line, no NaN (null instead)."""
+    """The one JSON format of the command line: one object, one line, no NaN (null instead).
+
+    Within a sub-command the object starts with ``"schema"`` (:data:`JSON_SCHEMA`) and
+    ``"command"``; the keys are documented in the README ("Command line", ``--json``).
+    """
+    if _COMMAND:
+        data = {"schema": JSON_SCHEMA, "command": _COMMAND[0], **data}
     print(json.dumps(_clean(data), allow_nan=False))
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import time
 
@@ -75,13 +76,10 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     p.set_defaults(func=_quality)
 
 
-def _tree(args: argparse.Namespace, levels: int):
-    bar = ProgressBar.for_args(args)
+def _tree(args: argparse.Namespace, levels: int, bar: ProgressBar, hi: float = 0.5):
+    """The input's tree (read, or built on ``[0, hi]`` of the bar), its repairs and the seconds taken."""
     start = time.perf_counter()
-    try:
-        tree, repairs = load_tree_or_mesh(args.input, levels, args.seed, bar)
-    finally:
-        bar.finish()
+    tree, repairs = load_tree_or_mesh(args.input, levels, args.seed, bar, 0.0, hi)
     return tree, repairs, time.perf_counter() - start
 
 
@@ -99,7 +97,7 @@ def _write(args: argparse.Namespace, mesh, vertices, faces) -> None:
 
 
 def _finish(args: argparse.Namespace, tree, mesh, seconds: float, extra: dict, note: str = "",
-            cleaner=None) -> int:
+            cleaner=None, bar: ProgressBar | None = None) -> int:
     from fiedler.core.mesh.quality import mesh_quality
 
     vertices, faces = mesh.vertices, mesh.faces
@@ -115,7 +113,8 @@ def _finish(args: argparse.Namespace, tree, mesh, seconds: float, extra: dict, n
         from fiedler.core.dual.cleanup import clean_dual
 
         t0 = time.perf_counter()
-        with step("cleaning the mesh", args.input):
+        working = bar.working(0.7, "improving the triangles", until=0.98) if bar else contextlib.nullcontext()
+        with step("cleaning the mesh", args.input), working:
             mesh, stats = (cleaner or clean_dual)(tree, mesh)
         vertices, faces = mesh.vertices, mesh.faces
         seconds += time.perf_counter() - t0
@@ -128,6 +127,8 @@ def _finish(args: argparse.Namespace, tree, mesh, seconds: float, extra: dict, n
     result.update(extra)
     result.update(input=str(args.input), output=str(args.output))
     _write(args, mesh, vertices, faces)
+    if bar is not None:
+        bar.finish()
     if args.json:
         print_json(result)
     else:
@@ -147,27 +148,40 @@ def _remesh(args: argparse.Namespace) -> int:
     check_outputs([args.output], [args.input], {args.output: MESH_SUFFIXES})
     from fiedler.core.dual.uniform import uniform_mesh
 
-    tree, repairs, load_seconds = _tree(args, tree_levels(args, args.level))
-    if args.level > tree.levels:
-        raise FiedlerError(f"{args.input}: level {args.level} is deeper than the tree's {tree.levels} levels")
-    start = time.perf_counter()
-    # the clean-up is left to _finish, which reports the raw mesh beside the cleaned one
-    with step(f"meshing level {args.level}", args.input):
-        uniform = uniform_mesh(tree, args.level, repair=args.repair, clean=False, alpha=args.alpha)
+    bar = ProgressBar.for_args(args)
+    try:
+        tree, repairs, load_seconds = _tree(args, tree_levels(args, args.level), bar)
+        if args.level > tree.levels:
+            raise FiedlerError(f"{args.input}: level {args.level} is deeper than the tree's {tree.levels} levels")
+        start = time.perf_counter()
+        # the clean-up is left to _finish, which reports the raw mesh beside the cleaned one
+        with step(f"meshing level {args.level}", args.input), bar.working(0.5, f"meshing level {args.level}", 0.7):
+            uniform = uniform_mesh(tree, args.level, repair=args.repair, clean=False, alpha=args.alpha)
+    except BaseException:
+        bar.finish()
+        raise
     seconds = time.perf_counter() - start
     extra = {"level": args.level, "alpha": args.alpha, "load_seconds": load_seconds, "repairs": repairs,
              "closed_ball_repair": dict(uniform.details.as_dict(), enabled=bool(args.repair),
                                        message=uniform.details.summary())}
     from fiedler.core.dual.uniform import finish_uniform  # in-patch clean-up, then relaxation on the input
 
-    return _finish(args, tree, uniform, seconds, extra, note=uniform.details.summary(), cleaner=finish_uniform)
+    try:
+        return _finish(args, tree, uniform, seconds, extra, note=uniform.details.summary(), cleaner=finish_uniform,
+                       bar=bar)
+    finally:
+        bar.finish()
 
 
 def _decimate(args: argparse.Namespace) -> int:
     check_outputs([args.output], [args.input], {args.output: MESH_SUFFIXES})
     from fiedler.core.analysis.decimate import decimate
 
-    tree, repairs, load_seconds = _tree(args, tree_levels(args, math.ceil(math.log2(args.vertices)) + 2))
+    bar = ProgressBar.for_args(args)
+    try:
+        tree, repairs, load_seconds = _tree(args, tree_levels(args, math.ceil(math.log2(args.vertices)) + 2), bar)
+    finally:
+        bar.finish()
     leaves = _count_leaves(tree)
     if args.vertices > leaves:
         raise FiedlerError(f"{args.input}: the tree has only {leaves} leaf patches, fewer than the {args.vertices} "

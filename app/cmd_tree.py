@@ -38,10 +38,15 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     p = sub.add_parser("labels", help="write the refined mesh with each triangle's patch at a level",
                        parents=list(parents),
                        description="Write the refined mesh as PLY with an integer face property 'patch' holding "
-                                   "each triangle's heap label at the level.")
+                                   "each triangle's heap label at the level, and its colour (the viewer's) as "
+                                   "uchar 'red', 'green', 'blue'; --csv also writes one row per input triangle.")
     p.add_argument("tree", help="tree file (.npz)")
     p.add_argument("--level", type=at_least(0), required=True, help="level to label at")
-    p.add_argument("-o", "--output", required=True, help="output mesh (.ply keeps the 'patch' property)")
+    p.add_argument("-o", "--output", required=True,
+                   help="output mesh (.ply keeps the 'patch' and colour properties)")
+    p.add_argument("--csv", default=None, metavar="FILE.csv",
+                   help="also write 'input_face,patch' for every triangle of the input mesh (the patch holding "
+                        "most of its area)")
     add_json(p)
     p.set_defaults(func=_labels)
 
@@ -93,7 +98,9 @@ def _build(args: argparse.Namespace) -> int:
     with step("writing the tree file", args.output):
         save_tree(args.output, tree)
     result = {
-        "input": {"V": int(tree.n_input_vertices), "F": int(len(tree.input_faces))},
+        "input": str(args.mesh),
+        "source": str(tree.source),
+        "input_mesh": {"V": int(tree.n_input_vertices), "F": int(len(tree.input_faces))},
         "refined": {"V": int(len(tree.vertices)), "F": int(len(tree.faces))},
         "levels": int(tree.levels),
         "seed": int(tree.seed),
@@ -107,32 +114,51 @@ def _build(args: argparse.Namespace) -> int:
     if args.json:
         print_json(result)
     else:
-        print(f"{args.mesh}: {result['input']['V']} vertices, {result['input']['F']} triangles -> "
+        print(f"{args.mesh}: {result['input_mesh']['V']} vertices, {result['input_mesh']['F']} triangles -> "
               f"{tree.levels} levels, refined mesh {result['refined']['V']} vertices, {result['refined']['F']} "
               f"triangles, built in {build_seconds:.2f} s; wrote {args.output}")
     return 0
 
 
 def _labels(args: argparse.Namespace) -> int:
-    check_outputs([args.output], [args.tree])
+    check_outputs([args.output, args.csv], [args.tree], {args.csv: (".csv",)} if args.csv else None)
     import numpy as np
 
+    from fiedler.core.formats.atomic import write_atomically
     from fiedler.core.formats.loading import save_mesh
     from fiedler.core.tree.treefile import load_tree
+    from fiedler.widgets.model.colors import node_colors
 
     with step("reading the tree file", args.tree):
         tree = load_tree(args.tree)
     if not 0 <= args.level <= tree.levels:
         raise FiedlerError(f"{args.tree}: level {args.level} is outside the tree (levels 0 to {tree.levels})")
     patch = tree.labels_at(args.level)
+    input_patch = None
+    if args.csv:
+        with step("labelling the input triangles", args.tree):
+            try:
+                input_patch = tree.input_labels(args.level)
+            except ValueError as error:
+                raise FiedlerError(f"{args.tree}: {error}") from None
+    rgb = node_colors(tree.n_nodes)[patch]  # the viewer's patch colours, which pyvista and MeshLab show
     with step("writing the labelled mesh", args.output):
-        save_mesh(args.output, tree.vertices, tree.faces, face_data={"patch": patch.astype(np.int32)})
+        save_mesh(args.output, tree.vertices, tree.faces,
+                  face_data={"patch": patch.astype(np.int32), "red": rgb[:, 0], "green": rgb[:, 1], "blue": rgb[:, 2]})
+    if input_patch is not None:
+        rows = np.stack([np.arange(input_patch.size), input_patch], axis=1)
+        text = "input_face,patch\n" + "".join(f"{i},{k}\n" for i, k in rows.tolist())
+        with step("writing the input triangles' labels", args.csv):
+            write_atomically(args.csv, lambda stream: stream.write(text.encode()), args.csv)
     patches = len(tree.patches_at(args.level))
     if args.json:
-        print_json({"input": str(args.tree), "output": str(args.output), "level": args.level,
-                    "V": int(len(tree.vertices)), "F": int(len(tree.faces)), "patches": patches})
+        print_json({"input": str(args.tree), "source": str(tree.source), "output": str(args.output),
+                    "csv": None if args.csv is None else str(args.csv), "level": args.level,
+                    "input_mesh": {"V": int(tree.n_input_vertices), "F": int(len(tree.input_faces))},
+                    "refined": {"V": int(len(tree.vertices)), "F": int(len(tree.faces))}, "patches": patches})
     else:
-        print(f"wrote {args.output}: {len(tree.faces)} triangles in {patches} patches at level {args.level}")
+        extra = f"; wrote {args.csv}: {len(tree.input_faces)} input triangles" if args.csv else ""
+        print(f"wrote {args.output}: {len(tree.faces)} triangles in {patches} patches at level {args.level}{extra}")
     return 0
 
 
@@ -143,7 +169,8 @@ def _info(args: argparse.Namespace) -> int:
         tree = load_tree(args.tree)
     summary = tree.summary()
     if args.json:
-        print_json(summary)
+        summary["input_mesh"] = summary.pop("input")
+        print_json({"input": str(args.tree), **summary})
         return 0
     print(f"{args.tree}: tree of {summary['source'] or 'a mesh'}")
     print(f"  input   {summary['input']['V']} vertices, {summary['input']['F']} triangles")

@@ -43,8 +43,8 @@ def test_adaptive_from_mesh(ring_path, tmp_path, capsys):
     code = main(["adaptive", str(ring_path), "--vertices", "120", "--levels", "8", "-o", str(out), "--json"])
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["vertices"] == 120 and summary["target_vertices"] == 120
-    assert summary["quality"]["manifold"]
+    assert summary["V"] == 120 and summary["target"] == 120
+    assert summary["manifold"]
     mesh = load_mesh(out)
     assert mesh.vertices.shape[0] == 120
 
@@ -88,8 +88,8 @@ def test_compare_command(egg_path, tmp_path, capsys):
     save_mesh(other, *second_meshing(clean.vertices, clean.faces, "refine", seed=2))
     assert main(["compare", str(egg_path), str(other), "--levels", "4", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert [r["level"] for r in report["levels"]] == [1, 2, 3, 4]
-    assert all(r["matched"] > 0.9 for r in report["levels"])
+    assert [r["level"] for r in report["per_level"]] == [1, 2, 3, 4]
+    assert all(r["matched"] > 0.9 for r in report["per_level"])
     assert report["quality"]["a"]["fiedler_vertices"] == 16
     assert main(["compare", str(egg_path), str(other), "--levels", "2"]) == 0
     assert "| level |" in capsys.readouterr().out
@@ -99,7 +99,7 @@ def test_compare_with_a_remesh(egg_path, capsys):
     assert main(["compare", str(egg_path), "--remesh", "relax", "--levels", "3", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert "relax remesh" in report["mesh_b"]
-    assert all(r["matched"] > 0.9 for r in report["levels"])
+    assert all(r["matched"] > 0.9 for r in report["per_level"])
     assert main(["compare", str(egg_path), "--levels", "3"]) == 2
     assert "MESH_B or --remesh" in capsys.readouterr().err
 

@@ -28,8 +28,8 @@ def torus_file(tmp_path_factory):
 def test_build_json_labels_and_info(torus_file, tmp_path):
     tree = tmp_path / "torus.npz"
     out = json.loads(fiedler("build", torus_file, "--levels", 5, "--seed", 3, "-o", tree, "--json").stdout)
-    assert out["input"] == {"V": 560, "F": 1120}
-    assert out["refined"]["F"] > out["input"]["F"]
+    assert out["input_mesh"] == {"V": 560, "F": 1120} and out["input"] == out["source"] == str(torus_file)
+    assert out["refined"]["F"] > out["input_mesh"]["F"]
     assert out["levels"] == 5 and len(out["level_seconds"]) == 5
     # the build's time is the sum of its levels' times, and the command's total includes it
     assert out["build_seconds"] == pytest.approx(sum(out["level_seconds"]), abs=1e-3)

@@ -63,8 +63,8 @@ def close(x, y) -> bool:
 def test_numbers_equal_fiedler_compare_json(pair, comp):
     out = json.loads(run_cli("compare", pair[0], pair[1], "--levels", str(LEVELS), "--json", "-q").stdout)
     mine = comp.as_dict()
-    assert [r["level"] for r in mine["compare"]] == [r["level"] for r in out["levels"]] == list(range(1, LEVELS + 1))
-    for theirs, ours, flat in zip(out["levels"], mine["compare"], mine["levels"], strict=True):
+    assert [r["level"] for r in mine["compare"]] == [r["level"] for r in out["per_level"]] == list(range(1, LEVELS + 1))
+    for theirs, ours, flat in zip(out["per_level"], mine["compare"], mine["levels"], strict=True):
         assert set(theirs) == set(ours)
         for key, value in theirs.items():
             assert close(ours[key], value), (theirs["level"], key, ours[key], value)

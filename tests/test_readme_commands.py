@@ -180,10 +180,10 @@ def test_readme_command_runs_as_the_installed_program(inputs, tmp_path, template
         assert tree.levels == int(option["--levels"]) and tree.seed == int(option.get("--seed", 0))
         assert tree.n_input_vertices == n_in and tree.labels_at(tree.levels).max() < 2 ** (tree.levels + 1)
         if result is not None:
-            assert result["levels"] == tree.levels and result["input"]["V"] == n_in
+            assert result["levels"] == tree.levels and result["input_mesh"]["V"] == n_in
     elif command == "info":
         if result is not None:
-            assert result["levels"] == TREE_LEVELS and result["input"] == {"V": n_in, "F": len(mesh_in.faces)}
+            assert result["levels"] == TREE_LEVELS and result["input_mesh"] == {"V": n_in, "F": len(mesh_in.faces)}
             # a closed surface splits at every level: 2^j patches at level j
             assert [row["patches"] for row in result["per_level"]] == [2 ** j for j in range(TREE_LEVELS + 1)]
         else:

@@ -287,8 +287,8 @@ def test_compare_with_mesh_shows_matched_colours_and_the_numbers_of_fiedler_comp
                           "--levels", str(WINDOW_LEVELS), "--json", "-q"], capture_output=True, text=True,
                          check=True, env=dict(os.environ, FIEDLER_WORKERS="0"), timeout=600)
     cli = json.loads(out.stdout)
-    assert len(cli["levels"]) == len(comparison.rows)
-    for theirs, ours in zip(cli["levels"], comparison.rows, strict=True):
+    assert len(cli["per_level"]) == len(comparison.rows)
+    for theirs, ours in zip(cli["per_level"], comparison.rows, strict=True):
         for key, value in theirs.items():
             assert ours[key] == (value if value is None or isinstance(value, int) else pytest.approx(value, rel=1e-12))
     for side in ("a", "b"):

@@ -272,14 +272,24 @@ class ProgressBar:
 
     @staticmethod
     def columns() -> int:
-        """Characters that fit on one line of the terminal (80 when it cannot tell)."""
-        return max(20, shutil.get_terminal_size(fallback=(80, 24)).columns - 1)
+        """Characters that fit on one line of the terminal, less one (80 - 1 when it cannot tell).
+
+        The terminal is stderr's (where the bar goes; stdout may be a pipe or a file), else
+        :func:`shutil.get_terminal_size`'s answer (``COLUMNS``, stdout's terminal, 80).
+        """
+        width = 0
+        if not os.environ.get("COLUMNS"):
+            with contextlib.suppress(AttributeError, ValueError, OSError):
+                width = os.get_terminal_size(sys.stderr.fileno()).columns
+        if width <= 0:
+            width = shutil.get_terminal_size(fallback=(80, 24)).columns
+        return max(20, width - 1)
 
     def line(self, fraction: float, label: str, now: float) -> str:
         """The bar's text for ``fraction`` done, exactly :meth:`columns` characters wide."""
         columns = self.columns()
         tail = f" {100 * fraction:5.1f}% {now - self.start:6.1f} s"
-        width = max(5, min(30, columns - len(tail) - 12))
+        width = max(5, min(30, (columns - len(tail)) // 3))  # the rest of the line for the label
         filled = int(round(width * fraction))
         text = f"[{'#' * filled}{'.' * (width - filled)}]{tail}  {label}"
         return text[:columns].ljust(columns)

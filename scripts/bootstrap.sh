@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Install everything Fiedler Tree Studio needs on a fresh Debian 12 machine (run as root):
 # Debian's system libraries for Qt/VTK/Open3D/Xvfb, then a virtual environment in .venv
-# holding the project (editable) and its test tools.
+# holding the project (editable) with every extra (viewer, render, open3d) and its test tools.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -34,6 +34,6 @@ fi
 STAMP=.venv/.fiedler-installed
 if [ ! -f "$STAMP" ] || [ pyproject.toml -nt "$STAMP" ]; then
   .venv/bin/python -m pip install -q --upgrade pip
-  .venv/bin/python -m pip install -q -e ".[test]"
+  .venv/bin/python -m pip install -q -e ".[all,test]"
   touch "$STAMP"
 fi

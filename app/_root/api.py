@@ -494,9 +494,11 @@ def build_tree(mesh: str | os.PathLike[str] | Mesh | object, levels: int = DEFAU
 
     Parameters
     ----------
-    mesh : path, fiedler.Mesh, (vertices, faces), pyvista.PolyData, trimesh.Trimesh or open3d TriangleMesh
-        A path is read with :func:`load_mesh`; anything but a mesh from :func:`load_mesh`
-        gets the same checks and repairs first.
+    mesh : str, os.PathLike, Mesh or object
+        A mesh file (read with :func:`load_mesh`), a :class:`fiedler.Mesh`, a ``(vertices, faces)``
+        pair, a ``pyvista.PolyData`` of triangles, a ``trimesh.Trimesh`` or an
+        ``open3d.geometry.TriangleMesh``. Anything but a mesh from :func:`load_mesh` gets the same
+        checks and repairs first.
     levels : int
         Levels below the root, 0 .. :data:`MAX_LEVELS` (default :data:`fiedler.DEFAULT_LEVELS`,
         the command line's default too).

@@ -268,8 +268,10 @@ class Mesh:
         ``"patch"`` (int64) and ``"rgb"`` ((k, 3) uint8, the viewer's colours: plot with
         ``scalars="rgb", rgb=True``).
         """
-        import pyvista
-
+        try:
+            import pyvista
+        except ImportError:
+            raise ImportError("to_pyvista needs pyvista (pip install 'fiedler-tree-studio[render]')") from None
         faces: Any = np.array(self._faces, dtype=np.int64)
         poly = pyvista.PolyData.from_regular_faces(np.array(self._vertices, dtype=np.float64), faces)
         if self._patch is not None:

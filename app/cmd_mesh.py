@@ -180,19 +180,20 @@ def _decimate(args: argparse.Namespace) -> int:
     bar = ProgressBar.for_args(args)
     try:
         tree, repairs, load_seconds = _tree(args, tree_levels(args, math.ceil(math.log2(args.vertices)) + 2), bar)
+        leaves = _count_leaves(tree)
+        if args.vertices > leaves:
+            raise FiedlerError(f"{args.input}: the tree has only {leaves} leaf patches, fewer than the "
+                               f"{args.vertices} vertices asked for; build it with more levels")
+        start = time.perf_counter()
+        label = f"decimating to {args.vertices} vertices"
+        with step(label, args.input), bar.working(0.5, label, 0.7):
+            result = decimate(tree, args.vertices, alpha=args.alpha)
+        seconds = time.perf_counter() - start
+        return _finish(args, tree, result, seconds, {"target": args.vertices, "alpha": args.alpha,
+                                                     "min_level": result.details.min_level,
+                                                     "load_seconds": load_seconds, "repairs": repairs}, bar=bar)
     finally:
         bar.finish()
-    leaves = _count_leaves(tree)
-    if args.vertices > leaves:
-        raise FiedlerError(f"{args.input}: the tree has only {leaves} leaf patches, fewer than the {args.vertices} "
-                           "vertices asked for; build it with more levels")
-    start = time.perf_counter()
-    with step(f"decimating to {args.vertices} vertices", args.input):
-        result = decimate(tree, args.vertices, alpha=args.alpha)
-    seconds = time.perf_counter() - start
-    return _finish(args, tree, result, seconds, {"target": args.vertices, "alpha": args.alpha,
-                                                 "min_level": result.details.min_level,
-                                                 "load_seconds": load_seconds, "repairs": repairs})
 
 
 def _count_leaves(tree) -> int:

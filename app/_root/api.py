@@ -401,7 +401,9 @@ class Tree:
         return treefile.save_tree(path, self._core)
 
     def summary(self) -> dict[str, Any]:
-        """Counts per level (``fiedler info --json`` without its ``schema`` key)."""
+        """Counts per level: ``source``, ``input`` and ``refined`` (``{"V", "F"}``), ``levels``, ``depth``,
+        ``seed``, ``seconds`` and the ``per_level`` rows of ``fiedler info --json`` (which names the
+        input mesh's counts ``input_mesh`` and its tree file ``input``)."""
         return self._core.summary()
 
 

@@ -19,7 +19,8 @@ from fiedler.resources import sample_mesh_path
 
 
 def main(folder: Path) -> Path:
-    source = trimesh.load(sample_mesh_path(), process=False)  # any mesh trimesh reads or makes
+    source = trimesh.load_mesh(sample_mesh_path(), process=False)  # any mesh trimesh reads or makes
+    assert isinstance(source, trimesh.Trimesh)
     print(f"trimesh in: {len(source.vertices)} vertices, watertight {source.is_watertight}")
     tree = fiedler.build_tree(source, levels=6, seed=0)
     out = tree.uniform_mesh(6).to_trimesh()

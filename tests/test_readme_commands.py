@@ -199,13 +199,17 @@ def test_readme_command_runs_as_the_installed_program(inputs, tmp_path, template
                                               axis=1).sum()
         assert area(labelled) == pytest.approx(area(mesh_in), rel=1e-9)
         assert _euler(labelled.faces, len(labelled.vertices)) == 2
+        if "--csv" in option:  # one row per input triangle, each holding a patch of the level
+            rows = (tmp_path / option["--csv"]).read_text().splitlines()
+            assert rows[0] == "input_face,patch" and len(rows) == len(mesh_in.faces) + 1
+            assert {int(r.split(",")[1]) for r in rows[1:]} == set(range(2 ** level, 2 ** (level + 1)))
     elif command in ("remesh", "decimate", "adaptive"):
         made = load_mesh(output)
         expected = 2 ** int(option["--level"]) if command == "remesh" else int(option["--vertices"])
         assert len(made.vertices) == expected  # one vertex per patch; decimation stops at N patches
         assert _euler(made.faces, len(made.vertices)) == 2 and len(made.faces) == 2 * expected - 4
         if result is not None:
-            assert result["V" if command != "adaptive" else "vertices"] == expected
+            assert result["V"] == expected
             assert command == "adaptive" or result["manifold"] is True
     elif command == "quality":
         rr = _heron_radius_ratio(mesh_in.vertices, mesh_in.faces)
@@ -243,8 +247,8 @@ def test_readme_command_runs_as_the_installed_program(inputs, tmp_path, template
     elif command == "compare":
         levels = int(option["--levels"])
         if result is not None:
-            assert [row["level"] for row in result["levels"]] == list(range(1, levels + 1))
-            for row in result["levels"]:
+            assert [row["level"] for row in result["per_level"]] == list(range(1, levels + 1))
+            for row in result["per_level"]:
                 assert row["patches_a"] == row["patches_b"] == 2 ** row["level"]
                 assert 0.0 <= row["direct"] <= 1.0
         else:
@@ -263,6 +267,6 @@ def test_readme_command_runs_as_the_installed_program(inputs, tmp_path, template
         pytest.fail(f"the README documents 'fiedler {command}', which this test does not check yet")
     if output is not None:
         assert output.is_file()
-        leftovers = [p.name for p in tmp_path.iterdir() if p != output]
+        leftovers = [p.name for p in tmp_path.iterdir() if p != output and p.name != option.get("--csv")]
         assert leftovers == [], leftovers  # an atomic write leaves no temporary file behind
     assert source is None or source.is_file()

@@ -23,6 +23,10 @@ COMMAND_MODULES = (cmd_tree, cmd_mesh, cmd_analysis, cmd_render)
 DISTRIBUTION = "fiedler-tree-studio"
 
 EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: The optional package's top module -> the extra that installs it (pyproject.toml), for the error
+#: of a command run without it (``fiedler render`` on a core-only install).
+EXTRAS = {"pyvista": "render", "vtkmodules": "render", "vtk": "render", "open3d": "open3d", "PySide6": "viewer",
+          "qtpy": "viewer", "pyvistaqt": "viewer", "superqt": "viewer"}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -136,6 +140,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as error:
         where = f"{error.filename}: " if getattr(error, "filename", None) else _where(error)
         _say_error(command, f"{where}{error.strerror or error}{_while(error)}")
+        return EXIT_RUNTIME
+    except ModuleNotFoundError as error:
+        extra = EXTRAS.get((error.name or "").split(".")[0])
+        if extra is None:
+            raise
+        _say_error(command, f"needs {error.name.split('.')[0]}, which is not installed "
+                            f"(pip install 'fiedler-tree-studio[{extra}]')")
         return EXIT_RUNTIME
     except Exception as error:  # noqa: BLE001 - the promise is one line, never a traceback
         text = str(error)

@@ -27,7 +27,7 @@ import runpy, sys
 class Blocker:
     def find_spec(self, name, path=None, target=None):
         if name.split(".")[0] in {OPTIONAL!r}:
-            raise ImportError(f"{{name}} is not installed (blocked by the test)")
+            raise ModuleNotFoundError(f"No module named {{name!r}} (blocked by the test)", name=name)
         return None
 sys.meta_path.insert(0, Blocker())
 script = sys.argv[1]

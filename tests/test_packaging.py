@@ -22,7 +22,7 @@ import sys
 class Blocker:
     def find_spec(self, name, path=None, target=None):
         if name.split(".")[0] in {OPTIONAL!r}:
-            raise ImportError(f"{{name}} is not installed (blocked by the test)")
+            raise ModuleNotFoundError(f"No module named {{name!r}} (blocked by the test)", name=name)
         return None
 sys.meta_path.insert(0, Blocker())
 """
@@ -85,6 +85,21 @@ def test_the_command_line_runs_without_the_optional_packages(argv, tmp_path):
                          env=dict(os.environ, OMP_NUM_THREADS="1"))
     assert run.returncode == 0, run.stderr
     assert '"schema": 1' in run.stdout
+
+
+@pytest.mark.parametrize("command, extra", [("render", "render"), ("compare", "open3d")])
+def test_a_command_needing_an_extra_names_it(command, extra, tmp_path):
+    from fiedler.resources import sample_mesh_path
+
+    sample = str(sample_mesh_path())
+    argv = {"render": ["render", sample, "--level", "2", "--levels", "2", "-o", str(tmp_path / "x.png")],
+            "compare": ["compare", sample, "--remesh", "coarsen", "--levels", "2"]}[command]
+    code = BLOCKED + f"from fiedler.app.cli import main\nsys.exit(main({argv!r}))\n"
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
+                         env=dict(os.environ, OMP_NUM_THREADS="1"))
+    assert run.returncode == 1 and run.stderr.count("\n") == 1, run.stderr
+    assert run.stderr.startswith(f"fiedler {command}: error: needs ") and f"[{extra}]" in run.stderr
+    assert not list(tmp_path.iterdir())
 
 
 def test_the_library_refuses_a_missing_extra_with_its_name():

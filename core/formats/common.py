@@ -81,9 +81,24 @@ def check_tokens(tokens: list[bytes] | np.ndarray, path: str, what: str) -> None
         raise MeshError(path, f"{what}: a token of {longest} characters is not a number (at most {MAX_TOKEN})")
 
 
+def check_no_underscore(tokens: list[bytes] | np.ndarray, path: str, what: str) -> None:
+    """Refuse a number written with an underscore: Python's ``int``/``float`` (and numpy's casts, which
+    use them) read ``1_0`` as 10, but no mesh format writes numbers that way."""
+    joined = tokens.tobytes() if isinstance(tokens, np.ndarray) else b" ".join(tokens)
+    if b"_" in joined:
+        bad = next((t for t in (tokens.tolist() if isinstance(tokens, np.ndarray) else tokens) if b"_" in t), b"_")
+        raise MeshError(path, f"{what}: {_show(bad)} is not a number (an underscore is not part of a number)")
+
+
+def check_numbers(tokens: list[bytes] | np.ndarray, path: str, what: str) -> None:
+    """The checks every number token passes before it is converted: its length and no underscore."""
+    check_tokens(tokens, path, what)
+    check_no_underscore(tokens, path, what)
+
+
 def _floats(tokens: list[bytes] | np.ndarray, path: str, what: str) -> np.ndarray:
     """Text tokens to float64, raising MeshError on a token that is not a number."""
-    check_tokens(tokens, path, what)
+    check_numbers(tokens, path, what)
     try:
         return np.asarray(tokens, dtype=np.bytes_).astype(np.float64)
     except (ValueError, OverflowError):
@@ -93,7 +108,7 @@ def _floats(tokens: list[bytes] | np.ndarray, path: str, what: str) -> np.ndarra
 
 def _ints(tokens: list[bytes] | np.ndarray, path: str, what: str) -> np.ndarray:
     """Text tokens to int64, raising MeshError on a token that is not an integer."""
-    check_tokens(tokens, path, what)
+    check_numbers(tokens, path, what)
     try:
         return np.asarray(tokens, dtype=np.bytes_).astype(np.int64)
     except (ValueError, OverflowError):
@@ -108,6 +123,8 @@ def beyond_counts(path: str, fmt: str, promised: str) -> MeshError:
 
 
 def _is_float(token: bytes) -> bool:
+    if b"_" in token:
+        return False
     try:
         float(token)
     except ValueError:
@@ -116,6 +133,8 @@ def _is_float(token: bytes) -> bool:
 
 
 def _is_int(token: bytes) -> bool:
+    if b"_" in token:
+        return False
     try:
         int(token)
     except ValueError:

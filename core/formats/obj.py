@@ -34,6 +34,8 @@ def read_obj(data: bytes, path: str) -> RawMesh:
     data = strip_bom(data)
     if _looks_binary(data):
         raise MeshError(path, "not an OBJ/mesh file (binary content)")
+    if b"\r" in data:  # CR LF and CR-only (old Mac) line ends
+        data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     if b"\\\n" in data or b"\\\r\n" in data:  # line continuations
         data = data.replace(b"\\\r\n", b" ").replace(b"\\\n", b" ")
     lines = data.split(b"\n")

@@ -85,36 +85,69 @@ def read_off(data: bytes, path: str) -> RawMesh:
             body_start = k + 1 - len(rest)
             break
     body = rest_lines[body_start:]
-    one_per_line = len(body) >= nv + nf and all(len(line.split()) >= 3 for line in body[:nv])
-    if one_per_line:
-        if len(body) > nv + nf:
-            raise beyond_counts(path, "OFF", f"{nv} vertices and {nf} faces")
-        vertices, counts, flat = _off_by_lines(body, nv, nf, path)
+    if len(body) >= nv + nf and all(len(line.split()) >= 3 for line in body[:nv]):
+        # one vertex per line (colours, normals or texture coordinates may follow x y z)
+        vertices = _off_vertices_by_lines(body[:nv], path)
+        face_lines = body[nv:]
+        if len(face_lines) == nf:
+            counts, flat = _off_faces_by_lines(face_lines, nf, path)
+        else:  # face records over several lines (libigl ships such files), or more lines than faces
+            counts, flat = _off_faces_by_records(face_lines, nv, nf, path)
     else:
         vertices, counts, flat = _off_by_tokens(body, nv, nf, path)
     faces, source, n_small = fan_triangulate(counts, flat)
     return RawMesh(vertices, faces, source, nf, 0, {}, _polygon_notes(counts, n_small, len(faces)))
 
 
-def _off_by_lines(body: list[bytes], nv: int, nf: int, path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    vtok = [line.split()[:3] for line in body[:nv]]
-    short = next((k for k, t in enumerate(vtok) if len(t) < 3), None)
-    if short is not None:
-        raise MeshError(path, f"vertex {short} has fewer than 3 coordinates")
-    vertices = _floats([t for tok in vtok for t in tok], path, "vertex coordinates").reshape(-1, 3)
-    ftok = [line.split() for line in body[nv:nv + nf]]
+def _off_vertices_by_lines(lines: list[bytes], path: str) -> np.ndarray:
+    vtok = [line.split()[:3] for line in lines]
+    return _floats([t for tok in vtok for t in tok], path, "vertex coordinates").reshape(-1, 3)
+
+
+def _off_faces_by_lines(lines: list[bytes], nf: int, path: str) -> tuple[np.ndarray, np.ndarray]:
+    """Faces, one record a line: ``k i1 .. ik`` and an optional colour (integers or floats) after them."""
+    ftok = [line.split() for line in lines]
     lengths = np.fromiter((len(t) for t in ftok), dtype=np.int64, count=nf)
-    if nf and np.all(lengths == lengths[0]):
-        table = _ints([t for tok in ftok for t in tok], path, "face line").reshape(nf, -1)
-        counts = table[:, 0]
-        if np.all(counts == counts[0]) and 0 <= counts[0] <= table.shape[1] - 1:
-            return vertices, counts, table[:, 1:1 + counts[0]].ravel()
     firsts = _ints([t[0] for t in ftok], path, "face line")
     bad = np.flatnonzero((firsts < 0) | (firsts > lengths - 1))
     if len(bad):
         raise MeshError(path, f"face {bad[0]} announces {firsts[bad[0]]} vertices but its line holds fewer")
+    if nf and np.all(lengths == lengths[0]) and np.all(firsts == firsts[0]):
+        k = int(firsts[0])
+        table = np.array([t[1:1 + k] for t in ftok], dtype=np.bytes_)
+        return firsts, _ints(table.ravel(), path, "face line")
     flat = _ints([t for tok, k in zip(ftok, firsts.tolist(), strict=True) for t in tok[1:1 + k]], path, "face line")
-    return vertices, firsts, flat
+    return firsts, flat
+
+
+def _off_faces_by_records(lines: list[bytes], nv: int, nf: int, path: str) -> tuple[np.ndarray, np.ndarray]:
+    """Faces whose records may run over several lines: a record starts on a new line with its count
+    ``k``, takes the next ``k`` indices wherever they are, and what is left of its last line is
+    its colour. More records than ``nf`` is a header that lies."""
+    counts = np.zeros(nf, dtype=np.int64)
+    chunks: list[list[bytes]] = []
+    row = 0
+    for i in range(nf):
+        if row >= len(lines):
+            raise MeshError(path, f"truncated OFF file: the header promises {nf} faces but only {i} are there")
+        words = lines[row].split()
+        row += 1
+        k = int(_ints(words[:1], path, "face line")[0])
+        if k < 0:
+            raise MeshError(path, f"face {i} announces {k} vertices")
+        indices = words[1:1 + k]
+        while len(indices) < k and row < len(lines):
+            more = lines[row].split()
+            row += 1
+            indices += more[:k - len(indices)]
+        if len(indices) < k:
+            raise MeshError(path, f"truncated OFF file: face {i} announces {k} vertices but the file ends early")
+        counts[i] = k
+        chunks.append(indices)
+    if row < len(lines):
+        raise beyond_counts(path, "OFF", f"{nv} vertices and {nf} faces")
+    flat = _ints([t for c in chunks for t in c], path, "face line") if chunks else np.zeros(0, np.int64)
+    return counts, flat
 
 
 def _off_by_tokens(body: list[bytes], nv: int, nf: int, path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -15,6 +15,7 @@ from fiedler.core.formats.common import (
     _polygon_notes,
     _show,
     beyond_counts,
+    check_numbers,
     check_tokens,
     decode_tristrips,
     fan_triangulate,
@@ -267,6 +268,8 @@ def _list_lengths(props: list[_Prop], lengths: list[int]) -> list[int]:
 
 def _ascii_count(token: bytes, path: str, element: _Element) -> int:
     try:
+        if b"_" in token:
+            raise ValueError(token)
         k = int(token)
     except ValueError:
         raise MeshError(path, f"PLY {element.name} element: list length {_show(token)} is not an integer") from None
@@ -279,6 +282,7 @@ def _ascii_numbers(tokens, dtype: str, path: str, element: _Element) -> np.ndarr
     what = f"PLY {element.name} element"
     if dtype[0] == "f":
         return _floats(tokens, path, what)
+    check_numbers(tokens, path, what)
     try:
         return np.asarray(tokens, dtype=np.bytes_).astype(np.int64)
     except (ValueError, OverflowError):

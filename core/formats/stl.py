@@ -33,7 +33,10 @@ def read_stl(data: bytes, path: str) -> RawMesh:
     elif is_ascii_start and not _looks_binary(text):
         # the solid's name (first line) may be anything; the rest is keywords and numbers
         _, _, body = text.lstrip().partition(b"\n")
-        words = body.split()
+        # ... and so may the name repeated after 'endsolid' (CAD tools write full paths there):
+        # the long-token guard is for numbers, so the names are left out of the tokens
+        end = body.lower().rfind(b"endsolid")
+        words = body[:end].split() + [b"endsolid"] if end >= 0 else body.split()
         check_tokens(words, path, "ASCII STL")
         tokens = np.array(words, dtype=np.bytes_)
         lower = np.char.lower(tokens)

@@ -12,17 +12,85 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import signal
 import sys
+import time
 from collections.abc import Sequence
 
 from fiedler.app import cmd_analysis, cmd_mesh, cmd_render, cmd_tree
-from fiedler.app.cmd_common import UsageError, current_step, reset_steps
+from fiedler.app.cmd_common import UsageError, check_possible, current_step, reset_steps
 from fiedler.core.errors import FiedlerError
 
 COMMAND_MODULES = (cmd_tree, cmd_mesh, cmd_analysis, cmd_render)
 DISTRIBUTION = "fiedler-tree-studio"
 
-EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived: the command stops like on Ctrl+C (temporary files removed, helpers stopped)."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated()
+
+
+class StdoutLost(OSError):
+    """Writing to stdout failed (a full device, a closed file)."""
+
+
+class _GuardedStdout:
+    """``sys.stdout`` whose failed writes raise :class:`StdoutLost`, so they are told apart from
+    the commands' own file errors."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            raise
+        except OSError as error:
+            raise StdoutLost(error.errno, error.strerror) from None
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            raise
+        except OSError as error:
+            raise StdoutLost(error.errno, error.strerror) from None
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
+def _wrote_output(args: argparse.Namespace, since: float) -> bool:
+    """Whether the command's ``-o`` file was written by this run."""
+    output = getattr(args, "output", None)
+    try:
+        return bool(output) and os.path.isfile(output) and os.stat(output).st_mtime >= since - 1.0
+    except OSError:
+        return False
+
+
+def _stdout_lost(command: str, args: argparse.Namespace, code: int, error: OSError) -> int:
+    """stdout could not take the result (a full device, a closed file): say so on stderr.
+
+    A command whose result is a file it wrote (``-o``) did its work: exit code unchanged, a note.
+    A command whose result is what it prints (``info``, ``quality``) failed: exit 1.
+    """
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit's flush must not fail again
+    output = getattr(args, "output", None)
+    why = error.strerror or str(error)
+    if code == EXIT_OK and output:
+        print(f"fiedler {command}: note: stdout: the summary could not be written ({why}); "
+              f"{output} was written", file=sys.stderr)
+        return code
+    _say_error(command, f"stdout: the result could not be written ({why})")
+    return EXIT_RUNTIME
 
 
 class _Parser(argparse.ArgumentParser):
@@ -99,8 +167,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(stop.code or 0) if not isinstance(stop.code, str) else EXIT_USAGE
     reset_steps()
     command = args.command
+    with contextlib.suppress(AttributeError, ValueError):
+        sys.stdout.reconfigure(errors="backslashreplace")  # a non-ASCII path on an ASCII-only stdout
+    real_stdout = sys.stdout
+    if sys.stdout is not None:
+        sys.stdout = _GuardedStdout(sys.stdout)
+    previous = None
+    with contextlib.suppress(ValueError):  # only the main thread may set handlers
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    started = time.time()
     try:
-        return int(args.func(args) or 0)
+        check_possible(args)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()
+        return code
+    except Terminated:
+        print(f"fiedler {command}: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
     except UsageError as error:
         _say_error(command, f"{error} (see 'fiedler {command} --help')")
         return EXIT_USAGE
@@ -123,6 +206,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _say_error(command, f"{_where(error)}out of memory{_while(error)}")
         return EXIT_RUNTIME
     except OSError as error:
+        if isinstance(error, StdoutLost):
+            return _stdout_lost(command, args, EXIT_OK if _wrote_output(args, started) else EXIT_RUNTIME, error)
         where = f"{error.filename}: " if getattr(error, "filename", None) else _where(error)
         _say_error(command, f"{where}{error.strerror or error}{_while(error)}")
         return EXIT_RUNTIME
@@ -139,6 +224,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_RUNTIME
     finally:
         reset_steps()
+        if isinstance(sys.stdout, _GuardedStdout):
+            sys.stdout = real_stdout
+        if previous is not None:
+            with contextlib.suppress(ValueError, TypeError):
+                signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

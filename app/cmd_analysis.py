@@ -192,6 +192,7 @@ def run_noise(args: argparse.Namespace) -> int:
     with step("adding noise", args.input):
         noisy = add_noise(vertices, faces, args.amount, region=args.region, seed=args.seed)
         moved = int(noise_region(vertices, faces, args.region).sum())
+    _check_noisy(args, noisy)
     save_mesh_output(args.output, noisy, faces)
     if args.json:
         print_json({"input": str(args.input), "output": str(args.output), "moved": moved,
@@ -200,6 +201,19 @@ def run_noise(args: argparse.Namespace) -> int:
         print(f"{args.output}: {moved} of {vertices.shape[0]} vertices moved (amount {args.amount} x mean edge "
               f"length, seed {args.seed})")
     return 0
+
+
+def _check_noisy(args: argparse.Namespace, noisy) -> None:
+    """Refuse noise that moves coordinates beyond what any command reads back (the loader's range)."""
+    import numpy as np
+
+    from fiedler.core.formats.loading import MAX_COORDINATE
+
+    with np.errstate(all="ignore"):
+        largest = float(np.max(np.abs(noisy))) if noisy.size else 0.0
+    if not largest <= MAX_COORDINATE:
+        raise FiedlerError(f"{args.input}: noise of amount {args.amount:g} moves coordinates to {largest:.3g}, beyond "
+                           f"+-{MAX_COORDINATE:.0e}, which no command reads back; use a smaller --amount")
 
 
 # ------------------------------------------------------------------ compare

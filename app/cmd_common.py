@@ -133,6 +133,8 @@ def check_outputs(outputs: list[str | None], inputs: list[str | None],
     for out in outputs:
         if out is None:
             continue
+        if str(out).endswith(("/", os.sep)):
+            raise UsageError(f"{out}: the output names a folder (it ends with '/'), not a file")
         resolved = Path(out).expanduser().resolve()
         for src in inputs:
             if src is None:
@@ -154,6 +156,39 @@ def check_outputs(outputs: list[str | None], inputs: list[str | None],
             raise FiedlerError(f"{out}: folder {folder} does not exist")
         if resolved.is_dir():
             raise FiedlerError(f"{out}: is a folder")
+
+
+def _input_of(args: argparse.Namespace) -> str | None:
+    for name in ("input", "mesh", "mesh_a", "tree"):
+        value = getattr(args, name, None)
+        if isinstance(value, str):
+            return value
+    return None
+
+
+def check_possible(args: argparse.Namespace) -> None:
+    """Before any work: refuse a ``--level`` or ``--vertices`` no tree can have (usage errors, exit 2).
+
+    No tree is deeper than :data:`MAX_LEVELS`; a tree built from a mesh with ``--levels N`` has
+    no level below ``N`` and at most ``2 ** N`` leaves. (A tree file's own depth is known only
+    once it is read: a level beyond it is an error while running.)
+    """
+    level = getattr(args, "level", None)
+    vertices = getattr(args, "vertices", None)
+    levels = getattr(args, "levels", None)
+    source = _input_of(args)
+    from_mesh = source is not None and not is_tree_file(source) and args.command != "build"
+    if isinstance(level, int) and not isinstance(level, bool):
+        if level > MAX_LEVELS:
+            raise UsageError(f"--level {level}: no tree has more than {MAX_LEVELS} levels")
+        if from_mesh and levels is not None and level > levels:
+            raise UsageError(f"--level {level} is deeper than the --levels {levels} of the tree to build")
+    if isinstance(vertices, int) and not isinstance(vertices, bool):
+        if vertices > 2 ** MAX_LEVELS:
+            raise UsageError(f"--vertices {vertices}: no tree has more than 2^{MAX_LEVELS} leaf patches")
+        if from_mesh and levels is not None and vertices > 2 ** levels:
+            raise UsageError(f"--vertices {vertices} is more than the 2^{levels} = {2 ** levels} leaf patches "
+                             f"a tree of --levels {levels} can have")
 
 
 # ------------------------------------------------------------------ steps (for error messages)

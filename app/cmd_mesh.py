@@ -69,7 +69,10 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     p.set_defaults(func=_decimate)
 
     p = sub.add_parser("quality", help="triangle quality and topology of a mesh", parents=list(parents),
-                       description="Radius ratios (2 r / R), angles and topology counts of a triangle mesh.")
+                       description="Radius ratios (2 r / R), angles and topology counts of a triangle mesh as the "
+                                   "file states it (non-manifold edges, duplicated and degenerate triangles "
+                                   "counted, not repaired), and what loading it for the other commands repairs "
+                                   "or refuses.")
     p.add_argument("mesh", help="mesh file (.obj, .ply, .off, .stl)")
     add_json(p)
     p.set_defaults(func=_quality)
@@ -148,6 +151,7 @@ def _remesh(args: argparse.Namespace) -> int:
     from fiedler.core.dual.uniform import uniform_mesh
 
     tree, repairs, load_seconds = _tree(args, tree_levels(args, args.level))
+    _refuse_triangle_soup(args, tree)
     if args.level > tree.levels:
         raise FiedlerError(f"{args.input}: level {args.level} is deeper than the tree's {tree.levels} levels")
     start = time.perf_counter()
@@ -161,6 +165,15 @@ def _remesh(args: argparse.Namespace) -> int:
     from fiedler.core.dual.uniform import finish_uniform  # in-patch clean-up, then relaxation on the input
 
     return _finish(args, tree, uniform, seconds, extra, note=uniform.details.summary(), cleaner=finish_uniform)
+
+
+def _refuse_triangle_soup(args: argparse.Namespace, tree) -> None:
+    """Patches that never meet give a dual mesh with no triangles: say so instead of writing one."""
+    from fiedler.core.mesh.topology import face_pairs
+
+    if len(face_pairs(tree.input_faces, tree.n_input_vertices)[0]) == 0:
+        raise FiedlerError(f"{args.input}: no two of its {len(tree.input_faces)} triangles share an edge (a triangle "
+                           "soup): the patches never meet, so their dual mesh has no triangles")
 
 
 def _decimate(args: argparse.Namespace) -> int:
@@ -188,24 +201,38 @@ def _count_leaves(tree) -> int:
 
 
 def _quality(args: argparse.Namespace) -> int:
-    from fiedler.core.formats.loading import load_mesh
+    """Describe what is wrong with a mesh, also one the other commands refuse (non-manifold, ...)."""
+    from fiedler.core.errors import MeshError
+    from fiedler.core.formats.loading import load_mesh, read_mesh_as_is
     from fiedler.core.mesh.quality import mesh_quality
 
     start = time.perf_counter()
     with step("reading the mesh", args.mesh):
-        mesh = load_mesh(args.mesh)
+        raw = read_mesh_as_is(args.mesh)  # as the file states it: the counts are the file's
     with step("measuring the quality", args.mesh):
-        result = mesh_quality(mesh.vertices, mesh.faces)
+        result = mesh_quality(raw.vertices, raw.faces)
+    refused, repairs = None, []
+    try:
+        with step("checking the mesh", args.mesh):
+            repairs = list(load_mesh(args.mesh).repairs)
+    except MeshError as error:
+        refused = error.problem  # what the commands that need a manifold say about it
     result["seconds"] = time.perf_counter() - start
-    result["repairs"] = list(mesh.repairs)
+    result["repairs"] = repairs
+    result["refused"] = refused
     if args.json:
         print_json(dict(result, input=str(args.mesh)))
         return 0
+    nonmanifold = result["nonmanifold_edges"]
     print(f"{args.mesh}: {result['V']} vertices, {result['F']} triangles, Euler {result['euler']}, "
-          f"{result['boundary_edges']} boundary edges, {result['nonmanifold_edges']} non-manifold edges, "
-          f"{result['components']} components")
+          f"{result['boundary_edges']} boundary edges, {nonmanifold} non-manifold "
+          f"{'edge' if nonmanifold == 1 else 'edges'}, {result['components']} components")
+    print(f"  {result['duplicate_faces']} duplicated and {result['degenerate_faces']} degenerate triangles, "
+          f"{result['same_direction_edges']} edges with inconsistent orientation")
     print(f"  radius ratio mean {_fmt(result['rr_mean'])}, min {_fmt(result['rr_min'])}, "
           f"{_fmt(result['rr_good_pct'], 1)} % >= 0.5; smallest angle {_fmt(result['min_angle_deg'], 1)} deg")
     for line in result["repairs"]:
         print(f"  repaired on load: {line}")
+    if refused:
+        print(f"  the commands that need a manifold refuse it: {refused}")
     return 0

@@ -32,6 +32,9 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                    help=f"levels below the root (0 to 20, default {DEFAULT_LEVELS})")
     add_seed(p, "seed of the near-zero perturbation")
     p.add_argument("-o", "--output", required=True, help="tree file to write (.npz)")
+    p.add_argument("--store-timings", action="store_true",
+                   help="also store the seconds of every level in the tree file (then two builds of the same "
+                        "input no longer give identical files; --json reports them either way)")
     add_json(p)
     p.set_defaults(func=_build)
 
@@ -91,7 +94,7 @@ def _build(args: argparse.Namespace) -> int:
         bar.finish()
     build_seconds = float(sum(float(s) for s in tree.level_seconds))
     with step("writing the tree file", args.output):
-        save_tree(args.output, tree)
+        save_tree(args.output, tree, timings=args.store_timings)
     result = {
         "input": {"V": int(tree.n_input_vertices), "F": int(len(tree.input_faces))},
         "refined": {"V": int(len(tree.vertices)), "F": int(len(tree.faces))},
@@ -148,11 +151,12 @@ def _info(args: argparse.Namespace) -> int:
     print(f"{args.tree}: tree of {summary['source'] or 'a mesh'}")
     print(f"  input   {summary['input']['V']} vertices, {summary['input']['F']} triangles")
     print(f"  refined {summary['refined']['V']} vertices, {summary['refined']['F']} triangles")
-    print(f"  levels  {summary['levels']} (deepest leaf at {summary['depth']}), seed {summary['seed']}, "
-          f"built in {summary['seconds']:.2f} s")
+    timed = summary["seconds"] is not None and summary["seconds"] == summary["seconds"]
+    built = f"built in {summary['seconds']:.2f} s" if timed else "timings not stored (fiedler build --store-timings)"
+    print(f"  levels  {summary['levels']} (deepest leaf at {summary['depth']}), seed {summary['seed']}, {built}")
     print("  level  patches  split  balance(median/min)  seconds")
     for row in summary["per_level"]:
         bal = "-" if row["balance_median"] is None else f"{row['balance_median']:.3f}/{row['balance_min']:.3f}"
-        sec = "-" if row["seconds"] is None else f"{row['seconds']:.3f}"
+        sec = "-" if row["seconds"] is None or row["seconds"] != row["seconds"] else f"{row['seconds']:.3f}"
         print(f"  {row['level']:5d}  {row['patches']:7d}  {row['split']:5d}  {bal:>19}  {sec:>7}")
     return 0

@@ -184,13 +184,6 @@ def test_the_largest_seed_round_trips(tmp_path):
 
 
 # ------------------------------------------------------------------ same seed, same bytes
-def _timings_offset(path: Path) -> int:
-    with zipfile.ZipFile(path) as archive:
-        names = archive.namelist()
-        assert names[-1] == "level_seconds.npy"  # the only member that is not deterministic comes last
-        return archive.getinfo("level_seconds.npy").header_offset
-
-
 def test_same_seed_gives_the_same_bytes_with_and_without_the_helper(spot, tmp_path):
     paths = [tmp_path / f"{name}.npz" for name in ("a", "b", "serial")]
     env = dict(os.environ)
@@ -200,13 +193,10 @@ def test_same_seed_gives_the_same_bytes_with_and_without_the_helper(spot, tmp_pa
     serial = dict(env, FIEDLER_WORKERS="0")
     assert fiedler("build", spot, "--levels", 7, "--seed", 11, "-o", paths[2], env=serial).returncode == 0
     data = [p.read_bytes() for p in paths]
-    cut = _timings_offset(paths[0])
-    assert cut > 0.9 * len(data[0])
     for other, path in zip(data[1:], paths[1:], strict=True):
-        assert len(other) == len(data[0]) and _timings_offset(path) == cut
-        assert other[:cut] == data[0][:cut], path.name  # every byte of the tree's value
+        assert other == data[0], path.name  # every byte: the wall-clock timings are not in the file
     assert fiedler("build", spot, "--levels", 7, "--seed", 12, "-o", tmp_path / "c.npz").returncode == 0
-    assert (tmp_path / "c.npz").read_bytes()[:cut] != data[0][:cut]
+    assert (tmp_path / "c.npz").read_bytes() != data[0]
 
 
 # ------------------------------------------------------------------ tree files with bad fields

@@ -21,8 +21,11 @@ def tree():
 def test_round_trip(tree, tmp_path):
     path = save_tree(tmp_path / "t.npz", tree)
     back = load_tree(path)
-    for name in ARRAYS + ("level_seconds",):
+    for name in ARRAYS:
         assert np.array_equal(getattr(back, name), getattr(tree, name), equal_nan=True), name
+    assert np.isnan(back.level_seconds).all() and len(back.level_seconds) == 5  # timings only when asked for
+    timed = load_tree(save_tree(tmp_path / "timed.npz", tree, timings=True))
+    assert np.array_equal(timed.level_seconds, tree.level_seconds)
     assert (back.levels, back.seed, back.source, back.n_input_vertices) == (5, 2, "torus", tree.n_input_vertices)
     assert not back.labels.flags.writeable
     assert not list(tmp_path.glob("*.tmp"))
@@ -30,10 +33,9 @@ def test_round_trip(tree, tmp_path):
 
 def test_two_builds_with_the_same_seed_give_identical_files(tmp_path):
     v, f = shapes.ellipsoid(2.0, 1.0, 0.7, 3)
-    a = load_tree(save_tree(tmp_path / "a.npz", build_tree(v, f, 6, seed=9)))
-    b = load_tree(save_tree(tmp_path / "b.npz", build_tree(v, f, 6, seed=9)))
-    for name in ARRAYS:  # everything but the wall-clock timings
-        assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
+    a = save_tree(tmp_path / "a.npz", build_tree(v, f, 6, seed=9))
+    b = save_tree(tmp_path / "b.npz", build_tree(v, f, 6, seed=9))
+    assert a.read_bytes() == b.read_bytes()  # identical bytes: the wall-clock timings are not stored
 
 
 @pytest.mark.parametrize("content", [b"", b"not a zip at all", b"PK\x03\x04garbage"])

@@ -81,6 +81,7 @@ import numpy as np
 from fiedler.core.errors import ExportError, MeshError
 from fiedler.core.formats import writers
 from fiedler.core.formats.atomic import write_atomically
+from fiedler.core.formats.common import RawMesh
 from fiedler.core.formats.obj import read_obj
 from fiedler.core.formats.off import read_off
 from fiedler.core.formats.ply import read_ply
@@ -89,7 +90,8 @@ from fiedler.core.formats.stl import read_stl
 from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.topology import face_edge_keys
 
-__all__ = ["LoadedMesh", "load_mesh", "save_mesh", "read_ply_face_property", "check_coordinates", "read_regular_file",
+__all__ = ["LoadedMesh", "load_mesh", "read_mesh_as_is", "save_mesh",
+           "read_ply_face_property", "check_coordinates", "read_regular_file",
            "READ_FORMATS", "WRITE_FORMATS", "MAX_COORDINATE"]
 
 READ_FORMATS = {".obj": read_obj, ".off": read_off, ".ply": read_ply, ".stl": read_stl}
@@ -207,6 +209,46 @@ def check_coordinates(vertices: np.ndarray, shown: str | None) -> None:
                                "scale the mesh to a sensible unit")
 
 
+def _parse(path: str | os.PathLike) -> RawMesh:
+    """The file's vertices and polygons as its parser reads them (nothing checked or repaired yet)."""
+    shown = str(path)
+    file = Path(path)
+    suffix = file.suffix.lower()
+    if suffix not in READ_FORMATS:
+        known = ", ".join(READ_FORMATS)
+        raise MeshError(shown, f"unknown mesh format {file.suffix or '(no extension)'!r} (expected {known})")
+    data = _read_bytes(file, shown)
+    if not data.strip():
+        raise MeshError(shown, "empty file")
+    try:
+        # odd bit patterns (signalling NaNs, huge numbers) are checked explicitly, not warned about
+        with np.errstate(all="ignore"):
+            return READ_FORMATS[suffix](data, shown)
+    except MeshError:
+        raise
+    except MemoryError:
+        raise MeshError(shown, f"out of memory while parsing the file ({len(data)} bytes)") from None
+    except (ValueError, IndexError, TypeError, OverflowError, UnicodeError) as error:
+        # a parser bug or an input nobody foresaw: still one clear line, never a traceback
+        raise MeshError(shown, f"not a valid {suffix[1:].upper()} file ({type(error).__name__})") from None
+
+
+def read_mesh_as_is(path: str | os.PathLike) -> RawMesh:
+    """The triangles of a mesh file as the file states them, for diagnosing it (``fiedler quality``).
+
+    Only what makes the file unreadable is refused (see :func:`load_mesh`: no faces, NaN or
+    infinite coordinates, indices out of range, a file that is not a mesh); nothing is
+    repaired, so non-manifold edges, duplicated and degenerate triangles are all still there.
+
+    Raises
+    ------
+    MeshError
+    """
+    raw = _parse(path)
+    validate(raw.vertices, raw.faces, str(path), raw.index_base, raw.face_source, raw.n_polygons)
+    return raw
+
+
 def load_mesh(path: str | os.PathLike) -> LoadedMesh:
     """Read a mesh file, check it and apply the safe repairs.
 
@@ -225,25 +267,8 @@ def load_mesh(path: str | os.PathLike) -> LoadedMesh:
         One-line message naming the file and the problem (see the module docstring).
     """
     shown = str(path)
-    file = Path(path)
-    suffix = file.suffix.lower()
-    if suffix not in READ_FORMATS:
-        known = ", ".join(READ_FORMATS)
-        raise MeshError(shown, f"unknown mesh format {file.suffix or '(no extension)'!r} (expected {known})")
-    data = _read_bytes(file, shown)
-    if not data.strip():
-        raise MeshError(shown, "empty file")
-    try:
-        # odd bit patterns (signalling NaNs, huge numbers) are checked explicitly, not warned about
-        with np.errstate(all="ignore"):
-            raw = READ_FORMATS[suffix](data, shown)
-    except MeshError:
-        raise
-    except MemoryError:
-        raise MeshError(shown, f"out of memory while parsing the file ({len(data)} bytes)") from None
-    except (ValueError, IndexError, TypeError, OverflowError, UnicodeError) as error:
-        # a parser bug or an input nobody foresaw: still one clear line, never a traceback
-        raise MeshError(shown, f"not a valid {suffix[1:].upper()} file ({type(error).__name__})") from None
+    raw = _parse(path)
+    suffix = Path(path).suffix.lower()
     try:
         validate(raw.vertices, raw.faces, shown, raw.index_base, raw.face_source, raw.n_polygons)
         with np.errstate(all="ignore"):

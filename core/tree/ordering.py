@@ -120,5 +120,25 @@ def metis_order(rows: np.ndarray, cols: np.ndarray, n: int) -> np.ndarray:
     r, c = rows[keep], cols[keep]
     G = sp.csr_matrix((np.ones(2 * len(r), dtype=np.int8), (np.r_[r, c], np.r_[c, r])), shape=(n, n))
     G.sum_duplicates()
-    perm, _ = pymetis.nested_dissection(pymetis.CSRAdjacency(G.indptr.astype(np.int32), G.indices.astype(np.int32)))
+    adjacency = pymetis.CSRAdjacency(G.indptr.astype(np.int32), G.indices.astype(np.int32))
+    try:
+        perm, _ = pymetis.nested_dissection(adjacency)
+    except RuntimeError:
+        _terminated_in_metis()
+        raise
     return np.asarray(perm, dtype=np.int64)
+
+
+def _terminated_in_metis() -> None:
+    """Deliver again the SIGTERM that METIS swallowed.
+
+    While it runs, METIS (GKlib's ``gk_sigtrap``) catches SIGTERM itself and returns an error,
+    which pymetis raises as ``RuntimeError: Caught an unknown exception!``; the signal is gone.
+    On a valid graph that error has no other cause than such a signal (GKlib's own internal
+    errors raise SIGTERM too), so the signal is raised again now that the process's own handler
+    is back: by default the process ends as SIGTERM ends it (exit 143), and the command line
+    turns it into its clean interruption (``fiedler build: terminated``).
+    """
+    import signal
+
+    signal.raise_signal(signal.SIGTERM)

@@ -7,28 +7,36 @@ same folder is renamed into place, so an interrupted save never leaves a
 half-written tree behind.
 
 The same tree gives the same bytes: members are written in a fixed order with a fixed
-timestamp, and the one member that is not part of the tree's value, the wall-clock
-``level_seconds``, comes last and uncompressed, so everything before it is byte-identical
-for the same input and seed (``tests/test_bad_input.py`` compares the bytes).
+timestamp, and the wall-clock ``level_seconds`` (not part of the tree's value) are left out
+unless asked for (``save_tree(..., timings=True)``, ``fiedler build --store-timings``; then
+last and uncompressed), so two builds of the same input and seed give byte-identical files
+(``tests/test_bad_input_round3.py`` compares them).
 
-Loading checks every member's type, shape and range, and what every valid tree satisfies
-(labels inside the tree, each leaf's area equal to the area of its triangles, parents the
-sum of their children), and refuses anything else with one line naming the file and the
-field; pickles are never loaded.
+Loading reads each member's ``.npy`` header before its data and bounds what the member may
+unpack to by what the tree's counts need (the node arrays by ``levels``, the per-triangle
+arrays by the triangles, the triangles and vertices by how far such data packs), so a small
+file that claims or unpacks to gigabytes is refused as corrupt before it costs the memory.
+It then checks every member's type, shape and range, and what every valid tree satisfies
+(a surface with area, labels inside the tree, each leaf's area equal to the area of its
+triangles), and refuses anything else with one line naming the file and the field; pickles
+are never loaded.
 """
 
 from __future__ import annotations
 
+import io
 import numbers
 import os
 import zipfile
 from pathlib import Path
+from typing import NamedTuple
 from zlib import error as zlib_error
 
 import numpy as np
 
 from fiedler.core.errors import FiedlerError, TreeFileError
 from fiedler.core.formats.atomic import write_atomically
+from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.geometry import face_areas
 from fiedler.core.tree.tree import FiedlerTree, SplitKind, StopReason, level_of
 
@@ -53,8 +61,23 @@ _ARRAYS = {
     "node_reason": ("i", 1),
     "level_seconds": ("f", 1),
 }
-#: Members written last and uncompressed: not part of the tree's value (wall-clock timings).
+#: Members written only when asked for, last and uncompressed: not part of the tree's value
+#: (wall-clock timings); optional on load.
 _TIMINGS = ("level_seconds",)
+#: The scalar members (each one value: a marker, counts, the source's name).
+_SCALARS = ("format", "version", "levels", "seed", "n_input_vertices", "source")
+#: Largest scalar member's data (the source is a file name: 1 MB is far more than any path).
+_SCALAR_BYTES = 1 << 20
+#: Members whose length is the number of refined triangles.
+_PER_TRIANGLE = ("labels", "face_origin")
+#: Members whose length is the number of tree nodes, ``2 ** (levels + 1)``.
+_PER_NODE = ("node_area", "node_eigenvalue", "node_nodal_length", "node_split", "node_split_kind", "node_reason")
+#: Most a triangle or vertex member may unpack to per byte it takes in the file. Distinct
+#: coordinates and vertex indices pack about 1-5 to 1 with deflate (measured on real trees:
+#: vertices 1.1, faces 3.2); a run of zeros packs 1000 to 1, which is what a zip bomb is.
+_MAX_PACKING = 64
+#: Small members are never refused for packing well (1 MB).
+_PACKING_FREE_BYTES = 1 << 20
 #: Fixed member timestamp (the earliest a zip file can hold), so the bytes do not depend on the day.
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
@@ -77,9 +100,14 @@ def check_seed(seed: object, what: str = "seed") -> int:
     return value
 
 
-def save_tree(path: str | os.PathLike, tree: FiedlerTree) -> Path:
-    """Write ``tree`` to ``path`` (``.npz``), atomically; the same tree always gives the same bytes
-    (apart from the timings member at the end).
+def save_tree(path: str | os.PathLike, tree: FiedlerTree, timings: bool = False) -> Path:
+    """Write ``tree`` to ``path`` (``.npz``), atomically; the same tree always gives the same bytes.
+
+    Parameters
+    ----------
+    timings : bool
+        Also store the wall-clock seconds of every level (then the bytes of two builds differ
+        in that last member); off by default.
 
     Returns
     -------
@@ -104,7 +132,8 @@ def save_tree(path: str | os.PathLike, tree: FiedlerTree) -> Path:
     members += [(name, np.asarray(getattr(tree, name))) for name in _ARRAYS if name not in _TIMINGS]
     if tree.face_origin is not None:
         members.append(("face_origin", np.asarray(tree.face_origin, dtype=np.int64)))
-    members += [(name, np.asarray(getattr(tree, name))) for name in _TIMINGS]
+    if timings:
+        members += [(name, np.asarray(getattr(tree, name))) for name in _TIMINGS]
     write_atomically(path, lambda stream: _write_npz(stream, members))
     return path
 
@@ -135,50 +164,51 @@ def load_tree(path: str | os.PathLike) -> FiedlerTree:
     raw = read_regular_file(path, str(path), TreeFileError, missing="no such file")
     if raw[:4] != b"PK\x03\x04":
         raise TreeFileError(path, "not a Fiedler tree file (not an .npz archive)")
-    content = {}
     try:
-        import io
-
-        with np.load(io.BytesIO(raw), allow_pickle=False) as data:
-            for name in data.files:
-                try:
-                    content[name] = data[name]
-                except ValueError as error:
-                    if "pickle" in str(error):
-                        raise TreeFileError(path, f"corrupt tree file: '{name}' holds Python objects "
-                                                  "(pickles are never loaded)") from None
-                    raise TreeFileError(path, f"corrupt tree file: '{name}' cannot be read ({_short(error)})") from None
+        archive = zipfile.ZipFile(io.BytesIO(raw))
+        headers = _member_headers(path, archive)
+        content = {name: _read_member(path, archive, headers[name]) for name in _SCALARS if name in headers}
+        fmt = content.get("format")
+        if fmt is None or fmt.shape != () or fmt.dtype.kind != "U" or str(fmt) != FORMAT:
+            raise TreeFileError(path, "not a Fiedler tree file (no 'fiedler-tree' marker)")
+        if "version" not in content:
+            raise TreeFileError(path, "corrupt tree file: no 'version'")
+        version = _scalar_int(path, content, "version", 0, 2**31)
+        if version != VERSION:
+            raise TreeFileError(path, f"tree file version {version} is not supported "
+                                      f"(this program reads version {VERSION})")
+        if "levels" not in content:
+            raise TreeFileError(path, "corrupt tree file: missing levels")
+        levels = _scalar_int(path, content, "levels", 0, MAX_FILE_LEVELS)
+        _check_sizes(path, headers, levels)
+        for name in headers:
+            if name not in content:
+                content[name] = _read_member(path, archive, headers[name])
     except TreeFileError:
         raise
     except MemoryError:
         raise TreeFileError(path, "out of memory reading the tree file") from None
     except (ValueError, zipfile.BadZipFile, EOFError, KeyError, OSError, zlib_error, NotImplementedError) as error:
         raise TreeFileError(path, f"not a Fiedler tree file or damaged ({_short(error)})") from None
-    fmt = content.get("format")
-    if fmt is None or fmt.shape != () or fmt.dtype.kind != "U" or str(fmt) != FORMAT:
-        raise TreeFileError(path, "not a Fiedler tree file (no 'fiedler-tree' marker)")
-    if "version" not in content:
-        raise TreeFileError(path, "corrupt tree file: no 'version'")
-    version = _scalar_int(path, content, "version", 0, 2**31)
-    if version != VERSION:
-        raise TreeFileError(path, f"tree file version {version} is not supported "
-                                  f"(this program reads version {VERSION})")
-    missing = [name for name in (*_ARRAYS, "levels") if name not in content]
+    missing = [name for name in _ARRAYS if name not in content and name not in _TIMINGS]
     if missing:
         raise TreeFileError(path, f"corrupt tree file: missing {', '.join(missing)}")
-    levels = _scalar_int(path, content, "levels", 0, MAX_FILE_LEVELS)
     seed = _scalar_int(path, content, "seed", 0, SEED_LIMIT - 1) if "seed" in content else 0
     n_input = _scalar_int(path, content, "n_input_vertices", 0, 2**62) if "n_input_vertices" in content else 0
     source = content.get("source", np.array(""))
     if source.shape != () or source.dtype.kind != "U":
         raise TreeFileError(path, "corrupt tree file: 'source' is not a text")
     for name, (kind, ndim) in _ARRAYS.items():
+        if name not in content:
+            continue
         array = content[name]
         kinds = (kind, "u") if kind == "i" else (kind,)
         if array.ndim != ndim or (array.size and array.dtype.kind not in kinds):
             raise TreeFileError(path, f"corrupt tree file: '{name}' has the wrong shape or type "
                                       f"({array.dtype} {array.shape}, expected {ndim}-D {_KIND_NAMES[kind]})")
     _check_consistent(path, content, levels, n_input)
+    if "level_seconds" not in content:  # stored only when asked for: unknown
+        content["level_seconds"] = np.full(levels, np.nan)
     origin = _face_origin(path, content) if "face_origin" in content else None
     return FiedlerTree(
         **{name: content[name] for name in _ARRAYS},
@@ -188,6 +218,109 @@ def load_tree(path: str | os.PathLike) -> FiedlerTree:
         n_input_vertices=n_input,
         face_origin=origin,
     )
+
+
+class _Member(NamedTuple):
+    """A tree file member as its ``.npy`` header describes it, before its data is read."""
+
+    name: str
+    info: zipfile.ZipInfo
+    shape: tuple[int, ...]
+    dtype: np.dtype
+    data_bytes: int
+
+
+def _member_headers(path: Path, archive: zipfile.ZipFile) -> dict[str, _Member]:
+    """Every member's ``.npy`` header (shape, type, size), read without unpacking its data.
+
+    A member that is not a NumPy array, holds Python objects, or whose data is not the size
+    its header declares (a header claiming terabytes in a file of kilobytes) is corrupt.
+    """
+    headers: dict[str, _Member] = {}
+    for info in archive.infolist():
+        if not info.filename.endswith(".npy"):
+            raise TreeFileError(path, f"corrupt tree file: member '{_show_name(info.filename)}' is not a "
+                                      "NumPy array (.npy)")
+        name = info.filename[:-4]
+        if name in headers:
+            raise TreeFileError(path, f"corrupt tree file: '{_show_name(name)}' is stored twice")
+        with archive.open(info) as member:
+            try:
+                version = np.lib.format.read_magic(member)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(member)
+                elif version == (2, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(member)
+                else:
+                    raise ValueError(f"unsupported .npy version {version}")
+            except (ValueError, EOFError, OSError, SyntaxError) as error:
+                raise TreeFileError(path, f"corrupt tree file: '{_show_name(name)}' is not a NumPy array "
+                                          f"({_short(error)})") from None
+            offset = member.tell()
+        if dtype.hasobject:
+            raise TreeFileError(path, f"corrupt tree file: '{_show_name(name)}' holds Python objects "
+                                      "(pickles are never loaded)")
+        count = int(np.prod(shape, dtype=object))
+        data_bytes = count * dtype.itemsize
+        if info.file_size - offset != data_bytes:
+            raise TreeFileError(path, f"corrupt tree file: '{_show_name(name)}' claims {shape} {dtype} "
+                                      f"({_bytes(data_bytes)}) but its member holds {_bytes(info.file_size - offset)}")
+        headers[name] = _Member(name, info, tuple(shape), dtype, data_bytes)
+    return headers
+
+
+def _check_sizes(path: Path, headers: dict[str, _Member], levels: int) -> None:
+    """Bound every member's size by what the tree's counts need, before any large one is read."""
+    def fail(problem: str) -> None:
+        raise TreeFileError(path, f"corrupt tree file: {problem}")
+
+    def rows(name: str) -> int:
+        return headers[name].shape[0] if name in headers and headers[name].shape else 0
+
+    for name, member in headers.items():
+        if name in _SCALARS and member.data_bytes > _SCALAR_BYTES:
+            fail(f"'{name}' holds {_bytes(member.data_bytes)}, not one value")
+    n_nodes = 1 << (levels + 1)
+    for name in _PER_NODE:
+        if name in headers and headers[name].shape != (n_nodes,):
+            fail(f"'{name}' has shape {headers[name].shape}, not the ({n_nodes},) of {levels} levels")
+    if "level_seconds" in headers and headers["level_seconds"].shape != (levels,):
+        fail(f"'level_seconds' has shape {headers['level_seconds'].shape} for {levels} levels")
+    for name in ("vertices", "faces"):
+        member = headers.get(name)
+        if member is not None and member.data_bytes > max(_PACKING_FREE_BYTES,
+                                                          _MAX_PACKING * member.info.compress_size):
+            fail(f"'{name}' unpacks to {_bytes(member.data_bytes)} from {_bytes(member.info.compress_size)} "
+                 f"(more than {_MAX_PACKING} to 1: no mesh data packs so well; a zip bomb?)")
+    n_faces = rows("faces")
+    for name in _PER_TRIANGLE:
+        if name in headers and headers[name].shape != (n_faces,):
+            fail(f"'{name}' has shape {headers[name].shape} for {n_faces} triangles")
+    if rows("input_faces") > n_faces:
+        fail(f"'input_faces' has {rows('input_faces')} triangles, more than the {n_faces} refined ones")
+    if "input_faces" in headers and headers["input_faces"].data_bytes > 3 * 8 * max(n_faces, 1):
+        fail(f"'input_faces' holds {_bytes(headers['input_faces'].data_bytes)}, more than {n_faces} triangles need")
+
+
+def _read_member(path: Path, archive: zipfile.ZipFile, member: _Member) -> np.ndarray:
+    with archive.open(member.info) as stream:
+        try:
+            return np.lib.format.read_array(stream, allow_pickle=False)
+        except ValueError as error:
+            raise TreeFileError(path, f"corrupt tree file: '{_show_name(member.name)}' cannot be read "
+                                      f"({_short(error)})") from None
+
+
+def _bytes(n: int) -> str:
+    for unit, size in (("TB", 1 << 40), ("GB", 1 << 30), ("MB", 1 << 20), ("KB", 1 << 10)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n} bytes"
+
+
+def _show_name(name: str) -> str:
+    text = "".join(c if c.isprintable() else "?" for c in name)
+    return text if len(text) <= 40 else text[:40] + "..."
 
 
 def _face_origin(path: Path, c: dict) -> np.ndarray:
@@ -262,7 +395,7 @@ def _check_consistent(path: Path, c: dict, levels: int, n_input: int) -> None:
     for name in ("node_area", "node_eigenvalue", "node_nodal_length", "node_split", "node_split_kind", "node_reason"):
         if len(c[name]) != n_nodes:
             fail(f"'{name}' has {len(c[name])} entries, not the {n_nodes} of {levels} levels")
-    if len(c["level_seconds"]) != levels:
+    if "level_seconds" in c and len(c["level_seconds"]) != levels:
         fail(f"'level_seconds' has {len(c['level_seconds'])} entries for {levels} levels")
     if nf:
         if labels.min() < 1 or int(level_of(labels).max()) > levels:
@@ -278,15 +411,17 @@ def _check_consistent(path: Path, c: dict, levels: int, n_input: int) -> None:
         fail("'node_split_kind' holds unknown kinds")
     if not np.isin(c["node_reason"], [int(k) for k in StopReason]).all():
         fail("'node_reason' holds unknown reasons")
-    seconds = c["level_seconds"]
+    seconds = c.get("level_seconds", np.zeros(0))
     if seconds.size and not (np.isfinite(seconds).all() and (seconds >= 0).all()):
         fail("'level_seconds' has NaN, infinite or negative times")
     if nf:
         # every triangle's area belongs to its leaf: a shuffled or altered mesh breaks the sums
         with np.errstate(all="ignore"):
             tri = face_areas(V, F)
+        if not float(tri.sum()) > 0 or not float(area[1]) > 0:
+            fail("the surface has no area (all vertices in one point, or every triangle degenerate)")
         sums = np.bincount(labels.astype(np.int64), weights=tri, minlength=n_nodes)[:n_nodes]
-        leaves = np.flatnonzero(sums > 0)
+        leaves = unique_ints(labels.astype(np.int64))  # every leaf that holds triangles, with area or not
         scale = max(float(area[1]) if n_nodes > 1 else 0.0, float(tri.sum()), 1e-300)
         if not np.allclose(sums[leaves], area[leaves], rtol=1e-6, atol=1e-9 * scale):
             fail("'node_area' does not match the triangles of its patches (faces, labels or areas altered)")

@@ -320,17 +320,19 @@ def test_a_four_triangle_mesh_asked_for_twenty_levels_stops_where_nothing_is_lef
 
 # ------------------------------------------------------------------ 8. SIGTERM
 METIS_SCRIPT = """
-import os, signal, threading, numpy as np
+import os, subprocess, time, numpy as np
 from fiedler.core.tree.ordering import metis_order
-n = 700
+n = 400  # a 160K-row grid: METIS takes a second or more here
 i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
 k = (i * n + j).ravel()
-right = k[(j < n - 1).ravel()]
-down = k[(i < n - 1).ravel()]
-rows = np.concatenate([right, down]); cols = np.concatenate([right + 1, down + n])
-threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGTERM)).start()
-for _ in range(20):
-    metis_order(rows, cols, n * n)
+right, down = k[(j < n - 1).ravel()], k[(i < n - 1).ravel()]
+rows, cols = np.concatenate([right, down]), np.concatenate([right + 1, down + n])
+start = time.perf_counter()
+metis_order(rows, cols, n * n)
+took = time.perf_counter() - start
+# a user's kill, in the middle of the next METIS run
+subprocess.Popen(["sh", "-c", f"sleep {0.5 * took:.2f}; kill -TERM {os.getpid()}"])
+metis_order(rows, cols, n * n)
 print("finished")
 """
 

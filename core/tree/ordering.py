@@ -137,8 +137,11 @@ def _terminated_in_metis() -> None:
     On a valid graph that error has no other cause than such a signal (GKlib's own internal
     errors raise SIGTERM too), so the signal is raised again now that the process's own handler
     is back: by default the process ends as SIGTERM ends it (exit 143), and the command line
-    turns it into its clean interruption (``fiedler build: terminated``).
+    turns it into its clean interruption (``fiedler build: terminated``). GKlib leaves its
+    handler with ``longjmp``, which keeps SIGTERM blocked: it is unblocked here, so it is
+    delivered now (and later ones are too).
     """
     import signal
 
-    signal.raise_signal(signal.SIGTERM)
+    signal.raise_signal(signal.SIGTERM)  # pending while blocked ...
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})  # ... and delivered here

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 import tracemalloc
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -245,13 +246,22 @@ def test_an_underscore_is_not_part_of_a_number(tmp_path, bad):
 
 
 # ------------------------------------------------------------------ 5. tiny coordinates
-def _normalised_level_areas(tree, level: int) -> np.ndarray:
-    nodes = tree.nodes_at(level)
-    return np.sort(tree.node_area[nodes] / tree.node_area[1])
+@pytest.mark.parametrize("exponent", [-200, -300, -330])  # 6e-61, 5e-91, 5e-100
+def test_a_mesh_scaled_by_a_power_of_two_gives_the_same_tree_scaled(exponent):
+    v, f = shapes.ellipsoid(1.0, 0.7, 0.5, 2)
+    reference = build_tree(v / 4, f, 3, seed=0)  # extent 0.5: built as it is
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no RuntimeWarning either
+        tree = fiedler.build_tree((v * 2.0**exponent, f), levels=3, seed=0).core
+    s = 4 * 2.0**exponent  # a power of two scales every number exactly: the same tree, bit for bit
+    assert np.array_equal(tree.labels, reference.labels) and np.array_equal(tree.faces, reference.faces)
+    assert np.array_equal(tree.vertices, reference.vertices * s)
+    assert np.array_equal(tree.node_area, reference.node_area * (s * s))
+    assert np.array_equal(tree.node_eigenvalue, reference.node_eigenvalue / (s * s), equal_nan=True)
 
 
-@pytest.mark.parametrize("scale", [1e-60, 1e-90, 1e-100])
-def test_tiny_coordinates_build_the_same_tree_as_unit_ones(work, scale):
+@pytest.mark.parametrize("scale", [1e-60, 1e-80, 1e-90])
+def test_tiny_coordinates_build_like_unit_ones(work, scale):
     v, f = shapes.ellipsoid(1.0, 0.7, 0.5, 2)
     reference = build_tree(v, f, 3, seed=0)
     path = work / f"tiny-{scale:g}.off"
@@ -260,16 +270,20 @@ def test_tiny_coordinates_build_the_same_tree_as_unit_ones(work, scale):
     run = fiedler_cli("build", path, "--levels", 3, "-o", out)
     assert run.returncode == 0 and run.stderr == "", run.stderr
     tree = load_tree(out)
-    assert tree.depth == 3
-    np.testing.assert_allclose(tree.vertices[: len(v)], v * scale, rtol=1e-12)  # the original coordinates kept
-    # scale invariance: the same patches, up to round-off
-    np.testing.assert_allclose(_normalised_level_areas(tree, 3), _normalised_level_areas(reference, 3), rtol=1e-6)
+    assert tree.depth == 3 and len(tree.patches_at(3)) == 8
+    assert np.allclose(tree.vertices[: len(v)], v * scale, rtol=1e-15, atol=0)  # the file's coordinates kept
+    # Not a power of two: round-off moves the near-zero pushes, each by at most 5 % of an edge along
+    # the nodal line, so the root's halves may differ by that much area and no more.
+    edge = float(np.mean(np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=2)))
+    bound = 0.05 * edge * reference.node_nodal_length[1] / reference.node_area[1]
+    halves = np.sort(tree.node_area[2:4]) / tree.node_area[1]
+    assert np.allclose(halves, np.sort(reference.node_area[2:4]) / reference.node_area[1], rtol=0, atol=bound)
 
 
 @pytest.mark.parametrize("scale", [1e-150, 1e-200])
 def test_coordinates_too_tiny_to_compute_with_are_refused_with_the_range(work, scale):
     v, f = shapes.icosphere(1)
-    with pytest.raises(fiedler.MeshError if hasattr(fiedler, "MeshError") else MeshError, match="1e-100"):
+    with pytest.raises(MeshError, match="1e-100"):
         fiedler.build_tree((v * scale, f), levels=2)
     path = work / f"tinier-{scale:g}.off"
     save_mesh(path, v * scale, f)

@@ -85,14 +85,14 @@ from fiedler.core.formats.common import RawMesh
 from fiedler.core.formats.obj import read_obj
 from fiedler.core.formats.off import read_off
 from fiedler.core.formats.ply import read_ply
-from fiedler.core.formats.repair import repair, validate
+from fiedler.core.formats.repair import MIN_EXTENT, repair, validate
 from fiedler.core.formats.stl import read_stl
 from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.topology import face_edge_keys
 
 __all__ = ["LoadedMesh", "load_mesh", "read_mesh_as_is", "save_mesh",
            "read_ply_face_property", "check_coordinates", "read_regular_file",
-           "READ_FORMATS", "WRITE_FORMATS", "MAX_COORDINATE"]
+           "READ_FORMATS", "WRITE_FORMATS", "MAX_COORDINATE", "MIN_EXTENT"]
 
 READ_FORMATS = {".obj": read_obj, ".off": read_off, ".ply": read_ply, ".stl": read_stl}
 WRITE_FORMATS = (".ply", ".obj", ".off", ".stl")
@@ -153,8 +153,6 @@ class LoadedMesh:
 #: Largest coordinate magnitude accepted. The computations square and cube coordinates
 #: (areas, cotangents, circumradii, quadrics), so far larger ones overflow to inf/NaN.
 MAX_COORDINATE = 1e30
-
-
 def read_regular_file(path: Path, shown: str, error=MeshError, missing: str = "file not found") -> bytes:
     """The bytes of a regular file; anything else (FIFO, device, socket, folder) is refused.
 

@@ -68,6 +68,12 @@ def _plural(n: int, word: str, plural: str | None = None) -> str:
     return f"{n} {word if n == 1 else (plural or word + 's')}"
 
 
+#: Smallest extent (largest side of the bounding box of the triangles' vertices) accepted. The
+#: tree is built at unit size, but areas, eigenvalues and quadrics are kept in the file's units:
+#: squares of 1e-100 are still ordinary numbers, cubes and eigenvalues (about 1/area) not far below.
+MIN_EXTENT = 1e-100
+
+
 def validate(vertices: np.ndarray, faces: np.ndarray, path: str, index_base: int = 0,
              face_source: np.ndarray | None = None, n_polygons: int | None = None) -> None:
     """Refuse a mesh that has no faces, non-finite coordinates or out-of-range indices.
@@ -111,6 +117,12 @@ def validate(vertices: np.ndarray, faces: np.ndarray, path: str, index_base: int
         raise MeshError(path, f"face {source + 1} (counting from 1) of {total} refers to vertex index {shown}, "
                               f"out of range: the file has {_plural(n, 'vertex', 'vertices')} "
                               f"(indices from {index_base} to {n - 1 + index_base})")
+    used = vertices[np.unique(faces)]
+    extent = float(np.ptp(used, axis=0).max())
+    if extent < MIN_EXTENT:
+        raise MeshError(path, f"the mesh spans only {extent:.3g} (the largest side of its bounding box); meshes "
+                              f"smaller than {MIN_EXTENT:.0e} are refused (areas would underflow): scale it to a "
+                              "sensible unit")
 
 
 def edge_topology(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

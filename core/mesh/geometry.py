@@ -7,6 +7,7 @@ normal or an area inline. Inputs are ``vertices`` ``(n, 3) float64`` and ``faces
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -305,3 +306,23 @@ def _exact_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray
         todo = np.concatenate(left) if left else todo[:0]
         kk = int(min(4 * kk, f.shape[0]))
     return out
+
+
+#: Extents :func:`unit_scale` leaves as they are.
+SENSIBLE_EXTENTS = (2.0 ** -20, 2.0 ** 20)
+
+
+def unit_scale(vertices: np.ndarray) -> float:
+    """The power of two that brings a mesh to about unit size, 1.0 for a mesh of sensible size.
+
+    Squared cross products (areas, cotangents) underflow for coordinates below about 1e-77 and
+    overflow above 1e77; computed on ``vertices * unit_scale(vertices)`` they do not, and a
+    power of two scales every number exactly (the same digits with another exponent), so
+    results scaled back are bit for bit those of exact arithmetic at the original size. Meshes
+    whose largest bounding-box side is within :data:`SENSIBLE_EXTENTS` get 1.0.
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    extent = float(np.ptp(V, axis=0).max()) if V.size else 0.0
+    if not np.isfinite(extent) or extent == 0.0 or SENSIBLE_EXTENTS[0] <= extent <= SENSIBLE_EXTENTS[1]:
+        return 1.0
+    return math.ldexp(1.0, -math.frexp(extent)[1])

@@ -26,6 +26,7 @@ the build between two steps. :func:`build_tree` drives it to the end.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Generator
 from dataclasses import dataclass
@@ -34,8 +35,9 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from fiedler.core.errors import BuildCancelled, FiedlerError
+from fiedler.core.formats.loading import MIN_EXTENT
 from fiedler.core.mesh.arrays import unique_ints
-from fiedler.core.mesh.geometry import face_areas
+from fiedler.core.mesh.geometry import face_areas, unit_scale
 from fiedler.core.mesh.operators import corner_cotangents
 from fiedler.core.mesh.topology import face_components, face_pairs
 from fiedler.core.tree.cut import cut_mesh
@@ -138,11 +140,13 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
     try:
         seed = check_seed(seed)  # 0 <= seed < 2**63, before any work (tree files store it as int64)
         _check_input(V, F, levels)
+        scale = _unit_scale(V)  # the build works at unit size; the tree is given back in the input's units
         start = time.perf_counter()
         # Thousands of tiny LAPACK calls: a multi-threaded BLAS only spins and, on a busy
         # machine, slows them by an order of magnitude. Limited during each step only.
         blas = ThreadpoolController()
-        state = _State(V, F, levels, seed, source)
+        state = _State(V * scale if scale != 1.0 else V, F, levels, seed, source)
+        state.scale = scale
         # Helper processes take their share of every big level's solves (same results without).
         if worker is None and levels >= 2 and len(F) >= SPLIT_MIN_FACES // 4:
             worker = SolvePool.start()
@@ -181,6 +185,33 @@ def _check_input(V: np.ndarray, F: np.ndarray, levels: int) -> None:
         raise FiedlerError("a triangle refers to a vertex that does not exist")
     if not 0 <= int(levels) <= MAX_LEVELS:
         raise FiedlerError(f"the number of levels must be between 0 and {MAX_LEVELS}, not {levels}")
+    extent = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
+    if extent < MIN_EXTENT:
+        raise FiedlerError(f"the mesh spans only {extent:.3g}; meshes smaller than {MIN_EXTENT:.0e} are refused "
+                           "(areas and eigenvalues would underflow or overflow): scale it to a sensible unit")
+
+
+def _unit_scale(V: np.ndarray) -> float:
+    """The power of two the build multiplies the coordinates by (1.0 for sensible sizes).
+
+    The tree's problem ``L f = lambda M f`` is scale-invariant (``L`` does not change with the
+    scale, ``M`` by its square, ``lambda`` by its inverse), but floating point is not: at 1e-80
+    the squared cross products of the cotangents underflow to 0 (the factorisation was singular
+    below 1e-90), and the solver's guards and shifts are absolute (at 1e-60 the tree never split).
+    The build works on the coordinates times :func:`~fiedler.core.mesh.geometry.unit_scale` and
+    :func:`_in_input_units` gives the tree back in the input's units; meshes of sensible size
+    are built as they are, so their trees are bit for bit what they were.
+    """
+    return unit_scale(V)
+
+
+def _in_input_units(tree: FiedlerTree, scale: float) -> FiedlerTree:
+    """``tree``, built on the input times ``scale``, in the input's units (exact: ``scale`` is a power of two)."""
+    if scale == 1.0:
+        return tree
+    return dataclasses.replace(tree, vertices=tree.vertices / scale, node_area=tree.node_area / (scale * scale),
+                               node_nodal_length=tree.node_nodal_length / scale,
+                               node_eigenvalue=tree.node_eigenvalue * (scale * scale))
 
 
 @dataclass
@@ -205,6 +236,7 @@ class _State:
         self.seed = int(seed)
         self.source = source
         self.worker: SolveWorker | SolvePool | None = None
+        self.scale = 1.0  # self.V is the input times this power of two (see _unit_scale)
         self.token = f"{id(self):x}-{time.perf_counter_ns():x}"
         self.labels = np.ones(len(F), dtype=np.int64)
         self.origin = np.arange(len(F), dtype=np.int64)
@@ -346,14 +378,14 @@ class _State:
         if done_levels < self.levels:
             exists = self.area[last] > 0
             reason[last[exists & (reason[last] == StopReason.NONE)]] = StopReason.MAX_LEVEL
-        return FiedlerTree(
+        return _in_input_units(FiedlerTree(
             vertices=self.V, faces=self.F, labels=self.labels, input_faces=self.input_faces,
             levels=done_levels, node_area=self.area[:n], node_eigenvalue=self.eigenvalue[:n],
             node_nodal_length=self.nodal_length[:n], node_split=self.split[:n],
             node_split_kind=self.split_kind[:n], node_reason=reason,
             level_seconds=self.level_seconds[:done_levels], seed=self.seed, source=self.source,
             n_input_vertices=self.n_input_vertices, face_origin=self.origin,
-        )
+        ), self.scale)
 
 
 def _updated_pairs(pairs: tuple[np.ndarray, np.ndarray], parent: np.ndarray, n_kept: int, F: np.ndarray,

@@ -37,7 +37,7 @@ import numpy as np
 from fiedler.core.errors import FiedlerError, TreeFileError
 from fiedler.core.formats.atomic import write_atomically
 from fiedler.core.mesh.arrays import unique_ints
-from fiedler.core.mesh.geometry import face_areas
+from fiedler.core.mesh.geometry import face_areas, unit_scale
 from fiedler.core.tree.tree import FiedlerTree, SplitKind, StopReason, level_of
 
 FORMAT = "fiedler-tree"
@@ -339,8 +339,8 @@ def _face_origin(path: Path, c: dict) -> np.ndarray:
     if n_faces:
         V = c["vertices"]
         with np.errstate(all="ignore"):
-            refined = np.bincount(origin, weights=face_areas(V, c["faces"]), minlength=n_input_faces)
-            given = face_areas(V, c["input_faces"])
+            refined = np.bincount(origin, weights=_areas(V, c["faces"]), minlength=n_input_faces)
+            given = _areas(V, c["input_faces"])
         scale = max(float(given.sum()), 1e-300)
         if not np.allclose(refined, given, rtol=1e-6, atol=1e-9 * scale):
             raise TreeFileError(path, "corrupt tree file: 'face_origin' does not match the input triangles' areas")
@@ -348,6 +348,12 @@ def _face_origin(path: Path, c: dict) -> np.ndarray:
 
 
 _KIND_NAMES = {"f": "floats", "i": "integers", "b": "booleans"}
+
+
+def _areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Triangle areas, computed at unit size (the squares of a tiny mesh's cross products underflow)."""
+    k = unit_scale(V)
+    return face_areas(V * k, F) / (k * k) if k != 1.0 else face_areas(V, F)
 
 
 def _scalar_int(path: Path, content: dict, name: str, low: int, high: int) -> int:
@@ -417,7 +423,7 @@ def _check_consistent(path: Path, c: dict, levels: int, n_input: int) -> None:
     if nf:
         # every triangle's area belongs to its leaf: a shuffled or altered mesh breaks the sums
         with np.errstate(all="ignore"):
-            tri = face_areas(V, F)
+            tri = _areas(V, F)
         if not float(tri.sum()) > 0 or not float(area[1]) > 0:
             fail("the surface has no area (all vertices in one point, or every triangle degenerate)")
         sums = np.bincount(labels.astype(np.int64), weights=tri, minlength=n_nodes)[:n_nodes]

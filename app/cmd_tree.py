@@ -145,6 +145,7 @@ def _info(args: argparse.Namespace) -> int:
     with step("reading the tree file", args.tree):
         tree = load_tree(args.tree)
     summary = tree.summary()
+    summary["leaf_reasons"] = _leaf_reasons(tree)
     if args.json:
         print_json(summary)
         return 0
@@ -159,4 +160,31 @@ def _info(args: argparse.Namespace) -> int:
         bal = "-" if row["balance_median"] is None else f"{row['balance_median']:.3f}/{row['balance_min']:.3f}"
         sec = "-" if row["seconds"] is None or row["seconds"] != row["seconds"] else f"{row['seconds']:.3f}"
         print(f"  {row['level']:5d}  {row['patches']:7d}  {row['split']:5d}  {bal:>19}  {sec:>7}")
+    early = {name: n for name, n in summary["leaf_reasons"].items() if name != "max_level"}
+    if early:
+        print("  leaves not split further: " + ", ".join(f"{n} {_REASON_TEXT.get(name, name)}"
+                                                        for name, n in early.items()))
     return 0
+
+
+_REASON_TEXT = {
+    "too_few_triangles": "with too few triangles",
+    "no_sign_change": "whose Fiedler vector kept one sign",
+    "solver_failed": "whose solve failed",
+    "empty_side": "with an empty side",
+    "cancelled": "not reached (cancelled)",
+    "finer_than_input": "finer than the input (under 1/16 of the input triangles they touch: nothing left to "
+                        "split meaningfully)",
+}
+
+
+def _leaf_reasons(tree) -> dict[str, int]:
+    """How many leaves stopped for each reason (``max_level``: the requested depth was reached)."""
+    import numpy as np
+
+    from fiedler.core.tree.tree import StopReason
+
+    leaves = np.unique(tree.labels)
+    reasons = np.asarray(tree.node_reason)[leaves]
+    return {StopReason(int(r)).name.lower(): int(n) for r, n in zip(*np.unique(reasons, return_counts=True),
+                                                                    strict=True) if int(r) != 0}

@@ -318,18 +318,20 @@ def test_a_four_triangle_mesh_asked_for_twenty_levels_stops_where_nothing_is_lef
     run = fiedler_cli("build", path, "--levels", 20, "-o", out, "--json", timeout=120)
     assert run.returncode == 0, run.stderr
     tree = load_tree(out)
-    # every leaf lies inside one input triangle: at most a few per input triangle, never 2^20
+    # Every split patch covered at least 1/16 of the input triangles it touched, so a level holds
+    # at most 2 * 16 patches per input triangle's worth of area, never 2^20.
     leaves = np.unique(tree.labels)
-    assert len(leaves) <= 4 * 4
-    assert len(tree.faces) < 1000
-    reasons = tree.node_reason[leaves]
-    assert (reasons == StopReason.ONE_INPUT_TRIANGLE).any()
-    for leaf in leaves:
-        inside = tree.face_origin[tree.labels == leaf]
-        if tree.node_reason[leaf] == StopReason.ONE_INPUT_TRIANGLE:
-            assert len(np.unique(inside)) == 1
+    assert len(leaves) <= 2 * 16 * 4 * 4
+    assert len(tree.faces) < 20_000
+    stopped = leaves[tree.node_reason[leaves] == StopReason.FINER_THAN_INPUT]
+    assert len(stopped) > 0
+    areas = face_areas(tree.vertices, tree.faces)
+    input_areas = face_areas(tree.vertices, tree.input_faces)
+    for leaf in stopped:  # each one checked against its definition, from the tree's own triangles
+        mine = tree.labels == leaf
+        assert areas[mine].sum() < input_areas[np.unique(tree.face_origin[mine])].sum() / 16
     info = fiedler_cli("info", out)
-    assert "one input triangle" in info.stdout, info.stdout
+    assert "finer than the input" in info.stdout, info.stdout
 
 
 # ------------------------------------------------------------------ 8. SIGTERM

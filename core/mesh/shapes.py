@@ -5,6 +5,8 @@ Every function returns ``(vertices, faces)``: ``(n, 3) float64`` and ``(m, 3) in
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -79,6 +81,11 @@ def torus(major: float = 1.0, minor: float = 0.35, n_major: int = 64, n_minor: i
     )
     r = major + minor * np.cos(w)
     v = np.stack([r * np.cos(u), r * np.sin(u), minor * np.sin(w)], axis=-1).reshape(-1, 3)
+    return v, _torus_faces(n_major, n_minor)
+
+
+def _torus_faces(n_major: int, n_minor: int) -> np.ndarray:
+    """Triangles of an ``n_major`` x ``n_minor`` grid closed in both directions, (m, 3) int64."""
     i, j = np.meshgrid(np.arange(n_major), np.arange(n_minor), indexing="ij")
     i, j = i.ravel(), j.ravel()
     p00 = i * n_minor + j
@@ -86,7 +93,7 @@ def torus(major: float = 1.0, minor: float = 0.35, n_major: int = 64, n_minor: i
     p01 = i * n_minor + (j + 1) % n_minor
     p11 = ((i + 1) % n_major) * n_minor + (j + 1) % n_minor
     f = np.concatenate([np.stack([p00, p10, p11], 1), np.stack([p00, p11, p01], 1)])
-    return v, f.astype(np.int64)
+    return f.astype(np.int64)
 
 
 def cylinder(radius: float = 1.0, height: float = 10.0, n_around: int = 32, n_along: int = 160,
@@ -118,16 +125,64 @@ def bumpy_torus(n_major: int = 128, n_minor: int = 48) -> tuple[np.ndarray, np.n
     """The bundled sample surface: a torus with bumps of several sizes, genus 1.
 
     Large lobes and small bumps give the tree something to find at coarse and at
-    fine levels, and the detail coefficients something to light up.
+    fine levels, and the detail coefficients something to light up. The same bytes on every
+    machine: the angles are whole fractions of a turn and their sines and cosines come from
+    :func:`turn_cos_sin` (additions, multiplications and divisions only, which IEEE 754 rounds
+    the same everywhere), not from the C library, whose last bit differs between CPUs.
     """
-    v, f = torus(1.0, 0.38, n_major, n_minor)
-    u = np.arctan2(v[:, 1], v[:, 0])
-    ring = np.stack([np.cos(u), np.sin(u), np.zeros_like(u)], axis=1)
-    radial = v - ring * 1.0
-    w = np.arctan2(radial[:, 2], np.einsum("ij,ij->i", radial, ring))
-    bump = 0.22 * np.sin(3 * u) * np.cos(w) + 0.06 * np.sin(11 * u) * np.sin(5 * w) ** 2
-    v = ring * 1.0 + radial * (1.0 + bump)[:, None]
-    return v, f
+    f = _torus_faces(n_major, n_minor)
+    i, j = np.meshgrid(np.arange(n_major), np.arange(n_minor), indexing="ij")
+    i, j = i.ravel(), j.ravel()
+    cos_u, sin_u = turn_cos_sin(i, n_major)
+    cos_w, sin_w = turn_cos_sin(j, n_minor)
+    sin_3u = turn_cos_sin(3 * i, n_major)[1]
+    sin_11u = turn_cos_sin(11 * i, n_major)[1]
+    sin_5w = turn_cos_sin(5 * j, n_minor)[1]
+    bump = 0.22 * sin_3u * cos_w + 0.06 * sin_11u * (sin_5w * sin_5w)
+    minor = 0.38 * (1.0 + bump)
+    r = 1.0 + minor * cos_w
+    return np.stack([r * cos_u, r * sin_u, minor * sin_w], axis=1), f
+
+
+#: 1 / k! for the Taylor series of :func:`turn_cos_sin` (exact to the last bit on [-pi/4, pi/4]).
+_INV_FACTORIAL = [1.0 / math.factorial(k) for k in range(20)]
+
+
+def turn_cos_sin(k: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Cosine and sine of ``2 pi k / n`` (whole fractions of a turn), the same bits on every machine.
+
+    The angle is reduced with integers to an octant around 0 (``|x| <= pi/4``, exactly
+    symmetric), where Taylor series to degree 19 are exact to well below the last bit; only
+    IEEE 754 additions, multiplications and divisions are used, which every CPU rounds alike
+    (numpy's ``sin``/``cos`` use SIMD code paths whose last bit differs between CPUs).
+
+    Parameters
+    ----------
+    k : (...) int64
+    n : int
+        Divisions of the turn.
+
+    Returns
+    -------
+    cos, sin : (...) float64
+    """
+    k = np.asarray(k, dtype=np.int64)
+    m = np.mod(8 * k, 8 * n)  # the angle in eighths of a turn, times n
+    quarter = ((m + n) // (2 * n)) % 4  # nearest quarter turn
+    rest = m - quarter * 2 * n  # what is left, in eighths of a turn times n: |rest| <= n
+    rest = np.where(rest > 4 * n, rest - 8 * n, rest)
+    x = rest.astype(np.float64) * (math.pi / 4.0) / float(n)
+    x2 = x * x
+    c = np.full_like(x, _INV_FACTORIAL[18])
+    for deg in range(16, -1, -2):
+        c = c * (-x2) + _INV_FACTORIAL[deg]
+    s = np.full_like(x, _INV_FACTORIAL[19])
+    for deg in range(17, 0, -2):
+        s = s * (-x2) + _INV_FACTORIAL[deg]
+    s = s * x
+    cos = np.choose(quarter, [c, -s, -c, s])
+    sin = np.choose(quarter, [s, c, -s, -c])
+    return cos + 0.0, sin + 0.0
 
 
 def cut_holes(vertices: np.ndarray, faces: np.ndarray, centres: np.ndarray, radius: float

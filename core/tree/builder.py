@@ -16,7 +16,9 @@ Details that keep the tree well defined:
   its largest are given to the sibling they touch, so children stay connected.
 - Disconnected patches (a mesh of several components, or a fragment that touches
   no sibling) are split by grouping their components in two of similar area.
-- Patches with fewer than ``MIN_FACES`` triangles are not split, and at most
+- Patches finer than the input (under 1/16 of the input triangles they touch) are not split:
+  cutting them only subdivides flat triangles, exponentially in the levels. Nor are patches
+  with fewer than ``MIN_FACES`` triangles; at most
   ``MAX_LEVELS`` levels are built (per-node arrays have ``2 ** (levels + 1)`` entries).
 
 The build is a generator (:func:`iter_build`) that yields a :class:`Progress`
@@ -205,6 +207,41 @@ def _unit_scale(V: np.ndarray) -> float:
     return unit_scale(V)
 
 
+#: A patch covering less than this fraction of the input triangles it touches is not split.
+FINER_THAN_INPUT = 1.0 / 16.0
+
+
+def _finer_than_input(slot: np.ndarray, origin: np.ndarray, area: np.ndarray, input_area: np.ndarray,
+                      n_slots: int) -> np.ndarray:
+    """Per patch of a level (``slot`` = label - first label): whether it is finer than the input there.
+
+    A patch whose area is under :data:`FINER_THAN_INPUT` of the area of the input triangles it
+    touches is a sliver of a few flat triangles (a piece of one, or the corners around an input
+    vertex): its Fiedler vector knows nothing more of the surface, and cutting it only
+    subdivides flat triangles, exponentially in the levels (a 4-triangle mesh asked for 20
+    levels refined to 17M triangles). It stays a leaf
+    (:attr:`~fiedler.core.tree.tree.StopReason.FINER_THAN_INPUT`). Every patch that is split
+    covers at least 1/16 of the input triangles it touches, which bounds a level's patches by
+    the input's resolution instead of 2^level.
+
+    Parameters
+    ----------
+    slot : (k,) int64
+        Patch of each triangle of the level, 0 .. n_slots - 1.
+    origin : (k,) int64
+        Input triangle each of them lies in.
+    area : (k,) float64
+        Their areas.
+    input_area : (n_input_faces,) float64
+        Areas of the input triangles.
+    """
+    n_input = len(input_area)
+    touched = unique_ints(slot * n_input + origin)
+    covered = np.bincount(touched // n_input, weights=input_area[touched % n_input], minlength=n_slots)
+    own = np.bincount(slot, weights=area, minlength=n_slots)
+    return (own > 0) & (own < FINER_THAN_INPUT * covered)
+
+
 def _in_input_units(tree: FiedlerTree, scale: float) -> FiedlerTree:
     """``tree``, built on the input times ``scale``, in the input's units (exact: ``scale`` is a power of two)."""
     if scale == 1.0:
@@ -250,6 +287,7 @@ class _State:
         self.level_seconds = np.zeros(self.levels)
         self.face_cot, self.face_area = corner_cotangents(V, F)
         self.area[1] = self.face_area.sum()
+        self.input_area = self.face_area.copy()
         self.reason[1] = StopReason.MAX_LEVEL if self.levels == 0 else StopReason.NONE
         self.pairs = face_pairs(F, len(V))
         self.component = face_components(F, len(V), self.labels, self.pairs)
@@ -269,6 +307,11 @@ class _State:
         counts = np.bincount(labels[at_level] - lo, minlength=lo)
         few = candidates[counts[candidates - lo] < MIN_FACES]
         self.reason[few] = StopReason.TOO_FEW_TRIANGLES
+        fine = _finer_than_input(labels[at_level] - lo, self.origin[at_level], self.face_area[at_level],
+                                 self.input_area, lo)
+        fine = candidates[fine[candidates - lo] & (counts[candidates - lo] >= MIN_FACES)]
+        self.reason[fine] = StopReason.FINER_THAN_INPUT
+        counts[fine - lo] = 0  # neither cut nor grouped: nothing is left to split meaningfully
 
         # Components per patch: a patch in several pieces is split by grouping them.
         comp = self.component

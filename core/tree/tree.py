@@ -31,6 +31,7 @@ class StopReason(enum.IntEnum):
     SOLVER_FAILED = 4  #: the eigen solve gave no usable vector
     EMPTY_SIDE = 5  #: one side of the cut had no area
     CANCELLED = 6  #: the build was stopped before this node was reached
+    FINER_THAN_INPUT = 7  #: the patch covers under 1/16 of the input triangles it touches: nothing left to split
 
 
 class SplitKind(enum.IntEnum):

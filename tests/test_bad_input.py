@@ -481,7 +481,10 @@ def test_out_of_memory_under_a_memory_limit(tmp_path):
 def test_decimate_refuses_more_vertices_than_leaves_like_adaptive(small, tmp_path):
     for command in ("decimate", "adaptive"):
         out = tmp_path / f"{command}.ply"
-        one_line_error(fiedler(command, small[1], "--vertices", 99999999999999, "-o", out), 1, small[1], "leaf patches")
+        # the tree file has 16 leaves: more is an error while running (its depth is known once it is read) ...
+        one_line_error(fiedler(command, small[1], "--vertices", 100, "-o", out), 1, small[1], "leaf patches")
+        # ... more than any tree can have is a usage error, before the file is read (issue 23)
+        one_line_error(fiedler(command, small[1], "--vertices", 99999999999999, "-o", out), 2, "2^20 leaf patches")
         assert not out.exists()
 
 

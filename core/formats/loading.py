@@ -234,8 +234,9 @@ def _parse(path: str | os.PathLike) -> RawMesh:
 def read_mesh_as_is(path: str | os.PathLike) -> RawMesh:
     """The triangles of a mesh file as the file states them, for diagnosing it (``fiedler quality``).
 
-    Only what makes the file unreadable is refused (see :func:`load_mesh`: no faces, NaN or
-    infinite coordinates, indices out of range, a file that is not a mesh); nothing is
+    Only what makes the file unreadable is refused (see :func:`load_mesh`: no faces, NaN,
+    infinite or too large coordinates, a mesh too small, indices out of range, a file that is not
+    a mesh); nothing is
     repaired, so non-manifold edges, duplicated and degenerate triangles are all still there.
 
     Raises
@@ -244,6 +245,7 @@ def read_mesh_as_is(path: str | os.PathLike) -> RawMesh:
     """
     raw = _parse(path)
     validate(raw.vertices, raw.faces, str(path), raw.index_base, raw.face_source, raw.n_polygons)
+    check_coordinates(raw.vertices, str(path))  # the measures would overflow too
     return raw
 
 

@@ -146,3 +146,42 @@ def _not_largest_pieces(F: np.ndarray, n: int, sign: np.ndarray, mass: np.ndarra
         largest = pieces[np.argmax(weight[pieces])]
         out |= (sign == s) & (piece != largest)
     return out
+
+
+# ------------------------------------------------------------------ the adaptive mesh's manifold repair
+def test_fiedler_adaptive_repairs_a_known_manifold_violation(tmp_path):
+    """On this torus's tree the adaptive antichain of 16 patches has 8 closed-ball violations (its
+    dual has 8 edges on more than two triangles): ``fiedler adaptive`` must write a manifold torus."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from fiedler.core.analysis.adaptive import adaptive_mesh
+    from fiedler.core.formats.loading import save_mesh
+    from fiedler.core.mesh import shapes
+    from fiedler.core.tree.treefile import load_tree
+
+    program = str(Path(sys.executable).with_name("fiedler"))
+    mesh = tmp_path / "torus.off"
+    save_mesh(mesh, *shapes.torus(1.0, 0.35, 48, 16))
+    tree_path = tmp_path / "torus.npz"
+    assert subprocess.run([program, "build", str(mesh), "--levels", "9", "--seed", "0", "-o", str(tree_path)],
+                          capture_output=True, timeout=300).returncode == 0
+    raw = adaptive_mesh(load_tree(tree_path), 16, by="feature")  # the violation, before any repair
+    assert _edge_face_counts(raw.faces).max() > 2
+    out = tmp_path / "adaptive.ply"
+    run = subprocess.run([program, "adaptive", str(tree_path), "--vertices", "16", "-o", str(out), "--json"],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert "repaired" in json.loads(run.stdout)["closed_ball_repair"]
+    written = load_mesh(out)  # the loader refuses non-manifold edges, and the counts are checked here again
+    counts = _edge_face_counts(written.faces)
+    assert (counts == 2).all()  # closed, every edge on exactly two triangles
+    assert len(written.vertices) - len(counts) + len(written.faces) == 0  # Euler characteristic of a torus
+
+
+def _edge_face_counts(faces: np.ndarray) -> np.ndarray:
+    """Triangles on every undirected edge, counted here from the faces alone."""
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    return np.unique(edges, axis=0, return_counts=True)[1]

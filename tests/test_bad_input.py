@@ -470,8 +470,7 @@ def test_out_of_memory_under_a_memory_limit(tmp_path):
     run = subprocess.run([sys.executable, "-m", "fiedler", "build", str(big), "--levels", "12", "-o",
                           str(tmp_path / "t.npz")], capture_output=True, text=True, env=env, preexec_fn=cap,
                          timeout=600)
-    if run.returncode == 0:
-        pytest.skip("the build fitted in the memory limit on this machine")
+    # no branch on the outcome: 80 MB cannot hold the 230 MB the build needs, so it must fail
     one_line_error(run, 1, big, "out of memory")
     assert "malloc" not in run.stderr + run.stdout
     assert not (tmp_path / "t.npz").exists()

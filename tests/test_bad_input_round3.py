@@ -87,8 +87,10 @@ def test_a_tree_with_no_area_is_refused(ball, tmp_path, case):
     if case == "zero vertices":
         content["vertices"] = np.zeros_like(content["vertices"])
     else:
-        # every triangle uses one vertex three times: no triangle has area, the node areas keep their values
+        # every triangle uses one vertex three times: no triangle has area, the node areas keep their
+        # values (the input triangles too, so that the refined ones still match them)
         content["faces"] = np.repeat(content["faces"][:, :1], 3, axis=1)
+        content["input_faces"] = np.repeat(content["input_faces"][:, :1], 3, axis=1)
     bad = _write_members(tmp_path / "bad.npz", content)
     with pytest.raises(TreeFileError, match="corrupt tree file"):
         fiedler.load_tree(bad)
@@ -302,11 +304,11 @@ def test_coordinates_too_tiny_to_compute_with_are_refused_with_the_range(work, s
     ("render", "{mesh}", "--levels", "3", "--level", "5", "-o", "{out}.png"),
 ])
 def test_impossible_levels_are_usage_errors_before_any_work(ball, tmp_path, argv):
-    argv = [a.format(mesh=ball[0], tree=ball[1], out=tmp_path / "out") for a in argv]
-    start = time.perf_counter()
+    # The mesh named does not exist: exit 2 (not 1, "file not found") shows that the command line
+    # was refused before anything was read, let alone built (today's code built 20 levels first).
+    argv = [a.format(mesh=tmp_path / "missing.off", tree=ball[1], out=tmp_path / "out") for a in argv]
     run = fiedler_cli(*argv, timeout=60)
     one_line_error(run, 2)
-    assert time.perf_counter() - start < 20  # exit 2 comes from the parser, not after a build
     assert not list(tmp_path.iterdir())
 
 

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from fiedler.core.errors import MeshError
-from fiedler.core.formats.loading import MAX_COORDINATE, load_mesh, save_mesh
+from fiedler.core.formats.loading import MAX_COORDINATE, load_mesh, read_mesh_as_is, save_mesh
 from fiedler.core.mesh import shapes
 
 SEED = 20261215
@@ -220,10 +220,18 @@ def test_a_handful_of_mutants_through_the_command_line(bases, tmp_path):
         kind, mutant = _mutate(data, rng, _header_end(data, name))
         path = tmp_path / f"cli-{name}"
         path.write_bytes(mutant)
+        # The branch each mutant must take is stated before the program runs: `quality` reads a file
+        # as it is, so it succeeds exactly when the reader (in this process) reads it, with its counts.
+        try:
+            expected = read_mesh_as_is(path)
+        except MeshError:
+            expected = None
         run = subprocess.run([sys.executable, "-m", "fiedler", "quality", str(path), "--json"], capture_output=True,
                              text=True, timeout=60)
         assert "Traceback" not in run.stderr, (name, kind, run.stderr)
-        if run.returncode == 0:
-            assert isinstance(json.loads(run.stdout), dict)
+        if expected is not None:
+            assert run.returncode == 0, (name, kind, run.stderr)
+            result = json.loads(run.stdout)
+            assert (result["V"], result["F"]) == (len(expected.vertices), len(expected.faces)), (name, kind)
         else:
             assert run.returncode == 1 and run.stderr.count("\n") == 1 and str(path) in run.stderr, (kind, run.stderr)

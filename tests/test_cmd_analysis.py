@@ -111,7 +111,7 @@ def test_errors_are_one_line(ring_path, tmp_path, capsys):
     assert main(["noise", str(ring_path), "--amount", "-1", "-o", str(tmp_path / "x.obj")]) == 2
     assert "amount" in capsys.readouterr().err
     code = main(["adaptive", str(ring_path), "--vertices", "5000", "--levels", "4", "-o", str(tmp_path / "a.ply")])
-    assert code == 1 and "leaf patches" in capsys.readouterr().err
+    assert code == 2 and "leaf patches" in capsys.readouterr().err  # impossible before any work: usage (issue 23)
     code = main(["wavelets", str(ring_path), "--levels", "3", "-o", str(tmp_path / "nofolder" / "w.npz")])
     assert code == 1 and "does not exist" in capsys.readouterr().err
     code = main(["wavelets", str(ring_path), "--levels", "3", "-o", str(tmp_path / "w.txt")])

@@ -103,8 +103,10 @@ WRITERS = [
 @pytest.mark.parametrize("argv", [w for w in WRITERS if "{same}" in w], ids=lambda a: a[0])
 def test_an_output_that_is_an_input_is_refused_before_any_work(small, tmp_path, argv, how):
     mesh, tree = (tmp_path / small[0].name, tmp_path / small[1].name)
-    mesh.write_bytes(small[0].read_bytes())
-    tree.write_bytes(small[1].read_bytes())
+    # Not a mesh nor a tree: had the command read its input before refusing, it would exit 1 for
+    # the content; exit 2 shows the refusal came before any work (no timing needed).
+    mesh.write_bytes(b"this is not a mesh\n")
+    tree.write_bytes(b"this is not a tree\n")
     source = mesh if argv[1] == "{mesh}" else tree
     same = source
     if how == "symbolic link":
@@ -114,10 +116,8 @@ def test_an_output_that_is_an_input_is_refused_before_any_work(small, tmp_path, 
         same = tmp_path / ("hard" + source.suffix)
         os.link(source, same)
     before = source.read_bytes()
-    start = time.perf_counter()
     run = fiedler(*[a.format(mesh=mesh, tree=tree, same=same) for a in argv])
     one_line_error(run, 2, str(same), "input")
-    assert time.perf_counter() - start < 20
     assert source.read_bytes() == before
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
@@ -329,7 +329,7 @@ def test_one_long_number_costs_no_more_than_the_file(spot, tmp_path):
     size = len(text) + 300_000
     obj = _spot_with(spot, tmp_path, "1" + "0" * 300_000)
     peak, seconds = _peak_bytes(lambda: pytest.raises(MeshError, load_mesh, obj))
-    assert peak < 40 * size and seconds < 5
+    assert peak < 40 * size  # memory linear in the file (the time is the benchmarks' business)
     mesh = load_mesh(spot)
     stl = _ascii_stl(mesh.vertices, mesh.faces)
     where = stl.index(b"vertex ") + len(b"vertex ")
@@ -338,7 +338,7 @@ def test_one_long_number_costs_no_more_than_the_file(spot, tmp_path):
     with pytest.raises(MeshError, match="long.stl: ASCII STL: a token of 30"):
         load_mesh(tmp_path / "long.stl")
     peak, seconds = _peak_bytes(lambda: pytest.raises(MeshError, load_mesh, tmp_path / "long.stl"))
-    assert peak < 40 * len(stl) and seconds < 5
+    assert peak < 40 * len(stl)
 
 
 # ------------------------------------------------------------------ silent misreads

@@ -103,8 +103,10 @@ WRITERS = [
 @pytest.mark.parametrize("argv", [w for w in WRITERS if "{same}" in w], ids=lambda a: a[0])
 def test_an_output_that_is_an_input_is_refused_before_any_work(small, tmp_path, argv, how):
     mesh, tree = (tmp_path / small[0].name, tmp_path / small[1].name)
-    mesh.write_bytes(small[0].read_bytes())
-    tree.write_bytes(small[1].read_bytes())
+    # Not a mesh nor a tree: had the command read its input before refusing, it would exit 1 for
+    # the content; exit 2 shows the refusal came before any work (no timing needed).
+    mesh.write_bytes(b"this is not a mesh\n")
+    tree.write_bytes(b"this is not a tree\n")
     source = mesh if argv[1] == "{mesh}" else tree
     same = source
     if how == "symbolic link":
@@ -114,10 +116,8 @@ def test_an_output_that_is_an_input_is_refused_before_any_work(small, tmp_path, 
         same = tmp_path / ("hard" + source.suffix)
         os.link(source, same)
     before = source.read_bytes()
-    start = time.perf_counter()
     run = fiedler(*[a.format(mesh=mesh, tree=tree, same=same) for a in argv])
     one_line_error(run, 2, str(same), "input")
-    assert time.perf_counter() - start < 20
     assert source.read_bytes() == before
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
@@ -184,13 +184,6 @@ def test_the_largest_seed_round_trips(tmp_path):
 
 
 # ------------------------------------------------------------------ same seed, same bytes
-def _timings_offset(path: Path) -> int:
-    with zipfile.ZipFile(path) as archive:
-        names = archive.namelist()
-        assert names[-1] == "level_seconds.npy"  # the only member that is not deterministic comes last
-        return archive.getinfo("level_seconds.npy").header_offset
-
-
 def test_same_seed_gives_the_same_bytes_with_and_without_the_helper(spot, tmp_path):
     paths = [tmp_path / f"{name}.npz" for name in ("a", "b", "serial")]
     env = dict(os.environ)
@@ -200,13 +193,10 @@ def test_same_seed_gives_the_same_bytes_with_and_without_the_helper(spot, tmp_pa
     serial = dict(env, FIEDLER_WORKERS="0")
     assert fiedler("build", spot, "--levels", 7, "--seed", 11, "-o", paths[2], env=serial).returncode == 0
     data = [p.read_bytes() for p in paths]
-    cut = _timings_offset(paths[0])
-    assert cut > 0.9 * len(data[0])
     for other, path in zip(data[1:], paths[1:], strict=True):
-        assert len(other) == len(data[0]) and _timings_offset(path) == cut
-        assert other[:cut] == data[0][:cut], path.name  # every byte of the tree's value
+        assert other == data[0], path.name  # every byte: the wall-clock timings are not in the file
     assert fiedler("build", spot, "--levels", 7, "--seed", 12, "-o", tmp_path / "c.npz").returncode == 0
-    assert (tmp_path / "c.npz").read_bytes()[:cut] != data[0][:cut]
+    assert (tmp_path / "c.npz").read_bytes() != data[0]
 
 
 # ------------------------------------------------------------------ tree files with bad fields
@@ -339,7 +329,7 @@ def test_one_long_number_costs_no_more_than_the_file(spot, tmp_path):
     size = len(text) + 300_000
     obj = _spot_with(spot, tmp_path, "1" + "0" * 300_000)
     peak, seconds = _peak_bytes(lambda: pytest.raises(MeshError, load_mesh, obj))
-    assert peak < 40 * size and seconds < 5
+    assert peak < 40 * size  # memory linear in the file (the time is the benchmarks' business)
     mesh = load_mesh(spot)
     stl = _ascii_stl(mesh.vertices, mesh.faces)
     where = stl.index(b"vertex ") + len(b"vertex ")
@@ -348,7 +338,7 @@ def test_one_long_number_costs_no_more_than_the_file(spot, tmp_path):
     with pytest.raises(MeshError, match="long.stl: ASCII STL: a token of 30"):
         load_mesh(tmp_path / "long.stl")
     peak, seconds = _peak_bytes(lambda: pytest.raises(MeshError, load_mesh, tmp_path / "long.stl"))
-    assert peak < 40 * len(stl) and seconds < 5
+    assert peak < 40 * len(stl)
 
 
 # ------------------------------------------------------------------ silent misreads
@@ -480,8 +470,7 @@ def test_out_of_memory_under_a_memory_limit(tmp_path):
     run = subprocess.run([sys.executable, "-m", "fiedler", "build", str(big), "--levels", "12", "-o",
                           str(tmp_path / "t.npz")], capture_output=True, text=True, env=env, preexec_fn=cap,
                          timeout=600)
-    if run.returncode == 0:
-        pytest.skip("the build fitted in the memory limit on this machine")
+    # no branch on the outcome: 80 MB cannot hold the 230 MB the build needs, so it must fail
     one_line_error(run, 1, big, "out of memory")
     assert "malloc" not in run.stderr + run.stdout
     assert not (tmp_path / "t.npz").exists()
@@ -491,7 +480,10 @@ def test_out_of_memory_under_a_memory_limit(tmp_path):
 def test_decimate_refuses_more_vertices_than_leaves_like_adaptive(small, tmp_path):
     for command in ("decimate", "adaptive"):
         out = tmp_path / f"{command}.ply"
-        one_line_error(fiedler(command, small[1], "--vertices", 99999999999999, "-o", out), 1, small[1], "leaf patches")
+        # the tree file has 16 leaves: more is an error while running (its depth is known once it is read) ...
+        one_line_error(fiedler(command, small[1], "--vertices", 100, "-o", out), 1, small[1], "leaf patches")
+        # ... more than any tree can have is a usage error, before the file is read (issue 23)
+        one_line_error(fiedler(command, small[1], "--vertices", 99999999999999, "-o", out), 2, "2^20 leaf patches")
         assert not out.exists()
 
 

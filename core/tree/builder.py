@@ -16,7 +16,9 @@ Details that keep the tree well defined:
   its largest are given to the sibling they touch, so children stay connected.
 - Disconnected patches (a mesh of several components, or a fragment that touches
   no sibling) are split by grouping their components in two of similar area.
-- Patches with fewer than ``MIN_FACES`` triangles are not split, and at most
+- Patches finer than the input (under 1/16 of the input triangles they touch) are not split:
+  cutting them only subdivides flat triangles, exponentially in the levels. Nor are patches
+  with fewer than ``MIN_FACES`` triangles; at most
   ``MAX_LEVELS`` levels are built (per-node arrays have ``2 ** (levels + 1)`` entries).
 
 The build is a generator (:func:`iter_build`) that yields a :class:`Progress`
@@ -26,6 +28,7 @@ the build between two steps. :func:`build_tree` drives it to the end.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Generator
 from dataclasses import dataclass
@@ -34,8 +37,9 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from fiedler.core.errors import BuildCancelled, FiedlerError
+from fiedler.core.formats.loading import MIN_EXTENT
 from fiedler.core.mesh.arrays import unique_ints
-from fiedler.core.mesh.geometry import face_areas
+from fiedler.core.mesh.geometry import face_areas, unit_scale
 from fiedler.core.mesh.operators import corner_cotangents
 from fiedler.core.mesh.topology import face_components, face_pairs
 from fiedler.core.tree.cut import cut_mesh
@@ -138,11 +142,13 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
     try:
         seed = check_seed(seed)  # 0 <= seed < 2**63, before any work (tree files store it as int64)
         _check_input(V, F, levels)
+        scale = _unit_scale(V)  # the build works at unit size; the tree is given back in the input's units
         start = time.perf_counter()
         # Thousands of tiny LAPACK calls: a multi-threaded BLAS only spins and, on a busy
         # machine, slows them by an order of magnitude. Limited during each step only.
         blas = ThreadpoolController()
-        state = _State(V, F, levels, seed, source)
+        state = _State(V * scale if scale != 1.0 else V, F, levels, seed, source)
+        state.scale = scale
         # Helper processes take their share of every big level's solves (same results without).
         if worker is None and levels >= 2 and len(F) >= SPLIT_MIN_FACES // 4:
             worker = SolvePool.start()
@@ -181,6 +187,68 @@ def _check_input(V: np.ndarray, F: np.ndarray, levels: int) -> None:
         raise FiedlerError("a triangle refers to a vertex that does not exist")
     if not 0 <= int(levels) <= MAX_LEVELS:
         raise FiedlerError(f"the number of levels must be between 0 and {MAX_LEVELS}, not {levels}")
+    extent = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
+    if extent < MIN_EXTENT:
+        raise FiedlerError(f"the mesh spans only {extent:.3g}; meshes smaller than {MIN_EXTENT:.0e} are refused "
+                           "(areas and eigenvalues would underflow or overflow): scale it to a sensible unit")
+
+
+def _unit_scale(V: np.ndarray) -> float:
+    """The power of two the build multiplies the coordinates by (1.0 for sensible sizes).
+
+    The tree's problem ``L f = lambda M f`` is scale-invariant (``L`` does not change with the
+    scale, ``M`` by its square, ``lambda`` by its inverse), but floating point is not: at 1e-80
+    the squared cross products of the cotangents underflow to 0 (the factorisation was singular
+    below 1e-90), and the solver's guards and shifts are absolute (at 1e-60 the tree never split).
+    The build works on the coordinates times :func:`~fiedler.core.mesh.geometry.unit_scale` and
+    :func:`_in_input_units` gives the tree back in the input's units; meshes of sensible size
+    are built as they are, so their trees are bit for bit what they were.
+    """
+    return unit_scale(V)
+
+
+#: A patch covering less than this fraction of the input triangles it touches is not split.
+FINER_THAN_INPUT = 1.0 / 16.0
+
+
+def _finer_than_input(slot: np.ndarray, origin: np.ndarray, area: np.ndarray, input_area: np.ndarray,
+                      n_slots: int) -> np.ndarray:
+    """Per patch of a level (``slot`` = label - first label): whether it is finer than the input there.
+
+    A patch whose area is under :data:`FINER_THAN_INPUT` of the area of the input triangles it
+    touches is a sliver of a few flat triangles (a piece of one, or the corners around an input
+    vertex): its Fiedler vector knows nothing more of the surface, and cutting it only
+    subdivides flat triangles, exponentially in the levels (a 4-triangle mesh asked for 20
+    levels refined to 17M triangles). It stays a leaf
+    (:attr:`~fiedler.core.tree.tree.StopReason.FINER_THAN_INPUT`). Every patch that is split
+    covers at least 1/16 of the input triangles it touches, which bounds a level's patches by
+    the input's resolution instead of 2^level.
+
+    Parameters
+    ----------
+    slot : (k,) int64
+        Patch of each triangle of the level, 0 .. n_slots - 1.
+    origin : (k,) int64
+        Input triangle each of them lies in.
+    area : (k,) float64
+        Their areas.
+    input_area : (n_input_faces,) float64
+        Areas of the input triangles.
+    """
+    n_input = len(input_area)
+    touched = unique_ints(slot * n_input + origin)
+    covered = np.bincount(touched // n_input, weights=input_area[touched % n_input], minlength=n_slots)
+    own = np.bincount(slot, weights=area, minlength=n_slots)
+    return (own > 0) & (own < FINER_THAN_INPUT * covered)
+
+
+def _in_input_units(tree: FiedlerTree, scale: float) -> FiedlerTree:
+    """``tree``, built on the input times ``scale``, in the input's units (exact: ``scale`` is a power of two)."""
+    if scale == 1.0:
+        return tree
+    return dataclasses.replace(tree, vertices=tree.vertices / scale, node_area=tree.node_area / (scale * scale),
+                               node_nodal_length=tree.node_nodal_length / scale,
+                               node_eigenvalue=tree.node_eigenvalue * (scale * scale))
 
 
 @dataclass
@@ -205,6 +273,7 @@ class _State:
         self.seed = int(seed)
         self.source = source
         self.worker: SolveWorker | SolvePool | None = None
+        self.scale = 1.0  # self.V is the input times this power of two (see _unit_scale)
         self.token = f"{id(self):x}-{time.perf_counter_ns():x}"
         self.labels = np.ones(len(F), dtype=np.int64)
         self.origin = np.arange(len(F), dtype=np.int64)
@@ -218,6 +287,7 @@ class _State:
         self.level_seconds = np.zeros(self.levels)
         self.face_cot, self.face_area = corner_cotangents(V, F)
         self.area[1] = self.face_area.sum()
+        self.input_area = self.face_area.copy()
         self.reason[1] = StopReason.MAX_LEVEL if self.levels == 0 else StopReason.NONE
         self.pairs = face_pairs(F, len(V))
         self.component = face_components(F, len(V), self.labels, self.pairs)
@@ -237,6 +307,11 @@ class _State:
         counts = np.bincount(labels[at_level] - lo, minlength=lo)
         few = candidates[counts[candidates - lo] < MIN_FACES]
         self.reason[few] = StopReason.TOO_FEW_TRIANGLES
+        fine = _finer_than_input(labels[at_level] - lo, self.origin[at_level], self.face_area[at_level],
+                                 self.input_area, lo)
+        fine = candidates[fine[candidates - lo] & (counts[candidates - lo] >= MIN_FACES)]
+        self.reason[fine] = StopReason.FINER_THAN_INPUT
+        counts[fine - lo] = 0  # neither cut nor grouped: nothing is left to split meaningfully
 
         # Components per patch: a patch in several pieces is split by grouping them.
         comp = self.component
@@ -346,14 +421,14 @@ class _State:
         if done_levels < self.levels:
             exists = self.area[last] > 0
             reason[last[exists & (reason[last] == StopReason.NONE)]] = StopReason.MAX_LEVEL
-        return FiedlerTree(
+        return _in_input_units(FiedlerTree(
             vertices=self.V, faces=self.F, labels=self.labels, input_faces=self.input_faces,
             levels=done_levels, node_area=self.area[:n], node_eigenvalue=self.eigenvalue[:n],
             node_nodal_length=self.nodal_length[:n], node_split=self.split[:n],
             node_split_kind=self.split_kind[:n], node_reason=reason,
             level_seconds=self.level_seconds[:done_levels], seed=self.seed, source=self.source,
             n_input_vertices=self.n_input_vertices, face_origin=self.origin,
-        )
+        ), self.scale)
 
 
 def _updated_pairs(pairs: tuple[np.ndarray, np.ndarray], parent: np.ndarray, n_kept: int, F: np.ndarray,

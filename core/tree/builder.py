@@ -142,7 +142,12 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
     try:
         seed = check_seed(seed)  # 0 <= seed < 2**63, before any work (tree files store it as int64)
         _check_input(V, F, levels)
-        scale = _unit_scale(V)  # the build works at unit size; the tree is given back in the input's units
+        # The problem L f = lambda M f is scale-invariant, floating point is not: at 1e-80 the squared
+        # cross products of the cotangents underflow (the factorisation was singular below 1e-90) and
+        # the solver's guards are absolute (at 1e-60 the tree never split). The build works on the
+        # input times a power of two that brings it to unit size (exact; 1.0 for sensible sizes, whose
+        # trees are bit for bit what they were), and the tree comes back in the input's units.
+        scale = unit_scale(V)
         start = time.perf_counter()
         # Thousands of tiny LAPACK calls: a multi-threaded BLAS only spins and, on a busy
         # machine, slows them by an order of magnitude. Limited during each step only.
@@ -191,20 +196,6 @@ def _check_input(V: np.ndarray, F: np.ndarray, levels: int) -> None:
     if extent < MIN_EXTENT:
         raise FiedlerError(f"the mesh spans only {extent:.3g}; meshes smaller than {MIN_EXTENT:.0e} are refused "
                            "(areas and eigenvalues would underflow or overflow): scale it to a sensible unit")
-
-
-def _unit_scale(V: np.ndarray) -> float:
-    """The power of two the build multiplies the coordinates by (1.0 for sensible sizes).
-
-    The tree's problem ``L f = lambda M f`` is scale-invariant (``L`` does not change with the
-    scale, ``M`` by its square, ``lambda`` by its inverse), but floating point is not: at 1e-80
-    the squared cross products of the cotangents underflow to 0 (the factorisation was singular
-    below 1e-90), and the solver's guards and shifts are absolute (at 1e-60 the tree never split).
-    The build works on the coordinates times :func:`~fiedler.core.mesh.geometry.unit_scale` and
-    :func:`_in_input_units` gives the tree back in the input's units; meshes of sensible size
-    are built as they are, so their trees are bit for bit what they were.
-    """
-    return unit_scale(V)
 
 
 #: A patch covering less than this fraction of the input triangles it touches is not split.
@@ -273,7 +264,7 @@ class _State:
         self.seed = int(seed)
         self.source = source
         self.worker: SolveWorker | SolvePool | None = None
-        self.scale = 1.0  # self.V is the input times this power of two (see _unit_scale)
+        self.scale = 1.0  # self.V is the input times this power of two (see iter_build)
         self.token = f"{id(self):x}-{time.perf_counter_ns():x}"
         self.labels = np.ones(len(F), dtype=np.int64)
         self.origin = np.arange(len(F), dtype=np.int64)

@@ -346,10 +346,13 @@ def load_tree_or_mesh(path: str, levels: int, seed: int = 0, bar: ProgressBar | 
 
 
 def build(vertices, faces, levels: int, seed: int, source: str, bar: ProgressBar | None = None,
-          lo: float = 0.0, hi: float = 1.0, worker=None):
-    """``build_tree`` with its step named, its progress on the bar and C prints kept away."""
+          lo: float = 0.0, hi: float = 1.0, worker=None, cut: str | None = None):
+    """``build_tree`` with its step named, its progress on the bar and C prints kept away
+    (``cut``: the builder's, its default when None)."""
     from fiedler.core.tree.builder import build_tree
 
     report = None if bar is None or not bar.enabled else bar.part(lo, hi, f"tree of {Path(str(source)).name}")
     with step(f"building the tree ({levels} levels)", source), c_output_captured():
-        return build_tree(vertices, faces, levels, seed=seed, progress=report, source=str(source), worker=worker)
+        options = {} if cut is None else {"cut": cut}
+        return build_tree(vertices, faces, levels, seed=seed, progress=report, source=str(source), worker=worker,
+                          **options)

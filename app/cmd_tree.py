@@ -31,6 +31,9 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     p.add_argument("--levels", type=levels_type, default=DEFAULT_LEVELS, metavar="N",
                    help=f"levels below the root (0 to 20, default {DEFAULT_LEVELS})")
     add_seed(p, "seed of the near-zero perturbation")
+    p.add_argument("--cut", choices=("exact", "symbolic"), default=None,
+                   help="solve every patch on the refined mesh (exact, the paper's method) or on the input's "
+                        "hat functions restricted to the patch (symbolic); default exact")
     p.add_argument("-o", "--output", required=True, help="tree file to write (.npz)")
     add_json(p)
     p.set_defaults(func=_build)
@@ -86,7 +89,7 @@ def _build(args: argparse.Namespace) -> int:
             print(f"fiedler build: {args.mesh}: {line}", file=sys.stderr)
     bar = ProgressBar.for_args(args)
     try:
-        tree = build(mesh.vertices, mesh.faces, args.levels, args.seed, args.mesh, bar, worker=worker)
+        tree = build(mesh.vertices, mesh.faces, args.levels, args.seed, args.mesh, bar, worker=worker, cut=args.cut)
     finally:
         bar.finish()
     build_seconds = float(sum(float(s) for s in tree.level_seconds))
@@ -97,6 +100,7 @@ def _build(args: argparse.Namespace) -> int:
         "refined": {"V": int(len(tree.vertices)), "F": int(len(tree.faces))},
         "levels": int(tree.levels),
         "seed": int(tree.seed),
+        "cut": tree.cut,
         "seconds": round(time.perf_counter() - start, 4),
         "build_seconds": round(build_seconds, 4),
         "level_seconds": [round(float(s), 4) for s in tree.level_seconds],

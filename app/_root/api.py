@@ -158,7 +158,7 @@ def checked_mesh(mesh: object) -> loading.LoadedMesh:
 
 
 def build_tree(mesh: object, levels: int = 12, seed: int = 0,
-               progress: Callable[[builder.Progress], object] | None = None) -> Tree:
+               progress: Callable[[builder.Progress], object] | None = None, cut: str = builder.DEFAULT_CUT) -> Tree:
     """Build the Fiedler tree of a mesh.
 
     Parameters
@@ -171,6 +171,8 @@ def build_tree(mesh: object, levels: int = 12, seed: int = 0,
         The same mesh and seed give the same tree, bit for bit.
     progress : callable, optional
         Called with a :class:`fiedler.core.tree.builder.Progress` after every step.
+    cut : str
+        ``"exact"`` or ``"symbolic"``: what every patch is solved on (:mod:`fiedler.core.tree.builder`).
 
     Returns
     -------
@@ -178,7 +180,7 @@ def build_tree(mesh: object, levels: int = 12, seed: int = 0,
     """
     checked = checked_mesh(mesh)
     return Tree(builder.build_tree(checked.vertices, checked.faces, int(levels), seed=int(seed),
-                                   progress=progress, source=checked.path))
+                                   progress=progress, source=checked.path, cut=cut))
 
 
 def load_tree(path: str | os.PathLike) -> Tree:

@@ -5,6 +5,13 @@ The weak form of the Laplace-Beltrami eigenproblem on a triangle mesh is
 semi-definite, rows summing to zero) and the diagonal lumped mass matrix ``M``
 (a third of the area of every incident triangle, the barycentric dual area).
 Boundaries are free (Neumann): nothing is imposed on boundary vertices.
+
+Restricted to pieces (:func:`piece_triplets`): the hat functions of a mesh restricted
+to a region made of pieces of its triangles (the symbolic cut of the Fiedler tree).
+A hat's gradient is constant on a triangle, so a piece's stiffness is its
+triangle's cotangent element matrix times the piece's area fraction; its lumped
+mass at a corner is the exact integral of that corner's hat over the piece (the
+piece's area times the hat at the piece's centroid, the hat being linear).
 """
 
 from __future__ import annotations
@@ -14,7 +21,7 @@ import scipy.sparse as sp
 
 from fiedler.core.mesh.geometry import face_cross
 
-__all__ = ["corner_cotangents", "stiffness_triplets", "laplacian"]
+__all__ = ["corner_cotangents", "stiffness_triplets", "piece_triplets", "laplacian"]
 
 
 def corner_cotangents(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -78,6 +85,39 @@ def stiffness_triplets(vertices: np.ndarray, faces: np.ndarray, corner_rows: np.
     cols = np.concatenate([idx[:, 2], idx[:, 0], idx[:, 1]])
     weights = 0.5 * np.concatenate([cot[:, 0], cot[:, 1], cot[:, 2]])
     return rows, cols, weights, area / 3.0
+
+
+def piece_triplets(corner_rows: np.ndarray, cotangents: np.ndarray, fraction: np.ndarray,
+                   corner_mass: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Off-diagonal weights and lumped masses of hat functions restricted to pieces of triangles.
+
+    Parameters
+    ----------
+    corner_rows : (c, 3) int64
+        Matrix row of every corner of each piece's triangle.
+    cotangents : (c, 3) float64
+        :func:`corner_cotangents` of each piece's (whole) triangle.
+    fraction : (c,) float64
+        Area of the piece over the area of its triangle, in [0, 1].
+    corner_mass : (c, 3) float64
+        Integral over the piece of each corner's hat function (the piece's area
+        times the barycentric coordinates of its centroid).
+
+    Returns
+    -------
+    rows, cols : (3 c,) int64
+        The two ends of every triangle edge (each edge once per piece).
+    weights : (3 c,) float64
+        Half the cotangent of the angle opposite that edge, times the area fraction.
+    mass : (3 c,) float64
+        ``corner_mass`` raveled, row ``corner_rows.ravel()``'s share.
+    """
+    idx = corner_rows
+    rows = np.concatenate([idx[:, 1], idx[:, 2], idx[:, 0]])
+    cols = np.concatenate([idx[:, 2], idx[:, 0], idx[:, 1]])
+    half = 0.5 * fraction
+    weights = np.concatenate([half * cotangents[:, 0], half * cotangents[:, 1], half * cotangents[:, 2]])
+    return rows, cols, weights, np.asarray(corner_mass, dtype=np.float64).ravel()
 
 
 def laplacian(vertices: np.ndarray, faces: np.ndarray, corner_rows: np.ndarray | None = None,

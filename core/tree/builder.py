@@ -19,6 +19,20 @@ Details that keep the tree well defined:
 - Patches with fewer than ``MIN_FACES`` triangles are not split, and at most
   ``MAX_LEVELS`` levels are built (per-node arrays have ``2 ** (levels + 1)`` entries).
 
+Two cuts (``cut=``):
+
+- ``"exact"`` (the paper's method): every level is solved on the refined mesh, whose
+  vertices and triangles grow with every cut (6-9x the input by the deep levels).
+- ``"symbolic"``: every level is solved on the *input's* hat functions restricted to
+  the patch (:func:`fiedler.core.tree.patches.piece_fiedler`): a patch is a set of
+  cells, the part of one input triangle it covers, and its problem has one row per
+  (patch, input vertex) however often the surface was cut. The cut is still exact:
+  the zero set of the linear interpolant inside every input triangle, made on the
+  refined mesh by the same :func:`~fiedler.core.tree.cut.cut_mesh`, with the value
+  at every refined vertex taken from its barycentric coordinates in its input
+  triangle (kept exactly, as weights of input vertices, through every cut), so the
+  refined mesh only records where the pieces are and is never solved on.
+
 The build is a generator (:func:`iter_build`) that yields a :class:`Progress`
 after every step and a snapshot of the tree after every level; closing it cancels
 the build between two steps. :func:`build_tree` drives it to the end.
@@ -39,15 +53,18 @@ from fiedler.core.mesh.geometry import face_areas
 from fiedler.core.mesh.operators import corner_cotangents
 from fiedler.core.mesh.topology import face_components, face_pairs
 from fiedler.core.tree.cut import cut_mesh
-from fiedler.core.tree.patches import SPLIT_MIN_FACES, level_fiedler
+from fiedler.core.tree.patches import SPLIT_MIN_FACES, PatchSolution, level_fiedler, level_piece_fiedler
 from fiedler.core.tree.tree import FiedlerTree, SplitKind, StopReason, level_seed
 from fiedler.core.tree.treefile import check_seed
 from fiedler.core.tree.worker import SolvePool, SolveWorker
 
-__all__ = ["MIN_FACES", "MAX_LEVELS", "Progress", "build_tree", "iter_build"]
+__all__ = ["MIN_FACES", "MAX_LEVELS", "CUTS", "DEFAULT_CUT", "Progress", "build_tree", "iter_build"]
 
 MIN_FACES = 2
 MAX_LEVELS = 20
+#: The ways to cut a patch (see the module notes).
+CUTS = ("exact", "symbolic")
+DEFAULT_CUT = "exact"
 
 
 @dataclass(frozen=True)
@@ -85,7 +102,7 @@ class Progress:
 def build_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
                progress: Callable[[Progress], object] | None = None,
                cancel: Callable[[], bool] | None = None, source: str = "",
-               worker: SolveWorker | SolvePool | None = None) -> FiedlerTree:
+               worker: SolveWorker | SolvePool | None = None, cut: str = DEFAULT_CUT) -> FiedlerTree:
     """Build the Fiedler tree of a mesh to ``levels`` levels.
 
     Parameters
@@ -107,12 +124,14 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
         Helper processes started ahead (say, before the mesh was read), used and then
         closed; by default :meth:`SolvePool.start` starts them when the mesh is large
         enough to gain.
+    cut : str
+        ``"exact"`` or ``"symbolic"`` (module notes): which problem every patch is solved on.
 
     Returns
     -------
     FiedlerTree
     """
-    gen = iter_build(vertices, faces, levels, seed=seed, source=source, snapshots=False, worker=worker)
+    gen = iter_build(vertices, faces, levels, seed=seed, source=source, snapshots=False, worker=worker, cut=cut)
     try:
         while True:
             step = next(gen)
@@ -127,7 +146,8 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
 
 def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
                source: str = "", snapshots: bool = True,
-               worker: SolveWorker | SolvePool | None = None) -> Generator[Progress, None, FiedlerTree]:
+               worker: SolveWorker | SolvePool | None = None, cut: str = DEFAULT_CUT
+               ) -> Generator[Progress, None, FiedlerTree]:
     """Generator form of :func:`build_tree`: yields progress, returns the tree.
 
     With ``snapshots`` (the default) the progress of every finished level carries the
@@ -138,11 +158,13 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
     try:
         seed = check_seed(seed)  # 0 <= seed < 2**63, before any work (tree files store it as int64)
         _check_input(V, F, levels)
+        if cut not in CUTS:
+            raise FiedlerError(f"the cut must be one of {', '.join(CUTS)}, not {cut!r}")
         start = time.perf_counter()
         # Thousands of tiny LAPACK calls: a multi-threaded BLAS only spins and, on a busy
         # machine, slows them by an order of magnitude. Limited during each step only.
         blas = ThreadpoolController()
-        state = _State(V, F, levels, seed, source)
+        state = _State(V, F, levels, seed, source, cut)
         # Helper processes take their share of every big level's solves (same results without).
         if worker is None and levels >= 2 and len(F) >= SPLIT_MIN_FACES // 4:
             worker = SolvePool.start()
@@ -196,8 +218,10 @@ class _Plan:
 class _State:
     """The mutable mesh, labels and node arrays of a build in progress."""
 
-    def __init__(self, V: np.ndarray, F: np.ndarray, levels: int, seed: int, source: str) -> None:
+    def __init__(self, V: np.ndarray, F: np.ndarray, levels: int, seed: int, source: str,
+                 cut: str = DEFAULT_CUT) -> None:
         self.V = V
+        self.symbolic = cut == "symbolic"
         self.F = F
         self.input_faces = F.copy()
         self.n_input_vertices = len(V)
@@ -217,6 +241,16 @@ class _State:
         self.reason = np.zeros(n, dtype=np.int8)
         self.level_seconds = np.zeros(self.levels)
         self.face_cot, self.face_area = corner_cotangents(V, F)
+        if self.symbolic:
+            # Every refined vertex as weights of at most three input vertices (padding: the
+            # sentinel n, weight 0); solved on the input triangles' own cotangents and areas.
+            self.input_V = V
+            self.input_cot, self.input_area = self.face_cot, self.face_area.copy()
+            n_in = len(V)
+            self.rep_ids = np.full((n_in, 3), n_in, dtype=np.int64)
+            self.rep_ids[:, 0] = np.arange(n_in)
+            self.rep_w = np.zeros((n_in, 3))
+            self.rep_w[:, 0] = 1.0
         self.area[1] = self.face_area.sum()
         self.reason[1] = StopReason.MAX_LEVEL if self.levels == 0 else StopReason.NONE
         self.pairs = face_pairs(F, len(V))
@@ -252,8 +286,11 @@ class _State:
             is_fiedler = np.zeros(2 * lo, dtype=bool)
             is_fiedler[fiedler] = True
             act = np.flatnonzero(at_level & is_fiedler[np.minimum(labels, 2 * lo - 1)])
-            sol = level_fiedler(self.V, self.F[act], labels[act], (self.face_cot[act], self.face_area[act]),
-                                seed=level_seed(self.seed, level), worker=self.worker, vertex_token=self.token)
+            if self.symbolic:
+                sol = self._solve_pieces(level, act)
+            else:
+                sol = level_fiedler(self.V, self.F[act], labels[act], (self.face_cot[act], self.face_area[act]),
+                                    seed=level_seed(self.seed, level), worker=self.worker, vertex_token=self.token)
             self.eigenvalue[sol.labels] = sol.eigenvalues
             bad = ~sol.ok
             if bad.any():
@@ -261,6 +298,68 @@ class _State:
                 fiedler = np.setdiff1d(fiedler, sol.labels[bad])
             corner_values[act] = sol.corner_values
         return _Plan(fiedler, multi, corner_values, int(fiedler.size + multi.size))
+
+    def _solve_pieces(self, level: int, act: np.ndarray) -> PatchSolution:
+        """The symbolic solve of the refined triangles ``act``: one cell per (patch, input triangle)."""
+        F = self.F[act]
+        labels = self.labels[act]
+        origin = self.origin[act]
+        n_in = len(self.input_faces)
+        cell_key, cell_of = unique_ints(labels * n_in + origin, return_inverse=True)
+        cell_tri = cell_key % n_in
+        corners = self.input_faces[origin]
+        area = self.face_area[act]
+        nc = len(cell_key)
+        cell_area = np.bincount(cell_of, weights=area, minlength=nc)
+        # Integral of each corner's hat over a cell: its area times the hat at its centroid.
+        moment = self.V[F].sum(axis=1) * (area / 3.0)[:, None]
+        centroid = np.stack([np.bincount(cell_of, weights=moment[:, i], minlength=nc) for i in range(3)], axis=1)
+        centroid /= np.where(cell_area > 0, cell_area, 1.0)[:, None]
+        corner_mass = cell_area[:, None] * _barycentric_of(centroid, self.input_V[self.input_faces[cell_tri]])
+        fraction = cell_area / self.input_area[cell_tri]
+        sol = level_piece_fiedler(self.input_V, self.input_faces[cell_tri], cell_key // n_in,
+                                  self.input_cot[cell_tri], fraction, corner_mass,
+                                  seed=level_seed(self.seed, level), worker=self.worker, vertex_token=self.token)
+        cell_values = sol.corner_values[cell_of]
+        values = np.empty((len(act), 3))
+        for k in range(3):
+            b = self._barycentric(F[:, k], corners)
+            # the same sum for a vertex on an input edge from either side (the third term is 0)
+            values[:, k] = b[:, 0] * cell_values[:, 0] + b[:, 1] * cell_values[:, 1] + b[:, 2] * cell_values[:, 2]
+        return PatchSolution(sol.labels, sol.eigenvalues, sol.ok, values)
+
+    def _barycentric(self, v: np.ndarray, corners: np.ndarray) -> np.ndarray:
+        """(m, 3) barycentric coordinates of the refined vertices ``v`` in the input triangles ``corners``."""
+        ids, w = self.rep_ids[v], self.rep_w[v]
+        out = np.empty((len(v), 3))
+        for c in range(3):
+            corner = corners[:, c]
+            out[:, c] = ((ids[:, 0] == corner) * w[:, 0] + (ids[:, 1] == corner) * w[:, 1]
+                         + (ids[:, 2] == corner) * w[:, 2])
+        return out
+
+    def _add_vertices(self, lo: np.ndarray, hi: np.ndarray, t: np.ndarray) -> None:
+        """Weights of the new vertices ``(1 - t) lo + t hi``, from those of ``lo`` and ``hi``."""
+        k = len(lo)
+        if k == 0:
+            return
+        ids = np.concatenate([self.rep_ids[lo], self.rep_ids[hi]], axis=1)
+        w = np.concatenate([(1.0 - t)[:, None] * self.rep_w[lo], t[:, None] * self.rep_w[hi]], axis=1)
+        order = np.argsort(ids, axis=1, kind="stable")
+        ids = np.take_along_axis(ids, order, axis=1)
+        w = np.take_along_axis(w, order, axis=1)
+        first = np.ones(ids.shape, dtype=bool)
+        first[:, 1:] = ids[:, 1:] != ids[:, :-1]
+        slot = np.cumsum(first, axis=1) - 1
+        keep = slot < 3  # both ends lie in one input triangle: at most three vertices (the sentinel last)
+        row = np.broadcast_to(np.arange(k)[:, None], ids.shape)
+        new_ids = np.full((k, 3), len(self.input_V), dtype=np.int64)
+        new_w = np.zeros((k, 3))
+        head = first & keep
+        new_ids[row[head], slot[head]] = ids[head]
+        np.add.at(new_w, (row[keep], slot[keep]), w[keep])
+        self.rep_ids = np.concatenate([self.rep_ids, new_ids])
+        self.rep_w = np.concatenate([self.rep_w, new_w])
 
     def cut(self, level: int, plan: _Plan) -> None:
         """Cut the Fiedler patches, group the disconnected ones, relabel, record node data."""
@@ -272,7 +371,7 @@ class _State:
         active = at_level & is_f[np.minimum(labels, 2 * lo - 1)]
 
         last = level + 1 == self.levels
-        if last:  # nothing is solved after the last level: its cotangents go before the cut's peak
+        if last or self.symbolic:  # cotangents not used again (last level, or solved on the input's)
             self.face_cot = np.zeros((0, 3))
         result = cut_mesh(self.V, self.F, labels, plan.corner_values, active, overwrite_values=True)
         self.V, self.F = result.vertices, result.faces
@@ -282,7 +381,9 @@ class _State:
         side = result.side
         # Triangles the cut left alone keep their cotangents and areas (after the last level, areas only).
         kept = parent[: result.n_kept]
-        if not last:
+        if self.symbolic and not last:
+            self._add_vertices(result.new_lo, result.new_hi, result.new_t)
+        if not last and not self.symbolic:
             new_cot, new_area = corner_cotangents(self.V, self.F[result.n_kept:])
             self.face_cot = np.concatenate([self.face_cot[kept], new_cot])
         else:
@@ -353,7 +454,23 @@ class _State:
             node_split_kind=self.split_kind[:n], node_reason=reason,
             level_seconds=self.level_seconds[:done_levels], seed=self.seed, source=self.source,
             n_input_vertices=self.n_input_vertices, face_origin=self.origin,
+            cut="symbolic" if self.symbolic else "exact",
         )
+
+
+def _barycentric_of(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(c, 3) barycentric coordinates of ``points`` (c, 3) in the triangles ``corners`` (c, 3, 3),
+    from the projection on each triangle's plane (the barycentre of a degenerate triangle)."""
+    a = corners[:, 0]
+    e1, e2, d = corners[:, 1] - a, corners[:, 2] - a, points - a
+    g11, g12, g22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+    r1, r2 = (d * e1).sum(1), (d * e2).sum(1)
+    det = g11 * g22 - g12 * g12
+    ok = det > 0
+    safe = np.where(ok, det, 1.0)
+    u = np.where(ok, (g22 * r1 - g12 * r2) / safe, 1.0 / 3.0)
+    v = np.where(ok, (g11 * r2 - g12 * r1) / safe, 1.0 / 3.0)
+    return np.stack([1.0 - u - v, u, v], axis=1)
 
 
 def _updated_pairs(pairs: tuple[np.ndarray, np.ndarray], parent: np.ndarray, n_kept: int, F: np.ndarray,

@@ -18,7 +18,7 @@ crossed by the zero sets of both patches on its sides gets both points, in order
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -46,6 +46,11 @@ class CutResult:
         Length of the zero-set segment inside every old triangle (0 where none).
     n_kept : int
         The first ``n_kept`` triangles are old triangles left as they were.
+    new_lo, new_hi : (k,) int64
+        The ends (lower index first) of the old edge every new vertex lies on.
+    new_t : (k,) float64
+        Where: new vertex ``nv + i`` is ``lo + t * (hi - lo)``, and a linear function's value there
+        ``(1 - t)`` times its value at ``lo`` plus ``t`` times that at ``hi``.
     """
 
     vertices: np.ndarray
@@ -54,6 +59,9 @@ class CutResult:
     side: np.ndarray
     chord_length: np.ndarray
     n_kept: int
+    new_lo: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    new_hi: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    new_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_values: np.ndarray,
@@ -182,7 +190,7 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
     side_untouched = np.where(pos[untouched, 0], 1, -1)
     side = np.concatenate([side_untouched, np.where(total > 0, 1, -1)])
     side = np.where(active[new_parent], side, 0).astype(np.int8)
-    return CutResult(all_vertices, new_faces, new_parent, side, chord, len(untouched))
+    return CutResult(all_vertices, new_faces, new_parent, side, chord, len(untouched), p_lo, p_hi, p_t)
 
 
 def _side_of(active: np.ndarray, pos: np.ndarray) -> np.ndarray:

@@ -16,12 +16,13 @@ a seeded random factor (section 3.1 of the paper), so cuts leave no slivers.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from fiedler.core.mesh.arrays import unique_ints
-from fiedler.core.mesh.operators import stiffness_triplets
+from fiedler.core.mesh.operators import piece_triplets, stiffness_triplets
 from fiedler.core.tree.eigen import edge_fiedler
 from fiedler.core.tree.worker import MAX_PROCESSES, SolvePool, SolveWorker, WorkerFailed
 
@@ -100,6 +101,57 @@ def patch_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
                          corner_values=values[rows])
 
 
+def piece_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, cotangents: np.ndarray,
+                  fraction: np.ndarray, corner_mass: np.ndarray, seed: int | tuple[int, ...] = 0,
+                  push_seed: tuple[int, ...] | None = None) -> PatchSolution:
+    """Fiedler vector of every patch made of pieces of input triangles (the symbolic cut).
+
+    A patch's problem is posed on the input's hat functions restricted to its pieces
+    (:func:`fiedler.core.mesh.operators.piece_triplets`): one row per (patch, input
+    vertex) of its pieces' triangles, however many times the patch was cut.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+        The input vertices.
+    faces : (c, 3) int64
+        The input triangle of every cell (the pieces of one patch in one input triangle).
+    labels : (c,) int64
+        Patch of every cell.
+    cotangents : (c, 3) float64
+        Corner cotangents of each cell's input triangle.
+    fraction : (c,) float64
+        Area of the cell over its triangle's.
+    corner_mass : (c, 3) float64
+        Integral of each corner's hat over the cell.
+    seed, push_seed
+        As in :func:`patch_fiedler`.
+
+    Returns
+    -------
+    PatchSolution
+        ``corner_values`` are the patch's values at the corners of each cell's triangle.
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(faces, dtype=np.int64)
+    nv = len(V)
+    key, rows = unique_ints(np.asarray(labels, dtype=np.int64)[:, None] * nv + F, return_inverse=True)
+    rows = rows.reshape(-1, 3)
+    block_label = key // nv
+    starts = np.flatnonzero(np.r_[True, block_label[1:] != block_label[:-1]])
+    ptr = np.r_[starts, len(key)]
+    er, ec, ew, corner_mass = piece_triplets(rows, cotangents, fraction, corner_mass)
+    mass = np.bincount(rows.ravel(), weights=corner_mass, minlength=len(key))
+    # Sliver rows (a hat whose support in the patch is a thin corner) are kept, their mass floored.
+    mass = np.maximum(mass, 1e-12 * max(float(mass.max(initial=0.0)), 1e-300))
+    sol = edge_fiedler(er, ec, ew, mass, ptr, V[key % nv], seed=seed)
+    values = sol.vectors
+    if push_seed is not None:
+        values = _push_from_zero(values, rows, np.random.default_rng(list(push_seed)))
+    return PatchSolution(labels=block_label[starts], eigenvalues=sol.eigenvalues, ok=sol.ok,
+                         corner_values=values[rows])
+
+
 def level_parts(counts: np.ndarray) -> np.ndarray:
     """How a level's patches are grouped into the parts solved on their own.
 
@@ -162,11 +214,48 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     """
     labels = np.asarray(labels, dtype=np.int64)
     F = np.asarray(faces, dtype=np.int64)
+
+    def part(rows: np.ndarray | None) -> dict:
+        if rows is None:
+            return {"faces": F, "labels": labels, "cotangents": cotangents}
+        return {"faces": F[rows], "labels": labels[rows], "cotangents": _rows(cotangents, rows)}
+
+    return _solve_in_parts(vertices, labels, part, patch_fiedler, "patch_fiedler_parts", seed, push, worker,
+                           vertex_token)
+
+
+def level_piece_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, cotangents: np.ndarray,
+                        fraction: np.ndarray, corner_mass: np.ndarray, seed: int = 0, push: bool = True,
+                        worker: SolveWorker | SolvePool | None = None, vertex_token: str = "") -> PatchSolution:
+    """:func:`piece_fiedler` of a level's cells, in parts (:func:`level_parts`, counting cells).
+
+    Parameters as in :func:`piece_fiedler` and :func:`level_fiedler`; ``vertices`` are the
+    input's and never change, so a helper is sent them once per build.
+    """
+    labels = np.asarray(labels, dtype=np.int64)
+    F = np.asarray(faces, dtype=np.int64)
+
+    def part(rows: np.ndarray | None) -> dict:
+        if rows is None:
+            return {"faces": F, "labels": labels, "cotangents": cotangents, "fraction": fraction,
+                    "corner_mass": corner_mass}
+        return {"faces": F[rows], "labels": labels[rows], "cotangents": cotangents[rows],
+                "fraction": fraction[rows], "corner_mass": corner_mass[rows]}
+
+    return _solve_in_parts(vertices, labels, part, piece_fiedler, "piece_fiedler_parts", seed, push, worker,
+                           vertex_token)
+
+
+def _solve_in_parts(vertices: np.ndarray, labels: np.ndarray, part: Callable[[np.ndarray | None], dict],
+                    local: Callable[..., PatchSolution], remote: str, seed: int, push: bool,
+                    worker: SolveWorker | SolvePool | None, vertex_token: str) -> PatchSolution:
+    """Solve a level in the parts of :func:`level_parts`, here and in the helpers (``remote`` names
+    their function); ``part(rows)`` is the keyword arguments of ``local`` for those rows (all: None)."""
     _, index, counts = unique_ints(labels, return_inverse=True, return_counts=True)
     bounds = level_parts(counts)
     if len(bounds) <= 2:
         solver_seed, push_seed = _seeds(seed, 0, push)
-        return patch_fiedler(vertices, F, labels, cotangents, seed=solver_seed, push_seed=push_seed)
+        return local(vertices, seed=solver_seed, push_seed=push_seed, **part(None))
     part_of_face = np.searchsorted(bounds, index, side="right") - 1
     by_part = np.argsort(part_of_face.astype(np.int16), kind="stable")  # radix sort: fewer than 2**15 parts
     face_ptr = np.searchsorted(part_of_face[by_part], np.arange(len(bounds)))
@@ -174,8 +263,7 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     parts = []
     for i, rows in enumerate(members):
         solver_seed, push_seed = _seeds(seed, i, push)
-        parts.append({"faces": F[rows], "labels": labels[rows], "seed": solver_seed, "push_seed": push_seed,
-                      "cotangents": _rows(cotangents, rows)})
+        parts.append({**part(rows), "seed": solver_seed, "push_seed": push_seed})
 
     helpers = [w for w in _workers(worker) if w.ready]
     loads = [len(rows) for rows in members]
@@ -187,13 +275,13 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
             continue
         try:
             start = w.vertices_sent.get(vertex_token, 0) if vertex_token else 0
-            pending[h] = (mine, w.submit("patch_fiedler_parts", token=vertex_token, start=start,
+            pending[h] = (mine, w.submit(remote, token=vertex_token, start=start,
                                          tail=np.asarray(vertices)[start:], parts=[parts[i] for i in mine]))
             if vertex_token:
                 w.vertices_sent = {vertex_token: len(vertices)}
         except WorkerFailed:
             share[0].extend(mine)
-    solved: dict[int, PatchSolution] = {i: patch_fiedler(vertices, **parts[i]) for i in share[0]}
+    solved: dict[int, PatchSolution] = {i: local(vertices, **parts[i]) for i in share[0]}
     for mine, answer in pending.values():
         try:
             result = answer.result()
@@ -202,10 +290,10 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
         if isinstance(result, list) and len(result) == len(mine) and all(isinstance(r, PatchSolution)
                                                                          for r in result):
             solved.update(zip(mine, result, strict=True))
-    corner_values = np.empty((len(F), 3))
+    corner_values = np.empty((len(labels), 3))
     for i, rows in enumerate(members):
         if i not in solved:  # its helper failed: the same computation here
-            solved[i] = patch_fiedler(vertices, **parts[i])
+            solved[i] = local(vertices, **parts[i])
         corner_values[rows] = solved[i].corner_values
     ordered = [solved[i] for i in range(len(members))]
     return PatchSolution(labels=np.concatenate([s.labels for s in ordered]),
@@ -256,6 +344,12 @@ def patch_fiedler_parts(token: str, start: int, tail: np.ndarray, parts: list[di
     """:func:`patch_fiedler` of several parts of a level in a helper process, in order."""
     vertices = _held_vertices(token, start, tail)
     return [patch_fiedler(vertices, **part) for part in parts]
+
+
+def piece_fiedler_parts(token: str, start: int, tail: np.ndarray, parts: list[dict]) -> list[PatchSolution]:
+    """:func:`piece_fiedler` of several parts of a level in a helper process, in order."""
+    vertices = _held_vertices(token, start, tail)
+    return [piece_fiedler(vertices, **part) for part in parts]
 
 
 def _rows(cotangents: tuple[np.ndarray, np.ndarray] | None, mask: np.ndarray):

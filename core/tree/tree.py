@@ -166,6 +166,11 @@ class FiedlerTree:
     face_origin : (nf,) int64 or None
         Index of the input triangle that holds each refined triangle; None for trees
         made without it (files written before it was stored).
+    cut : str
+        How the patches were solved: ``"exact"`` (on the refined mesh, the paper's method)
+        or ``"symbolic"`` (on the input's hat functions restricted to the patch;
+        :mod:`fiedler.core.tree.builder`). Both give a refined mesh cut exactly along
+        the nodal lines.
     """
 
     vertices: np.ndarray
@@ -184,6 +189,7 @@ class FiedlerTree:
     source: str = ""
     n_input_vertices: int = field(default=0)
     face_origin: np.ndarray | None = None
+    cut: str = "exact"
     #: Derived data computed once per tree (half-edges, boundaries, positions, normals of the
     #: dual meshes), owned by the tree so it lives and dies with it; not part of its value.
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)

@@ -101,6 +101,8 @@ def save_tree(path: str | os.PathLike, tree: FiedlerTree) -> Path:
         ("n_input_vertices", np.array(int(tree.n_input_vertices), dtype=np.int64)),
         ("source", np.array(str(tree.source))),
     ]
+    if tree.cut != "exact":  # optional member: files of exact trees stay as they were
+        members.append(("cut", np.array(str(tree.cut))))
     members += [(name, np.asarray(getattr(tree, name))) for name in _ARRAYS if name not in _TIMINGS]
     if tree.face_origin is not None:
         members.append(("face_origin", np.asarray(tree.face_origin, dtype=np.int64)))
@@ -178,6 +180,9 @@ def load_tree(path: str | os.PathLike) -> FiedlerTree:
         if array.ndim != ndim or (array.size and array.dtype.kind not in kinds):
             raise TreeFileError(path, f"corrupt tree file: '{name}' has the wrong shape or type "
                                       f"({array.dtype} {array.shape}, expected {ndim}-D {_KIND_NAMES[kind]})")
+    cut = content.get("cut", np.array("exact"))
+    if cut.shape != () or cut.dtype.kind != "U" or str(cut) not in ("exact", "symbolic"):
+        raise TreeFileError(path, "corrupt tree file: 'cut' is not 'exact' or 'symbolic'")
     _check_consistent(path, content, levels, n_input)
     origin = _face_origin(path, content) if "face_origin" in content else None
     return FiedlerTree(
@@ -187,6 +192,7 @@ def load_tree(path: str | os.PathLike) -> FiedlerTree:
         source=str(source),
         n_input_vertices=n_input,
         face_origin=origin,
+        cut=str(cut),
     )
 
 

@@ -38,9 +38,9 @@ class WorkerFailed(RuntimeError):
 
 
 def _functions() -> dict[str, Callable[..., Any]]:
-    from fiedler.core.tree.patches import patch_fiedler_parts
+    from fiedler.core.tree.patches import patch_fiedler_parts, piece_fiedler_parts
 
-    return {"patch_fiedler_parts": patch_fiedler_parts}
+    return {"patch_fiedler_parts": patch_fiedler_parts, "piece_fiedler_parts": piece_fiedler_parts}
 
 
 def _warm_up() -> None:

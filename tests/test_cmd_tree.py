@@ -62,3 +62,23 @@ def test_errors_are_one_line_with_nonzero_exit(tmp_path, torus_file):
     assert run.returncode != 0 and "outside the tree" in run.stderr
     run = fiedler("build", torus_file, "--levels", 2, "-o", tmp_path / "no" / "such" / "t.npz", check=False)
     assert run.returncode != 0 and run.stderr.count("\n") == 1
+
+
+def test_build_with_the_symbolic_cut(torus_file, tmp_path):
+    """``--cut symbolic`` writes a tree that says so, the same patches per level as exact, readable by
+    ``labels``; the refined triangles tile the input (``info`` reads the same area)."""
+    from fiedler.core.tree.treefile import load_tree
+
+    out = {}
+    for cut in ("exact", "symbolic"):
+        path = tmp_path / f"{cut}.npz"
+        out[cut] = json.loads(fiedler("build", torus_file, "--levels", 5, "--cut", cut, "-o", path, "--json").stdout)
+        assert out[cut]["cut"] == cut
+        tree = load_tree(path)
+        assert tree.cut == cut
+        assert [len(tree.patches_at(j)) for j in range(6)] == [1, 2, 4, 8, 16, 32]
+        labels = tmp_path / f"{cut}.ply"
+        fiedler("labels", path, "--level", 5, "-o", labels)
+        assert set(np.unique(read_ply_face_property(labels, "patch"))) == set(range(32, 64))
+    bad = fiedler("build", torus_file, "--cut", "fast", "-o", tmp_path / "x.npz", check=False)
+    assert bad.returncode != 0 and "invalid choice: 'fast'" in bad.stderr

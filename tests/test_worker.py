@@ -127,6 +127,24 @@ def test_tree_is_bit_identical_for_any_number_of_helpers(monkeypatch, n):
     assert np.array_equal(helped.node_eigenvalue, serial.node_eigenvalue, equal_nan=True)
 
 
+def test_symbolic_tree_is_bit_identical_with_helpers(monkeypatch):
+    """The symbolic cut's parts (cells of input triangles) too: FIEDLER_WORKERS=0 and 2 give one tree."""
+    v, f = shapes.torus(1.0, 0.4, 200, 88)
+    monkeypatch.setenv("FIEDLER_WORKERS", "0")
+    serial = build_tree(v, f, 5, seed=2, cut="symbolic")
+    monkeypatch.setenv("FIEDLER_WORKERS", "2")
+    pool = SolvePool.start()
+    assert pool is not None and pool.wait_ready(60)
+    used = []
+    submit = SolveWorker.submit
+    monkeypatch.setattr(SolveWorker, "submit", lambda self, *a, **k: used.append(a[0]) or submit(self, *a, **k))
+    helped = build_tree(v, f, 5, seed=2, worker=pool, cut="symbolic")
+    assert used and set(used) == {"piece_fiedler_parts"}
+    for name in ("labels", "vertices", "faces", "face_origin", "node_area"):
+        assert np.array_equal(getattr(helped, name), getattr(serial, name)), name
+    assert np.array_equal(helped.node_eigenvalue, serial.node_eigenvalue, equal_nan=True)
+
+
 def test_parts_depend_on_the_level_alone():
     """Part bounds fall on patch boundaries near equal shares, never below SPLIT_MIN_FACES in all."""
     counts = np.array([3000, 500, 4500, 2000, 6000, 1000, 3000])

@@ -161,6 +161,82 @@ def ordering_section(cases: list[tuple[str, int]], repeat: int) -> str:
     ])
 
 
+#: The symbolic / exact comparison (issue 20): the benchmark meshes and a held-out one.
+CUT_CASES = [*CASES, ("fertility.off", 14)]
+
+AGREEMENT = r"""
+import json, sys
+from fiedler.core.evaluation.independence import mesh_independence
+from fiedler.core.tree.treefile import load_tree
+base, other = load_tree(sys.argv[1]), load_tree(sys.argv[2])
+rows = mesh_independence(other, base, list(range(1, min(base.depth, other.depth) + 1)))
+print(json.dumps([{k: r[k] for k in ("level", "matched", "hierarchical", "direct")} for r in rows]))
+"""
+
+
+def cut_section(cases: list[tuple[str, int]]) -> str:
+    """Symbolic and exact cuts, one process each: time, memory, and agreement per level."""
+    load_before = " / ".join(f"{x:.1f}" for x in os.getloadavg())
+    rows, agree_rows, details = [], [], []
+    verdict = []
+    for name, levels in cases:
+        mesh = MESHES / name
+        ref = run_json([sys.executable, "-c", REFERENCE, str(mesh)])
+        runs = {}
+        for cut, seed in (("exact", 0), ("exact", 1), ("symbolic", 0)):
+            path = OUT / f"{mesh.stem}-{levels}-{cut}-{seed}.npz"
+            cmd = [sys.executable, "-m", "fiedler", "build", str(mesh), "--levels", str(levels), "--cut", cut,
+                   "--seed", str(seed), "-o", str(path), "--json"]
+            runs[(cut, seed)] = (run_json(cmd, env={"FIEDLER_WORKERS": "0"}), path)
+        for (cut, seed), (b, _) in runs.items():
+            if seed:
+                continue
+            rows.append(f"| {name} | {b['input']['V']:,} | {levels} | {cut} | {b['build_seconds']:.2f} | "
+                        f"{ref['solve']:.2f} | {b['build_seconds'] / ref['solve']:.1f} | {b['peak_rss_mb']:.0f} | "
+                        f"{b['refined']['F']:,} |")
+            details.append(f"- {name}, {cut}, seconds per level: " + ", ".join(f"{x:.2f}" for x in b["level_seconds"]))
+        base = runs[("exact", 0)][1]
+        seeds = run_json([sys.executable, "-c", AGREEMENT, str(base), str(runs[("exact", 1)][1])])
+        sym = run_json([sys.executable, "-c", AGREEMENT, str(base), str(runs[("symbolic", 0)][1])])
+        worse = []
+        for a, b in zip(seeds, sym, strict=True):
+            def num(x):
+                return "-" if x is None else f"{100 * x:.1f}"
+            agree_rows.append(f"| {name} | {a['level']} | {num(b['matched'])} | {num(a['matched'])} | "
+                              f"{num(b['hierarchical'])} | {num(a['hierarchical'])} |")
+            key = "matched" if a["matched"] is not None and b["matched"] is not None else "hierarchical"
+            if b[key] < a[key]:
+                worse.append(a["level"])
+        verdict.append(f"- {name}: symbolic agrees with exact less than two exact seeds at levels "
+                       f"{', '.join(map(str, worse))}" if worse else f"- {name}: symbolic agrees at least as well "
+                       "at every level")
+        print(rows[-2], rows[-1], verdict[-1], sep="\n", flush=True)
+    return "\n".join([
+        "## Tree build: symbolic and exact cuts (issue 20)",
+        "",
+        machine_line() + f" Load average before: {load_before}, after: "
+        + " / ".join(f"{x:.1f}" for x in os.getloadavg()) + ".",
+        "",
+        "One process each (`FIEDLER_WORKERS=0`), one `fiedler build --json --cut C` run, `build_seconds`;",
+        "reference = the plain whole-mesh solve above, in the same run. Agreement with the exact tree of seed 0,",
+        "per level, in % of the area (`fiedler compare`'s numbers: closest-triangle transfer, both directions):",
+        "matched = one-to-one patches (Hungarian; '-' above 5000 patches), hierarchical = children matched",
+        "top-down. 'seeds' = the exact tree of seed 1 against seed 0, the yardstick of the default rule.",
+        "",
+        "| mesh | V | levels | cut | build s | reference s | build / reference | peak MB | refined F |",
+        "|---|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+        *details,
+        "",
+        "| mesh | level | matched: symbolic | matched: seeds | hierarchical: symbolic | hierarchical: seeds |",
+        "|---|---|---|---|---|---|",
+        *agree_rows,
+        "",
+        *verdict,
+    ])
+
+
 def big_mesh(times: int) -> Path:
     """igea Loop-subdivided ``times`` times with Open3D (537K vertices once, 2.1M twice), cached in out/."""
     path = OUT / f"igea-loop{times}.ply"
@@ -185,6 +261,8 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="rocker-arm only")
     parser.add_argument("--repeat", type=int, default=2, help="builds per mesh and mode; the fastest is kept")
     parser.add_argument("--ordering", action="store_true", help="measure the sparse orderings instead")
+    parser.add_argument("--cuts", action="store_true",
+                        help="instead: the symbolic and exact cuts side by side (section tree-cuts)")
     parser.add_argument("--big", type=int, default=0, metavar="K", choices=(1, 2),
                         help="instead: igea Loop-subdivided once (K=1, 537K vertices, 16 levels) or twice (K=2, 2.1M "
                              "vertices, 18 levels), with the default helpers only (section tree-big-K)")
@@ -194,6 +272,11 @@ def main() -> None:
     if args.ordering:
         text = ordering_section(cases, args.repeat)
         write_section("tree-ordering", text)
+        print(text)
+        return
+    if args.cuts:
+        text = cut_section(CUT_CASES[:1] if args.quick else CUT_CASES)
+        write_section("tree-cuts", text)
         print(text)
         return
     if args.big:

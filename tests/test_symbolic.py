@@ -15,6 +15,7 @@ from fiedler.core.evaluation.independence import mesh_independence
 from fiedler.core.mesh import shapes
 from fiedler.core.mesh.geometry import face_areas
 from fiedler.core.mesh.operators import corner_cotangents, laplacian, piece_triplets
+from fiedler.core.tree import builder
 from fiedler.core.tree.builder import build_tree
 from fiedler.core.tree.cut import cut_mesh
 from fiedler.core.tree.tree import SplitKind
@@ -120,14 +121,23 @@ def test_builder_symbolic_children_of_a_rectangle_have_the_analytic_eigenvalue()
             assert abs(tree.node_eigenvalue[k] / analytic_child - 1) < 0.03, (cut, k, tree.node_eigenvalue[k])
 
 
-@pytest.fixture(scope="module")
-def sphere_trees():
+@pytest.fixture(scope="module", params=[0, None], ids=["all-symbolic", "small-patches-exact"])
+def sphere_trees(request):
+    """An ellipsoid's trees (642 vertices, 7 levels): symbolic at every level (``SYMBOLIC_MIN_ROWS``
+    0), and as built (patches of fewer input vertices solved on their refined triangles), and exact."""
     v, f = shapes.ellipsoid(1.0, 0.8, 0.6, 3)
-    return v, f, build_tree(v, f, 7, seed=3, cut="symbolic"), build_tree(v, f, 7, seed=3, cut="exact")
+    mp = pytest.MonkeyPatch()
+    if request.param is not None:
+        mp.setattr(builder, "SYMBOLIC_MIN_ROWS", request.param)
+    try:
+        sym = build_tree(v, f, 7, seed=3, cut="symbolic")
+    finally:
+        mp.undo()
+    return v, f, sym, build_tree(v, f, 7, seed=3, cut="exact"), request.param
 
 
 def test_symbolic_tree_invariants(sphere_trees):
-    v, f, tree, _ = sphere_trees
+    v, f, tree, _, _ = sphere_trees
     area = face_areas(tree.vertices, tree.faces)
     total = face_areas(v, f).sum()
     assert np.isclose(tree.node_area[1], total, rtol=1e-12)
@@ -149,7 +159,7 @@ def test_symbolic_tree_invariants(sphere_trees):
 
 
 def test_symbolic_refined_vertices_lie_on_their_input_triangles(sphere_trees):
-    v, f, tree, _ = sphere_trees
+    v, f, tree, _, _ = sphere_trees
     corners = v[f[tree.face_origin]]
     p = tree.vertices[tree.faces].mean(axis=1)
     n = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
@@ -159,8 +169,11 @@ def test_symbolic_refined_vertices_lie_on_their_input_triangles(sphere_trees):
 
 
 def test_symbolic_build_is_deterministic(sphere_trees):
-    v, f, tree, _ = sphere_trees
-    again = build_tree(v, f, 7, seed=3, cut="symbolic")
+    v, f, tree, _, min_rows = sphere_trees
+    with pytest.MonkeyPatch.context() as mp:
+        if min_rows is not None:
+            mp.setattr(builder, "SYMBOLIC_MIN_ROWS", min_rows)
+        again = build_tree(v, f, 7, seed=3, cut="symbolic")
     for name in ("vertices", "faces", "labels", "face_origin", "node_area", "node_nodal_length"):
         assert np.array_equal(getattr(again, name), getattr(tree, name)), name
     assert np.array_equal(again.node_eigenvalue, tree.node_eigenvalue, equal_nan=True)
@@ -168,12 +181,41 @@ def test_symbolic_build_is_deterministic(sphere_trees):
 
 def test_symbolic_and_exact_trees_agree_on_a_smooth_surface(sphere_trees):
     """Same root problem, so the same first cut; eigenvalues close at the first levels."""
-    _, _, sym, exact = sphere_trees
+    _, _, sym, exact, _ = sphere_trees
     assert sym.node_eigenvalue[1] == pytest.approx(exact.node_eigenvalue[1], rel=1e-9)
     for k in range(2, 8):
         assert sym.node_eigenvalue[k] == pytest.approx(exact.node_eigenvalue[k], rel=0.02), k
     rows = mesh_independence(sym, exact, [2, 4])
     assert min(r["matched"] for r in rows) > 0.9, rows
+
+
+def test_sliver_rows_dropped_or_kept_give_nearly_the_same_vector():
+    """The kept-slivers solve (the builder's) against dropping rows with under 0.1 % of their hat's
+    mass: a patch cut off near a corner, same eigenvalue within 1 %."""
+    from fiedler.core.mesh.operators import corner_cotangents as cc
+    from fiedler.core.tree.patches import piece_fiedler
+
+    v, f = shapes.rectangle(2.0, 1.0, 20, 10)
+    cot, area = cc(v, f)
+    g = np.array([-1.0003, 1.0, 0.0])  # x <= 1.0003: thin slivers just right of the grid line x = 1
+    cells, fraction, mass = [], [], []
+    for t, tri in enumerate(f):
+        piece = _clip(v[tri, :2], g)
+        if len(piece) < 3:
+            continue
+        a, c = _area_centroid(piece)
+        T = np.column_stack([v[tri[1], :2] - v[tri[0], :2], v[tri[2], :2] - v[tri[0], :2]])
+        uv = np.linalg.solve(T, c - v[tri[0], :2])
+        cells.append(t)
+        fraction.append(a / area[t])
+        mass.append(a * np.array([1 - uv.sum(), uv[0], uv[1]]))
+    cells = np.array(cells)
+    args = (v, f[cells], np.ones(len(cells), dtype=np.int64), cot[cells], np.array(fraction), np.array(mass))
+    kept = piece_fiedler(*args)
+    dropped = piece_fiedler(*args, sliver=1e-3)
+    assert kept.ok.all() and dropped.ok.all()
+    assert kept.eigenvalues[0] == pytest.approx(dropped.eigenvalues[0], rel=0.01)
+    assert kept.eigenvalues[0] == pytest.approx((np.pi / 1.0003) ** 2, rel=0.02)
 
 
 def test_unknown_cut_is_refused():
@@ -189,7 +231,7 @@ def test_tree_file_keeps_the_cut(sphere_trees, tmp_path):
 
     from fiedler.core.tree.treefile import load_tree, save_tree
 
-    _, _, sym, exact = sphere_trees
+    _, _, sym, exact, _ = sphere_trees
     for tree in (sym, exact):
         path = save_tree(tmp_path / f"{tree.cut}.npz", tree)
         back = load_tree(path)

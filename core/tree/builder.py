@@ -40,6 +40,7 @@ the build between two steps. :func:`build_tree` drives it to the end.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Generator
 from dataclasses import dataclass
@@ -64,7 +65,14 @@ MIN_FACES = 2
 MAX_LEVELS = 20
 #: The ways to cut a patch (see the module notes).
 CUTS = ("exact", "symbolic")
-DEFAULT_CUT = "exact"
+#: The cut of builds that name none (``FIEDLER_CUT=symbolic`` in the environment selects the other,
+#: to run everything downstream on symbolic trees).
+DEFAULT_CUT = os.environ.get("FIEDLER_CUT", "exact")
+#: The symbolic cut solves patches with fewer input vertices than this on their refined
+#: triangles, as the exact cut does: below the input's resolution the input's hat functions
+#: cannot follow the patch (benchmarks/RESULTS.md, "tree-cuts").
+SYMBOLIC_MIN_ROWS = int(os.environ.get("FIEDLER_SYMBOLIC_MIN_ROWS", "32"))
+_FINE_SEED = 1 << 40
 
 
 @dataclass(frozen=True)
@@ -300,33 +308,66 @@ class _State:
         return _Plan(fiedler, multi, corner_values, int(fiedler.size + multi.size))
 
     def _solve_pieces(self, level: int, act: np.ndarray) -> PatchSolution:
-        """The symbolic solve of the refined triangles ``act``: one cell per (patch, input triangle)."""
+        """The symbolic solve of the refined triangles ``act``: one cell per (patch, input triangle).
+
+        Patches with fewer than ``SYMBOLIC_MIN_ROWS`` input vertices are solved as the exact cut
+        solves them, on their refined triangles (see the module notes).
+        """
         F = self.F[act]
         labels = self.labels[act]
         origin = self.origin[act]
         n_in = len(self.input_faces)
+        nv_in = len(self.input_V)
         cell_key, cell_of = unique_ints(labels * n_in + origin, return_inverse=True)
+        cell_label = cell_key // n_in
         cell_tri = cell_key % n_in
-        corners = self.input_faces[origin]
-        area = self.face_area[act]
-        nc = len(cell_key)
-        cell_area = np.bincount(cell_of, weights=area, minlength=nc)
-        # Integral of each corner's hat over a cell: its area times the hat at its centroid.
-        moment = self.V[F].sum(axis=1) * (area / 3.0)[:, None]
-        centroid = np.stack([np.bincount(cell_of, weights=moment[:, i], minlength=nc) for i in range(3)], axis=1)
-        centroid /= np.where(cell_area > 0, cell_area, 1.0)[:, None]
-        corner_mass = cell_area[:, None] * _barycentric_of(centroid, self.input_V[self.input_faces[cell_tri]])
-        fraction = cell_area / self.input_area[cell_tri]
-        sol = level_piece_fiedler(self.input_V, self.input_faces[cell_tri], cell_key // n_in,
-                                  self.input_cot[cell_tri], fraction, corner_mass,
-                                  seed=level_seed(self.seed, level), worker=self.worker, vertex_token=self.token)
-        cell_values = sol.corner_values[cell_of]
+        row_label = unique_ints((cell_label[:, None] * nv_in + self.input_faces[cell_tri]).ravel()) // nv_in
+        patch, rows = unique_ints(row_label, return_counts=True)
+        small = patch[rows < SYMBOLIC_MIN_ROWS]
         values = np.empty((len(act), 3))
-        for k in range(3):
-            b = self._barycentric(F[:, k], corners)
-            # the same sum for a vertex on an input edge from either side (the third term is 0)
-            values[:, k] = b[:, 0] * cell_values[:, 0] + b[:, 1] * cell_values[:, 1] + b[:, 2] * cell_values[:, 2]
-        return PatchSolution(sol.labels, sol.eigenvalues, sol.ok, values)
+        parts = []
+        if small.size:
+            fine = np.isin(labels, small)
+            cot, area = corner_cotangents(self.V, F[fine])
+            exact = level_fiedler(self.V, F[fine], labels[fine], (cot, area),
+                                  seed=level_seed(self.seed, level) + _FINE_SEED, worker=self.worker,
+                                  vertex_token=self.token)
+            values[fine] = exact.corner_values
+            parts.append(exact)
+            keep = ~np.isin(cell_label, small)
+            coarse = np.flatnonzero(~fine)
+        else:
+            keep = np.ones(len(cell_key), dtype=bool)
+            coarse = np.arange(len(act))
+        if coarse.size:
+            cells = np.flatnonzero(keep)
+            renumber = np.cumsum(keep) - 1
+            area = self.face_area[act[coarse]]
+            of = renumber[cell_of[coarse]]
+            nc = len(cells)
+            cell_area = np.bincount(of, weights=area, minlength=nc)
+            # Integral of each corner's hat over a cell: its area times the hat at its centroid.
+            moment = self.V[F[coarse]].sum(axis=1) * (area / 3.0)[:, None]
+            centroid = np.stack([np.bincount(of, weights=moment[:, i], minlength=nc) for i in range(3)], axis=1)
+            centroid /= np.where(cell_area > 0, cell_area, 1.0)[:, None]
+            tri = cell_tri[cells]
+            corner_mass = cell_area[:, None] * _barycentric_of(centroid, self.input_V[self.input_faces[tri]])
+            fraction = cell_area / self.input_area[tri]
+            sol = level_piece_fiedler(self.V, self.input_faces[tri], cell_label[cells], self.input_cot[tri], fraction,
+                                      corner_mass, seed=level_seed(self.seed, level), worker=self.worker,
+                                      vertex_token=self.token)
+            cell_values = sol.corner_values[of]
+            corners = self.input_faces[origin[coarse]]
+            for k in range(3):
+                b = self._barycentric(F[coarse, k], corners)
+                # the same sum for a vertex on an input edge from either side (the third term is 0)
+                values[coarse, k] = (b[:, 0] * cell_values[:, 0] + b[:, 1] * cell_values[:, 1]
+                                     + b[:, 2] * cell_values[:, 2])
+            parts.append(sol)
+        order = np.argsort(np.concatenate([p.labels for p in parts]), kind="stable")
+        return PatchSolution(np.concatenate([p.labels for p in parts])[order],
+                             np.concatenate([p.eigenvalues for p in parts])[order],
+                             np.concatenate([p.ok for p in parts])[order], values)
 
     def _barycentric(self, v: np.ndarray, corners: np.ndarray) -> np.ndarray:
         """(m, 3) barycentric coordinates of the refined vertices ``v`` in the input triangles ``corners``."""

@@ -103,7 +103,7 @@ def patch_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
 
 def piece_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, cotangents: np.ndarray,
                   fraction: np.ndarray, corner_mass: np.ndarray, seed: int | tuple[int, ...] = 0,
-                  push_seed: tuple[int, ...] | None = None) -> PatchSolution:
+                  push_seed: tuple[int, ...] | None = None, sliver: float = 0.0) -> PatchSolution:
     """Fiedler vector of every patch made of pieces of input triangles (the symbolic cut).
 
     A patch's problem is posed on the input's hat functions restricted to its pieces
@@ -113,7 +113,7 @@ def piece_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, c
     Parameters
     ----------
     vertices : (n, 3) float64
-        The input vertices.
+        Vertices whose first rows are the input's (the refined mesh's are).
     faces : (c, 3) int64
         The input triangle of every cell (the pieces of one patch in one input triangle).
     labels : (c,) int64
@@ -126,6 +126,10 @@ def piece_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, c
         Integral of each corner's hat over the cell.
     seed, push_seed
         As in :func:`patch_fiedler`.
+    sliver : float
+        0 (the builder's choice): every row is solved, sliver rows too (their mass floored at
+        1e-12 of the largest). Above 0: rows with less than this fraction of their hat's mass
+        are dropped instead (kept to measure the choice; see the module notes).
 
     Returns
     -------
@@ -142,10 +146,46 @@ def piece_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, c
     ptr = np.r_[starts, len(key)]
     er, ec, ew, corner_mass = piece_triplets(rows, cotangents, fraction, corner_mass)
     mass = np.bincount(rows.ravel(), weights=corner_mass, minlength=len(key))
+    if sliver > 0:
+        return _without_slivers(V, key, rows, ptr, er, ec, ew, mass, fraction, corner_mass, block_label, starts,
+                                sliver, seed, push_seed)
     # Sliver rows (a hat whose support in the patch is a thin corner) are kept, their mass floored.
     mass = np.maximum(mass, 1e-12 * max(float(mass.max(initial=0.0)), 1e-300))
     sol = edge_fiedler(er, ec, ew, mass, ptr, V[key % nv], seed=seed)
     values = sol.vectors
+    if push_seed is not None:
+        values = _push_from_zero(values, rows, np.random.default_rng(list(push_seed)))
+    return PatchSolution(labels=block_label[starts], eigenvalues=sol.eigenvalues, ok=sol.ok,
+                         corner_values=values[rows])
+
+
+def _without_slivers(V, key, rows, ptr, er, ec, ew, mass, fraction, corner_mass, block_label, starts, sliver,
+                     seed, push_seed) -> PatchSolution:
+    """:func:`piece_fiedler` with the sliver rows dropped (measured against keeping them:
+    benchmarks/RESULTS.md): a row whose mass is below ``sliver`` times the mass its hat would
+    have on its cells' whole triangles is left out of the solve and given the weighted mean of
+    its kept neighbours (its row of ``L f = 0``)."""
+    nv = len(V)
+    full_fraction = np.where(fraction > 0, corner_mass.reshape(-1, 3).sum(axis=1) / fraction, 0.0)
+    full = np.bincount(rows.ravel(), weights=np.repeat(full_fraction / 3.0, 3), minlength=len(key))
+    drop = mass < sliver * full
+    kept = np.flatnonzero(~drop)
+    new = np.full(len(key), -1, dtype=np.int64)
+    new[kept] = np.arange(len(kept))
+    e = ~drop[er] & ~drop[ec]
+    block = np.repeat(np.arange(len(ptr) - 1), np.diff(ptr))
+    kptr = np.r_[0, np.cumsum(np.bincount(block[kept], minlength=len(ptr) - 1))]
+    sol = edge_fiedler(new[er[e]], new[ec[e]], ew[e], mass[kept], kptr, V[key[kept] % nv], seed=seed)
+    values = np.zeros(len(key))
+    values[kept] = sol.vectors
+    # dropped rows: weighted mean of their kept neighbours
+    a = np.concatenate([er, ec])
+    b = np.concatenate([ec, er])
+    w = np.concatenate([ew, ew])
+    use = drop[a] & ~drop[b]
+    num = np.bincount(a[use], weights=w[use] * values[b[use]], minlength=len(key))
+    den = np.bincount(a[use], weights=w[use], minlength=len(key))
+    values[drop] = np.where(den[drop] != 0, num[drop] / np.where(den[drop] != 0, den[drop], 1.0), 0.0)
     if push_seed is not None:
         values = _push_from_zero(values, rows, np.random.default_rng(list(push_seed)))
     return PatchSolution(labels=block_label[starts], eigenvalues=sol.eigenvalues, ok=sol.ok,
@@ -229,8 +269,7 @@ def level_piece_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndar
                         worker: SolveWorker | SolvePool | None = None, vertex_token: str = "") -> PatchSolution:
     """:func:`piece_fiedler` of a level's cells, in parts (:func:`level_parts`, counting cells).
 
-    Parameters as in :func:`piece_fiedler` and :func:`level_fiedler`; ``vertices`` are the
-    input's and never change, so a helper is sent them once per build.
+    Parameters as in :func:`piece_fiedler` and :func:`level_fiedler`.
     """
     labels = np.asarray(labels, dtype=np.int64)
     F = np.asarray(faces, dtype=np.int64)

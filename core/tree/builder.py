@@ -71,7 +71,7 @@ DEFAULT_CUT = os.environ.get("FIEDLER_CUT", "exact")
 #: The symbolic cut solves patches with fewer input vertices than this on their refined
 #: triangles, as the exact cut does: below the input's resolution the input's hat functions
 #: cannot follow the patch (benchmarks/RESULTS.md, "tree-cuts").
-SYMBOLIC_MIN_ROWS = int(os.environ.get("FIEDLER_SYMBOLIC_MIN_ROWS", "32"))
+SYMBOLIC_MIN_ROWS = int(os.environ.get("FIEDLER_SYMBOLIC_MIN_ROWS", "64"))
 _FINE_SEED = 1 << 40
 
 

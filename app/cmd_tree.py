@@ -88,11 +88,13 @@ def _build(args: argparse.Namespace) -> int:
         for line in mesh.repairs:
             print(f"fiedler build: {args.mesh}: {line}", file=sys.stderr)
     bar = ProgressBar.for_args(args)
+    cpu = time.process_time()
     try:
         tree = build(mesh.vertices, mesh.faces, args.levels, args.seed, args.mesh, bar, worker=worker, cut=args.cut)
     finally:
         bar.finish()
     build_seconds = float(sum(float(s) for s in tree.level_seconds))
+    build_cpu = time.process_time() - cpu  # this process only (not its helpers): steady on a loaded machine
     with step("writing the tree file", args.output):
         save_tree(args.output, tree)
     result = {
@@ -103,6 +105,7 @@ def _build(args: argparse.Namespace) -> int:
         "cut": tree.cut,
         "seconds": round(time.perf_counter() - start, 4),
         "build_seconds": round(build_seconds, 4),
+        "build_cpu_seconds": round(build_cpu, 4),
         "level_seconds": [round(float(s), 4) for s in tree.level_seconds],
         "peak_rss_mb": round(peak_rss_mb(len(worker.workers) if worker is not None else 0), 1),
         "repairs": list(mesh.repairs),

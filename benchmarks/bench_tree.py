@@ -32,6 +32,7 @@ from fiedler.core.formats.loading import load_mesh
 from fiedler.core.mesh.operators import laplacian
 mesh = load_mesh(sys.argv[1])
 t0 = time.perf_counter()
+c0 = time.process_time()
 L, mass = laplacian(mesh.vertices, mesh.faces)
 M = sp.diags(mass).tocsc()
 sigma = -1e-6 * float(np.mean(L.diagonal() / mass))
@@ -43,6 +44,7 @@ v0 = np.random.default_rng(0).standard_normal(L.shape[0])
 w = spla.eigsh(L.tocsc(), k=2, M=M, sigma=sigma, which="LM", OPinv=op, v0=v0, return_eigenvectors=False)
 t3 = time.perf_counter()
 print(json.dumps({"assemble": t1 - t0, "factor": t2 - t1, "eigsh": t3 - t2, "solve": t3 - t1,
+                  "cpu": time.process_time() - c0,
                   "lambda2": float(np.sort(w)[1])}))
 """
 
@@ -174,26 +176,32 @@ print(json.dumps([{k: r[k] for k in ("level", "matched", "hierarchical", "direct
 """
 
 
-def cut_section(cases: list[tuple[str, int]]) -> str:
+def cut_section(cases: list[tuple[str, int]], repeat: int) -> str:
     """Symbolic and exact cuts, one process each: time, memory, and agreement per level."""
     load_before = " / ".join(f"{x:.1f}" for x in os.getloadavg())
     rows, agree_rows, details = [], [], []
     verdict = []
     for name, levels in cases:
         mesh = MESHES / name
-        ref = run_json([sys.executable, "-c", REFERENCE, str(mesh)])
+        refs = [run_json([sys.executable, "-c", REFERENCE, str(mesh)]) for _ in range(repeat)]
+        ref = {"solve": min(r["solve"] for r in refs), "cpu": min(r["cpu"] for r in refs)}
         runs = {}
-        for cut, seed in (("exact", 0), ("exact", 1), ("symbolic", 0)):
+        for (cut, seed) in (("exact", 0), ("symbolic", 0), ("exact", 1)):
             path = OUT / f"{mesh.stem}-{levels}-{cut}-{seed}.npz"
             cmd = [sys.executable, "-m", "fiedler", "build", str(mesh), "--levels", str(levels), "--cut", cut,
                    "--seed", str(seed), "-o", str(path), "--json"]
-            runs[(cut, seed)] = (run_json(cmd, env={"FIEDLER_WORKERS": "0"}), path)
+            n = repeat if seed == 0 else 1
+            got = [run_json(cmd, env={"FIEDLER_WORKERS": "0"}) for _ in range(n)]
+            runs[(cut, seed)] = (min(got, key=lambda b: b["build_seconds"]), path)
+            runs[(cut, seed)][0]["build_cpu_seconds"] = min(b["build_cpu_seconds"] for b in got)
         for (cut, seed), (b, _) in runs.items():
             if seed:
                 continue
             rows.append(f"| {name} | {b['input']['V']:,} | {levels} | {cut} | {b['build_seconds']:.2f} | "
-                        f"{ref['solve']:.2f} | {b['build_seconds'] / ref['solve']:.1f} | {b['peak_rss_mb']:.0f} | "
-                        f"{b['refined']['F']:,} |")
+                        f"{ref['solve']:.2f} | {b['build_seconds'] / ref['solve']:.1f} | "
+                        f"{b['build_cpu_seconds']:.2f} | {ref['cpu']:.2f} | "
+                        f"{b['build_cpu_seconds'] / ref['cpu']:.1f} | "
+                        f"{b['peak_rss_mb']:.0f} | {b['refined']['F']:,} |")
             details.append(f"- {name}, {cut}, seconds per level: " + ", ".join(f"{x:.2f}" for x in b["level_seconds"]))
         base = runs[("exact", 0)][1]
         seeds = run_json([sys.executable, "-c", AGREEMENT, str(base), str(runs[("exact", 1)][1])])
@@ -217,14 +225,17 @@ def cut_section(cases: list[tuple[str, int]]) -> str:
         machine_line() + f" Load average before: {load_before}, after: "
         + " / ".join(f"{x:.1f}" for x in os.getloadavg()) + ".",
         "",
-        "One process each (`FIEDLER_WORKERS=0`), one `fiedler build --json --cut C` run, `build_seconds`;",
-        "reference = the plain whole-mesh solve above, in the same run. Agreement with the exact tree of seed 0,",
+        f"One process each (`FIEDLER_WORKERS=0`), fastest of {repeat} `fiedler build --json --cut C` runs (wall",
+        "`build_seconds` and, steadier on a shared machine, the build's CPU seconds `build_cpu_seconds`), beside",
+        f"the fastest of {repeat} plain whole-mesh reference solves in the same run (wall, and CPU including its",
+        "assembly). Agreement with the exact tree of seed 0,",
         "per level, in % of the area (`fiedler compare`'s numbers: closest-triangle transfer, both directions):",
         "matched = one-to-one patches (Hungarian; '-' above 5000 patches), hierarchical = children matched",
         "top-down. 'seeds' = the exact tree of seed 1 against seed 0, the yardstick of the default rule.",
         "",
-        "| mesh | V | levels | cut | build s | reference s | build / reference | peak MB | refined F |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| mesh | V | levels | cut | build s | reference s | build / reference | build CPU s | reference CPU s | "
+        "CPU ratio | peak MB | refined F |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
         *details,
@@ -275,7 +286,7 @@ def main() -> None:
         print(text)
         return
     if args.cuts:
-        text = cut_section(CUT_CASES[:1] if args.quick else CUT_CASES)
+        text = cut_section(CUT_CASES[:1] if args.quick else CUT_CASES, args.repeat)
         write_section("tree-cuts", text)
         print(text)
         return

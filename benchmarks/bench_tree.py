@@ -176,6 +176,27 @@ print(json.dumps([{k: r[k] for k in ("level", "matched", "hierarchical", "direct
 """
 
 
+#: What the choices of the symbolic cut rest on (measured once, rocker-arm 13 and armadillo 15, one
+#: process; `SYMBOLIC_MIN_ROWS` and `piece_fiedler(sliver=)` select the variants).
+CUT_NOTES = [
+    "Choices of the symbolic cut, measured (hierarchical agreement with exact seed 0 at the deepest levels):",
+    "",
+    "- Patches with fewer than `SYMBOLIC_MIN_ROWS` = 64 input vertices are solved on their refined triangles,",
+    "  as the exact cut does. Pure symbolic (0): rocker-arm levels 9-13 99.5 / 98.2 / 94.7 / 87.3 / 76.5 % against",
+    "  99.4 / 99.0 / 98.3 / 96.9 / 95.1 % between two exact seeds, and fertility's level 13 had 2 non-disk",
+    "  patches (no closed-ball level, which the uniform meshes need). Threshold 16: rocker-arm 13 86.9 %;",
+    "  32: 93.7 %, armadillo levels 14-15 98.8 / 98.1 % (seeds 98.9 / 98.3); 64: rocker-arm 96.7 %, armadillo",
+    "  99.0 / 98.4 %; 128: rocker-arm 97.6 %.",
+    "- Sliver rows (a hat whose support in the patch is a thin corner): with pure symbolic solves, 8.9 % of the",
+    "  rows of a rocker-arm build hold under 1 % of their hat's mass, 3.4 % under 0.1 %, 0.12 % under 1e-6",
+    "  (smallest 1.6e-13). Kept, with their exact hat integrals as lumped masses (so `sum m_i f_i` is the",
+    "  integral of f and M-orthogonality to the constant makes every patch's vector change sign), mass",
+    "  floored at 1e-12 of the largest. Dropping those under 0.1 % (their value: the weighted mean of their",
+    "  kept neighbours) changed no agreement by more than 0.1 point; under 1 % lowered it (level 9: 99.5 ->",
+    "  95.7 %). Merging was not tried: dropping at 0.1 % already shows they do not matter.",
+]
+
+
 def cut_section(cases: list[tuple[str, int]], repeat: int) -> str:
     """Symbolic and exact cuts, one process each: time, memory, and agreement per level."""
     load_before = " / ".join(f"{x:.1f}" for x in os.getloadavg())
@@ -245,6 +266,8 @@ def cut_section(cases: list[tuple[str, int]], repeat: int) -> str:
         *agree_rows,
         "",
         *verdict,
+        "",
+        *CUT_NOTES,
     ])
 
 

@@ -8,16 +8,17 @@ from fiedler.core.formats.loading import load_mesh
 from fiedler.core.mesh.topology import face_components
 from fiedler.core.tree.builder import build_tree
 
-CASES = [("bunny.off", 9), ("fertility.off", 9), ("camelhead.off", 8), ("spot.obj", 8)]
+CASES = [("bunny.off", 9, "exact"), ("fertility.off", 9, "exact"), ("camelhead.off", 8, "exact"),
+         ("spot.obj", 8, "exact"), ("camelhead.off", 10, "symbolic"), ("fertility.off", 12, "symbolic")]
 
 
-@pytest.fixture(scope="module", params=CASES, ids=[c[0] for c in CASES])
+@pytest.fixture(scope="module", params=CASES, ids=[f"{c[0]}-{c[2]}" for c in CASES])
 def built(request):
     from conftest import shared_mesh_path
 
-    name, levels = request.param
+    name, levels, cut = request.param
     mesh = load_mesh(shared_mesh_path("real", name))
-    return mesh, build_tree(mesh.vertices, mesh.faces, levels, seed=0, source=name)
+    return mesh, build_tree(mesh.vertices, mesh.faces, levels, seed=0, source=name, cut=cut)
 
 
 def test_area_preserved(built):

@@ -239,3 +239,23 @@ def test_tree_file_keeps_the_cut(sphere_trees, tmp_path):
         assert np.array_equal(back.labels, tree.labels) and np.array_equal(back.face_origin, tree.face_origin)
         names = zipfile.ZipFile(path).namelist()
         assert ("cut.npy" in names) == (tree.cut == "symbolic")  # exact trees' files are as before
+
+
+def test_refined_vertices_are_kept_as_exact_weights_of_input_vertices():
+    """The builder's weights of every refined vertex rebuild its position (to round-off), sum to 1,
+    and name at most the three corners of one input triangle."""
+    v, f = shapes.ellipsoid(1.0, 0.8, 0.6, 2)
+    state = builder._State(v, f, 5, 0, "", cut="symbolic")
+    for level in range(4):
+        state.cut(level, state.solve(level, state.candidates(level)))
+    ids, w = state.rep_ids, state.rep_w
+    assert len(ids) == len(state.V) > len(v)
+    padded = ids == len(v)
+    assert (w[padded] == 0).all() and np.allclose(w.sum(axis=1), 1.0, rtol=0, atol=1e-12)
+    pos = (np.where(padded, 0.0, w)[:, :, None] * v[np.minimum(ids, len(v) - 1)]).sum(axis=1)
+    assert np.abs(pos - state.V).max() < 1e-12
+    # the corners of the input triangle of every refined triangle hold its corners' weights
+    corners = f[state.origin]
+    for k in range(3):
+        b = state._barycentric(state.F[:, k], corners)
+        assert np.allclose(b.sum(axis=1), 1.0, atol=1e-12)

@@ -31,6 +31,9 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     p.add_argument("--levels", type=levels_type, default=DEFAULT_LEVELS, metavar="N",
                    help=f"levels below the root (0 to 20, default {DEFAULT_LEVELS})")
     add_seed(p, "seed of the near-zero perturbation")
+    p.add_argument("--cut", choices=("exact", "symbolic"), default=None,
+                   help="solve every patch on the refined mesh (exact, the paper's method) or on the input's "
+                        "hat functions restricted to the patch (symbolic); default exact")
     p.add_argument("-o", "--output", required=True, help="tree file to write (.npz)")
     p.add_argument("--store-timings", action="store_true",
                    help="also store the seconds of every level in the tree file (then two builds of the same "
@@ -93,11 +96,13 @@ def _build(args: argparse.Namespace) -> int:
         for line in mesh.repairs:
             print(f"fiedler build: {args.mesh}: {line}", file=sys.stderr)
     bar = ProgressBar.for_args(args)
+    cpu = time.process_time()
     try:
-        tree = build(mesh.vertices, mesh.faces, args.levels, args.seed, args.mesh, bar, worker=worker)
+        tree = build(mesh.vertices, mesh.faces, args.levels, args.seed, args.mesh, bar, worker=worker, cut=args.cut)
     finally:
         bar.finish()
     build_seconds = float(sum(float(s) for s in tree.level_seconds))
+    build_cpu = time.process_time() - cpu  # this process only (not its helpers): steady on a loaded machine
     with step("writing the tree file", args.output):
         save_tree(args.output, tree, timings=args.store_timings)
     result = {
@@ -107,8 +112,10 @@ def _build(args: argparse.Namespace) -> int:
         "refined": {"V": int(len(tree.vertices)), "F": int(len(tree.faces))},
         "levels": int(tree.levels),
         "seed": int(tree.seed),
+        "cut": tree.cut,
         "seconds": round(time.perf_counter() - start, 4),
         "build_seconds": round(build_seconds, 4),
+        "build_cpu_seconds": round(build_cpu, 4),
         "level_seconds": [round(float(s), 4) for s in tree.level_seconds],
         "peak_rss_mb": round(peak_rss_mb(len(worker.workers) if worker is not None else 0), 1),
         "repairs": list(mesh.repairs),

@@ -32,6 +32,7 @@ from fiedler.core.formats.loading import load_mesh
 from fiedler.core.mesh.operators import laplacian
 mesh = load_mesh(sys.argv[1])
 t0 = time.perf_counter()
+c0 = time.process_time()
 L, mass = laplacian(mesh.vertices, mesh.faces)
 M = sp.diags(mass).tocsc()
 sigma = -1e-6 * float(np.mean(L.diagonal() / mass))
@@ -43,6 +44,7 @@ v0 = np.random.default_rng(0).standard_normal(L.shape[0])
 w = spla.eigsh(L.tocsc(), k=2, M=M, sigma=sigma, which="LM", OPinv=op, v0=v0, return_eigenvectors=False)
 t3 = time.perf_counter()
 print(json.dumps({"assemble": t1 - t0, "factor": t2 - t1, "eigsh": t3 - t2, "solve": t3 - t1,
+                  "cpu": time.process_time() - c0,
                   "lambda2": float(np.sort(w)[1])}))
 """
 
@@ -161,6 +163,114 @@ def ordering_section(cases: list[tuple[str, int]], repeat: int) -> str:
     ])
 
 
+#: The symbolic / exact comparison (issue 20): the benchmark meshes and a held-out one.
+CUT_CASES = [*CASES, ("fertility.off", 14)]
+
+AGREEMENT = r"""
+import json, sys
+from fiedler.core.evaluation.independence import mesh_independence
+from fiedler.core.tree.treefile import load_tree
+base, other = load_tree(sys.argv[1]), load_tree(sys.argv[2])
+rows = mesh_independence(other, base, list(range(1, min(base.depth, other.depth) + 1)))
+print(json.dumps([{k: r[k] for k in ("level", "matched", "hierarchical", "direct")} for r in rows]))
+"""
+
+
+#: What the choices of the symbolic cut rest on (measured once, rocker-arm 13 and armadillo 15, one
+#: process; `SYMBOLIC_MIN_ROWS` and `piece_fiedler(sliver=)` select the variants).
+CUT_NOTES = [
+    "Choices of the symbolic cut, measured (hierarchical agreement with exact seed 0 at the deepest levels):",
+    "",
+    "- Patches with fewer than `SYMBOLIC_MIN_ROWS` = 64 input vertices are solved on their refined triangles,",
+    "  as the exact cut does. Pure symbolic (0): rocker-arm levels 9-13 99.5 / 98.2 / 94.7 / 87.3 / 76.5 % against",
+    "  99.4 / 99.0 / 98.3 / 96.9 / 95.1 % between two exact seeds, and fertility's level 13 had 2 non-disk",
+    "  patches (no closed-ball level, which the uniform meshes need). Threshold 16: rocker-arm 13 86.9 %;",
+    "  32: 93.7 %, armadillo levels 14-15 98.8 / 98.1 % (seeds 98.9 / 98.3); 64: rocker-arm 96.7 %, armadillo",
+    "  99.0 / 98.4 %; 128: rocker-arm 97.6 %.",
+    "- Sliver rows (a hat whose support in the patch is a thin corner): with pure symbolic solves, 8.9 % of the",
+    "  rows of a rocker-arm build hold under 1 % of their hat's mass, 3.4 % under 0.1 %, 0.12 % under 1e-6",
+    "  (smallest 1.6e-13). Kept, with their exact hat integrals as lumped masses (so `sum m_i f_i` is the",
+    "  integral of f and M-orthogonality to the constant makes every patch's vector change sign), mass",
+    "  floored at 1e-12 of the largest. Dropping those under 0.1 % (their value: the weighted mean of their",
+    "  kept neighbours) changed no agreement by more than 0.1 point; under 1 % lowered it (level 9: 99.5 ->",
+    "  95.7 %). Merging was not tried: dropping at 0.1 % already shows they do not matter.",
+]
+
+
+def cut_section(cases: list[tuple[str, int]], repeat: int) -> str:
+    """Symbolic and exact cuts, one process each: time, memory, and agreement per level."""
+    load_before = " / ".join(f"{x:.1f}" for x in os.getloadavg())
+    rows, agree_rows, details = [], [], []
+    verdict = []
+    for name, levels in cases:
+        mesh = MESHES / name
+        refs = [run_json([sys.executable, "-c", REFERENCE, str(mesh)]) for _ in range(repeat)]
+        ref = {"solve": min(r["solve"] for r in refs), "cpu": min(r["cpu"] for r in refs)}
+        runs = {}
+        for (cut, seed) in (("exact", 0), ("symbolic", 0), ("exact", 1)):
+            path = OUT / f"{mesh.stem}-{levels}-{cut}-{seed}.npz"
+            cmd = [sys.executable, "-m", "fiedler", "build", str(mesh), "--levels", str(levels), "--cut", cut,
+                   "--seed", str(seed), "-o", str(path), "--json"]
+            n = repeat if seed == 0 else 1
+            got = [run_json(cmd, env={"FIEDLER_WORKERS": "0"}) for _ in range(n)]
+            runs[(cut, seed)] = (min(got, key=lambda b: b["build_seconds"]), path)
+            runs[(cut, seed)][0]["build_cpu_seconds"] = min(b["build_cpu_seconds"] for b in got)
+        for (cut, seed), (b, _) in runs.items():
+            if seed:
+                continue
+            rows.append(f"| {name} | {b['input']['V']:,} | {levels} | {cut} | {b['build_seconds']:.2f} | "
+                        f"{ref['solve']:.2f} | {b['build_seconds'] / ref['solve']:.1f} | "
+                        f"{b['build_cpu_seconds']:.2f} | {ref['cpu']:.2f} | "
+                        f"{b['build_cpu_seconds'] / ref['cpu']:.1f} | "
+                        f"{b['peak_rss_mb']:.0f} | {b['refined']['F']:,} |")
+            details.append(f"- {name}, {cut}, seconds per level: " + ", ".join(f"{x:.2f}" for x in b["level_seconds"]))
+        base = runs[("exact", 0)][1]
+        seeds = run_json([sys.executable, "-c", AGREEMENT, str(base), str(runs[("exact", 1)][1])])
+        sym = run_json([sys.executable, "-c", AGREEMENT, str(base), str(runs[("symbolic", 0)][1])])
+        worse = []
+        for a, b in zip(seeds, sym, strict=True):
+            def num(x):
+                return "-" if x is None else f"{100 * x:.1f}"
+            agree_rows.append(f"| {name} | {a['level']} | {num(b['matched'])} | {num(a['matched'])} | "
+                              f"{num(b['hierarchical'])} | {num(a['hierarchical'])} |")
+            key = "matched" if a["matched"] is not None and b["matched"] is not None else "hierarchical"
+            if b[key] < a[key]:
+                worse.append(a["level"])
+        verdict.append(f"- {name}: symbolic agrees with exact less than two exact seeds at levels "
+                       f"{', '.join(map(str, worse))}" if worse else f"- {name}: symbolic agrees at least as well "
+                       "at every level")
+        print(rows[-2], rows[-1], verdict[-1], sep="\n", flush=True)
+    return "\n".join([
+        "## Tree build: symbolic and exact cuts (issue 20)",
+        "",
+        machine_line() + f" Load average before: {load_before}, after: "
+        + " / ".join(f"{x:.1f}" for x in os.getloadavg()) + ".",
+        "",
+        f"One process each (`FIEDLER_WORKERS=0`), fastest of {repeat} `fiedler build --json --cut C` runs (wall",
+        "`build_seconds` and, steadier on a shared machine, the build's CPU seconds `build_cpu_seconds`), beside",
+        f"the fastest of {repeat} plain whole-mesh reference solves in the same run (wall, and CPU including its",
+        "assembly). Agreement with the exact tree of seed 0,",
+        "per level, in % of the area (`fiedler compare`'s numbers: closest-triangle transfer, both directions):",
+        "matched = one-to-one patches (Hungarian; '-' above 5000 patches), hierarchical = children matched",
+        "top-down. 'seeds' = the exact tree of seed 1 against seed 0, the yardstick of the default rule.",
+        "",
+        "| mesh | V | levels | cut | build s | reference s | build / reference | build CPU s | reference CPU s | "
+        "CPU ratio | peak MB | refined F |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+        *details,
+        "",
+        "| mesh | level | matched: symbolic | matched: seeds | hierarchical: symbolic | hierarchical: seeds |",
+        "|---|---|---|---|---|---|",
+        *agree_rows,
+        "",
+        *verdict,
+        "",
+        *CUT_NOTES,
+    ])
+
+
 def big_mesh(times: int) -> Path:
     """igea Loop-subdivided ``times`` times with Open3D (537K vertices once, 2.1M twice), cached in out/."""
     path = OUT / f"igea-loop{times}.ply"
@@ -185,6 +295,8 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="rocker-arm only")
     parser.add_argument("--repeat", type=int, default=2, help="builds per mesh and mode; the fastest is kept")
     parser.add_argument("--ordering", action="store_true", help="measure the sparse orderings instead")
+    parser.add_argument("--cuts", action="store_true",
+                        help="instead: the symbolic and exact cuts side by side (section tree-cuts)")
     parser.add_argument("--big", type=int, default=0, metavar="K", choices=(1, 2),
                         help="instead: igea Loop-subdivided once (K=1, 537K vertices, 16 levels) or twice (K=2, 2.1M "
                              "vertices, 18 levels), with the default helpers only (section tree-big-K)")
@@ -194,6 +306,11 @@ def main() -> None:
     if args.ordering:
         text = ordering_section(cases, args.repeat)
         write_section("tree-ordering", text)
+        print(text)
+        return
+    if args.cuts:
+        text = cut_section(CUT_CASES[:1] if args.quick else CUT_CASES, args.repeat)
+        write_section("tree-cuts", text)
         print(text)
         return
     if args.big:

@@ -51,6 +51,8 @@ SignalWhere = Literal["auto", "faces", "vertices", "input_faces", "input_vertice
 AdaptiveBy = Literal["feature", "quadric"]
 #: Where :func:`decimate` evaluates each node's quadric error.
 QuadricPoint = Literal["quadric", "centroid"]
+#: What every patch's Fiedler problem is solved on (:mod:`fiedler.core.tree.builder`).
+Cut = Literal["exact", "symbolic"]
 
 #: What ``build_tree`` accepts, named in its error for anything else.
 MESH_KINDS = ("a mesh file path", "a fiedler.Mesh", "a (vertices, faces) pair", "a pyvista.PolyData of triangles",
@@ -491,7 +493,8 @@ def checked_mesh(mesh: object) -> loading.LoadedMesh:
 
 
 def build_tree(mesh: str | os.PathLike[str] | Mesh | object, levels: int = DEFAULT_LEVELS, seed: int = 0,
-               progress: Callable[[builder.Progress], object] | None = None) -> Tree:
+               progress: Callable[[builder.Progress], object] | None = None,
+               cut: Cut | None = None) -> Tree:
     """Build the Fiedler tree of a mesh.
 
     Parameters
@@ -508,6 +511,9 @@ def build_tree(mesh: str | os.PathLike[str] | Mesh | object, levels: int = DEFAU
         ``0 <= seed < 2**63``. The same mesh and seed give the same tree, bit for bit.
     progress : callable, optional
         Called with a :class:`fiedler.core.tree.builder.Progress` after every step.
+    cut : {"exact", "symbolic"}, optional
+        What every patch is solved on (:mod:`fiedler.core.tree.builder`); default
+        :data:`fiedler.core.tree.builder.DEFAULT_CUT`.
 
     Returns
     -------
@@ -522,9 +528,12 @@ def build_tree(mesh: str | os.PathLike[str] | Mesh | object, levels: int = DEFAU
     """
     levels = checked_int(levels, "levels", 0, MAX_LEVELS)
     seed = checked_int(seed, "seed", 0, SEED_LIMIT - 1)
+    if cut is not None and cut not in builder.CUTS:
+        raise ArgumentError(f"cut must be one of {', '.join(map(repr, builder.CUTS))}, not {cut!r}")
     checked = checked_mesh(mesh)
     return Tree(builder.build_tree(checked.vertices, checked.faces, levels, seed=seed,
-                                   progress=progress, source=checked.path))
+                                   progress=progress, source=checked.path,
+                                   cut=builder.DEFAULT_CUT if cut is None else cut))
 
 
 def load_tree(path: str | os.PathLike[str]) -> Tree:

@@ -111,7 +111,9 @@ def run_adaptive(args: argparse.Namespace) -> int:
         dual, repair_note = manifold_adaptive_mesh(tree, args.vertices, by=args.by, balance=not args.no_balance,
                                                    min_level=args.min_level)
     result = dual.details
-    save_mesh_output(args.output, dual.vertices, dual.faces, {"patch": dual.patch_ids.astype(np.int32)})
+    from fiedler.mesh import patch_properties  # the library's PLY properties: patch and its colour
+
+    save_mesh_output(args.output, dual.vertices, dual.faces, patch_properties(dual.patch_ids))
     q = mesh_quality(dual.vertices, dual.faces)
     summary = {
         "input": str(args.input), "output": str(args.output), "by": args.by,

@@ -91,7 +91,9 @@ def _write(args: argparse.Namespace, mesh, vertices, faces) -> None:
     if not np.all(np.isfinite(vertices)):
         raise FiedlerError(f"{args.input}: the mesh made from it has non-finite vertex coordinates")
     path = args.output
-    vertex_data = {"patch": mesh.patch_ids.astype(np.int64)} if path.lower().endswith(".ply") else None
+    from fiedler.mesh import patch_properties  # the library's PLY properties: patch and its colour
+
+    vertex_data = patch_properties(mesh.patch_ids) if path.lower().endswith(".ply") else None
     with step("writing the mesh", path):
         save_mesh(path, vertices, faces, vertex_data=vertex_data)
 

@@ -127,7 +127,7 @@ def _labels(args: argparse.Namespace) -> int:
     from fiedler.core.formats.atomic import write_atomically
     from fiedler.core.formats.loading import save_mesh
     from fiedler.core.tree.treefile import load_tree
-    from fiedler.widgets.model.colors import node_colors
+    from fiedler.mesh import patch_properties
 
     with step("reading the tree file", args.tree):
         tree = load_tree(args.tree)
@@ -141,10 +141,8 @@ def _labels(args: argparse.Namespace) -> int:
                 input_patch = tree.input_labels(args.level)
             except ValueError as error:
                 raise FiedlerError(f"{args.tree}: {error}") from None
-    rgb = node_colors(tree.n_nodes)[patch]  # the viewer's patch colours, which pyvista and MeshLab show
-    with step("writing the labelled mesh", args.output):
-        save_mesh(args.output, tree.vertices, tree.faces,
-                  face_data={"patch": patch.astype(np.int32), "red": rgb[:, 0], "green": rgb[:, 1], "blue": rgb[:, 2]})
+    with step("writing the labelled mesh", args.output):  # patch and its colour, as the library writes them
+        save_mesh(args.output, tree.vertices, tree.faces, face_data=patch_properties(patch))
     if input_patch is not None:
         rows = np.stack([np.arange(input_patch.size), input_patch], axis=1)
         text = "input_face,patch\n" + "".join(f"{i},{k}\n" for i, k in rows.tolist())

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
     import pyvista
     import trimesh
 
-__all__ = ["Mesh", "MeshKind", "PatchLocation", "as_arrays"]
+__all__ = ["Mesh", "MeshKind", "PatchLocation", "as_arrays", "patch_properties"]
 
 #: Where a mesh's ``patch`` labels live: one per vertex (dual meshes) or one per triangle.
 PatchLocation = Literal["vertex", "face"]
@@ -60,6 +60,22 @@ def as_arrays(vertices: npt.ArrayLike, faces: npt.ArrayLike, name: str) -> tuple
     if F.ndim != 2 or F.shape[1] != 3 or not np.issubdtype(F.dtype, np.integer):
         raise MeshError(name, f"faces must be an (m, 3) array of integers, not {F.shape} {F.dtype}")
     return V.astype(np.float64), F.astype(np.int64)
+
+
+def patch_properties(patch: np.ndarray) -> dict[str, np.ndarray]:
+    """The PLY properties of patch labels: int ``patch`` and the viewer's patch colour as uchar ``red``,
+    ``green``, ``blue`` (which MeshLab, pyvista and trimesh show; they drop an unknown integer property).
+
+    Parameters
+    ----------
+    patch : (k,) int64
+        Heap labels, one per vertex or per face.
+    """
+    from fiedler.widgets.model.colors import node_colors
+
+    patch = np.asarray(patch, dtype=np.int64)
+    rgb = node_colors(int(patch.max()) + 1 if patch.size else 1)[patch]
+    return {"patch": patch.astype(np.int32), "red": rgb[:, 0], "green": rgb[:, 1], "blue": rgb[:, 2]}
 
 
 class Mesh:
@@ -230,9 +246,7 @@ class Mesh:
         """Per-vertex and per-face properties: ``patch`` and its colour as ``red``, ``green``, ``blue``."""
         if self._patch is None:
             return {}, {}
-        rgb = self.patch_rgb
-        assert rgb is not None
-        data = {"patch": self._patch.astype(np.int32), "red": rgb[:, 0], "green": rgb[:, 1], "blue": rgb[:, 2]}
+        data = patch_properties(self._patch)
         return (data, {}) if self._patch_on == "vertex" else ({}, data)
 
     def save(self, path: str | os.PathLike[str], face_data: dict[str, np.ndarray] | None = None,

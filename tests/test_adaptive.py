@@ -51,8 +51,10 @@ def test_balance_rule(ring, by):
     result = A.adaptive_patches(ring, 100, by=by)
     pairs = A.patch_adjacency(ring.faces, result.face_patch)
     gap = np.abs(level_of(pairs[:, 0]) - level_of(pairs[:, 1]))
-    if result.n_relaxed == 0:
-        assert gap.max() <= 1
+    # 100 patches of this ring (256 leaves, eight levels) are reached without relaxing the rule,
+    # so no two neighbours may differ by more than one level
+    assert result.n_relaxed == 0
+    assert gap.max() <= 1
     unbalanced = A.adaptive_patches(ring, 100, by=by, balance=False)
     assert unbalanced.n_patches == 100 and unbalanced.n_deferred == 0
 
@@ -126,7 +128,7 @@ def test_dual_mesh_has_target_vertices(ring, by):
     from fiedler.core.mesh.quality import mesh_quality
 
     dual = A.adaptive_mesh(ring, 150, by=by)
-    assert abs(dual.vertices.shape[0] - 150) <= 1.5
+    assert dual.vertices.shape[0] == 150  # one vertex per patch, merged until 150 patches remain
     q = mesh_quality(dual.vertices, dual.faces)
     assert q["manifold"] and q["euler"] == 0
     assert q["rr_mean"] > 0.6

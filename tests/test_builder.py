@@ -25,9 +25,13 @@ def test_ellipsoid_first_cut_is_across_the_longest_axis():
     centre = [np.average(c[lab == k], axis=0, weights=a[lab == k]) for k in (2, 3)]
     gap = np.abs(centre[0] - centre[1])
     assert gap[0] > 5 * max(gap[1], gap[2])
-    # The nodal line is the ellipse x = 0 (up to discretisation).
+    # The mesh is symmetric under x -> -x, so the Fiedler vector is odd and its zero set is the
+    # ellipse x = 0, except where a vertex on it is pushed off zero (README: a cut within 5 % of an
+    # edge from a vertex; the push is at most 1.5 times what that needs): the cut then runs at most
+    # 1.5 * 0.05 / 0.95 of an edge from that vertex, so |x| stays within that fraction of the edges' x extent.
     new = tree.vertices[tree.n_input_vertices:]
-    assert np.abs(new[:, 0]).max() < 0.05 * 3.0
+    dx = np.abs(v[f[:, [1, 2, 0]], 0] - v[f, 0]).max()
+    assert np.abs(new[:, 0]).max() <= 1.5 * 0.05 / 0.95 * dx
     assert np.isclose(tree.node_area[2], tree.node_area[3], rtol=0.02)
 
 
@@ -93,7 +97,8 @@ def test_torus_children_are_connected_and_balanced():
     from fiedler.core.mesh.topology import face_components
     comp = face_components(t.faces, len(t.vertices), t.labels)
     per_patch = np.array([len(np.unique(comp[t.labels == k])) for k in np.unique(t.labels)])
-    assert (per_patch == 1).mean() >= 0.95
+    # the connectivity step (README) hands stray pieces to the sibling: no leaf is in several pieces
+    assert (per_patch == 1).all()
     split = np.flatnonzero(t.node_split)
     ratio = t.node_area[2 * split + 1] / t.node_area[2 * split]
     assert np.median(ratio) > 0.6
@@ -114,10 +119,13 @@ def test_disconnected_mesh_is_split_by_components_first():
 def test_open_rectangle_first_cut_is_the_cosine_nodal_line():
     v, f = shapes.rectangle(2.0, 1.0, 40, 20)
     t = build_tree(v, f, 1)
-    new = t.vertices[t.n_input_vertices:]
-    assert np.abs(new[:, 0] - 1.0).max() < 0.02
-    assert np.isclose(t.node_eigenvalue[1], (np.pi / 2.0) ** 2, rtol=0.01)
-    assert np.isclose(t.node_nodal_length[1], 1.0, rtol=1e-3)
+    # Where the cut runs is held to 1e-4 on a symmetric cylinder (test_independent_oracles.py).
+    # On this grid the cotangent Laplacian is the 5-point stencil: its mode cos(k x) has the
+    # relative eigenvalue error (k h)^2 / 12 (h = 0.05, k = pi / 2); twice that for the lumped corners.
+    k, h = np.pi / 2.0, 2.0 / 40
+    assert np.isclose(t.node_eigenvalue[1], k ** 2, rtol=(k * h) ** 2 / 6, atol=0)
+    # a line from the bottom side to the top one is at least the height long
+    assert 1.0 - 1e-12 <= t.node_nodal_length[1] <= 1.0 + 1e-3
 
 
 def test_progress_snapshots_and_cancel():

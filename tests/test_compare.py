@@ -136,11 +136,20 @@ def test_flips_make_a_flat_mesh_delaunay(rng):
 
 def test_surface_distance_of_a_scaled_sphere():
     v, f = icosphere(3)
+    # Exact bounds: the mesh is a convex polyhedron P (vertices on the unit sphere) and the other
+    # is 1.01 P. A point 1.01 q (q on a face t of P) is at most |1.01 q - q| <= 0.01 from P, and at
+    # least its distance to t's plane, 0.01 d_t (d_t = that plane's distance to the centre); a
+    # point q of P is inside 1.01 P, at least min_s (1.01 d_s - q . n_s) >= 0.01 min d from its
+    # boundary and at most 0.01 from 1.01 q. Open3D's closest points are single precision:
+    # query and answer rounded to float32 (half an ulp of coordinates below 1.01 each), four ulps in all.
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    n = np.cross(b - a, c - a)
+    d_min = np.min(np.einsum("ij,ij->i", n / np.linalg.norm(n, axis=1, keepdims=True), a))
+    ulps = 4 * np.finfo(np.float32).eps
     d = robustness.surface_distance(v * 1.01, f, v, f, n_samples=20_000)
-    assert 0.005 < d["mean"] < 0.011
-    assert d["hausdorff"] < 0.02
+    assert 0.01 * d_min - ulps <= d["mean"] and max(d["max"], d["max_back"], d["hausdorff"]) <= 0.01 + ulps
     same = robustness.surface_distance(v, f, v, f, n_samples=5_000)
-    assert same["hausdorff"] < 1e-5
+    assert same["hausdorff"] <= ulps
 
 
 def test_qem_simplify_hits_the_count():

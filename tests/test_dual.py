@@ -183,7 +183,7 @@ def _patch_normals(tree, labels, patch_ids):
     return out
 
 
-def _check_good_levels(tree, must_reach=None):
+def _check_good_levels(tree, must_reach=None, full_to=None):
     """Every level from the first closed-ball level on: manifold, input's Euler characteristic, 2^j vertices.
 
     Orientation: the dual triangle's normal against the input surface near it, taken as the
@@ -193,7 +193,11 @@ def _check_good_levels(tree, must_reach=None):
     level 8, with its thin neck, has 97.0 %.) Centroids may fold a rare triangle: at most
     0.5 % of a level's triangles (two at least) may disagree (measured: none, except one at
     fertility's level 13 and six of 2,013 at camelhead's level 10).
+
+    ``full_to``: the deepest level with all its 2^j patches (below it, patches finer than the
+    input stay leaves); stated per case, default the tree's depth.
     """
+    full_to = tree.depth if full_to is None else full_to
     levels = closed_ball_levels(tree)
     assert levels.first_good_level is not None
     if must_reach is not None:
@@ -210,8 +214,8 @@ def _check_good_levels(tree, must_reach=None):
         assert t["euler"] == inp["euler"], (j, t)
         assert (t["boundary_edges"] > 0) == (inp["boundary_edges"] > 0)
         assert t["V"] == np.unique(labels).size == mesh.report.n_patches
-        if tree.nodes_at(j).size == 2 ** j:
-            assert t["V"] == 2 ** j
+        assert (tree.nodes_at(j).size == 2 ** j) == (j <= full_to), (j, tree.nodes_at(j).size)
+        assert (t["V"] == 2 ** j) == (j <= full_to), (j, t["V"])
         dual_n = _dual_normals(mesh)
         near = _patch_normals(tree, labels, mesh.patch_ids)[mesh.faces].sum(axis=1)
         agree = np.einsum("ij,ij->i", dual_n, near) > 0
@@ -237,12 +241,13 @@ def test_torus_tree_levels():
 # ``reach``: the level by which the plain levels have the closed-ball property, one more than
 # measured (spot 5, bunny 8, camelhead 8, fertility 11) so that a small change of round-off in
 # the solver does not fail it; every tree goes two levels deeper than its reach, so at least
-# three levels are checked.
-@pytest.mark.parametrize("name, levels, reach", [
-    ("bunny.off", 10, 9), ("spot.obj", 8, 6), ("fertility.off", 13, 12), ("camelhead.off", 10, 9),
+# three levels are checked. ``full_to``: fertility's level 13 (8,192 patches for its 9,000 input
+# triangles) has patches finer than the input that stay leaves; the others are full.
+@pytest.mark.parametrize("name, levels, reach, full_to", [
+    ("bunny.off", 10, 9, 10), ("spot.obj", 8, 6, 8), ("fertility.off", 13, 12, 12), ("camelhead.off", 10, 9, 10),
 ])
-def test_shared_mesh_tree_levels(shared_mesh, name, levels, reach):
-    _check_good_levels(_tree(str(shared_mesh("real", name)), levels), must_reach=reach)
+def test_shared_mesh_tree_levels(shared_mesh, name, levels, reach, full_to):
+    _check_good_levels(_tree(str(shared_mesh("real", name)), levels), must_reach=reach, full_to=full_to)
 
 
 def test_open_disk_dual_is_a_disk(shared_mesh):
@@ -461,8 +466,9 @@ def test_repair_moves_a_bad_vertex_within_its_patch_and_never_lowers_the_minimum
     moved = type(mesh)(vertices=fixed, faces=mesh.faces, patch_ids=mesh.patch_ids, report=mesh.report)
     assert _on_own_patch(tree, moved, type(mesh)(vertices=x, faces=mesh.faces, patch_ids=mesh.patch_ids,
                                                   report=mesh.report))
-    if before < 0.5:
-        assert n >= 1 and after > before
+    # the level's worst triangle is below 0.5 already (0.455) and the push lowers it: a repair is due
+    assert before < 0.5
+    assert n >= 1 and after > before
 
 
 # ------------------------------------------------------------------ uniform meshes with repair

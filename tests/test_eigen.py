@@ -31,10 +31,15 @@ def test_rectangle_fiedler_vector_is_cosine_along_long_side():
     a, b = 2.0, 1.0
     v, f = shapes.rectangle(a, b, 60, 30)
     sol = _solve(v, f)
-    assert np.isclose(sol.eigenvalues[0], (np.pi / a) ** 2, rtol=0.01)
-    expected = np.cos(np.pi * v[:, 0] / a)
+    # On this grid the cotangent Laplacian is the 5-point stencil, whose mode cos(k x) has the
+    # relative eigenvalue error (k h)^2 / 12 and is exact at the grid points; the lumped corners
+    # (a sixth and a third of a cell, not a quarter each) perturb both at the same order: bound
+    # (k h)^2 / 6 (measured 2.7e-4 and 2.3e-4 against 4.6e-4; the old bounds were 0.01 and 0.02).
+    k, h = np.pi / a, a / 60
+    assert np.isclose(sol.eigenvalues[0], k ** 2, rtol=(k * h) ** 2 / 6, atol=0)
+    expected = np.cos(k * v[:, 0])
     got = sol.vectors * np.sign(sol.vectors @ expected)
-    assert np.abs(got - expected).max() < 0.02
+    assert np.abs(got - expected).max() < (k * h) ** 2 / 6
 
 
 def test_dense_and_sparse_paths_agree():

@@ -32,8 +32,10 @@ def test_displacement_is_bounded_and_seeded(sphere):
     assert not np.array_equal(a, c)
     step = np.linalg.norm(a - v, axis=1)
     assert step.max() <= 0.5 * h + 1e-12
-    assert step.max() > 0.4 * h
-    assert np.mean(step) == pytest.approx(0.25 * h, rel=0.15)  # |uniform(-A, A)| has mean A / 2
+    assert step.max() > 0.4 * h  # all n = 642 steps below 0.8 A: probability 0.8^n < 1e-60
+    # |uniform(-A, A)| has mean A / 2 and standard deviation A / sqrt(12): the mean of n of them is
+    # within 5 standard errors, a relative 5 / sqrt(3 n), but once in 1.7 million seeds
+    assert np.mean(step) == pytest.approx(0.25 * h, rel=5 / np.sqrt(3 * len(v)))
 
 
 def test_direction_within_the_angle_bound(sphere):
@@ -64,7 +66,7 @@ def test_half_region_moves_one_side_only():
     out = add_noise(v, f, 0.5, region="half", seed=2)
     moved = np.any(out != v, axis=1)
     assert not np.any(moved & ~mask)
-    assert moved[mask].mean() > 0.99
+    assert moved[mask].all()  # each vertex of the region draws a uniform(-A, A) amount: zero with probability 0
     # The same vertex gets the same noise whatever the region.
     full = add_noise(v, f, 0.5, region="all", seed=2)
     assert np.array_equal(out[mask], full[mask])

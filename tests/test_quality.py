@@ -74,7 +74,12 @@ def test_mesh_quality_is_json_ready():
     json.dumps(q)
     assert sum(q["rr_histogram"]) == len(f)
     assert len(q["rr_histogram"]) == 20
-    assert 0.9 < q["rr_mean"] <= 1.0 and q["rr_min"] <= q["rr_mean"]
+    # radius ratio 2 r / R computed here from the side lengths: r = area / s, R = abc / (4 area)
+    a, b, c = (np.linalg.norm(v[f[:, i]] - v[f[:, (i + 1) % 3]], axis=1) for i in range(3))
+    s = (a + b + c) / 2
+    area2 = s * (s - a) * (s - b) * (s - c)  # Heron: area squared
+    rr = 8 * area2 / (s * a * b * c)
+    assert q["rr_mean"] == pytest.approx(rr.mean(), rel=1e-12) and q["rr_min"] == pytest.approx(rr.min(), rel=1e-12)
     assert q["rr_good_pct"] == 100.0
     empty = mesh_quality(np.zeros((0, 3)), np.zeros((0, 3), np.int64))
     json.dumps(empty)

@@ -103,14 +103,16 @@ def test_independence_of_two_meshings():
 def test_second_meshing_coarsen(ring):
     v, f = ring
     v2, f2 = relax.second_meshing(v, f, mode="coarsen", seed=1)
-    assert abs(v2.shape[0] - v.shape[0] // 2) <= 0.02 * v.shape[0]
+    # a closed torus has F = 2 V (Euler 0) and every collapse takes one vertex and two triangles,
+    # so the triangle target 2 (V / 2) is exactly V / 2 vertices
+    assert v2.shape[0] == v.shape[0] // 2
     assert mesh_quality(v2, f2)["manifold"]
 
 
 def test_second_meshing_relax(ring):
     v, f = ring
     v2, f2 = relax.second_meshing(v, f, mode="relax", seed=1)
-    assert abs(v2.shape[0] - v.shape[0] // 2) <= 0.02 * v.shape[0]
+    assert v2.shape[0] == v.shape[0] // 2  # "coarsen" (exact on a torus, above), then vertices moved only
     q = mesh_quality(v2, f2)
     assert q["manifold"] and q["euler"] == 0
     assert q["rr_mean"] > mesh_quality(*relax.second_meshing(v, f, mode="coarsen", seed=1))["rr_mean"]
@@ -155,7 +157,7 @@ def test_surface_distance_of_a_scaled_sphere():
 def test_qem_simplify_hits_the_count():
     v, f = icosphere(4)
     qv, qf = relax.qem_simplify(v, f, 500)
-    assert abs(qv.shape[0] - 500) <= 5
+    assert abs(qv.shape[0] - 500) <= 0.005 * 500  # where its correction steps stop: within 0.5 %
     assert qf.shape[0] == 2 * qv.shape[0] - 4
 
 

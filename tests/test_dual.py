@@ -60,7 +60,8 @@ def test_grid_of_blocks_gives_a_fanned_quad_grid():
     t = topology(mesh.vertices, mesh.faces)
     assert (t["V"], t["F"], t["euler"], t["boundary_edges"]) == (9, 8, 1, 8)
     assert t["manifold"]
-    assert np.all(_dual_normals(mesh)[:, 2] > 0.99)
+    # patch centroids of the plane z = 0 have z = 0: every dual triangle faces +z, to round-off
+    assert np.allclose(_dual_normals(mesh), [0.0, 0.0, 1.0], rtol=0, atol=1e-12)
     # each 2x2 quad is split along the diagonal from its smallest label (lower left)
     edges = {tuple(sorted(e)) for tri in mesh.faces for e in ((tri[0], tri[1]), (tri[1], tri[2]), (tri[2], tri[0]))}
     for i in range(2):

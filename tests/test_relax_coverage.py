@@ -45,12 +45,13 @@ def test_projector_names_the_triangle_of_each_closest_point():
 def test_surface_samples_partition_the_surface_by_area(shared_mesh):
     v, f, tree = _camelhead(str(shared_mesh("real", "camelhead.off")))
     total = face_areas(v, f).sum()
-    for n in (200, 2 ** 9, 10 ** 6):
+    assert tree.depth == 9  # every level full (2^9 patches at the last): 200 and 512 within it, 10^6 past it
+    for n, within in ((200, True), (2 ** 9, True), (10 ** 6, False)):
         s = surface_samples(tree, n)
         # tree patches of the first level with n nodes, or (past the deepest) every k-th refined triangle
         assert s.points.shape == s.normals.shape == (s.areas.size, 3)
         assert np.allclose(np.linalg.norm(s.normals, axis=1), 1.0) and (s.areas > 0).all()
-        if n <= 2 ** tree.depth:
+        if within:
             assert n <= s.areas.size <= 2 * n and s.areas.sum() == pytest.approx(total, rel=1e-9)
         else:
             assert s.areas.size <= n
@@ -87,7 +88,10 @@ def test_uniform_mesh_meets_the_target_where_the_lloyd_rounds_miss_it(shared_mes
     factor less where the target needs it; the coverage step then covers it better or is not kept.
     """
     v, f, tree = _camelhead(str(shared_mesh("real", "camelhead.off")))
-    for j in (5, 9):
+    # The path each level takes is stated, not read from the result: at level 5 (32 vertices) the
+    # Lloyd rounds miss the target (mean 0.909) and the direct step is needed; at level 9 they meet
+    # it (mean 0.951, min 0.53) and the coverage step covers the input better (45 corners kept moved).
+    for j, lloyd_meets in ((5, False), (9, True)):
         u = uniform_mesh(tree, j)
         stats = u.details.clean_stats
         cleaned = clean_dual(tree, uniform_mesh(tree, j, clean=False))[0]
@@ -95,14 +99,12 @@ def test_uniform_mesh_meets_the_target_where_the_lloyd_rounds_miss_it(shared_mes
         lloyd = relax_dual(tree, cleaned)[0]
         with_lloyd = radius_ratio(lloyd.vertices, lloyd.faces)
         meets = with_lloyd.mean() >= QUALITY_TARGET[0] and with_lloyd.min() >= QUALITY_TARGET[1]
+        assert meets == lloyd_meets, (j, with_lloyd.mean(), with_lloyd.min())
         assert stats["relax_kept"]
         assert rr.mean() >= QUALITY_TARGET[0] and rr.min() >= QUALITY_TARGET[1], (j, rr.mean(), rr.min())
-        if meets:  # no boundary rebalancing, no direct step; the coverage step only where it covers better
+        if lloyd_meets:  # no boundary rebalancing, no direct step; the coverage step, kept as it covers better
             assert stats["relax_lloyd"] and stats["relax_rebalanced"] == 0 and stats["relax_optimized"] == 0
-            if stats["relax_covered"]:
-                assert _uncovered(v, u) < _uncovered(v, lloyd)
-            else:
-                assert rr.mean() == pytest.approx(with_lloyd.mean())
+            assert stats["relax_covered"] > 0 and _uncovered(v, u) < _uncovered(v, lloyd)
         else:
             assert stats["relax_optimized"] > 0 or stats["relax_rebalanced"] > 0
             smooth = relax_dual(tree, cleaned, SMOOTHING_ONLY)[0]

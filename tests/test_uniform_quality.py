@@ -132,19 +132,15 @@ def test_relaxation_keeps_size_topology_and_the_surface_and_is_deterministic(sha
     assert q["F"] == 2 * q["V"] - 2 * q["euler"] - topology(a.vertices, a.faces)["boundary_edges"]
     assert boundary_loops(a.vertices, a.faces) == boundary_loops(v, f)
     assert q["rr_mean"] > q_raw["rr_mean"] + 0.05 and q["rr_min"] >= q_raw["rr_min"]
-    # away from the boundary every triangle is good; a few along it are not (yet)
-    from fiedler.core.dual.surface import _boundary
-    from fiedler.core.mesh.geometry import radius_ratio
-
-    on_boundary = _boundary(a.faces, len(a.vertices))[0][a.faces].any(axis=1)
-    assert radius_ratio(a.vertices, a.faces)[~on_boundary].min() >= 0.5 and q["rr_good_pct"] >= 99.0
+    # every triangle at least 0.5, along the boundary too (the README's promise; measured min 0.51)
+    assert q["rr_min"] >= 0.5 and q["rr_good_pct"] == 100.0
     d = distance_to_surface(a.vertices, surface_projector(tree)) / diag
     stats = a.details.clean_stats
     assert stats["distance_max"] == pytest.approx(d.max(), abs=1e-7) and stats["relax_moved"] > 0
-    if stats["relax_kept"]:
-        assert d.max() < 1e-5
-    else:  # the relaxed mesh had a worse worst triangle: the in-patch clean-up's mesh is kept
-        assert q["rr_min"] >= 0.5
+    # the relaxed mesh is kept here (stated, not read from the result: its worst triangle is no
+    # worse than the in-patch clean-up's), so every vertex is on the input (README: within 1e-7 diagonals)
+    assert stats["relax_kept"]
+    assert d.max() <= 1e-7
 
 
 def test_relaxation_reaches_the_remesher_level_on_a_closed_surface():

@@ -80,19 +80,45 @@ def largest_gap(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
                         np.asarray(points, dtype=np.float64)).distance.max())
 
 
+def _refresh_cover(x: np.ndarray, f: np.ndarray, points: np.ndarray, cover: _Cover, stale: np.ndarray,
+                   beyond: float = np.inf) -> _Cover:
+    """``cover`` with the points whose triangle is ``stale`` ((m,) bool: moved or flipped) searched again.
+
+    A point whose triangle did not change keeps it and its exact distance to it: an upper bound
+    of its distance to the mesh, so a guard on it stays safe (local update, no whole-mesh search).
+    The points farther than ``beyond`` are searched again too (a moved triangle may now be nearer).
+    """
+    idx = np.flatnonzero(stale[cover.triangle] | (cover.distance > beyond))
+    if idx.size == 0:
+        return cover
+    if idx.size > points.shape[0] // 2:
+        return _cover(x, f, points)
+    close = SurfaceProjector(x, f, k=6).closest(points[idx])
+    tri, dist = cover.triangle.copy(), cover.distance.copy()
+    tri[idx] = close.triangle
+    dist[idx] = np.linalg.norm(close.point - points[idx], axis=1)
+    return _Cover(tri, dist)
+
+
 def _covered_flips(x: np.ndarray, f: np.ndarray, vertex_normals: np.ndarray | None, points: np.ndarray | None,
-                   bound: float) -> tuple[np.ndarray, int, _Cover | None]:
+                   bound: float, cover: _Cover | None = None) -> tuple[np.ndarray, int, _Cover | None]:
     """Quality flips (:func:`~fiedler.core.dual.cleanup.improve_by_flips`), none at all where they uncover a point.
 
-    Returns the faces, the flips made and the guard points' cover of the mesh (None without points).
+    ``cover``, the guard points' cover of ``(x, f)`` if known, is updated where the flips
+    changed triangles instead of searched again. Returns the faces, the flips made and the
+    guard points' cover of the mesh (None without points).
     """
     g, n = improve_by_flips(x, f, max_passes=8, vertex_normals=vertex_normals)
     if points is None or not np.isfinite(bound):
         return g, n, None
-    cover = _cover(x, g, points)
-    if n and cover.distance.max() > bound:
-        return f, 0, _cover(x, f, points)
-    return g, n, cover
+    if cover is None:
+        cover = _cover(x, f, points)
+    if not n:
+        return g, n, cover
+    new = _refresh_cover(x, g, points, cover, np.any(g != f, axis=1))
+    if new.distance.max() > bound:
+        return f, 0, cover
+    return g, n, new
 
 
 def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.ndarray, cover: _Cover,
@@ -295,15 +321,25 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
             bound = float(_cover(x, f, guard_points).distance.max())
     else:
         bound = np.inf
+    act = np.ones(p, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+    dirty = act.copy()  # vertices whose one-ring changed since their candidates were last scored
+    cover = None
     for _sweep in range(int(sweeps)):
-        f, n, cover = _covered_flips(x, f, vertex_normals, guard_points, bound)
+        g, n, cover = _covered_flips(x, f, vertex_normals, guard_points, bound, cover)
+        if n:
+            dirty[g[np.any(g != f, axis=1)].ravel()] = True
+        f = g
         flips += n
+        dirty &= act
+        if not dirty.any():
+            break
         cr = _corners(f)
-        proj = _candidates(x, f, cr, project, project_boundary, on_bnd, active)
-        rings = _rings(x, f, cr, proj, active)
+        # a vertex whose one-ring did not change since the last sweep has the same candidates and
+        # scores as then, when it did not move: only the changed ones are scored again
+        proj = _candidates(x, f, cr, project, project_boundary, on_bnd, dirty)
+        rings = _rings(x, f, cr, proj, dirty)
         score = np.where(rings.ok, rings.score, -np.inf)
-        if active is not None:
-            score[~np.asarray(active, dtype=bool), 1:] = -np.inf
+        score[~dirty, 1:] = -np.inf
         rows = np.arange(p)
         for _check in range(6):
             best = np.argmax(score, axis=1)
@@ -324,7 +360,13 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
         x = x.copy()
         x[pick] = proj[pick, best[pick]]
         moves += int(np.count_nonzero(pick))
-    f, n, _ = _covered_flips(x, f, vertex_normals, guard_points, bound)
+        touched = pick[f].any(axis=1)
+        dirty[:] = False
+        dirty[f[touched].ravel()] = True
+        dirty |= mover & ~pick  # movers left out by a neighbour's move try again
+        if cover is not None:
+            cover = _refresh_cover(x, f, guard_points, cover, touched)
+    f, n, _ = _covered_flips(x, f, vertex_normals, guard_points, bound, cover)
     flips += n
     return OptimizeResult(x, f, moves, flips)
 
@@ -369,10 +411,11 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
     rr = radius_ratio(x, f)
     slack = float(rr.sum()) - float(target[0]) * f.shape[0]
     moves = 0
+    cover = None
     for _sweep in range(int(sweeps)):
         if slack <= 0:
             break
-        cover = _cover(x, f, pts)
+        cover = _cover(x, f, pts) if cover is None else cover
         gap = float(cover.distance.max())
         mover = np.zeros(p, dtype=bool)
         mover[f[cover.triangle[cover.distance > band * gap]].ravel()] = True
@@ -402,4 +445,7 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         x = x.copy()
         x[take] = proj[take, best[take]]
         moves += int(take.size)
+        moved = np.zeros(p, dtype=bool)
+        moved[take] = True
+        cover = _refresh_cover(x, f, pts, cover, moved[f].any(axis=1), 0.5 * band * gap)
     return OptimizeResult(x, f.copy(), moves, 0)

@@ -36,7 +36,8 @@ from fiedler.core.dual.embedding import node_moments
 from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.geometry import (
-    closest_points_on_triangles,
+    ClosestPoints,
+    ProximityIndex,
     face_areas,
     face_areas_normals,
     face_normals,
@@ -96,20 +97,6 @@ class RelaxOptions:
     snap_boundary: bool = False
 
 
-class ClosestPoints(NamedTuple):
-    """Closest points on a triangle mesh (:meth:`SurfaceProjector.closest`).
-
-    Attributes
-    ----------
-    triangle : (q,) int64
-        The triangle each closest point lies on.
-    point : (q, 3) float64
-    """
-
-    triangle: np.ndarray
-    point: np.ndarray
-
-
 class SurfaceSamples(NamedTuple):
     """The input surface as weighted points, for the Lloyd rounds of :func:`relax_dual`.
 
@@ -130,50 +117,8 @@ class SurfaceSamples(NamedTuple):
     vertices: np.ndarray
 
 
-class SurfaceProjector:
-    """Closest points on a fixed triangle mesh, for points near it (numpy and scipy only).
-
-    Each query tries the ``k`` triangles whose centroids are nearest (a k-d tree built once)
-    and keeps the closest point on them
-    (:func:`~fiedler.core.mesh.geometry.closest_points_on_triangles`): exact for points
-    closer to the surface than about a triangle's size, as the relaxation's always are.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float64
-    faces : (m, 3) int64
-    k : int
-    """
-
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, k: int = 12) -> None:
-        from scipy.spatial import cKDTree
-
-        f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-        if f.shape[0] == 0:
-            raise FiedlerError("cannot project onto a surface without triangles")
-        v = np.asarray(vertices, dtype=np.float64)
-        self.a, self.b, self.c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-        self.k = int(min(k, f.shape[0]))
-        self._kd = cKDTree((self.a + self.b + self.c) / 3.0)
-
-    def closest(self, points: np.ndarray) -> ClosestPoints:
-        """Closest surface point of every point, and the triangle it lies on."""
-        q = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        if q.shape[0] == 0:
-            return ClosestPoints(np.zeros(0, dtype=np.int64), q.copy())
-        _, idx = self._kd.query(q, k=self.k)
-        idx = idx.reshape(q.shape[0], -1)
-        rep = np.repeat(q, idx.shape[1], axis=0)
-        t = idx.ravel()
-        close = closest_points_on_triangles(rep, self.a[t], self.b[t], self.c[t]).reshape(q.shape[0], -1, 3)
-        d = np.einsum("ijk,ijk->ij", close - q[:, None, :], close - q[:, None, :])
-        best = np.argmin(d, axis=1)
-        rows = np.arange(q.shape[0])
-        return ClosestPoints(idx[rows, best].astype(np.int64), close[rows, best])
-
-    def __call__(self, points: np.ndarray) -> np.ndarray:
-        """Closest surface point of every point, (q, 3) float64."""
-        return self.closest(points).point
+#: Closest points on the input surface: :class:`~fiedler.core.mesh.geometry.ProximityIndex` (kept name).
+SurfaceProjector = ProximityIndex
 
 
 class BoundaryProjector:
@@ -221,8 +166,8 @@ def boundary_projector(tree: FiedlerTree) -> BoundaryProjector:
     return proj
 
 
-def surface_projector(tree: FiedlerTree) -> SurfaceProjector:
-    """The :class:`SurfaceProjector` of a tree's input surface, built once per tree."""
+def surface_projector(tree: FiedlerTree) -> ProximityIndex:
+    """The proximity index of a tree's input surface, built once per tree (``tree._cache``)."""
     proj = tree._cache.get("dual.projector")
     if proj is None:
         proj = tree._cache["dual.projector"] = SurfaceProjector(tree.input_vertices, tree.input_faces)
@@ -314,9 +259,9 @@ def _uncovering(x: np.ndarray, y: np.ndarray, f: np.ndarray, points: np.ndarray,
     return out & np.any(y != x, axis=1)
 
 
-def distance_to_surface(points: np.ndarray, projector: SurfaceProjector) -> np.ndarray:
-    """Distance of every point to the projector's surface, (k,) float64."""
-    return np.linalg.norm(projector(points) - np.asarray(points, dtype=np.float64), axis=1)
+def distance_to_surface(points: np.ndarray, projector: ProximityIndex) -> np.ndarray:
+    """Distance of every point to the projector's surface (its approximate mode), (k,) float64."""
+    return projector.distances(points)
 
 
 def _scatter(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:

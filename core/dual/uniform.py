@@ -1,44 +1,277 @@
-"""Uniform meshes of a tree level, with its closed-ball violations repaired at the level's size.
+"""Uniform meshes of a tree level: one pipeline of four named stages.
 
-:func:`uniform_mesh` is the level mesh as ``fiedler remesh`` makes it: where a level has
-closed-ball violations (two patches sharing two arcs around a handle, a patch that is not a
-disk, a patch pinched against the surface boundary), the patches of each violation are
-replaced by their children, grandchildren or parents, whichever removes it with the fewest
-vertices added or lost (:func:`~fiedler.core.dual.repair.repair_antichain`), so the dual of
-that nearly uniform antichain is a manifold with the input's Euler characteristic and close
-to ``2 ** level`` vertices; what changed is reported (:class:`UniformRepair`). Where the
-repaired antichain is still off the size, edge collapses bring its dual to it. Where no
-option helps, the plain level is kept, its violations counted. :func:`finish_uniform` then
-cleans, relaxes and (:mod:`fiedler.core.dual.optimize`) raises the quality and the coverage.
+:func:`uniform_mesh` is the level mesh as ``fiedler remesh`` makes it, in this order:
+
+1. :func:`choose_antichain` -- *how a level's dual is chosen*: the level's patches where they
+   have the closed-ball property; otherwise each violation's patches replaced by their
+   children, grandchildren or parents, whichever removes it with the fewest vertices changed
+   (:func:`~fiedler.core.dual.repair.repair_antichain`), brought back to the level's size
+   (:func:`~fiedler.core.dual.repair.balance_antichain`), and where that is off the size the
+   first finer level that works (the finer-level fallback).
+2. :func:`embed` -- the dual vertices at the patches' positions (``alpha``: centroids ..
+   quadric points).
+3. :func:`fit_size` -- edge collapses where the chosen antichain is still off ``2 ** level``.
+4. :func:`improve` -- the in-patch clean-up, the relaxation on the input, and where it misses
+   the target the rescue candidates (the direct quality step, the boundary rebalancing, the
+   smoothing-only relaxation), then the coverage step.
+
+Every constant is in one frozen :class:`UniformOptions`; one :class:`QualityPolicy` says what
+meets the target, what is better and what each step must give to be kept; every step leaves a
+:class:`StepRecord` (seconds, whether it ran or why not, whether it was kept, the quality), and
+the result carries them (``details.steps``). The stopping rule of the quality step is
+:attr:`UniformOptions.gap_steps` with :meth:`QualityPolicy.meets` in :func:`_direct_step`.
+:func:`raw_dual` is the cheap part (stages 1-3): what a viewer can show at once.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from functools import partial
+from typing import NamedTuple
 
 import numpy as np
 
 from fiedler.core.dual.cleanup import clean_dual, tree_normals
-from fiedler.core.dual.complex import ClosedBallReport, DualMesh
+from fiedler.core.dual.complex import ClosedBallReport, DualMesh, Topology
 from fiedler.core.dual.extraction import level_topology, tree_mesh
 from fiedler.core.dual.optimize import improve_cover, largest_gap, optimize_quality
 from fiedler.core.dual.rebalance import boundary_loops, collapse_to_size, rebalance_boundary
-from fiedler.core.dual.repair import balance_antichain, coarsest_merged_ancestor, repair_antichain  # noqa: F401
+from fiedler.core.dual.repair import balance_antichain, coarsest_merged_ancestor, repair_antichain
 from fiedler.core.dual.result import MeshResult
 from fiedler.core.dual.surface import (
+    ProximityIndex,
     RelaxOptions,
-    SurfaceProjector,
     boundary_projector,
-    distance_to_surface,
     relax_dual,
     surface_projector,
 )
-from fiedler.core.mesh.geometry import largest_distance_to_mesh, radius_ratio
+from fiedler.core.mesh.geometry import radius_ratio
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
-__all__ = ["QUALITY_TARGET", "SMOOTHING_ONLY", "GAP_STEPS", "GUARD_POINTS", "REBALANCE_RATIOS", "REBALANCE_ROUNDS",
-           "REBALANCE_GAP", "COVER_ROUNDS", "UniformRepair", "coarsest_merged_ancestor", "within_tolerance",
-           "finish_uniform", "uniform_mesh"]
+__all__ = ["UniformOptions", "DEFAULT_OPTIONS", "QualityPolicy", "StepRecord", "Candidate", "AntichainChoice",
+           "UniformRepair", "QUALITY_TARGET", "SMOOTHING_ONLY", "GAP_STEPS", "GUARD_POINTS", "REBALANCE_RATIOS",
+           "REBALANCE_ROUNDS", "REBALANCE_GAP", "COVER_ROUNDS", "coarsest_merged_ancestor", "within_tolerance",
+           "choose_antichain", "embed", "fit_size", "improve", "finish_uniform", "raw_dual", "uniform_mesh"]
+
+#: ``progress(fraction, message)``: called as the pipeline goes (fraction 0 .. 1).
+Progress = Callable[[float, str], None]
+
+
+@dataclass(frozen=True)
+class UniformOptions:
+    """Every constant of the uniform-mesh pipeline (the defaults are what ``fiedler remesh`` uses).
+
+    Attributes
+    ----------
+    quality_target : (float, float)
+        Radius-ratio mean and smallest a uniform mesh aims at (issue 13).
+    size_tolerance : (float, int)
+        A mesh has the size asked for within this fraction or this many vertices.
+    max_rounds : int
+        Repair rounds (:func:`~fiedler.core.dual.repair.repair_antichain`).
+    max_finer : int
+        Finer levels the antichain choice and the collapses may start from.
+    relax : RelaxOptions
+        The relaxation on the input (Lloyd rounds, then the guarded polish).
+    smoothing_only : RelaxOptions
+        The relaxation without Lloyd rounds, a rescue candidate where the Lloyd rounds miss the target.
+    guard_points : int
+        The quality and coverage steps watch at most this many input vertices (every k-th).
+    gap_steps : tuple of float
+        The direct quality step's stopping rule: it runs with the farthest input vertex allowed
+        ``gap_steps[i]`` times as far as the relaxation left it, one factor after the other,
+        until :meth:`QualityPolicy.meets`.
+    optimize_sweeps : int
+        Sweeps of one run of :func:`~fiedler.core.dual.optimize.optimize_quality`.
+    candidate_k : int
+        Input triangles tried when a candidate move is projected on the input (the proximity
+        index's approximate mode; the point found always lies on the input).
+    rebalance_ratios : tuple of float
+        Boundary edge lengths (in mean edge lengths) the boundary rebalancing tries.
+    rebalance_rounds : int
+    rebalance_gap : float
+        A rebalanced mesh is kept only if the input's farthest vertex from it is at most this
+        many times as far as from the mesh before.
+    cover_rounds : int
+        Rounds of the coverage step (0: none).
+    cover_spend : float
+        The coverage step spends at most this fraction of the mean radius ratio above the target.
+    cover_floor : float
+        ... and lowers no triangle below this that was not.
+    cover_band : float
+        It watches the input vertices farther from the mesh than this fraction of the farthest.
+    cover_sweeps : int
+        Sweeps of the quality step after each coverage round (on the moved vertices).
+    mesh_k : int
+        Mesh triangles tried per input vertex where the distance of the input to the mesh is guarded.
+    """
+
+    quality_target: tuple[float, float] = (0.95, 0.5)
+    size_tolerance: tuple[float, int] = (0.05, 4)
+    max_rounds: int = 8
+    max_finer: int = 2
+    relax: RelaxOptions = RelaxOptions()
+    smoothing_only: RelaxOptions = RelaxOptions(lloyd=0, iterations=20, guard=False)
+    guard_points: int = 20000
+    gap_steps: tuple[float, ...] = (1.0, 1.25, 1.5, 2.0)
+    optimize_sweeps: int = 40
+    candidate_k: int = 4
+    rebalance_ratios: tuple[float, ...] = (1.0, 1.15, 1.3)
+    rebalance_rounds: int = 4
+    rebalance_gap: float = 1.1
+    cover_rounds: int = 2
+    cover_spend: float = 0.5
+    cover_floor: float = 0.6
+    cover_band: float = 0.25
+    cover_sweeps: int = 6
+    mesh_k: int = 6
+
+
+DEFAULT_OPTIONS = UniformOptions()
+
+# the former module constants, kept for callers that read them
+QUALITY_TARGET = DEFAULT_OPTIONS.quality_target
+SMOOTHING_ONLY = DEFAULT_OPTIONS.smoothing_only
+GAP_STEPS = DEFAULT_OPTIONS.gap_steps
+GUARD_POINTS = DEFAULT_OPTIONS.guard_points
+REBALANCE_RATIOS = DEFAULT_OPTIONS.rebalance_ratios
+REBALANCE_ROUNDS = DEFAULT_OPTIONS.rebalance_rounds
+REBALANCE_GAP = DEFAULT_OPTIONS.rebalance_gap
+COVER_ROUNDS = DEFAULT_OPTIONS.cover_rounds
+
+
+@dataclass(frozen=True)
+class QualityPolicy:
+    """What meets the target, what is better, and what each step must give to be kept.
+
+    Parameters
+    ----------
+    target : (float, float)
+        Radius-ratio mean and smallest.
+    """
+
+    target: tuple[float, float] = DEFAULT_OPTIONS.quality_target
+
+    def meets(self, rr: np.ndarray) -> bool:
+        """Whether radius ratios ((m,) float64) meet the target."""
+        return bool(rr.size) and float(rr.mean()) >= self.target[0] and float(rr.min()) >= self.target[1]
+
+    @staticmethod
+    def key(rr: np.ndarray, floor: float) -> tuple[bool, float]:
+        """The order of "better": no triangle below ``floor`` first, then the higher mean."""
+        return bool(rr.min() >= floor), float(rr.mean())
+
+    def better(self, rr: np.ndarray, than: np.ndarray, floor: float) -> bool:
+        """Whether radius ratios ``rr`` are better than ``than`` (:meth:`key`)."""
+        return self.key(rr, floor) > self.key(than, floor)
+
+    @staticmethod
+    def keeps_direct(before: np.ndarray, after: np.ndarray, moves: int, floor: float) -> bool:
+        """The direct quality step is kept where it moved, raised the mean and kept every triangle at ``floor``."""
+        return bool(moves) and after.mean() > before.mean() and not (before.min() >= floor and after.min() < floor)
+
+    def keeps_rebalanced(self, key: tuple[bool, float], best: tuple[bool, float], gap: float, gap_before: float,
+                         ratio: float) -> bool:
+        """A rebalanced mesh beats the best so far, keeps ``floor`` where it held and covers within ``ratio``."""
+        return key > best and (key[0] or not best[0]) and gap <= ratio * gap_before
+
+    def keeps_cover(self, rr: np.ndarray, gap: float, gap_before: float) -> bool:
+        """The coverage step is kept where the input's largest distance drops and the mesh still meets the target."""
+        return self.meets(rr) and gap < gap_before
+
+    def choose(self, candidates: list[Candidate], gap: Callable[[Candidate], float], floor: float) -> Candidate:
+        """Of the candidates meeting the target the one the input is closest to; else the best (:meth:`key`)."""
+        meeting = [c for c in candidates if self.meets(c.rr)]
+        if meeting:
+            return meeting[int(np.argmin([gap(c) for c in meeting]))]
+        return max(candidates, key=lambda c: self.key(c.rr, floor))
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """What one step of the pipeline did.
+
+    Attributes
+    ----------
+    stage : str
+        ``"choose"``, ``"embed"``, ``"fit"`` or ``"improve"``.
+    step : str
+        The step's name (``"repair"``, ``"relax"``, ``"direct"``, ``"cover"``, ...).
+    seconds : float
+    ran : bool
+        False where a cheap measure said the step could not pay (``note`` says which).
+    kept : bool
+        Whether its result went on down the pipeline.
+    note : str
+    vertices : int
+        Vertices of its mesh (0: no mesh).
+    rr_mean, rr_min : float
+        Radius ratios of its mesh (NaN: no mesh).
+    counts : dict
+        The step's own counts (moves, flips, collapses, ...).
+    """
+
+    stage: str
+    step: str
+    seconds: float = 0.0
+    ran: bool = True
+    kept: bool = True
+    note: str = ""
+    vertices: int = 0
+    rr_mean: float = float("nan")
+    rr_min: float = float("nan")
+    counts: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        """Plain dict for JSON reports (NaN as None)."""
+        def num(x):
+            return None if x != x else round(float(x), 6)
+        return {"stage": self.stage, "step": self.step, "seconds": round(float(self.seconds), 4), "ran": self.ran,
+                "kept": self.kept, "note": self.note, "vertices": int(self.vertices), "rr_mean": num(self.rr_mean),
+                "rr_min": num(self.rr_min), "counts": {k: (v if isinstance(v, (bool, str)) else float(v)
+                                                            if isinstance(v, float) else int(v))
+                                                        for k, v in self.counts.items()}}
+
+
+class Candidate(NamedTuple):
+    """A mesh a step of :func:`improve` made: its radius ratios, (m,) float64, and its statistics."""
+
+    mesh: DualMesh
+    rr: np.ndarray
+    stats: dict
+
+
+class _Log:
+    """The records of one pipeline run, with timing and the progress callback."""
+
+    def __init__(self, progress: Progress | None = None, span: tuple[float, float] = (0.0, 1.0)) -> None:
+        self.records: list[StepRecord] = []
+        self.progress = progress
+        self.span = span
+        self._t = time.perf_counter()
+
+    def tell(self, fraction: float, message: str) -> None:
+        if self.progress is not None:
+            lo, hi = self.span
+            self.progress(lo + (hi - lo) * min(max(float(fraction), 0.0), 1.0), message)
+
+    def start(self) -> None:
+        self._t = time.perf_counter()
+
+    def add(self, stage: str, step: str, mesh=None, rr: np.ndarray | None = None, ran: bool = True,
+            kept: bool = True, note: str = "", **counts) -> StepRecord:
+        seconds = time.perf_counter() - self._t
+        if mesh is not None and rr is None and mesh.faces.shape[0]:
+            rr = radius_ratio(mesh.vertices, mesh.faces)
+        rec = StepRecord(stage, step, seconds, ran, kept, note,
+                         int(mesh.vertices.shape[0]) if mesh is not None else 0,
+                         float(rr.mean()) if rr is not None and rr.size else float("nan"),
+                         float(rr.min()) if rr is not None and rr.size else float("nan"), counts)
+        self.records.append(rec)
+        self._t = time.perf_counter()
+        return rec
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,7 +321,10 @@ class UniformRepair:
         allows: its dual (or, with too few patches, the repaired dual of the first finer level
         with enough, ``source_level``) brought down to the level's number of patches.
     clean_stats : dict | None
-        :func:`~fiedler.core.dual.cleanup.clean_dual`'s statistics when the clean-up ran.
+        The improve stage's statistics when it ran (:func:`finish_uniform`).
+    steps : tuple of StepRecord
+        What every step of the pipeline did, in order (:class:`StepRecord`): what ``fiedler
+        remesh --json`` reports as ``steps`` and the viewer's statistics show.
     """
 
     level: int
@@ -108,6 +344,7 @@ class UniformRepair:
     balanced: int = 0
     collapsed: int = 0
     clean_stats: dict | None = None
+    steps: tuple = ()
 
     @property
     def vertices_asked(self) -> int:
@@ -146,7 +383,8 @@ class UniformRepair:
                 "level_violations": self.level_report.violations, "rounds": self.rounds, "failed": self.failed,
                 "choices": {k: int(v) for k, v in self.choices.items()}, "source_level": self.source_level,
                 "balanced": self.balanced, "collapsed": self.collapsed,
-                "level_closed_ball": self.level_report.as_dict()}
+                "level_closed_ball": self.level_report.as_dict(),
+                "steps": [s.as_dict() for s in self.steps]}
 
 
 def _changes(tree: FiedlerTree, level: int, level_ids: np.ndarray, new_ids: np.ndarray) -> dict:
@@ -163,101 +401,200 @@ def _changes(tree: FiedlerTree, level: int, level_ids: np.ndarray, new_ids: np.n
                 splits=int(finer.size) - refined, merged_nodes=coarser)
 
 
-def within_tolerance(given: int, asked: int) -> bool:
+def within_tolerance(given: int, asked: int, options: UniformOptions = DEFAULT_OPTIONS) -> bool:
     """Whether a mesh of ``given`` vertices has the size asked for: within 5 % or 4 vertices."""
-    return abs(int(given) - int(asked)) <= max(4, 0.05 * int(asked))
+    frac, count = options.size_tolerance
+    return abs(int(given) - int(asked)) <= max(count, frac * int(asked))
 
 
-def _repaired_antichain(tree: FiedlerTree, level: int, plain, target: int, max_rounds: int, max_finer: int = 2):
-    """A closed-ball antichain of about ``target`` patches near ``level``.
+# --- stage 1: choose the antichain ------------------------------------------------------------
 
-    The level's own patches repaired (:func:`~fiedler.core.dual.repair.repair_antichain`) and
-    brought to ``target`` (:func:`~fiedler.core.dual.repair.balance_antichain`); where that
-    is off by more than :func:`within_tolerance` allows, the next finer levels (at most
-    ``max_finer``), repaired and coarsened to ``target``, until one is within it. The closest to ``target`` wins.
+class AntichainChoice(NamedTuple):
+    """What :func:`choose_antichain` chose: the complex to embed and how it differs from the level.
 
-    Returns ``(face_patch, topology, rounds, choices, source_level, balanced)``; the
-    topology is not ok when nothing worked.
+    Attributes
+    ----------
+    topology : Topology
+        The chosen antichain's complex (``report.ok`` unless nothing worked).
+    plain : Topology
+        The plain level's complex.
+    fields : dict
+        The fields of :class:`UniformRepair` it sets.
     """
+
+    topology: Topology
+    plain: Topology
+    fields: dict
+
+
+def _repaired(tree: FiedlerTree, source: int, topo: Topology, options: UniformOptions):
+    """A level's antichain repaired: ``(face_patch, topology, rounds, choices)``."""
+    fp = tree.labels_at(source)
+    if topo.report.ok:
+        return fp, topo, 0, {}
+    out = repair_antichain(tree, fp, topo, max_rounds=options.max_rounds)
+    return out.face_patch, out.topology, out.rounds, out.choices
+
+
+def choose_antichain(tree: FiedlerTree, level: int, repair: bool = True,
+                     options: UniformOptions = DEFAULT_OPTIONS, log: _Log | None = None) -> AntichainChoice:
+    """Stage 1: the antichain whose dual is the level's mesh -- *how a level's dual is chosen*.
+
+    The plain level where it has the closed-ball property (or with ``repair`` False).
+    Otherwise its patches repaired (:func:`~fiedler.core.dual.repair.repair_antichain`) and
+    balanced to the level's size (:func:`~fiedler.core.dual.repair.balance_antichain`); where
+    that is off by more than :func:`within_tolerance` allows, the next finer levels (at most
+    ``options.max_finer``, not past the tree's depth), repaired and coarsened to the size,
+    until one is within it; the closest to the size wins. Where no repair works, the plain
+    level with its violations (``failed``).
+    """
+    log = log if log is not None else _Log()
+    level = int(level)
+    log.start()
+    plain = level_topology(tree, level, True)
+    level_ids = plain.patch_ids
+    target = int(level_ids.size)
+    fields = dict(level=level, level_report=plain.report, level_patches=target,
+                  bad_patches=int(np.count_nonzero(plain.bad_patches)))
+    if plain.report.ok or not repair:
+        log.add("choose", "level", note="the plain level" + ("" if plain.report.ok else ", violations and all"),
+                patches=target, violations=int(plain.report.violations))
+        return AntichainChoice(plain, plain, fields)
     best = None
     rounds, choices = 0, {}
-    for source in range(level, min(level + max_finer, tree.depth) + 1):
+    last = min(level + options.max_finer, tree.depth)
+    for source in range(level, last + 1):
         topo = plain if source == level else level_topology(tree, source, True)
-        fp = tree.labels_at(source)
+        fp, topo, r, c = _repaired(tree, source, topo, options)
+        rounds += r
+        for key, value in c.items():
+            choices[key] = choices.get(key, 0) + value
         if not topo.report.ok:
-            out = repair_antichain(tree, fp, topo, max_rounds=max_rounds)
-            rounds += out.rounds
-            for key, value in out.choices.items():
-                choices[key] = choices.get(key, 0) + value
-            fp, topo = out.face_patch, out.topology
-        if not topo.report.ok:
-            if best is None and source == level:
-                best = (fp, topo, level, 0)
+            log.add("choose", "repair", ran=True, kept=False, note=f"level {source}: the repair left "
+                    f"{topo.report.violations} violations", level=source, rounds=r)
             continue
         fp, topo, balanced = balance_antichain(tree, fp, topo, target)
         off = abs(int(topo.patch_ids.size) - target)
-        if best is None or not best[1].report.ok or off < abs(int(best[1].patch_ids.size) - target):
-            best = (fp, topo, source, balanced)
-        if within_tolerance(topo.patch_ids.size, target):
+        better = best is None or off < abs(int(best[0].patch_ids.size) - target)
+        log.add("choose", "repair" if source == level else "finer level", kept=better,
+                note=f"level {source} repaired and balanced: {topo.patch_ids.size} patches for {target}",
+                level=source, rounds=r, balanced=balanced)
+        if better:
+            best = (topo, source, balanced)
+        if within_tolerance(topo.patch_ids.size, target, options):
             break
-    fp, topo, source, balanced = best
-    return fp, topo, rounds, choices, source, balanced
+    fields.update(rounds=rounds, choices=choices)
+    if best is None:
+        fields.update(failed=True, source_level=level)
+        note = (f"no repair of level {level}" + (f" or of the finer levels up to {last}" if last > level else
+                                                 " (the tree's deepest level: no finer level to repair from)")
+                + " removes its closed-ball violations")
+        log.add("choose", "fallback", kept=False, note=note)
+        return AntichainChoice(plain, plain, fields)
+    topo, source, balanced = best
+    fields.update(repaired=True, balanced=balanced, source_level=source,
+                  **_changes(tree, level, level_ids, topo.patch_ids))
+    return AntichainChoice(topo, plain, fields)
 
 
-#: The quality a relaxed uniform mesh aims at: radius ratio mean and smallest (issue 13).
-QUALITY_TARGET = (0.95, 0.5)
+# --- stage 2: embed ---------------------------------------------------------------------------
 
-#: The relaxation without the Lloyd rounds (smoothing only), tried where the Lloyd rounds miss
-#: :data:`QUALITY_TARGET`: on the coarsest levels, where a few vertices cover each handle.
-SMOOTHING_ONLY = RelaxOptions(lloyd=0, iterations=20, guard=False)
+def embed(tree: FiedlerTree, topology: Topology, alpha: float = 0.0, log: _Log | None = None) -> DualMesh:
+    """Stage 2: the dual mesh of a complex, its vertices at the patches' positions.
 
-#: Boundary edge lengths (in mean edge lengths) the boundary rebalancing of an open mesh aims
-#: at, one candidate each (:func:`~fiedler.core.dual.rebalance.rebalance_boundary`).
-REBALANCE_RATIOS = (1.0, 1.15, 1.3)
-
-#: Rounds of the boundary rebalancing, each from the best mesh of the round before.
-REBALANCE_ROUNDS = 4
-
-#: A rebalanced mesh is kept only if no input vertex is farther from it than this many times
-#: the farthest one from the mesh before.
-REBALANCE_GAP = 1.1
+    ``alpha``: 0 the patches' centroids .. 1 their quadric points.
+    """
+    log = log if log is not None else _Log()
+    log.start()
+    mesh = tree_mesh(tree, topology, alpha)
+    log.add("embed", "positions", mesh, note=f"alpha {alpha:g}")
+    return mesh
 
 
-def _meets(rr: np.ndarray) -> bool:
-    """Whether radius ratios ((m,) float64) meet :data:`QUALITY_TARGET`."""
-    return bool(rr.size) and float(rr.mean()) >= QUALITY_TARGET[0] and float(rr.min()) >= QUALITY_TARGET[1]
+# --- stage 3: fit the size --------------------------------------------------------------------
+
+def _collapsed_dual(mesh: DualMesh, vertices: np.ndarray, faces: np.ndarray, source: np.ndarray) -> DualMesh:
+    """The dual ``mesh`` after collapses: its rows ``source`` ((q,) int64) at new positions and faces."""
+    bad = mesh.bad_patches[source] if mesh.bad_patches.size else mesh.bad_patches
+    return DualMesh(vertices=vertices, faces=faces, patch_ids=mesh.patch_ids[source], report=mesh.report,
+                    face_zero_cell=np.full(faces.shape[0], -1, dtype=np.int64), bad_patches=bad)
 
 
-def _relax(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None = None,
-           ) -> tuple[DualMesh, dict, np.ndarray]:
-    """:func:`~fiedler.core.dual.surface.relax_dual`: the relaxed mesh, its stats (``lloyd``: whether
-    the Lloyd rounds ran) and its radius ratios, (m,) float64."""
-    relaxed, more = relax_dual(tree, mesh, options)
-    more["lloyd"] = options is None or options.lloyd > 0
-    return relaxed, more, radius_ratio(relaxed.vertices, relaxed.faces)
+def fit_size(tree: FiedlerTree, choice: AntichainChoice, mesh: DualMesh, alpha: float = 0.0,
+             options: UniformOptions = DEFAULT_OPTIONS, log: _Log | None = None) -> tuple[DualMesh, dict]:
+    """Stage 3: a repaired dual off the level's size brought to it by edge collapses.
+
+    With too many vertices, ``mesh`` itself; with too few, the repaired dual of the first
+    finer level (at most ``options.max_finer``) with at least as many. Returns the mesh and the
+    fields of :class:`UniformRepair` that change (none, and ``mesh`` as it was, where the mesh
+    has the size or the collapses do not come within :func:`within_tolerance` of it).
+    """
+    log = log if log is not None else _Log()
+    target = int(choice.plain.patch_ids.size)
+    level = int(choice.fields["level"])
+    if not choice.fields.get("repaired") or within_tolerance(mesh.vertices.shape[0], target, options):
+        return mesh, {}
+    log.start()
+    source, start = level, mesh
+    if mesh.vertices.shape[0] < target:
+        start = None
+        for finer in range(level + 1, min(level + options.max_finer, tree.depth) + 1):
+            c = choose_antichain(tree, finer, True, options, _Log())
+            if c.topology.report.ok and c.topology.patch_ids.size >= target:
+                source, start = finer, tree_mesh(tree, c.topology, alpha)
+                break
+        if start is None:
+            log.add("fit", "collapse", mesh, ran=False, kept=False,
+                    note=f"{mesh.vertices.shape[0]} vertices for {target}: no finer level has enough to collapse")
+            return mesh, {}
+    c = collapse_to_size(start.vertices, start.faces, target, surface_projector(tree))
+    if not within_tolerance(c.vertices.shape[0], target, options):
+        log.add("fit", "collapse", mesh, kept=False, note=f"the collapses stopped at {c.vertices.shape[0]} vertices")
+        return mesh, {}
+    out = _collapsed_dual(start, c.vertices, c.faces, c.source)
+    log.add("fit", "collapse", out, note=f"from level {source}", collapsed=c.collapsed)
+    fields = dict(collapsed=c.collapsed, source_level=source)
+    fields.update(_changes(tree, level, choice.plain.patch_ids, np.asarray(start.patch_ids)))
+    return out, fields
 
 
-#: The quality optimisation watches at most this many of the input's vertices (every k-th).
-GUARD_POINTS = 20000
+# --- stage 4: improve -------------------------------------------------------------------------
 
-#: Where the direct quality step misses :data:`QUALITY_TARGET` keeping the input as covered as
-#: the relaxation left it, it goes on with the farthest input vertex allowed this many times
-#: farther, one step after the other, until the target is met.
-GAP_STEPS = (1.0, 1.25, 1.5, 2.0)
+class _Context(NamedTuple):
+    """What the improve steps share: the tree's indices, the options and policy, the floor and the log."""
+
+    tree: FiedlerTree
+    options: UniformOptions
+    policy: QualityPolicy
+    floor: float
+    log: _Log
+    surface: ProximityIndex
+    project: Callable[[np.ndarray], np.ndarray]
+    watch: np.ndarray
+
+    def gap(self, mesh: DualMesh) -> float:
+        """Exact largest distance of the input's vertices to a mesh (float)."""
+        return ProximityIndex(mesh.vertices, mesh.faces).largest_distance(self.tree.input_vertices)
+
+    def boundary_mask(self, mesh: DualMesh) -> np.ndarray:
+        """The mesh's boundary vertices, (p,) bool."""
+        on = np.zeros(mesh.vertices.shape[0], dtype=bool)
+        on[boundary_loops(mesh.faces, mesh.vertices.shape[0]).src] = True
+        return on
+
+    def distances(self, vertices: np.ndarray) -> dict:
+        """``distance_mean`` and ``distance_max`` of vertices to the input, in bounding-box diagonals."""
+        diag = float(np.linalg.norm(np.ptp(self.tree.input_vertices, axis=0))) or 1.0
+        dist = self.surface.distances(vertices) / diag
+        return {"distance_mean": float(dist.mean()), "distance_max": float(dist.max())}
 
 
-def _boundary_mask(mesh: DualMesh) -> np.ndarray:
-    """The mesh's boundary vertices, (p,) bool."""
-    on = np.zeros(mesh.vertices.shape[0], dtype=bool)
-    on[boundary_loops(mesh.faces, mesh.vertices.shape[0]).src] = True
-    return on
-
-
-def _surface_distances(tree: FiedlerTree, vertices: np.ndarray) -> dict:
-    """``distance_mean`` and ``distance_max`` of vertices ((p, 3) float64) to the input, in bounding-box diagonals."""
-    diag = float(np.linalg.norm(np.ptp(tree.input_vertices, axis=0))) or 1.0
-    dist = distance_to_surface(vertices, surface_projector(tree)) / diag
-    return {"distance_mean": float(dist.mean()), "distance_max": float(dist.max())}
+def _context(tree: FiedlerTree, options: UniformOptions, floor: float, log: _Log) -> _Context:
+    surface = surface_projector(tree)
+    watch = np.asarray(tree.input_vertices, dtype=np.float64)
+    watch = watch[::max(1, -(-watch.shape[0] // options.guard_points))]
+    return _Context(tree, options, QualityPolicy(options.quality_target), floor, log, surface,
+                    partial(surface.__call__, k=options.candidate_k), watch)
 
 
 def _moved(mesh: DualMesh, vertices: np.ndarray, faces: np.ndarray) -> DualMesh:
@@ -269,68 +606,73 @@ def _moved(mesh: DualMesh, vertices: np.ndarray, faces: np.ndarray) -> DualMesh:
                     face_zero_cell=zc, bad_patches=mesh.bad_patches)
 
 
-def _optimize_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray,
-                   floor: float) -> tuple[DualMesh, dict, np.ndarray]:
-    """A relaxed mesh that misses :data:`QUALITY_TARGET`, its radius ratios raised directly.
+def _relax(ctx: _Context, mesh: DualMesh, options: RelaxOptions, name: str) -> Candidate:
+    """:func:`~fiedler.core.dual.surface.relax_dual` as a candidate (``lloyd``: whether Lloyd rounds ran)."""
+    ctx.log.start()
+    relaxed, more = relax_dual(ctx.tree, mesh, options)
+    more["lloyd"] = options.lloyd > 0
+    rr = radius_ratio(relaxed.vertices, relaxed.faces)
+    ctx.log.add("improve", name, relaxed, rr, kept=False, flips=more["flips"], moved=more["moved"],
+                guarded=more["guarded"])
+    return Candidate(relaxed, rr, more)
 
-    :func:`~fiedler.core.dual.optimize.optimize_quality`: every vertex tries points of the input
-    around it and takes the one that most raises its triangles' radius ratios, without leaving
-    any of :data:`GUARD_POINTS` input vertices farther from the mesh than the farthest one was
-    (then, where the target is still missed, :data:`GAP_STEPS` times that).
-    Kept where the mean radius ratio rises and no triangle falls below ``floor``; ``more``
-    gains ``optimized``, the vertex moves made (0: not run or not kept).
+
+def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candidate:
+    """The direct quality step on a candidate that misses the target -- *its stopping rule is here*.
+
+    :func:`~fiedler.core.dual.optimize.optimize_quality` (every vertex tries points of the input
+    around it and takes the one that most raises its triangles' radius ratios) with the farthest
+    of the guard points bounded by ``gap_steps[i]`` times where the relaxation left it, one
+    factor after the other, stopping as soon as :meth:`QualityPolicy.meets`. Kept where
+    :meth:`QualityPolicy.keeps_direct`; the stats gain ``optimized`` (moves kept, 0: none).
     """
-    more = dict(more, optimized=0)
-    if _meets(rr):
-        return mesh, more, rr
-    on_bnd = _boundary_mask(mesh)
-    watch = _guard_points(tree)
-    start = largest_gap(mesh.vertices, mesh.faces, watch)
+    stats = dict(cand.stats, optimized=0)
+    if ctx.policy.meets(cand.rr):
+        return cand._replace(stats=stats)
+    ctx.log.start()
+    mesh = cand.mesh
+    on_bnd = ctx.boundary_mask(mesh)
+    start = largest_gap(mesh.vertices, mesh.faces, ctx.watch)
+    ref = tree_normals(ctx.tree)[mesh.patch_ids]
     x, f, moves, flips = mesh.vertices, mesh.faces, 0, 0
-    for factor in GAP_STEPS:
-        out = optimize_quality(x, f, surface_projector(tree), boundary_projector(tree), on_bnd, guard_points=watch,
-                               bound=factor * start, vertex_normals=tree_normals(tree)[mesh.patch_ids])
+    factor = ctx.options.gap_steps[0]
+    for factor in ctx.options.gap_steps:
+        out = optimize_quality(x, f, ctx.project, boundary_projector(ctx.tree), on_bnd, guard_points=ctx.watch,
+                               bound=factor * start, vertex_normals=ref, sweeps=ctx.options.optimize_sweeps)
         x, f, moves, flips = out.vertices, out.faces, moves + out.moves, flips + out.flips
         new_rr = radius_ratio(x, f)
-        if _meets(new_rr):
+        if ctx.policy.meets(new_rr):
             break
-    out = out._replace(moves=moves, flips=flips)
-    if not out.moves or new_rr.mean() <= rr.mean() or (rr.min() >= floor and new_rr.min() < floor):
-        return mesh, more, rr
-    more.update(optimized=out.moves, flips=more.get("flips", 0) + out.flips, **_surface_distances(tree, out.vertices))
-    return _moved(mesh, out.vertices, out.faces), more, new_rr
+    if not ctx.policy.keeps_direct(cand.rr, new_rr, moves, ctx.floor):
+        ctx.log.add("improve", name, cand.mesh, cand.rr, kept=False, note="no gain", moves=moves)
+        return cand._replace(stats=stats)
+    stats.update(optimized=moves, flips=stats.get("flips", 0) + flips, **ctx.distances(x))
+    out = Candidate(_moved(mesh, x, f), new_rr, stats)
+    ctx.log.add("improve", name, out.mesh, new_rr, kept=False, note=f"gap bound x{factor:g}", moves=moves,
+                flips=flips)
+    return out
 
 
-def _input_gap(tree: FiedlerTree, vertices: np.ndarray, faces: np.ndarray) -> float:
-    """Largest distance of the input's vertices to a mesh ((p, 3) float64, (m, 3) int64), float."""
-    return largest_distance_to_mesh(tree.input_vertices, vertices, faces)
+def _rebalance_step(ctx: _Context, cand: Candidate, options: RelaxOptions, name: str = "rebalance") -> Candidate:
+    """An open mesh's boundary vertices moved inside and relaxed again, where that pays.
 
-
-def _rebalance_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray, floor: float,
-                    options: RelaxOptions | None = None) -> tuple[DualMesh, dict, np.ndarray]:
-    """A relaxed open mesh with boundary vertices moved inside and relaxed again, where that pays.
-
-    For each ratio of :data:`REBALANCE_RATIOS`, :func:`~fiedler.core.dual.rebalance.rebalance_boundary`
-    then :func:`_relax` (with ``options``), for :data:`REBALANCE_ROUNDS` rounds (each from the best mesh so
-    far, while one improves); the candidate with the highest mean radius ratio is kept if it
-    beats ``mesh`` (``rr``, (m,) float64), keeps every triangle at ``floor`` or above where
-    ``mesh`` did and leaves no input vertex farther from it than :data:`REBALANCE_GAP` times the
-    farthest one from ``mesh``. A mesh without boundary, or one that meets :data:`QUALITY_TARGET`
-    already, is returned as it is (each round costs up to three relaxations). ``more`` gains
+    For each ratio of ``rebalance_ratios``, :func:`~fiedler.core.dual.rebalance.rebalance_boundary`
+    then the relaxation (``options``), for ``rebalance_rounds`` rounds (each from the best mesh so
+    far, while one improves); kept where :meth:`QualityPolicy.keeps_rebalanced`. The stats gain
     ``rebalanced``: the collapse-and-split pairs made in the mesh kept.
     """
-    more = dict(more, rebalanced=0)
-    if _meets(rr) or not boundary_loops(mesh.faces, mesh.vertices.shape[0]).n_loops:
-        return mesh, more, rr
-    gap = None
-    best = (bool(rr.min() >= floor), float(rr.mean()))
-    keep = (mesh, more, rr)
-    total = 0
-    for _round in range(REBALANCE_ROUNDS):
-        start, found = keep[0], False
-        for ratio in REBALANCE_RATIOS:
-            r = rebalance_boundary(start.vertices, start.faces, surface_projector(tree), boundary_projector(tree),
-                                   ratio)
+    stats = dict(cand.stats, rebalanced=0)
+    mesh = cand.mesh
+    ctx.log.start()
+    gap0 = None
+    best = ctx.policy.key(cand.rr, ctx.floor)
+    keep = cand._replace(stats=stats)
+    total = tried = 0
+    for _round in range(ctx.options.rebalance_rounds):
+        start, found = keep.mesh, False
+        for ratio in ctx.options.rebalance_ratios:
+            r = rebalance_boundary(start.vertices, start.faces, surface_projector(ctx.tree),
+                                   boundary_projector(ctx.tree), ratio)
             if r.collapsed + r.grown == 0:
                 continue
             order = np.argsort(start.patch_ids[r.source], kind="stable")  # patch ids stay sorted
@@ -340,23 +682,75 @@ def _rebalance_best(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarra
             moved = DualMesh(vertices=r.vertices[order], faces=rank[r.faces],
                              patch_ids=start.patch_ids[r.source[order]], report=start.report,
                              face_zero_cell=np.full(r.faces.shape[0], -1, dtype=np.int64), bad_patches=bad)
-            cand, cand_more, cand_rr = _relax(tree, moved, options)
-            key = (bool(cand_rr.min() >= floor), float(cand_rr.mean()))
-            if key <= best or (best[0] and not key[0]):
+            relaxed, more = relax_dual(ctx.tree, moved, options)
+            more["lloyd"] = options.lloyd > 0
+            rr = radius_ratio(relaxed.vertices, relaxed.faces)
+            tried += 1
+            key = ctx.policy.key(rr, ctx.floor)
+            if not (key > best and (key[0] or not best[0])):
                 continue
-            gap = _input_gap(tree, mesh.vertices, mesh.faces) if gap is None else gap
-            if _input_gap(tree, cand.vertices, cand.faces) > REBALANCE_GAP * gap:
+            gap0 = ctx.gap(mesh) if gap0 is None else gap0
+            if not ctx.policy.keeps_rebalanced(key, best, ctx.gap(relaxed), gap0, ctx.options.rebalance_gap):
                 continue
             best, found = key, True
-            keep = (cand, dict(cand_more, rebalanced=total + r.collapsed + r.grown), cand_rr)
+            keep = Candidate(relaxed, rr, dict(more, rebalanced=total + r.collapsed + r.grown))
         if not found:
             break
-        total = keep[1]["rebalanced"]
+        total = keep.stats["rebalanced"]
+    ctx.log.add("improve", name, keep.mesh, keep.rr, kept=False, note=f"{tried} rebalanced relaxations tried",
+                rebalanced=total)
     return keep
 
 
-#: Rounds of the coverage step (:func:`_cover_better`) after the relaxation.
-COVER_ROUNDS = 2
+def _relaxations(ctx: _Context, mesh: DualMesh) -> Candidate:
+    """The relaxed mesh :func:`improve` goes on with.
+
+    The relaxation with Lloyd rounds where it meets the target. Otherwise the rescue
+    candidates, each only where a cheap measure says it can pay (the records say which ran):
+    the direct quality step on it; on an open mesh, the boundary rebalanced then the direct
+    step, only where the direct step alone misses the target; then the same from the
+    smoothing-only relaxation, only where no candidate meets the target yet or the
+    smoothing-only relaxation leaves the input closer than the best one that does.
+    :meth:`QualityPolicy.choose` picks among them.
+    """
+    o = ctx.options
+    relaxed = _relax(ctx, mesh, o.relax, "relax")
+    if ctx.policy.meets(relaxed.rr):
+        ctx.log.records[-1] = replace(ctx.log.records[-1], kept=True, note="meets the target")
+        return relaxed._replace(stats=dict(relaxed.stats, rebalanced=0, optimized=0))
+    candidates: list[Candidate] = []
+    gaps: dict[int, float] = {}
+
+    def gap(c: Candidate) -> float:
+        if id(c.mesh) not in gaps:
+            gaps[id(c.mesh)] = ctx.gap(c.mesh)
+        return gaps[id(c.mesh)]
+
+    is_open = bool(boundary_loops(mesh.faces, mesh.vertices.shape[0]).n_loops)
+    for options, tag in ((o.relax, ""), (o.smoothing_only, " (smoothing only)")):
+        if options is not o.relax:
+            relaxed = _relax(ctx, mesh, options, "relax" + tag)
+            meeting = [c for c in candidates if ctx.policy.meets(c.rr)]
+            if meeting and gap(relaxed) >= min(gap(c) for c in meeting):
+                ctx.log.add("improve", "direct" + tag, ran=False, kept=False,
+                            note="skipped: a candidate meets the target and covers the input at least as well")
+                continue
+        direct = _direct_step(ctx, relaxed._replace(stats=dict(relaxed.stats, rebalanced=0)), "direct" + tag)
+        candidates.append(direct)
+        if not is_open:
+            continue
+        if ctx.policy.meets(direct.rr):
+            ctx.log.add("improve", "rebalance" + tag, ran=False, kept=False,
+                        note="skipped: the direct step meets the target")
+            continue
+        moved = _rebalance_step(ctx, relaxed, options, "rebalance" + tag)
+        if moved.stats["rebalanced"]:
+            candidates.append(_direct_step(ctx, moved, "direct after rebalance" + tag))
+    chosen = ctx.policy.choose(candidates, gap, ctx.floor)
+    ctx.log.add("improve", "select", chosen.mesh, chosen.rr,
+                note=f"of {len(candidates)} candidates, " + ("the one meeting the target closest to the input"
+                                                             if ctx.policy.meets(chosen.rr) else "the best"))
+    return chosen
 
 
 def _grow(mask: np.ndarray, faces: np.ndarray, rings: int) -> np.ndarray:
@@ -367,94 +761,110 @@ def _grow(mask: np.ndarray, faces: np.ndarray, rings: int) -> np.ndarray:
     return out
 
 
-def _cover_better(tree: FiedlerTree, mesh: DualMesh, more: dict, rr: np.ndarray) -> tuple[DualMesh, dict, np.ndarray]:
-    """A mesh that meets :data:`QUALITY_TARGET` with the input's farthest points covered better.
+def _cover_step(ctx: _Context, cand: Candidate) -> Candidate:
+    """A mesh that meets the target with the input's farthest points covered better.
 
-    :data:`COVER_ROUNDS` rounds of :func:`~fiedler.core.dual.optimize.improve_cover` (the corners
-    nearest the farthest input vertices move towards them, spending at most half of the mean
-    radius ratio above the target, no triangle below 0.6 that was not), then
-    :func:`~fiedler.core.dual.optimize.optimize_quality` on the vertices moved and their neighbours
-    (the input no less covered than after the move). Kept where the input's largest
-    distance to the mesh drops and the mesh still meets the target; ``more`` gains ``covered``,
-    the coverage moves kept.
+    ``cover_rounds`` rounds of :func:`~fiedler.core.dual.optimize.improve_cover` (the corners
+    nearest the farthest input vertices move towards them, spending at most ``cover_spend`` of
+    the mean radius ratio above the target, no triangle below ``cover_floor`` that was not),
+    then :func:`~fiedler.core.dual.optimize.optimize_quality` on the vertices moved and their
+    neighbours (the input no less covered than after the move). Kept where
+    :meth:`QualityPolicy.keeps_cover`; the stats gain ``covered``, the coverage moves kept.
     """
-    more = dict(more, covered=0)
-    if not _meets(rr):
-        return mesh, more, rr
-    on_bnd = _boundary_mask(mesh)
-    watch = _guard_points(tree)
+    o = ctx.options
+    stats = dict(cand.stats, covered=0)
+    if not ctx.policy.meets(cand.rr) or o.cover_rounds <= 0:
+        ctx.log.add("improve", "cover", ran=False, kept=False,
+                    note="skipped: " + ("the mesh misses the target" if o.cover_rounds > 0 else "no rounds"))
+        return cand._replace(stats=stats)
+    ctx.log.start()
+    mesh = cand.mesh
+    on_bnd = ctx.boundary_mask(mesh)
     # the points well inside the largest gap cannot reach it in these few moves (the result is checked on all)
-    near = distance_to_surface(watch, SurfaceProjector(mesh.vertices, mesh.faces, k=6))
-    watch = watch[near > 0.25 * near.max()]
-    surface, curve = surface_projector(tree), boundary_projector(tree)
-    ref = tree_normals(tree)[mesh.patch_ids]
+    near = ProximityIndex(mesh.vertices, mesh.faces, k=o.mesh_k).distances(ctx.watch)
+    watch = ctx.watch[near > o.cover_band * near.max()]
+    curve, ref = boundary_projector(ctx.tree), tree_normals(ctx.tree)[mesh.patch_ids]
     x, f, moves, flips = mesh.vertices, mesh.faces, 0, 0
-    for _round in range(COVER_ROUNDS):
+    target = ctx.policy.target
+    for _round in range(o.cover_rounds):
         now = radius_ratio(x, f)
-        c = improve_cover(x, f, surface, curve, on_bnd, watch,
-                          target=(QUALITY_TARGET[0] + 0.5 * (float(now.mean()) - QUALITY_TARGET[0]), 0.6))
+        c = improve_cover(x, f, ctx.project, curve, on_bnd, watch,
+                          target=(target[0] + o.cover_spend * (float(now.mean()) - target[0]), o.cover_floor))
         if not c.moves:
             break
         active = _grow(np.any(c.vertices != x, axis=1), f, 1)
-        o = optimize_quality(c.vertices, c.faces, surface, curve, on_bnd, guard_points=watch, vertex_normals=ref,
-                             sweeps=6, active=active)
-        if not _meets(radius_ratio(o.vertices, o.faces)):
+        q = optimize_quality(c.vertices, c.faces, ctx.project, curve, on_bnd, guard_points=watch, vertex_normals=ref,
+                             sweeps=o.cover_sweeps, active=active)
+        if not ctx.policy.meets(radius_ratio(q.vertices, q.faces)):
             break
-        x, f, moves, flips = o.vertices, o.faces, moves + c.moves + o.moves, flips + o.flips
-    if not moves or _input_gap(tree, x, f) >= _input_gap(tree, mesh.vertices, mesh.faces):
-        return mesh, more, rr
-    more.update(covered=moves, flips=more.get("flips", 0) + flips, **_surface_distances(tree, x))
-    return _moved(mesh, x, f), more, radius_ratio(x, f)
+        x, f, moves, flips = q.vertices, q.faces, moves + c.moves + q.moves, flips + q.flips
+    if not moves:
+        ctx.log.add("improve", "cover", mesh, cand.rr, kept=False, note="no move pays")
+        return cand._replace(stats=stats)
+    moved = _moved(mesh, x, f)
+    rr = radius_ratio(x, f)
+    if not ctx.policy.keeps_cover(rr, ctx.gap(moved), ctx.gap(mesh)):
+        ctx.log.add("improve", "cover", moved, rr, kept=False, note="the input is not closer", moves=moves)
+        return cand._replace(stats=stats)
+    stats.update(covered=moves, flips=stats.get("flips", 0) + flips, **ctx.distances(x))
+    ctx.log.add("improve", "cover", moved, rr, moves=moves, flips=flips)
+    return Candidate(moved, rr, stats)
 
 
-def _guard_points(tree: FiedlerTree) -> np.ndarray:
-    """At most :data:`GUARD_POINTS` of the input's vertices (every k-th), (q, 3) float64."""
-    watch = np.asarray(tree.input_vertices, dtype=np.float64)
-    return watch[::max(1, -(-watch.shape[0] // GUARD_POINTS))]
+def improve(tree: FiedlerTree, mesh, relax: bool = True, in_patches: bool = True,
+            options: UniformOptions = DEFAULT_OPTIONS, log: _Log | None = None) -> tuple[DualMesh, dict]:
+    """Stage 4: the in-patch clean-up, the relaxation and its rescue candidates, the coverage step.
 
+    :func:`~fiedler.core.dual.cleanup.clean_dual` (skipped with ``in_patches`` False: after
+    collapses the vertices no longer stand for an antichain), then with ``relax`` the
+    relaxation on the input (:func:`_relaxations`: where it misses the target, the direct
+    quality step, the boundary rebalancing and the smoothing-only relaxation as candidates),
+    then the coverage step (:func:`_cover_step`). The vertex count, Euler characteristic and
+    boundary loops stay. The relaxed mesh is kept only if no triangle is below
+    ``min(0.5, the clean-up's worst)``.
 
-def _best_relaxation(tree: FiedlerTree, mesh: DualMesh, floor: float) -> tuple[DualMesh, dict, np.ndarray]:
-    """The relaxed mesh :func:`finish_uniform` keeps: its stats and radius ratios, (m,) float64.
-
-    The relaxation with Lloyd rounds where it meets :data:`QUALITY_TARGET`. Otherwise, from
-    that relaxation and from the one by smoothing only (:data:`SMOOTHING_ONLY`): the radius
-    ratios raised directly (:func:`_optimize_best`), and on an open mesh also the boundary
-    rebalanced (:func:`_rebalance_best`) then raised. Of the candidates that meet the target,
-    the one the input is closest to (the largest distance of its vertices to the mesh) is
-    kept; if none does, the highest mean radius ratio with no triangle below ``floor``.
+    Returns
+    -------
+    mesh : DualMesh
+    stats : dict
+        As :func:`finish_uniform`'s.
     """
-    relaxed, more, rr = _relax(tree, mesh)
-    if _meets(rr):
-        return relaxed, dict(more, rebalanced=0, optimized=0), rr
-    candidates = []
-    is_open = bool(boundary_loops(mesh.faces, mesh.vertices.shape[0]).n_loops)
-    for options in (None, SMOOTHING_ONLY):
-        if options is not None:
-            relaxed, more, rr = _relax(tree, mesh, options)
-        candidates.append(_optimize_best(tree, relaxed, dict(more, rebalanced=0), rr, floor))
-        if is_open:
-            moved, moved_more, moved_rr = _rebalance_best(tree, relaxed, more, rr, floor, options)
-            if moved_more["rebalanced"]:
-                candidates.append(_optimize_best(tree, moved, moved_more, moved_rr, floor))
-    meeting = [c for c in candidates if _meets(c[2])]
-    if meeting:
-        gaps = [_input_gap(tree, c[0].vertices, c[0].faces) for c in meeting]
-        return meeting[int(np.argmin(gaps))]
-    return max(candidates, key=lambda c: (bool(c[2].min() >= floor), float(c[2].mean())))
+    log = log if log is not None else _Log()
+    log.start()
+    log.tell(0.0, "cleaning the dual mesh")
+    if in_patches:
+        out, stats = clean_dual(tree, mesh)
+        log.add("improve", "clean", out, flips=stats.get("flips", 0), moved=stats.get("moved", 0))
+    else:
+        out, stats = mesh, {"flips": 0, "moved": 0, "repaired": 0}
+        log.add("improve", "clean", out, ran=False, note="skipped: the vertices no longer stand for patches")
+    if not (relax and out.report.ok and out.faces.shape[0]):
+        return out, stats
+    # the relaxation must not leave a triangle worse than min(0.5, the clean-up's worst)
+    floor = min(0.5, float(radius_ratio(out.vertices, out.faces).min())) - 1e-12
+    ctx = _context(tree, options, floor, log)
+    log.tell(0.1, "relaxing the dual mesh on the input")
+    chosen = _relaxations(ctx, out)
+    log.tell(0.8, "covering the input better")
+    chosen = _cover_step(ctx, chosen)
+    stats = dict(stats)
+    for key, value in chosen.stats.items():
+        stats[key if key.startswith("distance") else f"relax_{key}"] = value
+    stats["relax_kept"] = bool(chosen.rr.min() >= floor)
+    if stats["relax_kept"]:
+        out = chosen.mesh
+    else:
+        stats.update(ctx.distances(out.vertices))
+        log.add("improve", "fallback", out, kept=True, note="the relaxed mesh had a triangle below the clean-up's "
+                "worst: the cleaned mesh is kept")
+    log.tell(1.0, "dual mesh ready")
+    return out, stats
 
 
-def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True, in_patches: bool | None = None) -> tuple:
-    """The clean-up of a uniform mesh.
-
-    :func:`~fiedler.core.dual.cleanup.clean_dual`, then :func:`~fiedler.core.dual.surface.relax_dual`
-    (Lloyd rounds on the input, then the guarded polish). Where that misses
-    :data:`QUALITY_TARGET`, the radius ratios are raised directly
-    (:func:`~fiedler.core.dual.optimize.optimize_quality`, the input no less covered), on an
-    open mesh also after moving boundary vertices into the interior (boundary edges collapsed,
-    as many interior edges split: :func:`~fiedler.core.dual.rebalance.rebalance_boundary`), and
-    where that is not enough from the relaxation by smoothing only (:data:`SMOOTHING_ONLY`);
-    the candidate meeting the target that covers the input best is kept
-    (:func:`_best_relaxation`). The vertex count, Euler characteristic and boundary loops stay.
+def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True, in_patches: bool | None = None,
+                   options: UniformOptions = DEFAULT_OPTIONS, progress: Progress | None = None,
+                   records: list | None = None) -> tuple:
+    """Stage 4 (:func:`improve`) on a mesh of stage 3: the clean-up of a uniform mesh.
 
     Parameters
     ----------
@@ -464,9 +874,13 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True, in_patches: bool
     relax : bool
         Run the relaxation on the input surface after the in-patch clean-up.
     in_patches : bool, optional
-        False skips the in-patch clean-up: for a mesh whose vertices no longer stand for an
-        antichain covering the surface (after :func:`~fiedler.core.dual.rebalance.collapse_to_size`).
-        Default: False for a :func:`uniform_mesh` result whose ``details.collapsed`` > 0.
+        False skips the in-patch clean-up. Default: False for a :func:`uniform_mesh` result
+        whose ``details.collapsed`` > 0.
+    options : UniformOptions
+    progress : callable, optional
+        ``progress(fraction, message)``.
+    records : list, optional
+        The step records (:class:`StepRecord`) are appended to it.
 
     Returns
     -------
@@ -482,73 +896,53 @@ def finish_uniform(tree: FiedlerTree, mesh, relax: bool = True, in_patches: bool
     """
     if in_patches is None:
         in_patches = not getattr(getattr(mesh, "details", None), "collapsed", 0)
-    if in_patches:
-        out, stats = clean_dual(tree, mesh)
-    else:
-        out, stats = mesh, {"flips": 0, "moved": 0, "repaired": 0}
-    if relax and out.report.ok and out.faces.shape[0]:
-        # the relaxation must not leave a triangle worse than min(0.5, the clean-up's worst)
-        floor = min(0.5, float(radius_ratio(out.vertices, out.faces).min())) - 1e-12
-        relaxed, more, rr = _best_relaxation(tree, out, floor)
-        relaxed, more, rr = _cover_better(tree, relaxed, more, rr)
-        stats = dict(stats)
-        for key, value in more.items():
-            stats[key if key.startswith("distance") else f"relax_{key}"] = value
-        stats["relax_kept"] = bool(rr.min() >= floor)
-        if stats["relax_kept"]:
-            out = relaxed
-        else:
-            stats.update(_surface_distances(tree, out.vertices))
+    log = _Log(progress)
+    out, stats = improve(tree, mesh, relax, in_patches, options, log)
+    if records is not None:
+        records.extend(log.records)
     return out, stats
 
 
-def _collapsed_dual(mesh: DualMesh, vertices: np.ndarray, faces: np.ndarray, source: np.ndarray) -> DualMesh:
-    """The dual ``mesh`` after collapses: its rows ``source`` ((q,) int64) at new positions and faces."""
-    bad = mesh.bad_patches[source] if mesh.bad_patches.size else mesh.bad_patches
-    return DualMesh(vertices=vertices, faces=faces, patch_ids=mesh.patch_ids[source], report=mesh.report,
-                    face_zero_cell=np.full(faces.shape[0], -1, dtype=np.int64), bad_patches=bad)
+def _pipeline(tree: FiedlerTree, level: int, repair: bool, clean: bool, alpha: float, relax: bool,
+              options: UniformOptions, progress: Progress | None) -> MeshResult:
+    level = int(level)
+    log = _Log(progress, (0.0, 0.15))
+    log.tell(0.0, f"choosing the patches of level {level}")
+    choice = choose_antichain(tree, level, repair, options, log)
+    mesh = embed(tree, choice.topology, alpha, log)
+    fields = dict(choice.fields)
+    if choice.topology.report.ok:
+        mesh, more = fit_size(tree, choice, mesh, alpha, options, log)
+        fields.update(more)
+    log.tell(1.0, "dual mesh of the patches ready")
+    stats = None
+    if clean and mesh.report.ok:
+        log.span = (0.15, 1.0)
+        mesh, stats = improve(tree, mesh, relax, not fields.get("collapsed"), options, log)
+    return MeshResult.from_dual(mesh, kind="uniform", target=2 ** level,
+                                details=UniformRepair(clean_stats=stats, steps=tuple(log.records), **fields))
 
 
-def _collapsed_to_size(tree: FiedlerTree, level: int, mesh: DualMesh, target: int, alpha: float,
-                       max_rounds: int) -> tuple[DualMesh, dict]:
-    """A repaired dual that is off ``target`` vertices brought to it by edge collapses.
+def raw_dual(tree: FiedlerTree, level: int, alpha: float = 0.0, repair: bool = True,
+             options: UniformOptions = DEFAULT_OPTIONS) -> MeshResult:
+    """The cheap part of :func:`uniform_mesh` (stages 1-3, no improvement): a level's dual to show at once.
 
-    With too many vertices, ``mesh`` itself; with too few, the repaired (uncleaned) uniform
-    mesh of the first finer level (at most two finer) with at least ``target``. Returns the
-    mesh and the fields of :class:`UniformRepair` that change (empty, and ``mesh`` as it
-    was, where the collapses do not come within :func:`within_tolerance` of ``target``);
-    ``"antichain"`` holds the patch ids before the collapses.
+    Its patches chosen (violations repaired), embedded and fitted to the size; typically a
+    few tenths of a second where :func:`uniform_mesh` takes seconds. ``details.steps`` holds
+    the three stages' records.
     """
-    source, start = level, mesh
-    if mesh.vertices.shape[0] < target:
-        start = None
-        for finer in range(level + 1, min(level + 2, tree.depth) + 1):
-            m = uniform_mesh(tree, finer, clean=False, alpha=alpha, max_rounds=max_rounds)
-            if m.report.ok and m.vertices.shape[0] >= target:
-                source, start = finer, m
-                break
-        if start is None:
-            return mesh, {}
-    c = collapse_to_size(start.vertices, start.faces, target, surface_projector(tree))
-    if not within_tolerance(c.vertices.shape[0], target):
-        return mesh, {}
-    out = _collapsed_dual(start, c.vertices, c.faces, c.source)
-    return out, dict(collapsed=c.collapsed, source_level=source, antichain=np.asarray(start.patch_ids))
+    return _pipeline(tree, level, repair, False, alpha, False, options, None)
 
 
 def uniform_mesh(tree: FiedlerTree, level: int, repair: bool = True, clean: bool = True, alpha: float = 0.0,
-                 max_rounds: int = 8, relax: bool = True) -> MeshResult:
+                 max_rounds: int = 8, relax: bool = True, options: UniformOptions | None = None,
+                 progress: Progress | None = None) -> MeshResult:
     """Dual mesh of a level, with its closed-ball violations repaired at (nearly) the level's size.
 
-    The plain level mesh (:func:`~fiedler.core.dual.extraction.level_mesh`) is kept when the
-    closed-ball property holds. Otherwise :func:`~fiedler.core.dual.repair.repair_antichain`
-    replaces the patches of every violation by their children, their grandchildren or their
-    parents (with their siblings), whichever removes it with the fewest vertices added or
-    lost, round after round. If that reaches an antichain without violations, its dual is a
-    manifold with the input's Euler characteristic and about ``2 ** level`` vertices
-    (``details.vertices_given``); if not, the plain level mesh is returned with its
-    violations counted and ``failed`` set. The clean-up
-    (:func:`~fiedler.core.dual.cleanup.clean_dual`) runs only on a mesh without violations.
+    The four stages: :func:`choose_antichain`, :func:`embed`, :func:`fit_size`, then with
+    ``clean`` (on a mesh without violations) :func:`improve`. Where no repair removes the
+    level's violations, the plain level mesh is returned with its violations counted and
+    ``details.failed`` set (``details.summary()`` says so).
 
     Parameters
     ----------
@@ -557,47 +951,26 @@ def uniform_mesh(tree: FiedlerTree, level: int, repair: bool = True, clean: bool
     repair : bool
         False gives the plain level mesh, violations and all.
     clean : bool
-        Clean a mesh without violations (:func:`finish_uniform`: the in-patch clean-up,
-        then, with ``relax``, the relaxation on the input surface).
+        Run stage 4 (the in-patch clean-up, then with ``relax`` the relaxation on the input
+        and the quality and coverage steps).
     alpha : float
         Dual vertex positions, 0 (centroids) .. 1 (quadric points).
     max_rounds : int
-        Repair rounds tried.
+        Repair rounds tried (``options.max_rounds``).
     relax : bool
-        With ``clean``: relax the mesh on the input surface
-        (:func:`~fiedler.core.dual.surface.relax_dual`: Lloyd rounds on the input, then flips
-        and guarded tangential smoothing, no longer restricted to the patches), for radius
-        ratios of about 0.95 and the input covered as a CVT remesher covers it.
+        With ``clean``: relax the mesh on the input surface, for radius ratios of about 0.95
+        and the input covered as a CVT remesher covers it.
+    options : UniformOptions, optional
+    progress : callable, optional
+        ``progress(fraction, message)``, fraction 0 .. 1, called as the stages go.
 
     Returns
     -------
     MeshResult
-        ``kind="uniform"``, ``target = 2 ** level``; ``details`` is the :class:`UniformRepair`.
+        ``kind="uniform"``, ``target = 2 ** level``; ``details`` is the :class:`UniformRepair`
+        (``details.steps``: every step's :class:`StepRecord`).
     """
-    level = int(level)
-    plain = level_topology(tree, level, True)
-    level_ids = plain.patch_ids
-    mesh = tree_mesh(tree, plain, alpha)
-    result = dict(level=level, level_report=plain.report, level_patches=int(level_ids.size),
-                  bad_patches=int(np.count_nonzero(plain.bad_patches)))
-    if not plain.report.ok and repair:
-        fp, topo, rounds, choices, source, balanced = _repaired_antichain(tree, level, plain, int(level_ids.size),
-                                                                          max_rounds)
-        result.update(rounds=rounds, choices=choices, source_level=source)
-        if topo.report.ok:
-            mesh = tree_mesh(tree, topo, alpha)
-            result.update(repaired=True, balanced=balanced, **_changes(tree, level, level_ids, topo.patch_ids))
-            target = int(level_ids.size)
-            if not within_tolerance(mesh.vertices.shape[0], target):
-                mesh, more = _collapsed_to_size(tree, level, mesh, target, alpha, max_rounds)
-                if more:
-                    result.update(more)
-                    result.update(_changes(tree, level, level_ids, more.pop("antichain")))
-                    result.pop("antichain", None)
-        else:
-            result.update(failed=True)
-    stats = None
-    if clean and mesh.report.ok:
-        mesh, stats = finish_uniform(tree, mesh, relax, in_patches=not result.get("collapsed"))
-    return MeshResult.from_dual(mesh, kind="uniform", target=2 ** level,
-                                details=UniformRepair(clean_stats=stats, **result))
+    o = options if options is not None else DEFAULT_OPTIONS
+    if int(max_rounds) != o.max_rounds:
+        o = replace(o, max_rounds=int(max_rounds))
+    return _pipeline(tree, level, repair, clean, alpha, relax, o, progress)

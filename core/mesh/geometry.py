@@ -16,7 +16,7 @@ from fiedler.core.errors import FiedlerError
 __all__ = [
     "AreasNormals", "face_cross", "face_areas", "face_normals", "face_areas_normals", "vertex_normals",
     "edge_lengths", "radius_ratio", "triangle_radius_ratio", "angles", "closest_points_on_triangles",
-    "distances_to_mesh", "largest_distance_to_mesh", "closest_triangles",
+    "distances_to_mesh", "largest_distance_to_mesh", "closest_triangles", "ClosestPoints", "ProximityIndex",
 ]
 
 
@@ -154,32 +154,44 @@ def closest_points_on_triangles(points: np.ndarray, a: np.ndarray, b: np.ndarray
         return np.einsum("ij,ij->i", x, y)
 
     ab, ac = b - a, c - a
-    ap, bp, cp = points - a, points - b, points - c
+    ap = points - a
     d1, d2 = dot(ab, ap), dot(ac, ap)
-    d3, d4 = dot(ab, bp), dot(ac, bp)
-    d5, d6 = dot(ab, cp), dot(ac, cp)
+    # (p - b) = ap - ab and (p - c) = ap - ac: the other four products from three more
+    ab2, ac2, abac = dot(ab, ab), dot(ac, ac), dot(ab, ac)
+    d3, d4 = d1 - ab2, d2 - abac
+    d5, d6 = d1 - abac, d2 - ac2
     va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
     with np.errstate(divide="ignore", invalid="ignore"):
         denom = va + vb + vc
-        v = np.where(denom != 0, vb / np.where(denom != 0, denom, 1.0), 0.0)
-        w = np.where(denom != 0, vc / np.where(denom != 0, denom, 1.0), 0.0)
-        out = a + ab * v[:, None] + ac * w[:, None]
-        # edges and corners, lowest priority first (later assignments win, as Ericson's early returns)
+        safe = np.where(denom != 0, denom, 1.0)
+        v = np.where(denom != 0, vb / safe, 0.0)
+        w = np.where(denom != 0, vc / safe, 0.0)
+        # edges and corners, lowest priority first (later ones win, as Ericson's early returns):
+        # every region's point as a + v ab + w ac
         e_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
         t = (d4 - d3) / np.where(e_bc, (d4 - d3) + (d5 - d6), 1.0)
-        out[e_bc] = (b + (c - b) * t[:, None])[e_bc]
+        v = np.where(e_bc, 1.0 - t, v)
+        w = np.where(e_bc, t, w)
         e_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
         t = d2 / np.where(e_ac, d2 - d6, 1.0)
-        out[e_ac] = (a + ac * t[:, None])[e_ac]
+        v = np.where(e_ac, 0.0, v)
+        w = np.where(e_ac, t, w)
         in_c = (d6 >= 0) & (d5 <= d6)
-        out[in_c] = c[in_c]
+        v = np.where(in_c, 0.0, v)
+        w = np.where(in_c, 1.0, w)
         e_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
         t = d1 / np.where(e_ab, d1 - d3, 1.0)
-        out[e_ab] = (a + ab * t[:, None])[e_ab]
+        v = np.where(e_ab, t, v)
+        w = np.where(e_ab, 0.0, w)
         in_b = (d3 >= 0) & (d4 <= d3)
-        out[in_b] = b[in_b]
+        v = np.where(in_b, 1.0, v)
+        w = np.where(in_b, 0.0, w)
         in_a = (d1 <= 0) & (d2 <= 0)
-        out[in_a] = a[in_a]
+        v = np.where(in_a, 0.0, v)
+        w = np.where(in_a, 0.0, w)
+        out = a + ab * v[:, None] + ac * w[:, None]
+    out[in_b] = b[in_b]  # the corners exactly
+    out[in_c & ~in_b & ~in_a & ~e_ab] = c[in_c & ~in_b & ~in_a & ~e_ab]
     bad = ~np.isfinite(out).all(axis=1)
     out[bad] = a[bad]
     return out
@@ -305,3 +317,82 @@ def _exact_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray
         todo = np.concatenate(left) if left else todo[:0]
         kk = int(min(4 * kk, f.shape[0]))
     return out
+
+
+class ClosestPoints(NamedTuple):
+    """Closest points on a triangle mesh (:meth:`ProximityIndex.closest`).
+
+    Attributes
+    ----------
+    triangle : (q,) int64
+        The triangle each closest point lies on.
+    point : (q, 3) float64
+    """
+
+    triangle: np.ndarray
+    point: np.ndarray
+
+
+class ProximityIndex:
+    """Closest points and distances to one fixed triangle mesh: the one home of point-to-mesh distance.
+
+    A k-d tree of the triangles' centroids is built once. Two modes:
+
+    - approximate (:meth:`closest`, :meth:`__call__`, :meth:`distances` with ``exact=False``):
+      each query tries the ``k`` triangles with the nearest centroids and keeps the closest
+      point on them (exact for points closer to the surface than about a triangle's size; the
+      point found always lies *on* the mesh);
+    - exact (``exact=True``, :meth:`largest_distance`): certified as :func:`distances_to_mesh`
+      (more triangles where the ``k``-th centroid could hide a closer one).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64
+    k : int
+        Triangles tried per approximate query.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, k: int = 12) -> None:
+        from scipy.spatial import cKDTree
+
+        f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+        if f.shape[0] == 0:
+            raise FiedlerError("cannot project onto a surface without triangles")
+        v = np.asarray(vertices, dtype=np.float64)
+        self.vertices, self.faces = v, f
+        self.a, self.b, self.c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+        self.k = int(min(k, f.shape[0]))
+        self._kd = cKDTree((self.a + self.b + self.c) / 3.0)
+
+    def closest(self, points: np.ndarray, k: int | None = None) -> ClosestPoints:
+        """Closest point of every point ((q, 3) float64) on the ``k`` nearest-centroid triangles, and its triangle."""
+        q = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if q.shape[0] == 0:
+            return ClosestPoints(np.zeros(0, dtype=np.int64), q.copy())
+        kk = self.k if k is None else int(min(k, self.a.shape[0]))
+        _, idx = self._kd.query(q, k=kk)
+        idx = np.asarray(idx).reshape(q.shape[0], -1)
+        rep = np.repeat(q, idx.shape[1], axis=0)
+        t = idx.ravel()
+        close = closest_points_on_triangles(rep, self.a[t], self.b[t], self.c[t]).reshape(q.shape[0], -1, 3)
+        diff = close - q[:, None, :]
+        d = np.einsum("ijk,ijk->ij", diff, diff)
+        best = np.argmin(d, axis=1)
+        rows = np.arange(q.shape[0])
+        return ClosestPoints(idx[rows, best].astype(np.int64), close[rows, best])
+
+    def __call__(self, points: np.ndarray, k: int | None = None) -> np.ndarray:
+        """Closest point of every point on the mesh (approximate mode), (q, 3) float64."""
+        return self.closest(points, k).point
+
+    def distances(self, points: np.ndarray, exact: bool = False, k: int | None = None) -> np.ndarray:
+        """Distance of every point ((q, 3) float64) to the mesh, (q,) float64: approximate, or exact (certified)."""
+        q = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if exact:
+            return _exact_distances(q, self.vertices, self.faces, 16, 1 << 21)
+        return np.linalg.norm(self(q, k) - q, axis=1)
+
+    def largest_distance(self, points: np.ndarray) -> float:
+        """Exact largest distance of the points to the mesh (:func:`largest_distance_to_mesh`), float."""
+        return largest_distance_to_mesh(points, self.vertices, self.faces)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 
 from fiedler.app.cmd_common import (
@@ -33,9 +34,10 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                                    "closed-ball violations, the patches involved are merged with their siblings "
                                    "into their parents (reported; --no-repair keeps the plain level).")
     p.add_argument("input", metavar="TREE_OR_MESH", help="tree file (.npz) or mesh (.obj, .ply, .off, .stl)")
-    p.add_argument("--level", type=at_least(2), required=True,
+    p.add_argument("--level", type=_level_list, required=True, metavar="J[,J...]",
                    help="tree level to mesh (2^level vertices; at least 2: the dual of fewer than 4 patches "
-                        "is no surface)")
+                        "is no surface); several, comma-separated, are meshed in parallel processes, each "
+                        "to the output with -L<level> before its suffix (or {level} in -o replaced)")
     p.add_argument("--alpha", type=real_between(0.0, 1.0), default=0.0,
                    help="vertex positions: 0 centres of mass (best triangles) .. 1 quadric points (features)")
     add_levels(p)
@@ -88,11 +90,16 @@ def _tree(args: argparse.Namespace, levels: int):
 def _write(args: argparse.Namespace, mesh, vertices, faces) -> None:
     import numpy as np
 
-    from fiedler.core.formats.loading import save_mesh
-
     if not np.all(np.isfinite(vertices)):
         raise FiedlerError(f"{args.input}: the mesh made from it has non-finite vertex coordinates")
-    path = args.output
+    _write_to(args.output, mesh, vertices, faces)
+
+
+def _write_to(path: str, mesh, vertices, faces) -> None:
+    import numpy as np
+
+    from fiedler.core.formats.loading import save_mesh
+
     vertex_data = {"patch": mesh.patch_ids.astype(np.int64)} if path.lower().endswith(".ply") else None
     with step("writing the mesh", path):
         save_mesh(path, vertices, faces, vertex_data=vertex_data)
@@ -143,24 +150,175 @@ def _fmt(value, digits: int = 3) -> str:
     return "-" if value is None or value != value else f"{value:.{digits}f}"
 
 
-def _remesh(args: argparse.Namespace) -> int:
-    check_outputs([args.output], [args.input], {args.output: MESH_SUFFIXES})
-    from fiedler.core.dual.uniform import uniform_mesh
+def _level_list(text: str) -> list[int]:
+    """``6`` or ``6,8,10``: the levels to mesh (each at least 2), in order, without repeats."""
+    check = at_least(2)
+    levels = []
+    for part in str(text).split(","):
+        level = check(part.strip())
+        if level not in levels:
+            levels.append(level)
+    if not levels:
+        raise argparse.ArgumentTypeError("no level given")
+    return levels
 
-    tree, repairs, load_seconds = _tree(args, tree_levels(args, args.level))
-    if args.level > tree.levels:
-        raise FiedlerError(f"{args.input}: level {args.level} is deeper than the tree's {tree.levels} levels")
+
+def _level_output(path: str, level: int, several: bool) -> str:
+    """The output of one level: ``{level}`` in the path replaced, else -L<level> before the suffix when several."""
+    from pathlib import Path
+
+    if "{level}" in path:
+        return path.replace("{level}", str(level))
+    if not several:
+        return path
+    p = Path(path)
+    return str(p.with_name(f"{p.stem}-L{level}{p.suffix}"))
+
+
+def _stage_seconds(steps) -> dict:
+    """Seconds per stage of the uniform pipeline (choose, embed, fit, improve)."""
+    out = {"choose": 0.0, "embed": 0.0, "fit": 0.0, "improve": 0.0}
+    for record in steps:
+        out[record.stage] = out.get(record.stage, 0.0) + float(record.seconds)
+    return out
+
+
+_TREE = None  # the tree the level processes mesh (inherited when they fork)
+
+
+def _remesh_level(level: int, options: dict) -> dict:
+    """Mesh one level of :data:`_TREE` and write it: the level's report (its ``text`` line for the terminal)."""
+    import numpy as np
+
+    from fiedler.core.dual.uniform import finish_uniform, uniform_mesh
+    from fiedler.core.mesh.quality import mesh_quality, topology
+
+    tree = _TREE
     start = time.perf_counter()
-    # the clean-up is left to _finish, which reports the raw mesh beside the cleaned one
-    with step(f"meshing level {args.level}", args.input):
-        uniform = uniform_mesh(tree, args.level, repair=args.repair, clean=False, alpha=args.alpha)
+    with step(f"meshing level {level}", options["input"]):
+        uniform = uniform_mesh(tree, level, repair=options["repair"], clean=False, alpha=options["alpha"])
+    steps = list(uniform.details.steps)
+    mesh = uniform
+    raw = mesh_quality(uniform.vertices, uniform.faces)
+    result = {key: raw[key] for key in JSON_KEYS}
+    clean = options["clean"] if options["clean"] is not None else options["alpha"] == 0.0
+    if clean and not uniform.report.ok:
+        result["flips"] = 0
+        result["clean_skipped"] = "the closed-ball property does not hold: the dual is left raw"
+    elif clean:
+        with step(f"improving the mesh of level {level}", options["input"]):
+            mesh, stats = finish_uniform(tree, uniform, records=steps)
+        cleaned = mesh_quality(mesh.vertices, mesh.faces)
+        result["raw"] = {key: raw[key] for key in JSON_KEYS}
+        result.update({key: cleaned[key] for key in JSON_KEYS})
+        result.update(stats)
+        raw = cleaned
     seconds = time.perf_counter() - start
-    extra = {"level": args.level, "alpha": args.alpha, "load_seconds": load_seconds, "repairs": repairs,
-             "closed_ball_repair": dict(uniform.details.as_dict(), enabled=bool(args.repair),
-                                       message=uniform.details.summary())}
-    from fiedler.core.dual.uniform import finish_uniform  # in-patch clean-up, then relaxation on the input
+    result.update(boundary_edges=raw["boundary_edges"], duplicate_faces=raw["duplicate_faces"],
+                  degenerate_faces=raw["degenerate_faces"], manifold=raw["manifold"])
+    result["seconds"] = seconds
+    result["closed_ball"] = mesh.report.as_dict()
+    summary = uniform.details.summary()
+    result.update(level=level, alpha=options["alpha"],
+                  closed_ball_repair=dict(uniform.details.as_dict(), enabled=bool(options["repair"]),
+                                          message=summary))
+    result["closed_ball_repair"].pop("steps", None)
+    result["steps"] = [record.as_dict() for record in steps]
+    result["seconds_by_stage"] = _stage_seconds(steps)
+    # the input's topology, kept or not: said plainly
+    inp = topology(tree.input_vertices, tree.input_faces)
+    warnings = []
+    if not (raw["manifold"] and raw["nonmanifold_edges"] == 0) or raw["euler"] != inp["euler"]:
+        deepest = level >= tree.depth
+        warnings.append(
+            f"level {level}'s mesh does not keep the input's topology (Euler characteristic {raw['euler']}, "
+            f"the input's {inp['euler']}; {'manifold' if raw['manifold'] else 'not a manifold'}): "
+            + (f"no repair removed its {mesh.report.violations} closed-ball violations"
+               if not mesh.report.ok else "the repair changed it")
+            + ("; it is the tree's deepest level, with no finer patches to repair from: build the tree with more "
+               "levels (--levels)" if deepest else ""))
+    result["warnings"] = warnings
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise FiedlerError(f"{options['input']}: the mesh made from it has non-finite vertex coordinates")
+    output = options["outputs"][level]
+    result.update(input=str(options["input"]), output=output)
+    _write_to(output, mesh, mesh.vertices, mesh.faces)
+    ok = "closed-ball property holds" if mesh.report.ok else f"{mesh.report.violations} closed-ball violations"
+    result["text"] = (f"wrote {output}: {result['V']} vertices, {result['F']} triangles, Euler {result['euler']}, "
+                      f"radius ratio mean {_fmt(result['rr_mean'])} min {_fmt(result['rr_min'])}, "
+                      f"{_fmt(result['rr_good_pct'], 1)} % >= 0.5; {ok}{'; ' + summary if summary else ''} "
+                      f"({seconds * 1000:.0f} ms)")
+    return result
 
-    return _finish(args, tree, uniform, seconds, extra, note=uniform.details.summary(), cleaner=finish_uniform)
+
+def _level_in_process(level: int, options: dict):
+    """:func:`_remesh_level` in a level process: the report, or the error's one-line message."""
+    try:
+        return _remesh_level(level, options), None
+    except FiedlerError as error:
+        return None, str(error)
+    except MemoryError:
+        return None, f"{options['input']}: out of memory while meshing level {level}"
+
+
+def _level_processes(n_levels: int) -> int:
+    """Processes for ``n_levels`` levels: one per usable CPU (as the tree build's helpers), at most one a level."""
+    import os
+
+    from fiedler.core.tree.worker import usable_cpus
+
+    cpus = usable_cpus()
+    env = os.environ.get("FIEDLER_WORKERS")
+    if env is not None and env.strip().isdigit():
+        cpus = int(env) + 1
+    return max(1, min(int(n_levels), cpus))
+
+
+def _remesh(args: argparse.Namespace) -> int:
+    levels = list(args.level)
+    several = len(levels) > 1
+    outputs = {level: _level_output(args.output, level, several) for level in levels}
+    check_outputs(list(outputs.values()), [args.input], {out: MESH_SUFFIXES for out in outputs.values()})
+    global _TREE
+
+    tree, repairs, load_seconds = _tree(args, tree_levels(args, max(levels)))
+    for level in levels:
+        if level > tree.levels:
+            raise FiedlerError(f"{args.input}: level {level} is deeper than the tree's {tree.levels} levels")
+    options = {"input": str(args.input), "repair": bool(args.repair), "alpha": float(args.alpha),
+               "clean": args.clean, "outputs": outputs}
+    _TREE = tree
+    start = time.perf_counter()
+    processes = _level_processes(len(levels)) if several else 1
+    if processes > 1:
+        import multiprocessing
+
+        # the levels are independent: each process meshes its own (the tree is inherited, not sent)
+        with multiprocessing.get_context("fork").Pool(processes) as pool:
+            answers = pool.starmap(_level_in_process, [(level, options) for level in levels], chunksize=1)
+        for _result, error in answers:
+            if error is not None:
+                raise FiedlerError(error)
+        results = [r for r, _ in answers]
+    else:
+        results = [_remesh_level(level, options) for level in levels]
+    wall = time.perf_counter() - start
+    for result in results:
+        result.update(load_seconds=load_seconds, repairs=repairs)
+    for result in results:
+        for line in result["warnings"]:
+            print(f"warning: {args.input}: {line}", file=sys.stderr)
+    if args.json:
+        for result in results:
+            result.pop("text")
+        print_json(results[0] if not several else {"levels": results, "seconds": wall, "processes": processes,
+                                                     "load_seconds": load_seconds, "input": str(args.input)})
+    else:
+        for result in results:
+            print(result.pop("text"))
+        if several:
+            print(f"{len(levels)} levels in {wall:.1f} s ({processes} processes)")
+    return 0
 
 
 def _decimate(args: argparse.Namespace) -> int:

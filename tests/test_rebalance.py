@@ -9,7 +9,7 @@ import pytest
 
 from fiedler.core.dual.rebalance import boundary_loops, rebalance_boundary
 from fiedler.core.dual.surface import boundary_projector, distance_to_surface, surface_projector
-from fiedler.core.dual.uniform import uniform_mesh
+from fiedler.core.dual.uniform import UniformOptions, uniform_mesh
 from fiedler.core.mesh import shapes
 from fiedler.core.mesh.geometry import radius_ratio
 from fiedler.core.mesh.quality import mesh_quality
@@ -64,9 +64,12 @@ def test_open_uniform_meshes_gain_from_the_rebalancing(level, mean_at_least):
     """Sphere with 5 holes: before the rebalancing (radius-ratio mean 0.901 at level 7, 0.928 at 8),
     the boundary edges were 0.78-0.80 of the mean edge length (too many boundary vertices)."""
     v, f, tree = _holed_sphere()
-    u = uniform_mesh(tree, level)
+    # the rebalancing is a rescue: it runs only where the direct quality step misses the target,
+    # so the direct step is switched off here (no sweeps) to see what the rebalancing gives alone
+    u = uniform_mesh(tree, level, options=UniformOptions(optimize_sweeps=0))
     q = mesh_quality(u.vertices, u.faces)
     assert u.details.clean_stats["relax_rebalanced"] > 0
+    assert [r.ran for r in u.details.steps if r.step == "rebalance"] == [True]
     assert q["V"] == 2 ** level and q["euler"] == -3 and q["manifold"] and q["nonmanifold_edges"] == 0
     assert boundary_loops(u.faces, len(u.vertices)).n_loops == 5
     assert q["rr_mean"] >= mean_at_least and q["rr_min"] >= 0.5 and q["rr_good_pct"] == 100.0

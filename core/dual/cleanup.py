@@ -24,7 +24,7 @@ from fiedler.core.mesh.geometry import (
     face_normals,
     radius_ratio,
 )
-from fiedler.core.mesh.topology import directed_keys, edge_keys
+from fiedler.core.mesh.topology import directed_keys
 from fiedler.core.tree.tree import FiedlerTree, level_of, sum_up_tree
 
 __all__ = ["CleanOptions", "improve_by_flips", "tree_normals", "project_to_patches", "smooth_in_patches",
@@ -105,10 +105,11 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
     nv = v.shape[0]
     total = 0
     focus = None  # after a pass only edges near its candidates can change
+    he = HalfEdges(f, nv) if f.shape[0] >= 2 else None  # updated locally by every pass's flips
     for _ in range(int(max_passes)):
-        if f.shape[0] < 2:
+        if he is None:
             break
-        he = HalfEdges(f, nv)
+        f = he.faces
         h = np.flatnonzero(he.twin > np.arange(he.twin.size))
         t = he.twin[h]
         fa, fb = h // 3, t // 3
@@ -120,12 +121,8 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
             # has the same triangles, degrees and opposite edge as then: still no candidate
             near = focus[a] | focus[b] | focus[c] | focus[d]
             h, t, fa, fb, a, b, c, d = h[near], t[near], fa[near], fb[near], a[near], b[near], c[near], d[near]
-        keys = np.sort(edge_keys(he.src, he.dst, nv))
-        new_key = edge_keys(c, d, nv)
-        pos = np.minimum(np.searchsorted(keys, new_key), keys.size - 1)
-        exists = keys[pos] == new_key
-        degree = np.bincount(np.concatenate([he.src, he.dst]), minlength=nv) // 2
-        degree += np.bincount(he.src[he.twin < 0], minlength=nv)  # boundary edges counted once
+        exists = he.has_edges(c, d)
+        degree = he.degree
         old_rr = np.minimum(radius_ratio(v, f[fa]), radius_ratio(v, f[fb]))
         t1 = np.stack([c, a, d], axis=1)
         t2 = np.stack([d, b, c], axis=1)
@@ -171,8 +168,7 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         if chosen.size == 0:
             break
         e = cand[chosen]
-        f[fa[e]] = t1[e]
-        f[fb[e]] = t2[e]
+        he.flip(h[e])
         total += int(e.size)
     return f, total
 

@@ -63,9 +63,8 @@ from fiedler.core.dual.boundary import (
     zero_cell_sequences,
 )
 from fiedler.core.dual.embedding import patch_centroids
-from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.arrays import row_keys, unique_ints, unique_labels
-from fiedler.core.mesh.topology import components, directed_keys, edge_keys, half_edges
+from fiedler.core.mesh.topology import HalfEdges, components, directed_keys, edge_keys
 
 __all__ = ["ClosedBallReport", "DualMesh", "Topology", "HalfEdges", "cell_complex", "dual_topology", "dual_mesh"]
 
@@ -191,79 +190,6 @@ class Topology(NamedTuple):
         """The :class:`DualMesh` of this complex with the dual vertices at ``positions``, (p, 3) float64."""
         return DualMesh(vertices=positions, faces=self.faces, patch_ids=self.patch_ids, report=self.report,
                         face_zero_cell=self.face_zero_cell, bad_patches=self.bad_patches)
-
-
-class HalfEdges:
-    """Half-edge connectivity of an oriented manifold triangle mesh.
-
-    Half-edge ``h = 3 * f + i`` runs from ``faces[f, i]`` to ``faces[f, (i + 1) % 3]``; it is
-    also corner ``i`` of face ``f``.
-
-    Attributes
-    ----------
-    faces : (nf, 3) int64
-    n_vertices : int
-    src, dst : (3 nf,) int64
-    twin : (3 nf,) int64
-        The opposite half-edge, -1 on the surface boundary.
-    next_corner : (3 nf,) int64
-        The next corner counter-clockwise around the same vertex, -1 at the end of a
-        boundary fan.
-    on_boundary : (nv,) bool
-        Vertices on a boundary edge.
-    is_boundary_half : (3 nf,) bool
-        Half-edges on the surface boundary (no twin).
-    twin_face : (3 nf,) int64
-        The face across each half-edge (its own face on the boundary).
-    vertex_corner : (nv,) int64
-        One corner of every vertex (-1 for unused vertices).
-
-    Raises
-    ------
-    FiedlerError
-        When an edge is used twice in the same direction (non-manifold or inconsistently
-        oriented input).
-    """
-
-    def __init__(self, faces: np.ndarray, n_vertices: int) -> None:
-        f = np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3)
-        nv = int(n_vertices)
-        self.faces = f
-        self.n_vertices = nv
-        self.src, self.dst = half_edges(f)
-        key = edge_keys(self.src, self.dst, nv)
-        order = np.argsort(key, kind="stable")
-        skey = key[order]
-        same_next = np.zeros(skey.size, dtype=bool)
-        same_next[:-1] = skey[1:] == skey[:-1]
-        if skey.size > 2 and np.any(same_next[:-1] & same_next[1:]):
-            raise FiedlerError("the mesh is not a manifold: an edge has three or more triangles")
-        first = np.flatnonzero(same_next)
-        a, b = order[first], order[first + 1]
-        if np.any(self.src[a] == self.src[b]):
-            raise FiedlerError("the mesh is not consistently oriented: an edge is used twice in the same direction")
-        self.twin = np.full(self.src.size, -1, dtype=np.int64)
-        self.twin[a] = b
-        self.twin[b] = a
-        h = np.arange(self.src.size, dtype=np.int64)
-        self.next_corner = self.twin.reshape(-1, 3)[:, [2, 0, 1]].reshape(-1)  # twin of the previous half-edge
-        self.on_boundary = np.zeros(nv, dtype=bool)
-        self.on_boundary[self.src[self.twin < 0]] = True
-        self._n_components: int | None = None
-        self.is_boundary_half = self.twin < 0
-        self.twin_face = self.twin // 3
-        self.twin_face[self.is_boundary_half] = np.flatnonzero(self.is_boundary_half) // 3
-        self.vertex_corner = np.full(nv, -1, dtype=np.int64)
-        self.vertex_corner[self.src] = h
-
-    @property
-    def n_components(self) -> int:
-        """Number of edge-connected components of the mesh (computed once)."""
-        if self._n_components is None:
-            inner = np.flatnonzero(self.twin > np.arange(self.twin.size))
-            comp = components(self.faces.shape[0], inner // 3, self.twin[inner] // 3)
-            self._n_components = int(comp.max(initial=-1)) + 1
-        return self._n_components
 
 
 def cell_complex(b: Boundary, p: int, disk_counts=None, connected: np.ndarray | None = None) -> Topology:

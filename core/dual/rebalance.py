@@ -32,51 +32,9 @@ from typing import NamedTuple
 import numpy as np
 
 from fiedler.core.mesh.geometry import face_normals, radius_ratio
-from fiedler.core.mesh.topology import components, edge_keys, half_edges
+from fiedler.core.mesh.topology import BoundaryLoops, boundary_loops, edge_keys, half_edges
 
 __all__ = ["BoundaryLoops", "boundary_loops", "Rebalanced", "rebalance_boundary", "Collapsed", "collapse_to_size"]
-
-
-class BoundaryLoops(NamedTuple):
-    """The boundary of a manifold triangle mesh as half-edges and loops.
-
-    Attributes
-    ----------
-    src, dst : (k,) int64
-        Start and end vertex of every boundary half-edge (the mesh on its left).
-    loop : (k,) int64
-        The loop of every boundary half-edge, 0 .. ``n_loops - 1``.
-    n_loops : int
-    """
-
-    src: np.ndarray
-    dst: np.ndarray
-    loop: np.ndarray
-    n_loops: int
-
-
-def boundary_loops(faces: np.ndarray, n: int) -> BoundaryLoops:
-    """Boundary half-edges of a manifold mesh of ``n`` vertices, grouped into loops.
-
-    Parameters
-    ----------
-    faces : (m, 3) int64
-    n : int
-
-    Returns
-    -------
-    BoundaryLoops
-    """
-    src, dst = half_edges(faces)
-    keys = edge_keys(src, dst, n)
-    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    lone = counts[inverse] == 1
-    src, dst = src[lone], dst[lone]
-    if src.size == 0:
-        return BoundaryLoops(src, dst, np.zeros(0, dtype=np.int64), 0)
-    comp = components(n, src, dst)
-    labels, loop = np.unique(comp[src], return_inverse=True)
-    return BoundaryLoops(src, dst, loop.astype(np.int64), int(labels.size))
 
 
 class Rebalanced(NamedTuple):

@@ -83,6 +83,9 @@ class RelaxOptions:
         their patch (:func:`~fiedler.core.dual.cleanup.repair_worst`); 0 skips it.
     snap_boundary : bool
         Project boundary vertices onto the input's boundary curves instead of its surface.
+    project_k : int
+        Input triangles tried per projection of a moved vertex (the proximity index's
+        approximate mode: the point found lies on the input; the reported distances use the full search).
     """
 
     method: str = "centroid"
@@ -95,6 +98,7 @@ class RelaxOptions:
     valence: bool = True
     repair_below: float = 0.5
     snap_boundary: bool = False
+    project_k: int = 4
 
 
 class SurfaceSamples(NamedTuple):
@@ -386,7 +390,7 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
     on_bnd, b_src, b_dst = _boundary(f, p)
 
     def project(points):
-        out = surface(points)
+        out = surface(points, k=o.project_k)
         if on_bnd.any() and o.snap_boundary:
             out[on_bnd] = curve(points[on_bnd])
         return out

@@ -463,7 +463,12 @@ def choose_antichain(tree: FiedlerTree, level: int, repair: bool = True,
     best = None
     rounds, choices = 0, {}
     last = min(level + options.max_finer, tree.depth)
-    for source in range(level, last + 1):
+    # the level, then the finer levels; where none is within the size (at a tree's deepest
+    # levels no finer level may exist), the coarser levels repaired and split up to the size
+    sources = list(range(level, last + 1)) + list(range(level - 1, max(level - options.max_finer, 2) - 1, -1))
+    for source in sources:
+        if source < level and best is not None and within_tolerance(best[0].patch_ids.size, target, options):
+            break
         topo = plain if source == level else level_topology(tree, source, True)
         fp, topo, r, c = _repaired(tree, source, topo, options)
         rounds += r
@@ -476,7 +481,8 @@ def choose_antichain(tree: FiedlerTree, level: int, repair: bool = True,
         fp, topo, balanced = balance_antichain(tree, fp, topo, target)
         off = abs(int(topo.patch_ids.size) - target)
         better = best is None or off < abs(int(best[0].patch_ids.size) - target)
-        log.add("choose", "repair" if source == level else "finer level", kept=better,
+        log.add("choose", "repair" if source == level else "finer level" if source > level else "coarser level",
+                kept=better,
                 note=f"level {source} repaired and balanced: {topo.patch_ids.size} patches for {target}",
                 level=source, rounds=r, balanced=balanced)
         if better:
@@ -486,9 +492,8 @@ def choose_antichain(tree: FiedlerTree, level: int, repair: bool = True,
     fields.update(rounds=rounds, choices=choices)
     if best is None:
         fields.update(failed=True, source_level=level)
-        note = (f"no repair of level {level}" + (f" or of the finer levels up to {last}" if last > level else
-                                                 " (the tree's deepest level: no finer level to repair from)")
-                + " removes its closed-ball violations")
+        note = (f"no repair of level {level}, of the finer levels up to {last} or of the coarser levels "
+                f"down to {sources[-1]} removes the closed-ball violations")
         log.add("choose", "fallback", kept=False, note=note)
         return AntichainChoice(plain, plain, fields)
     topo, source, balanced = best

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import subprocess
 import sys
 
@@ -196,3 +197,57 @@ def test_remesh_repair_without_clean_up(island_tree, tmp_path, capsys):
                            "--json")
     result = json.loads(stdout)
     assert code == 0 and result["V"] == 31 and result["closed_ball"]["ok"] and "raw" not in result
+
+
+def test_remesh_several_levels_in_parallel_processes(files, tmp_path):
+    """``--level 4,5,6``: one file per level (-L<level> before the suffix), the same bytes as a level
+    meshed alone (the processes change nothing), and per level the stage records and their seconds."""
+    _, tree = files
+    run = subprocess.run([sys.executable, "-m", "fiedler", "remesh", str(tree), "--level", "4,5,6", "-o",
+                          str(tmp_path / "m.ply"), "--json"], capture_output=True, text=True,
+                         env={**os.environ, "FIEDLER_WORKERS": "2"})
+    assert run.returncode == 0, run.stderr
+    report = json.loads(run.stdout)
+    assert report["processes"] == 3 and [r["level"] for r in report["levels"]] == [4, 5, 6]
+    for r in report["levels"]:
+        assert r["V"] == 2 ** r["level"] and r["euler"] == 2 and r["warnings"] == []
+        assert r["output"] == str(tmp_path / f"m-L{r['level']}.ply")
+        stages = [s["stage"] for s in r["steps"]]
+        assert stages[0] == "choose" and "embed" in stages and stages[-1] == "improve"
+        assert set(r["seconds_by_stage"]) == {"choose", "embed", "fit", "improve"}
+        assert sum(s["seconds"] for s in r["steps"]) <= r["seconds"] + 1e-3
+    alone = subprocess.run([sys.executable, "-m", "fiedler", "remesh", str(tree), "--level", "5", "-o",
+                            str(tmp_path / "alone.ply")], capture_output=True, text=True)
+    assert alone.returncode == 0, alone.stderr
+    assert (tmp_path / "alone.ply").read_bytes() == (tmp_path / "m-L5.ply").read_bytes()
+
+
+@pytest.fixture(scope="module")
+def shallow_holed_tree(tmp_path_factory):
+    """A sphere with 11 small holes (Euler -9) whose tree stops at level 6: at that deepest level
+    some holes lie inside one patch, and no finer patches exist to repair from."""
+    v, f = shapes.sphere_with_holes(11, 0.1, 4)
+    path = tmp_path_factory.mktemp("shallow") / "holes.npz"
+    save_tree(path, build_tree(v, f, 6))
+    return path
+
+
+def test_remesh_says_plainly_when_the_deepest_level_loses_the_topology(shallow_holed_tree, tmp_path):
+    run = subprocess.run([sys.executable, "-m", "fiedler", "remesh", str(shallow_holed_tree), "--level", "6",
+                          "-o", str(tmp_path / "d.off"), "--json"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    result = json.loads(run.stdout)
+    written = mesh_quality(*_read(tmp_path / "d.off"))
+    if written["euler"] == -9 and written["manifold"]:  # the repair kept the topology: nothing to say
+        assert result["warnings"] == [] and "warning" not in run.stderr
+        return
+    assert result["euler"] == written["euler"] != -9
+    (line,) = [w for w in run.stderr.splitlines() if w.startswith("warning:")]
+    assert "does not keep the input's topology" in line and "the input's -9" in line
+    assert "deepest level" in line and "--levels" in line
+    assert result["warnings"] and "deepest level" in result["warnings"][0]
+
+
+def _read(path):
+    mesh = load_mesh(path)
+    return mesh.vertices, mesh.faces

@@ -94,6 +94,8 @@ class UniformOptions:
     rebalance_gap : float
         A rebalanced mesh is kept only if the input's farthest vertex from it is at most this
         many times as far as from the mesh before.
+    rebalance_quick : int
+        Lloyd and polish rounds of the quick relaxation that judges each rebalanced candidate.
     cover_rounds : int
         Rounds of the coverage step (0: none).
     cover_spend : float
@@ -121,6 +123,7 @@ class UniformOptions:
     rebalance_ratios: tuple[float, ...] = (1.0, 1.15, 1.3)
     rebalance_rounds: int = 4
     rebalance_gap: float = 1.1
+    rebalance_quick: int = 4
     cover_rounds: int = 2
     cover_spend: float = 0.5
     cover_floor: float = 0.6
@@ -658,52 +661,65 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
     return out
 
 
+def _rebalanced_mesh(start: DualMesh, r) -> DualMesh:
+    """The dual ``start`` after :func:`~fiedler.core.dual.rebalance.rebalance_boundary` (patch ids kept sorted)."""
+    order = np.argsort(start.patch_ids[r.source], kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    bad = start.bad_patches[r.source[order]] if start.bad_patches.size else start.bad_patches
+    return DualMesh(vertices=r.vertices[order], faces=rank[r.faces], patch_ids=start.patch_ids[r.source[order]],
+                    report=start.report, face_zero_cell=np.full(r.faces.shape[0], -1, dtype=np.int64),
+                    bad_patches=bad)
+
+
 def _rebalance_step(ctx: _Context, cand: Candidate, options: RelaxOptions, name: str = "rebalance") -> Candidate:
     """An open mesh's boundary vertices moved inside and relaxed again, where that pays.
 
-    For each ratio of ``rebalance_ratios``, :func:`~fiedler.core.dual.rebalance.rebalance_boundary`
-    then the relaxation (``options``), for ``rebalance_rounds`` rounds (each from the best mesh so
-    far, while one improves); kept where :meth:`QualityPolicy.keeps_rebalanced`. The stats gain
-    ``rebalanced``: the collapse-and-split pairs made in the mesh kept.
+    Each round, every ratio of ``rebalance_ratios``
+    (:func:`~fiedler.core.dual.rebalance.rebalance_boundary`) is judged after a quick
+    relaxation (``rebalance_quick`` rounds: the cheap measure); only the best, if it beats the
+    mesh so far, is relaxed in full (``options``) and kept where
+    :meth:`QualityPolicy.keeps_rebalanced`; up to ``rebalance_rounds`` rounds, each from the
+    mesh kept, while one improves. The stats gain ``rebalanced``: the collapse-and-split pairs
+    made in the mesh kept.
     """
+    o = ctx.options
     stats = dict(cand.stats, rebalanced=0)
-    mesh = cand.mesh
     ctx.log.start()
-    gap0 = None
+    gap0 = ctx.gap(cand.mesh)
     best = ctx.policy.key(cand.rr, ctx.floor)
     keep = cand._replace(stats=stats)
-    total = tried = 0
-    for _round in range(ctx.options.rebalance_rounds):
-        start, found = keep.mesh, False
-        for ratio in ctx.options.rebalance_ratios:
+    quick = replace(options, lloyd=min(options.lloyd, o.rebalance_quick), iterations=min(options.iterations,
+                                                                                          o.rebalance_quick))
+    total = tried = full = 0
+    for _round in range(o.rebalance_rounds):
+        start, picks = keep.mesh, []
+        for ratio in o.rebalance_ratios:
             r = rebalance_boundary(start.vertices, start.faces, surface_projector(ctx.tree),
                                    boundary_projector(ctx.tree), ratio)
             if r.collapsed + r.grown == 0:
                 continue
-            order = np.argsort(start.patch_ids[r.source], kind="stable")  # patch ids stay sorted
-            rank = np.empty_like(order)
-            rank[order] = np.arange(order.size)
-            bad = start.bad_patches[r.source[order]] if start.bad_patches.size else start.bad_patches
-            moved = DualMesh(vertices=r.vertices[order], faces=rank[r.faces],
-                             patch_ids=start.patch_ids[r.source[order]], report=start.report,
-                             face_zero_cell=np.full(r.faces.shape[0], -1, dtype=np.int64), bad_patches=bad)
+            moved = _rebalanced_mesh(start, r)
+            rough = relax_dual(ctx.tree, moved, quick)[0]
+            tried += 1
+            picks.append((ctx.policy.key(radius_ratio(rough.vertices, rough.faces), ctx.floor), -len(picks), moved,
+                          r.collapsed + r.grown))
+        found = False
+        for _key, _i, moved, pairs in sorted(picks, key=lambda c: c[:2], reverse=True):  # the most promising first
             relaxed, more = relax_dual(ctx.tree, moved, options)
+            full += 1
             more["lloyd"] = options.lloyd > 0
             rr = radius_ratio(relaxed.vertices, relaxed.faces)
-            tried += 1
             key = ctx.policy.key(rr, ctx.floor)
-            if not (key > best and (key[0] or not best[0])):
-                continue
-            gap0 = ctx.gap(mesh) if gap0 is None else gap0
-            if not ctx.policy.keeps_rebalanced(key, best, ctx.gap(relaxed), gap0, ctx.options.rebalance_gap):
-                continue
-            best, found = key, True
-            keep = Candidate(relaxed, rr, dict(more, rebalanced=total + r.collapsed + r.grown))
+            if ctx.policy.keeps_rebalanced(key, best, ctx.gap(relaxed), gap0, o.rebalance_gap):
+                best, found = key, True
+                total += pairs
+                keep = Candidate(relaxed, rr, dict(more, rebalanced=total))
+                break
         if not found:
             break
-        total = keep.stats["rebalanced"]
-    ctx.log.add("improve", name, keep.mesh, keep.rr, kept=False, note=f"{tried} rebalanced relaxations tried",
-                rebalanced=total)
+    ctx.log.add("improve", name, keep.mesh, keep.rr, kept=False,
+                note=f"{tried} quick and {full} full relaxations of rebalanced meshes", rebalanced=total)
     return keep
 
 
@@ -744,9 +760,9 @@ def _relaxations(ctx: _Context, mesh: DualMesh) -> Candidate:
         candidates.append(direct)
         if not is_open:
             continue
-        if ctx.policy.meets(direct.rr):
+        if ctx.policy.meets(direct.rr) or any(ctx.policy.meets(c.rr) for c in candidates):
             ctx.log.add("improve", "rebalance" + tag, ran=False, kept=False,
-                        note="skipped: the direct step meets the target")
+                        note="skipped: a candidate meets the target")
             continue
         moved = _rebalance_step(ctx, relaxed, options, "rebalance" + tag)
         if moved.stats["rebalanced"]:

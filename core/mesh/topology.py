@@ -291,7 +291,8 @@ class HalfEdges:
         for face in (fa, fb):
             self.next_corner[(3 * face[:, None] + np.arange(3)).ravel()] = \
                 twin.reshape(-1, 3)[face][:, [2, 0, 1]].ravel()
-        self.next_corner[outer[has]] = twin.reshape(-1, 3)[outer[has] // 3, (outer[has] % 3 + 2) % 3]
+        o = outer[has]  # corner after o in its face: the twin of o is its next corner
+        self.next_corner[3 * (o // 3) + (o % 3 + 1) % 3] = twin[o]
         self.vertex_corner[a] = 3 * fa + 1
         self.vertex_corner[b] = 3 * fb + 1
         self.vertex_corner[c] = 3 * fa

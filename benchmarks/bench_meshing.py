@@ -22,7 +22,8 @@ Built trees are cached in ``benchmarks/out/`` (git-ignored). Usage::
 
     python benchmarks/bench_meshing.py               # both sets
     python benchmarks/bench_meshing.py --held-out    # the held-out set only
-    python benchmarks/bench_meshing.py mesh ...      # just these meshes, from either set
+    python benchmarks/bench_meshing.py mesh ...      # just these meshes, from either set (section meshing-subset)
+    python benchmarks/bench_meshing.py --no-designs  # without the design table
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -37,12 +39,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from _results import machine_line, write_section  # noqa: E402
 
-import fiedler.core.dual.uniform as uniform_module  # noqa: E402
 from fiedler.core.analysis.decimate import decimate  # noqa: E402
 from fiedler.core.dual.cleanup import clean_dual  # noqa: E402
 from fiedler.core.dual.extraction import closed_ball_levels, level_mesh  # noqa: E402
 from fiedler.core.dual.surface import RelaxOptions, relax_dual  # noqa: E402
-from fiedler.core.dual.uniform import finish_uniform, uniform_mesh, within_tolerance  # noqa: E402
+from fiedler.core.dual.uniform import DEFAULT_OPTIONS, finish_uniform, uniform_mesh, within_tolerance  # noqa: E402
 from fiedler.core.errors import MeshError  # noqa: E402
 from fiedler.core.formats.loading import load_mesh  # noqa: E402
 from fiedler.core.mesh import shapes  # noqa: E402
@@ -72,6 +73,7 @@ HELD_OUT = {  # meshes that no test uses (issue 13: "open and high-genus meshes 
     "bumpy-cube": ("bumpy-cube.obj", 13),
     "genus3-plate": ("genus3_plate", 11),
     "bunny-holes": ("bunny.off+holes", 10),
+    "camelhead-12-holes": ("camelhead.off+holes12", 12),  # issue 24: an open surface with 10+ boundary loops
     "beetle": ("faulty/beetle.obj", 9),
 }
 ALL_CASES = {**CASES, **HELD_OUT}
@@ -175,11 +177,12 @@ def _input(name: str):
         v, f = shapes.torus(1.0, 0.35, 160, 60)
         ang = np.arange(6) * 2 * np.pi / 6
         return shapes.cut_holes(v, f, np.stack([1.35 * np.cos(ang), 1.35 * np.sin(ang), 0 * ang], 1), 0.2)
-    if file.endswith("+holes"):
+    if file.endswith("+holes") or file.endswith("+holes12"):
         m = load_mesh(SHARED / file.split("+")[0])
-        idx = np.linspace(0, len(m.vertices) - 1, 9).astype(int)[1:-1]
+        many = file.endswith("+holes12")  # 12 disks of 3 % of the diagonal: 14 boundary loops on camelhead
+        idx = np.linspace(0, len(m.vertices) - 1, 14 if many else 9).astype(int)[1:-1]
         diag = float(np.ptp(m.vertices, axis=0).max())
-        return shapes.cut_holes(m.vertices, m.faces, m.vertices[idx], 0.04 * diag)
+        return shapes.cut_holes(m.vertices, m.faces, m.vertices[idx], (0.03 if many else 0.04) * diag)
     m = load_mesh(SHARED / file)
     return m.vertices, m.faces
 
@@ -234,11 +237,54 @@ def _d(x: float) -> str:
     return f"{x:.1e}" if x >= ROUND_OFF else "0"
 
 
-def _row(name, level, method, asked, q, dist, seconds):
+STAGES = ("choose", "embed", "fit", "improve")
+
+
+def _stages(steps) -> str:
+    """Seconds of the uniform pipeline's four stages, ``choose / embed / fit / improve``."""
+    total = dict.fromkeys(STAGES, 0.0)
+    for record in steps:
+        total[record.stage] += record.seconds
+    return " / ".join(f"{total[k]:.2f}" for k in STAGES)
+
+
+def _slowest_steps(steps, n: int = 2) -> str:
+    """The ``n`` slowest steps of a level, ``name seconds``."""
+    top = sorted(steps, key=lambda r: -r.seconds)[:n]
+    return ", ".join(f"{r.step} {r.seconds:.2f}" for r in top if r.seconds >= 0.01) or "-"
+
+
+def _before() -> dict:
+    """Seconds of each tree uniform level in the committed full run (the section ``meshing``), by (mesh, level)."""
+    from _results import RESULTS
+
+    out = {}
+    if not RESULTS.exists():
+        return out
+    text = RESULTS.read_text()
+    start, end = text.find("<!-- BEGIN meshing -->"), text.find("<!-- END meshing -->")
+    for line in text[start:end].splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) >= 14 and cells[2].startswith("**tree uniform**"):
+            try:
+                out[(cells[0], int(cells[1]))] = float(cells[13])
+            except ValueError:
+                pass
+    return out
+
+
+BEFORE = {}
+NO_DESIGNS = False  # --no-designs: skip the design table (a shorter run)
+
+
+def _row(name, level, method, asked, q, dist, seconds, steps=None):
     ok = q["manifold"] and q["nonmanifold_edges"] == 0
     d = f"{_d(dist[0])} | {_d(dist[1])} | {dist[2]:.4f}" if dist is not None else "- | - | -"
+    before = BEFORE.get((name, level)) if steps is not None else None
+    extra = (f" {_stages(steps)} | {_slowest_steps(steps)} | {before:.2f} |" if before is not None else
+             f" {_stages(steps)} | {_slowest_steps(steps)} | - |") if steps is not None else " - | - | - |"
     return (f"| {name} | {level} | {method} | {asked} | {q['V']} | {q['rr_mean']:.3f} | {q['rr_min']:.3f} | "
-            f"{q['rr_good_pct']:.1f} | {q['euler']} | {'yes' if ok else 'no'} | {d} | {seconds:.2f} |")
+            f"{q['rr_good_pct']:.1f} | {q['euler']} | {'yes' if ok else 'no'} | {d} | {seconds:.2f} |" + extra)
 
 
 def _open3d(v, f, n_triangles):
@@ -286,6 +332,7 @@ class Set:
         self.d_in: list[tuple[float, float]] = []  # (tree, pyacvd) d input max at promised levels
         self.left_out: list[str] = []
         self.seconds = 0.0
+        self.stage_seconds: list[tuple] = []  # (mesh, level, tree uniform seconds, pyacvd seconds or None)
 
 
 def _mesh(name: str, out: Set) -> None:
@@ -325,7 +372,8 @@ def _mesh(name: str, out: Set) -> None:
                + (f" from level {r.source_level}" if r.source_level not in (-1, level) else "")
                if r.repaired else ("repair failed" if r.failed else "no repair"))
         d_tree = dist(u.vertices, u.faces)
-        out.rows.append(_row(name, level, f"**tree uniform** ({how})", asked, q, d_tree, seconds))
+        out.rows.append(_row(name, level, f"**tree uniform** ({how})", asked, q, d_tree, seconds, r.steps))
+        out.stage_seconds.append((name, level, seconds, None))
         n = q["V"]
         acvd = _pyacvd(v, f, n)
         d_acvd = None
@@ -333,6 +381,7 @@ def _mesh(name: str, out: Set) -> None:
             av, af, a_seconds = acvd
             d_acvd = dist(av, af)
             out.rows.append(_row(name, level, "pyacvd", n, mesh_quality(av, af), d_acvd, a_seconds))
+            out.stage_seconds[-1] = (name, level, seconds, a_seconds)
         ov, of, o_seconds = _open3d(v, f, q["F"])
         out.rows.append(_row(name, level, "Open3D QEM", n, mesh_quality(ov, of), dist(ov, of), o_seconds))
         print(*out.rows[-4 if acvd is not None else -3:], sep="\n", flush=True)
@@ -353,7 +402,7 @@ def _mesh(name: str, out: Set) -> None:
             out.d_in.append((d_tree[2], d_acvd[2]))
         if why:
             out.misses.append(f"{name} {level} ({', '.join(why)})")
-    if name in DESIGN_LEVELS:
+    if name in DESIGN_LEVELS and not NO_DESIGNS:
         _designs(name, tree, dist, out)
     if name in ("rocker-arm", "fertility"):
         _decimations(name, tree, out)
@@ -382,12 +431,8 @@ def _designs(name, tree, dist, out: Set) -> None:
         ):
             start = time.perf_counter()
             if isinstance(options, str):
-                rounds = uniform_module.COVER_ROUNDS
-                uniform_module.COVER_ROUNDS = 0 if options == "no-cover" else rounds
-                try:
-                    mesh = finish_uniform(tree, base)[0]
-                finally:
-                    uniform_module.COVER_ROUNDS = rounds
+                chosen = replace(DEFAULT_OPTIONS, cover_rounds=0) if options == "no-cover" else DEFAULT_OPTIONS
+                mesh = finish_uniform(tree, base, options=chosen)[0]
             else:
                 mesh = clean_dual(tree, base)[0]
                 if options is not None:
@@ -438,18 +483,27 @@ def _have_pyacvd() -> bool:
 
 def main(names: list[str]) -> None:
     total = time.perf_counter()
+    BEFORE.update(_before())
     bench, held = Set(), Set()
     for name in names:
         _mesh(name, held if name in HELD_OUT else bench)
     have_pyacvd = _have_pyacvd()
     head = ("| mesh | level | method | V asked | V | rr mean | rr min | % >= 0.5 | Euler | manifold | "
-            "d mean | d max | d input max | seconds |")
-    sep = "|---" * 14 + "|"
+            "d mean | d max | d input max | seconds | stages s (choose / embed / fit / improve) | slowest steps s | "
+            "seconds before (issue 13 run) |")
+    sep = "|---" * 17 + "|"
+    subset = sorted(names) != sorted(ALL_CASES)
     not_run = ["_Not run in this invocation._"]
+    load = Path("/proc/loadavg").read_text().split()[:3] if Path("/proc/loadavg").exists() else ["?"] * 3
     text = "\n".join([
-        "## Meshing: uniform meshes from the tree at every level, beside pyacvd and Open3D QEM",
+        "## Meshing: uniform meshes from the tree at every level, beside pyacvd and Open3D QEM"
+        + (f" (subset: {', '.join(names)})" if subset else ""),
         "",
-        machine_line(),
+        machine_line() + f" Load average at the end {' / '.join(load)} (1 / 5 / 15 min): other jobs shared the "
+        "2 cores, so the seconds are wall-clock under that load; the ratios to pyacvd are measured in the same run.",
+        "",
+        *_speed_lines(bench, "benchmark"),
+        *_speed_lines(held, "held-out"),
         "",
         *([head, sep, *bench.rows] if bench.rows else not_run),
         "",
@@ -511,12 +565,28 @@ def main(names: list[str]) -> None:
         f"_Total {time.perf_counter() - total:.0f} s (trees from benchmarks/out when cached)._",
     ])
     print(text)
-    write_section("meshing", text)
+    write_section("meshing-subset" if subset else "meshing", text)
+
+
+def _speed_lines(out: Set, label: str) -> list[str]:
+    """Issue 24's speed targets on one set: seconds at most pyacvd's (or 0.5 s), none above 3 s."""
+    rows = [r for r in out.stage_seconds if r[3] is not None]
+    if not out.stage_seconds:
+        return []
+    met = [r for r in rows if r[2] <= max(r[3], 0.5)]
+    slow = [r for r in out.stage_seconds if r[2] > 3.0]
+    ratio = float(np.median([r[2] / max(r[3], 1e-9) for r in rows])) if rows else float("nan")
+    worst = sorted(slow, key=lambda r: -r[2])[:4]
+    return [f"- Speed ({label} meshes, {len(out.stage_seconds)} levels): `remesh`'s seconds at most pyacvd's (or "
+            f"0.5 s) at {len(met)} of {len(rows)} levels; median ratio tree / pyacvd {ratio:.1f}; "
+            f"{len(slow)} levels above 3 s"
+            + (f" (slowest: {', '.join(f'{n} {lv} {t:.1f} s' for n, lv, t, _ in worst)})" if slow else "") + "."]
 
 
 if __name__ == "__main__":
     args = sys.argv[1:]
-    chosen = [a for a in args if a != "--held-out"]
+    NO_DESIGNS = "--no-designs" in args
+    chosen = [a for a in args if a not in ("--held-out", "--no-designs")]
     unknown = [a for a in chosen if a not in ALL_CASES]
     if unknown:
         sys.exit(f"unknown mesh {', '.join(unknown)}; known: {', '.join(ALL_CASES)}")

@@ -341,14 +341,17 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
         score = np.where(rings.ok, rings.score, -np.inf)
         score[~dirty, 1:] = -np.inf
         rows = np.arange(p)
+        passed = np.zeros(p, dtype=bool)  # a mover's guard does not depend on the other movers' choices
         for _check in range(6):
             best = np.argmax(score, axis=1)
             mover = (best > 0) & (score[rows, best] - score[:, 0] > 1e-9)
             if cover is None or not mover.any():
                 break
-            chosen = np.where(mover[:, None], proj[rows, best], x)
+            todo = mover & ~passed  # only the movers whose best candidate changed are measured again
+            chosen = np.where(todo[:, None], proj[rows, best], x)
             reach = _pair_distances(x, f, chosen[:, None, :], guard_points, cover, bound)[:, 0]
-            failed = mover & (reach > bound * bound)
+            failed = todo & (reach > bound * bound)
+            passed |= todo & ~failed
             if not failed.any():
                 break
             score[failed, best[failed]] = -np.inf

@@ -1,0 +1,74 @@
+"""The uniform-mesh pipeline as named stages: records, progress, options, the cheap raw dual."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fiedler.core.dual.uniform import (
+    DEFAULT_OPTIONS,
+    QualityPolicy,
+    StepRecord,
+    UniformOptions,
+    raw_dual,
+    uniform_mesh,
+)
+from fiedler.core.mesh import shapes
+from fiedler.core.mesh.geometry import radius_ratio
+from fiedler.core.tree.builder import build_tree
+
+STAGES = ("choose", "embed", "fit", "improve")
+
+
+@pytest.fixture(scope="module")
+def holed_tree():
+    v, f = shapes.sphere_with_holes(3, 0.35, 3)
+    return build_tree(v, f, 7)
+
+
+def test_the_records_follow_the_four_stages_and_describe_the_mesh(holed_tree):
+    calls = []
+    u = uniform_mesh(holed_tree, 6, progress=lambda fraction, message: calls.append((fraction, message)))
+    steps = u.details.steps
+    assert steps and all(isinstance(r, StepRecord) for r in steps)
+    order = [STAGES.index(r.stage) for r in steps]
+    assert order == sorted(order) and order[0] == 0 and order[-1] == 3
+    kept = [r for r in steps if r.stage == "improve" and r.kept and r.vertices]
+    last = kept[-1]  # the last kept improve step made the mesh returned
+    rr = radius_ratio(u.vertices, u.faces)
+    assert last.vertices == len(u.vertices) and last.rr_mean == pytest.approx(rr.mean())
+    assert all(r.seconds >= 0 for r in steps) and all(r.note for r in steps if not r.ran)
+    assert [r.as_dict()["stage"] for r in steps] == [r.stage for r in steps]
+    fractions = [c[0] for c in calls]
+    assert fractions == sorted(fractions) and fractions[0] == 0.0 and fractions[-1] == 1.0
+    assert all(isinstance(c[1], str) and c[1] for c in calls)
+
+
+def test_raw_dual_is_the_first_three_stages(holed_tree):
+    raw = raw_dual(holed_tree, 6)
+    plain = uniform_mesh(holed_tree, 6, clean=False)
+    assert np.array_equal(raw.vertices, plain.vertices) and np.array_equal(raw.faces, plain.faces)
+    assert {r.stage for r in raw.details.steps} <= {"choose", "embed", "fit"}
+    assert raw.details.clean_stats is None
+
+
+def test_uniform_meshes_are_deterministic_and_the_options_are_frozen(holed_tree):
+    a = uniform_mesh(holed_tree, 5)
+    b = uniform_mesh(holed_tree, 5)
+    assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        DEFAULT_OPTIONS.cover_rounds = 0  # type: ignore[misc]
+    # one options object: switching the coverage step off is one field, and the records say so
+    c = uniform_mesh(holed_tree, 5, options=UniformOptions(cover_rounds=0))
+    (cover,) = [r for r in c.details.steps if r.step == "cover"]
+    assert not cover.ran and "no rounds" in cover.note
+
+
+def test_the_policy_decides_meets_better_and_choice():
+    policy = QualityPolicy((0.95, 0.5))
+    good, weak = np.array([0.8, 0.8, 0.6]), np.array([0.99, 0.99, 0.4])
+    assert not policy.meets(np.array([0.96, 0.4])) and policy.meets(np.array([0.96, 0.95]))
+    assert policy.better(good, weak, floor=0.5) and not policy.better(weak, good, floor=0.5)
+    assert policy.better(weak, good, floor=0.3)  # both above the floor: the higher mean wins

@@ -34,7 +34,6 @@ from fiedler.core.dual.cleanup import improve_by_flips, repair_worst, tree_norma
 from fiedler.core.dual.complex import DualMesh
 from fiedler.core.dual.embedding import node_moments
 from fiedler.core.errors import FiedlerError
-from fiedler.core.mesh.arrays import unique_ints
 from fiedler.core.mesh.geometry import (
     ClosestPoints,
     ProximityIndex,
@@ -44,7 +43,7 @@ from fiedler.core.mesh.geometry import (
     radius_ratio,
     vertex_normals,
 )
-from fiedler.core.mesh.topology import edge_keys, half_edges
+from fiedler.core.mesh.topology import boundary_loops
 from fiedler.core.tree.tree import FiedlerTree
 
 __all__ = ["RelaxOptions", "ClosestPoints", "SurfaceSamples", "SurfaceProjector", "surface_samples",
@@ -289,13 +288,10 @@ def _circumcentres(x: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 def _boundary(f: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Boundary vertices, (n,) bool, and the boundary half-edges' ends, (k,) int64 each, of a manifold mesh."""
-    src, dst = half_edges(f)
-    _, inverse, counts = unique_ints(edge_keys(src, dst, n), return_inverse=True, return_counts=True)
-    lone = counts[inverse] == 1
-    src, dst = src[lone], dst[lone]
+    b = boundary_loops(f, n)
     on = np.zeros(n, dtype=bool)
-    on[src] = True
-    return on, src, dst
+    on[b.src] = True
+    return on, b.src, b.dst
 
 
 def _boundary_targets(x: np.ndarray, vn: np.ndarray, b_src: np.ndarray, b_dst: np.ndarray,

@@ -63,15 +63,28 @@ def _score(rr: np.ndarray) -> np.ndarray:
 
 
 class _Cover(NamedTuple):
-    """The guard points' closest triangles, (q,) int64, and distances, (q,) float64, to a mesh."""
+    """The guard points' closest triangles, (q,) int64, distances, (q,) float64, and the barycentric
+    weights of their closest points in those triangles, (q, 3) float64."""
 
     triangle: np.ndarray
     distance: np.ndarray
+    weights: np.ndarray
+
+
+def _weights(x: np.ndarray, tri: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Barycentric weights, (q, 3), of points on triangles ``tri`` ((q, 3) corner indices)."""
+    a, b, c = x[tri[:, 0]], x[tri[:, 1]], x[tri[:, 2]]
+    n = np.cross(b - a, c - a)
+    nn = np.maximum(np.einsum("ij,ij->i", n, n), 1e-300)
+    wa = np.einsum("ij,ij->i", np.cross(c - b, point - b), n) / nn
+    wb = np.einsum("ij,ij->i", np.cross(a - c, point - c), n) / nn
+    return np.clip(np.stack([wa, wb, 1.0 - wa - wb], axis=1), 0.0, 1.0)
 
 
 def _cover(x: np.ndarray, f: np.ndarray, points: np.ndarray) -> _Cover:
     close = SurfaceProjector(x, f, k=6).closest(points)
-    return _Cover(close.triangle, np.linalg.norm(close.point - points, axis=1))
+    return _Cover(close.triangle, np.linalg.norm(close.point - points, axis=1),
+                  _weights(x, f[close.triangle], close.point))
 
 
 def largest_gap(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> float:
@@ -94,10 +107,11 @@ def _refresh_cover(x: np.ndarray, f: np.ndarray, points: np.ndarray, cover: _Cov
     if idx.size > points.shape[0] // 2:
         return _cover(x, f, points)
     close = SurfaceProjector(x, f, k=6).closest(points[idx])
-    tri, dist = cover.triangle.copy(), cover.distance.copy()
+    tri, dist, w = cover.triangle.copy(), cover.distance.copy(), cover.weights.copy()
     tri[idx] = close.triangle
     dist[idx] = np.linalg.norm(close.point - points[idx], axis=1)
-    return _Cover(tri, dist)
+    w[idx] = _weights(x, f[close.triangle], close.point)
+    return _Cover(tri, dist, w)
 
 
 def _covered_flips(x: np.ndarray, f: np.ndarray, vertex_normals: np.ndarray | None, points: np.ndarray | None,
@@ -129,7 +143,8 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.n
     corner, a point's new distance is bounded by its distance to the corner's triangles with
     the corner moved there (its own triangle among them: an upper bound, since the movers share
     no triangle). Only points that can end beyond ``threshold`` are paired (a corner moved by
-    ``s`` moves every point of its triangles by at most ``s``); ``-inf`` where a corner has none.
+    ``s`` moves a point's closest point on its triangle by its barycentric weight ``w`` times
+    ``s``, so its distance grows by at most ``w s``); ``-inf`` where a corner has none.
     """
     p, k = proj.shape[:2]
     out = np.full((p, k), -np.inf)
@@ -137,7 +152,7 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.n
     reach = np.linalg.norm(proj - x[:, None, :], axis=2).max(axis=1)
     pair_v = f[cover.triangle].ravel()
     pair_q = np.repeat(np.arange(points.shape[0]), 3)
-    keep = d[pair_q] + reach[pair_v] > threshold
+    keep = d[pair_q] + cover.weights.ravel() * reach[pair_v] > threshold
     if not keep.any():
         return out
     pair_v, pair_q = pair_v[keep], pair_q[keep]

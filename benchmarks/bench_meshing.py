@@ -565,7 +565,7 @@ def main(names: list[str]) -> None:
         f"_Total {time.perf_counter() - total:.0f} s (trees from benchmarks/out when cached)._",
     ])
     print(text)
-    write_section("meshing-subset" if subset else "meshing", text)
+    write_section(f"meshing-subset {' '.join(names)}" if subset else "meshing", text)
 
 
 def _speed_lines(out: Set, label: str) -> list[str]:

@@ -96,6 +96,9 @@ class UniformOptions:
         many times as far as from the mesh before.
     rebalance_quick : int
         Lloyd and polish rounds of the quick relaxation that judges each rebalanced candidate.
+    rebalance_always : bool
+        Rebalance an open mesh that the relaxation leaves short of the target even where a
+        candidate already meets it (it may cover the input better); False: only where none does.
     cover_rounds : int
         Rounds of the coverage step (0: none).
     cover_spend : float
@@ -124,6 +127,7 @@ class UniformOptions:
     rebalance_rounds: int = 4
     rebalance_gap: float = 1.1
     rebalance_quick: int = 4
+    rebalance_always: bool = False
     cover_rounds: int = 2
     cover_spend: float = 0.5
     cover_floor: float = 0.6
@@ -760,7 +764,7 @@ def _relaxations(ctx: _Context, mesh: DualMesh) -> Candidate:
         candidates.append(direct)
         if not is_open:
             continue
-        if ctx.policy.meets(direct.rr) or any(ctx.policy.meets(c.rr) for c in candidates):
+        if not o.rebalance_always and (ctx.policy.meets(direct.rr) or any(ctx.policy.meets(c.rr) for c in candidates)):
             ctx.log.add("improve", "rebalance" + tag, ran=False, kept=False,
                         note="skipped: a candidate meets the target")
             continue

@@ -227,7 +227,7 @@ def cut_section(cases: list[tuple[str, int]], repeat: int) -> str:
         base = runs[("exact", 0)][1]
         seeds = run_json([sys.executable, "-c", AGREEMENT, str(base), str(runs[("exact", 1)][1])])
         sym = run_json([sys.executable, "-c", AGREEMENT, str(base), str(runs[("symbolic", 0)][1])])
-        worse = []
+        worse, short = [], 0.0
         for a, b in zip(seeds, sym, strict=True):
             def num(x):
                 return "-" if x is None else f"{100 * x:.1f}"
@@ -236,9 +236,10 @@ def cut_section(cases: list[tuple[str, int]], repeat: int) -> str:
             key = "matched" if a["matched"] is not None and b["matched"] is not None else "hierarchical"
             if b[key] < a[key]:
                 worse.append(a["level"])
+                short = max(short, 100 * (a[key] - b[key]))
         verdict.append(f"- {name}: symbolic agrees with exact less than two exact seeds at levels "
-                       f"{', '.join(map(str, worse))}" if worse else f"- {name}: symbolic agrees at least as well "
-                       "at every level")
+                       f"{', '.join(map(str, worse))} (by at most {short:.2f} points)" if worse
+                       else f"- {name}: symbolic agrees at least as well at every level")
         print(rows[-2], rows[-1], verdict[-1], sep="\n", flush=True)
     return "\n".join([
         "## Tree build: symbolic and exact cuts (issue 20)",

@@ -347,7 +347,10 @@ class _State:
             nc = len(cells)
             cell_area = np.bincount(of, weights=area, minlength=nc)
             # Integral of each corner's hat over a cell: its area times the hat at its centroid.
-            moment = self.V[F[coarse]].sum(axis=1) * (area / 3.0)[:, None]
+            fc = F[coarse]
+            moment = self.V[fc[:, 0]] + self.V[fc[:, 1]]  # corner by corner: no (m, 3, 3) copy
+            moment += self.V[fc[:, 2]]
+            moment *= (area / 3.0)[:, None]
             centroid = np.stack([np.bincount(of, weights=moment[:, i], minlength=nc) for i in range(3)], axis=1)
             centroid /= np.where(cell_area > 0, cell_area, 1.0)[:, None]
             tri = cell_tri[cells]
@@ -359,7 +362,7 @@ class _State:
             cell_values = sol.corner_values[of]
             corners = self.input_faces[origin[coarse]]
             for k in range(3):
-                b = self._barycentric(F[coarse, k], corners)
+                b = self._barycentric(fc[:, k], corners)
                 # the same sum for a vertex on an input edge from either side (the third term is 0)
                 values[coarse, k] = (b[:, 0] * cell_values[:, 0] + b[:, 1] * cell_values[:, 1]
                                      + b[:, 2] * cell_values[:, 2])

@@ -73,6 +73,7 @@ DEFAULT_CUT = os.environ.get("FIEDLER_CUT", "exact")
 #: cannot follow the patch (benchmarks/RESULTS.md, "tree-cuts").
 SYMBOLIC_MIN_ROWS = int(os.environ.get("FIEDLER_SYMBOLIC_MIN_ROWS", "64"))
 _FINE_SEED = 1 << 40
+_CHUNK = 1 << 17
 
 
 @dataclass(frozen=True)
@@ -328,8 +329,11 @@ class _State:
         parts = []
         if small.size:
             fine = np.isin(labels, small)
-            cot, area = corner_cotangents(self.V, F[fine])
-            exact = level_fiedler(self.V, F[fine], labels[fine], (cot, area),
+            ff = F[fine]
+            cot, area = np.empty((len(ff), 3)), np.empty(len(ff))
+            for i in range(0, len(ff), _CHUNK):  # in chunks: its (m, 3, 3) temporaries set the last level's peak
+                cot[i:i + _CHUNK], area[i:i + _CHUNK] = corner_cotangents(self.V, ff[i:i + _CHUNK])
+            exact = level_fiedler(self.V, ff, labels[fine], (cot, area),
                                   seed=level_seed(self.seed, level) + _FINE_SEED, worker=self.worker,
                                   vertex_token=self.token)
             values[fine] = exact.corner_values

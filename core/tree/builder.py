@@ -77,6 +77,7 @@ DEFAULT_CUT = os.environ.get("FIEDLER_CUT", "exact")
 #: cannot follow the patch (benchmarks/RESULTS.md, "tree-cuts").
 SYMBOLIC_MIN_ROWS = int(os.environ.get("FIEDLER_SYMBOLIC_MIN_ROWS", "64"))
 _FINE_SEED = 1 << 40
+_CHUNK = 1 << 17
 
 
 @dataclass(frozen=True)
@@ -394,8 +395,11 @@ class _State:
         parts = []
         if small.size:
             fine = np.isin(labels, small)
-            cot, area = corner_cotangents(self.V, F[fine])
-            exact = level_fiedler(self.V, F[fine], labels[fine], (cot, area),
+            ff = F[fine]
+            cot, area = np.empty((len(ff), 3)), np.empty(len(ff))
+            for i in range(0, len(ff), _CHUNK):  # in chunks: its (m, 3, 3) temporaries set the last level's peak
+                cot[i:i + _CHUNK], area[i:i + _CHUNK] = corner_cotangents(self.V, ff[i:i + _CHUNK])
+            exact = level_fiedler(self.V, ff, labels[fine], (cot, area),
                                   seed=level_seed(self.seed, level) + _FINE_SEED, worker=self.worker,
                                   vertex_token=self.token)
             values[fine] = exact.corner_values
@@ -413,7 +417,10 @@ class _State:
             nc = len(cells)
             cell_area = np.bincount(of, weights=area, minlength=nc)
             # Integral of each corner's hat over a cell: its area times the hat at its centroid.
-            moment = self.V[F[coarse]].sum(axis=1) * (area / 3.0)[:, None]
+            fc = F[coarse]
+            moment = self.V[fc[:, 0]] + self.V[fc[:, 1]]  # corner by corner: no (m, 3, 3) copy
+            moment += self.V[fc[:, 2]]
+            moment *= (area / 3.0)[:, None]
             centroid = np.stack([np.bincount(of, weights=moment[:, i], minlength=nc) for i in range(3)], axis=1)
             centroid /= np.where(cell_area > 0, cell_area, 1.0)[:, None]
             tri = cell_tri[cells]
@@ -425,7 +432,7 @@ class _State:
             cell_values = sol.corner_values[of]
             corners = self.input_faces[origin[coarse]]
             for k in range(3):
-                b = self._barycentric(F[coarse, k], corners)
+                b = self._barycentric(fc[:, k], corners)
                 # the same sum for a vertex on an input edge from either side (the third term is 0)
                 values[coarse, k] = (b[:, 0] * cell_values[:, 0] + b[:, 1] * cell_values[:, 1]
                                      + b[:, 2] * cell_values[:, 2])

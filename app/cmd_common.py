@@ -179,11 +179,14 @@ def check_possible(args: argparse.Namespace) -> None:
     levels = getattr(args, "levels", None)
     source = _input_of(args)
     from_mesh = source is not None and not is_tree_file(source) and args.command != "build"
-    if isinstance(level, int) and not isinstance(level, bool):
-        if level > MAX_LEVELS:
-            raise UsageError(f"--level {level}: no tree has more than {MAX_LEVELS} levels")
-        if from_mesh and levels is not None and level > levels:
-            raise UsageError(f"--level {level} is deeper than the --levels {levels} of the tree to build")
+    asked = level if isinstance(level, list) else [level]  # remesh takes several levels: 6,8,10
+    for one in asked:
+        if not isinstance(one, int) or isinstance(one, bool):
+            continue
+        if one > MAX_LEVELS:
+            raise UsageError(f"--level {one}: no tree has more than {MAX_LEVELS} levels")
+        if from_mesh and levels is not None and one > levels:
+            raise UsageError(f"--level {one} is deeper than the --levels {levels} of the tree to build")
     if isinstance(vertices, int) and not isinstance(vertices, bool):
         if vertices > 2 ** MAX_LEVELS:
             raise UsageError(f"--vertices {vertices}: no tree has more than 2^{MAX_LEVELS} leaf patches")

@@ -217,13 +217,17 @@ class CompareController(QtCore.QObject):
             self.clear()
             window.buildFinished.emit("noisy", "failed")
 
-        worker = window._start(job.run, what="Comparing with a mesh", yielded=step, returned=done,
-                               aborted=stopped, errored=failed)
         # A cancelled build's helper is stopped at once. A closure, not the bound method: Qt keeps
         # only a weak reference to a bound method's object, and the job may be gone by then.
-        worker.finished.connect(lambda: job.close())
-        side.build_worker = worker
-        self.worker, self._job = worker, job
+        worker = None
+
+        def attach(started) -> None:
+            nonlocal worker
+            worker = side.build_worker = self.worker = started
+            self._job = job
+
+        window._start(job.run, what="Comparing with a mesh", yielded=step, returned=done,
+                      aborted=stopped, errored=failed, finished=lambda: job.close(), attach=attach)
         window._update_slider_range()
         window._update_enabled()
         self.update_enabled()
@@ -246,8 +250,9 @@ class CompareController(QtCore.QObject):
                                                "agreement in the statistics).", 8000)
                 self._show(comparison, scene_b, None)
 
-        self._noisy_worker = window._start(compare_jobs.comparison_job, tree_a, tree_b, None, original.source,
-                                           side.source, what="Comparing the trees", returned=done)
+        window._start(compare_jobs.comparison_job, tree_a, tree_b, None, original.source, side.source,
+                      what="Comparing the trees", returned=done,
+                      attach=lambda worker: setattr(self, "_noisy_worker", worker))
 
     # ------------------------------------------------------------------ showing
     def _show(self, comparison, scene_b, alignment) -> None:

@@ -490,8 +490,13 @@ class MainWindow(QtWidgets.QMainWindow):
         self._rebuild_recent_menu()
 
     # ================================================================== workers
-    def _start(self, func, *args, what: str, returned=None, yielded=None, aborted=None, errored=None):
-        """Run ``func(*args)`` in a superqt worker; errors go to a dialog unless ``errored`` takes them."""
+    def _start(self, func, *args, what: str, returned=None, yielded=None, aborted=None, errored=None,
+               finished=None, attach=None):
+        """Run ``func(*args)`` in a superqt worker; errors go to a dialog unless ``errored`` takes them.
+
+        Every slot (``finished`` included) is connected before the worker starts: a quick job can
+        end before ``start()`` returns, and a signal connected after that is never delivered.
+        ``attach(worker)`` runs before the start, to keep the worker's handle where its slots look."""
         def failed(error: Exception) -> None:
             if errored is not None:
                 errored(error)
@@ -505,7 +510,11 @@ class MainWindow(QtWidgets.QMainWindow):
         if aborted is not None and hasattr(worker, "aborted"):
             worker.aborted.connect(aborted)
         self._workers.add(worker)
+        if finished is not None:
+            worker.finished.connect(finished)
         worker.finished.connect(lambda: self._worker_done(worker, what))
+        if attach is not None:
+            attach(worker)
         worker.start()
         return worker
 
@@ -752,12 +761,17 @@ class MainWindow(QtWidgets.QMainWindow):
             self._update_enabled()
 
         job = workers.BuildJob(side.vertices, side.faces, levels, 0, side.source)
-        worker = self._start(job.run, what=what, yielded=step, returned=done, aborted=stopped, errored=failed)
         # A cancelled build's helper process is killed now, not at exit. A closure, not the bound
         # method: Qt keeps only a weak reference to a bound method's object, and nothing else
         # holds the job once its generator has ended (release_worker lets the closure go).
-        worker.finished.connect(lambda: job.close())
-        side.build_worker = worker
+        worker = None
+
+        def attach(started) -> None:
+            nonlocal worker
+            worker = side.build_worker = started
+
+        self._start(job.run, what=what, yielded=step, returned=done, aborted=stopped, errored=failed,
+                    finished=lambda: job.close(), attach=attach)
         side.build_job = job
         self._update_slider_range()
         self._update_enabled()
@@ -973,10 +987,9 @@ class MainWindow(QtWidgets.QMainWindow):
                 if not self._closing:
                     self._request_fiedler()  # the level may have moved meanwhile
 
-            worker = self._start(workers.fiedler_job, scene, level, what="Computing Fiedler vectors",
-                                 returned=done, errored=failed)
-            worker.finished.connect(finished)
-            side.fiedler_worker = worker
+            self._start(workers.fiedler_job, scene, level, what="Computing Fiedler vectors",
+                        returned=done, errored=failed, finished=finished,
+                        attach=lambda worker, side=side: setattr(side, "fiedler_worker", worker))
 
     def _dual_needed(self) -> bool:
         """The dual mesh is computed only while it is drawn (a dual mode, or the quality colours):
@@ -1028,10 +1041,9 @@ class MainWindow(QtWidgets.QMainWindow):
             if side.scene is scene:
                 side.dual_failed.add(key)  # shown once, not at every slider step
 
-        worker = self._start(workers.dual_job, scene, key[0], key[1], what="Computing the dual mesh",
-                             returned=done, errored=failed)
-        worker.finished.connect(finished)
-        side.dual_worker = worker
+        self._start(workers.dual_job, scene, key[0], key[1], what="Computing the dual mesh",
+                    returned=done, errored=failed, finished=finished,
+                    attach=lambda worker: setattr(side, "dual_worker", worker))
 
     def _show_dual(self, side: Side, result) -> None:
         side.view.renderer.set_dual(result)

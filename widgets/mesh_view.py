@@ -97,7 +97,10 @@ class MeshView(QtWidgets.QWidget):
         self.plotter.iren.add_observer("LeftButtonPressEvent", self._on_press)
         self.plotter.iren.add_observer("LeftButtonReleaseEvent", self._on_release)
         self._linked: list[MeshView] = []
-        self._camera_observer = None
+        self._camera_observer = None  # (camera, observer id) while linked
+        self._drawn_observer = None
+        self._camera_drawn = 0  # the camera's modification time in the last frame drawn
+        self._in_render = False
         self._rendering = False
         self._closed = False
 
@@ -128,7 +131,11 @@ class MeshView(QtWidgets.QWidget):
     def render(self) -> None:
         """Render now, if the view is on screen (a hidden view is drawn when it is shown)."""
         if not self._closed and self.isVisible():
-            self.plotter.render()
+            self._in_render = True
+            try:
+                self.plotter.render()
+            finally:
+                self._in_render = False
 
     # ------------------------------------------------------------------ picking
     # pyvista passes the observers the interactor *style*, which has no event position:
@@ -172,20 +179,45 @@ class MeshView(QtWidgets.QWidget):
 
     # ------------------------------------------------------------------ cameras
     def link_camera(self, other: MeshView) -> None:
-        """Share this view's camera with ``other``: moving either moves both."""
+        """Share this view's camera with ``other``: moving either moves both.
+
+        The shared camera is watched once; when it changes (a drag or a zoom in any of the
+        views, a preset), every linked view that has not drawn it since is rendered once,
+        when the event loop is next free: the view being dragged draws itself, the others
+        follow."""
         other.plotter.renderer.camera = self.plotter.renderer.camera
-        self._linked.append(other)
-        other._linked.append(self)
-        if self._camera_observer is None:
-            self._camera_observer = self.plotter.renderer.camera.AddObserver("ModifiedEvent", self._camera_moved)
+        if other not in self._linked:
+            self._linked.append(other)
+        if self not in other._linked:
+            other._linked.append(self)
+        camera = self.plotter.renderer.camera
+        for view in (self, other):
+            view._watch_camera(camera)
         other.render()
+
+    def _watch_camera(self, camera) -> None:
+        if self._camera_observer is not None:
+            self._camera_observer[0].RemoveObserver(self._camera_observer[1])
+        self._camera_observer = (camera, camera.AddObserver("ModifiedEvent", self._camera_moved))
+        if self._drawn_observer is None:
+            window = self.plotter.render_window
+            self._drawn_observer = window.AddObserver("EndEvent", self._drawn)
+
+    def _drawn(self, *_args) -> None:
+        """A frame was drawn: remember which state of the camera it shows."""
+        self._camera_drawn = self.plotter.renderer.GetActiveCamera().GetMTime()
+
+    def camera_is_drawn(self) -> bool:
+        """Whether the last frame of this view shows its camera as it is now."""
+        return self._camera_drawn >= self.plotter.renderer.GetActiveCamera().GetMTime()
 
     def unlink_cameras(self) -> None:
         """Give every linked view a camera of its own again."""
         camera = self.plotter.renderer.camera
-        if self._camera_observer is not None:
-            camera.RemoveObserver(self._camera_observer)
-            self._camera_observer = None
+        for view in [self, *self._linked]:
+            if view._camera_observer is not None:
+                view._camera_observer[0].RemoveObserver(view._camera_observer[1])
+                view._camera_observer = None
         for other in self._linked:
             if self in other._linked:
                 other._linked.remove(self)
@@ -197,17 +229,18 @@ class MeshView(QtWidgets.QWidget):
 
     def _camera_moved(self, *_args) -> None:
         # One camera change is several Modified events (position, focal point, up, clipping):
-        # the linked views are rendered once, when the event loop is next free.
-        if self._rendering:
+        # the linked views are rendered once, when the event loop is next free. A render's own
+        # clipping-range update is not a move.
+        if self._rendering or any(view._in_render for view in [self, *self._linked]):
             return
         self._rendering = True
         QtCore.QTimer.singleShot(0, self._render_linked)
 
     def _render_linked(self) -> None:
         self._rendering = False
-        for other in self._linked:
-            if not other._closed:
-                other.render()
+        stale = [view for view in [self, *self._linked] if not view._closed and not view.camera_is_drawn()]
+        for view in stale:
+            view.render()
 
     # ------------------------------------------------------------------ output
     def screenshot(self, path: str | os.PathLike) -> Path:

@@ -79,6 +79,11 @@ class Side:
         self.dual_failed: set[tuple[int, float]] = set()
         self.dual_worker = None
         self.dual_pending: tuple[int, float] | None = None
+        self.dual_progress: workers.DualProgress | None = None  # the running improvement's
+        #: Raw duals (drawn at once while the improved one is made) and their quick worker.
+        self.raw_duals: dict[tuple[int, float], object] = {}
+        self.raw_worker = None
+        self.raw_pending: tuple[int, float] | None = None
         self.fiedler_worker = None
         self.fiedler_failed: set[tuple[int, int]] = set()
         self.adaptive = None
@@ -100,6 +105,7 @@ class Side:
         self.vertices = self.faces = None
         self.scene = self.pending = None
         self.duals = {}
+        self.raw_duals = {}
         self.dual_failed = set()
         self.dual_pending = None
         self.fiedler_failed = set()
@@ -109,6 +115,7 @@ class Side:
     def set_scene(self, scene: LevelScene) -> None:
         if self.scene is None or scene.tree is not self.scene.tree:
             self.duals = {}
+            self.raw_duals = {}
             self.dual_failed = set()
         self.scene = scene
 
@@ -152,6 +159,8 @@ class MainWindow(QtWidgets.QMainWindow):
         }
         self._dual_timer = QtCore.QTimer(self, singleShot=True, interval=120)
         self._dual_timer.timeout.connect(self._request_duals)
+        self._dual_poll = QtCore.QTimer(self, interval=250)  # the improvement's progress, 4 times a second
+        self._dual_poll.timeout.connect(self._update_dual_status)
         self._play_timer = QtCore.QTimer(self, interval=PLAY_INTERVAL_MS)
         self._play_timer.timeout.connect(self._play_step)
         self._bind_model()
@@ -208,6 +217,8 @@ class MainWindow(QtWidgets.QMainWindow):
         events.build_progress.connect(self.progress.set_fraction)
         events.build_status.connect(self.progress.set_status)
         events.picked.connect(self._show_picked)
+        events.dual_status.connect(self._show_dual_status)
+        events.dual_progress.connect(self._show_dual_progress)
         # model -> renderers and jobs
         events.level.connect(self._on_level)
         events.color_mode.connect(self._on_color_mode)
@@ -223,6 +234,18 @@ class MainWindow(QtWidgets.QMainWindow):
         # Whoever shows or hides the second view (the noise comparison here, or a controller
         # comparing with another mesh) tells the model through this filter.
         self.view_b.installEventFilter(self)
+
+    def _show_dual_status(self, text: str) -> None:
+        self.dual_status.setText(text)
+        self.dual_status.setVisible(bool(text))
+        self.dual_bar.setVisible(bool(text))
+
+    def _show_dual_progress(self, fraction: float | None) -> None:
+        if fraction is None:
+            self.dual_bar.setRange(0, 0)  # busy: the core says nothing of how far it is
+        else:
+            self.dual_bar.setRange(0, 1000)
+            self.dual_bar.setValue(int(round(1000 * fraction)))
 
     def eventFilter(self, watched, event) -> bool:  # noqa: N802
         if watched is getattr(self, "view_b", None) and not event.spontaneous() and \
@@ -248,6 +271,15 @@ class MainWindow(QtWidgets.QMainWindow):
         self._build_stats()
         self._build_menus()
         self.statusBar().showMessage("Open a mesh (File > Open, or drop a file here).")
+        # "Improving the dual mesh…" and its bar, at the right of the status line while it runs.
+        self.dual_status = QtWidgets.QLabel()
+        self.dual_bar = QtWidgets.QProgressBar()
+        self.dual_bar.setMaximumWidth(160)
+        self.dual_bar.setMaximumHeight(14)
+        self.dual_bar.setTextVisible(False)
+        for widget in (self.dual_status, self.dual_bar):
+            widget.hide()
+            self.statusBar().addPermanentWidget(widget)
 
     def _group(self, title: str, tip: str) -> tuple[QtWidgets.QGroupBox, QtWidgets.QFormLayout]:
         box = QtWidgets.QGroupBox(title)
@@ -1006,28 +1038,71 @@ class MainWindow(QtWidgets.QMainWindow):
                 continue
             level_key = (side.scene.clamp(key[0]), key[1])
             cached = side.duals.get(level_key)
-            if level_key in side.dual_failed:
+            failed = level_key in side.dual_failed
+            note = f"The dual mesh of level {level_key[0]} could not be made (see the status bar)." if failed else ""
+            if side.view.renderer.dual_wait_note != note:
+                side.view.renderer.dual_wait_note = note
+                side.view.renderer.update(colors=False, lines=False, outline=False)
+                side.view.render()
+            if failed:
                 continue
             if cached is not None:
                 self._show_dual(side, cached)
-            elif side.dual_worker is not None:
+                continue
+            # Progressive: the raw dual at once (milliseconds), the improved one when it is ready.
+            raw = side.raw_duals.get(level_key)
+            if raw is not None:
+                self._show_dual(side, raw)
+            elif side.raw_worker is not None:
+                side.raw_pending = level_key
+            else:
+                self._start_raw_dual(side, level_key)
+            if side.dual_worker is not None:
                 side.dual_pending = level_key
             else:
                 self._start_dual(side, level_key)
 
+    def _current_key(self, side: Side) -> tuple[int, float] | None:
+        return None if side.scene is None else (side.scene.clamp(self.level), self.alpha())
+
+    def _start_raw_dual(self, side: Side, key: tuple[int, float]) -> None:
+        scene = side.scene
+
+        def done(result) -> None:
+            if side.scene is scene:
+                side.raw_duals[key] = result
+                while len(side.raw_duals) > DUAL_CACHE:
+                    side.raw_duals.pop(next(iter(side.raw_duals)))
+                if key == self._current_key(side) and side.adaptive is None and key not in side.duals:
+                    self._show_dual(side, result)
+
+        def finished() -> None:
+            side.raw_worker = None
+            pending, side.raw_pending = side.raw_pending, None
+            if pending is not None and side.scene is not None and not self._closing \
+                    and pending not in side.raw_duals and pending not in side.duals:
+                self._start_raw_dual(side, pending)
+
+        self._start(workers.raw_dual_job, scene, key[0], key[1], what="Drawing the raw dual mesh",
+                    returned=done, errored=lambda _error: None, finished=finished,
+                    attach=lambda worker: setattr(side, "raw_worker", worker))
+
     def _start_dual(self, side: Side, key: tuple[int, float]) -> None:
         scene = side.scene
+        progress = workers.DualProgress()
 
         def done(result) -> None:
             if side.scene is scene:
                 side.duals[key] = result
                 while len(side.duals) > DUAL_CACHE:
                     side.duals.pop(next(iter(side.duals)))
-                if key == (side.scene.clamp(self.level), self.alpha()) and side.adaptive is None:
+                if key == self._current_key(side) and side.adaptive is None:
                     self._show_dual(side, result)
 
         def finished(_what=None) -> None:
             side.dual_worker = None
+            side.dual_progress = None
+            self._update_dual_status()
             pending, side.dual_pending = side.dual_pending, None
             if pending is not None and side.scene is not None and not self._closing:
                 if pending in side.dual_failed:
@@ -1040,10 +1115,32 @@ class MainWindow(QtWidgets.QMainWindow):
         def failed(_error: Exception) -> None:
             if side.scene is scene:
                 side.dual_failed.add(key)  # shown once, not at every slider step
+                self._schedule_duals()  # the views say so
 
-        self._start(workers.dual_job, scene, key[0], key[1], what="Computing the dual mesh",
-                    returned=done, errored=failed, finished=finished,
-                    attach=lambda worker: setattr(side, "dual_worker", worker))
+        def attach(worker) -> None:
+            side.dual_worker = worker
+            side.dual_progress = progress
+
+        self._start(workers.dual_job, scene, key[0], key[1], progress, what="Improving the dual mesh",
+                    returned=done, errored=failed, finished=finished, attach=attach)
+        self._update_dual_status()
+
+    def _update_dual_status(self) -> None:
+        """The status line says which dual meshes are being improved, with the fraction done."""
+        running = [(key, side) for key, side in self.sides.items() if side.dual_worker is not None]
+        if not running or self._closing:
+            self.model.update(dual_status="", dual_progress=None)
+            self._dual_poll.stop()
+            return
+        compare = getattr(self, "compare", None)
+        names = " and ".join(("the noisy copy's" if key == "noisy" and (compare is None or compare.alignment is None)
+                              else "B's" if key == "noisy" else "the") for key, _side in running)
+        self.model.dual_status = f"Improving {names} dual mesh…"
+        fractions = [side.dual_progress.fraction for _key, side in running if side.dual_progress is not None]
+        known = [f for f in fractions if f is not None]
+        self.model.dual_progress = min(known) if known and len(known) == len(running) else None
+        if not self._dual_poll.isActive():
+            self._dual_poll.start()
 
     def _show_dual(self, side: Side, result) -> None:
         side.view.renderer.set_dual(result)
@@ -1352,6 +1449,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._closing = True
         self._play_timer.stop()
         self._dual_timer.stop()
+        self._dual_poll.stop()
         for worker in list(self._workers):
             worker.quit()
         pool = QtCore.QThreadPool.globalInstance()

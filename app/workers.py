@@ -17,7 +17,14 @@ import numpy as np
 from fiedler.core.analysis import noise
 from fiedler.core.formats import loading as mesh_io
 from fiedler.core.tree import builder, treefile
-from fiedler.widgets.model.scene import DualResult, LevelScene, compute_dual, dual_result, vertex_normals
+from fiedler.widgets.model.scene import (
+    DualResult,
+    LevelScene,
+    compute_dual,
+    dual_result,
+    raw_dual,
+    vertex_normals,
+)
 
 #: The generator used to build trees; tests may replace it (same contract as
 #: ``fiedler.core.tree.builder.iter_build``). None means the core builder.
@@ -137,9 +144,27 @@ def load_tree_job(path: str) -> LevelScene:
     return LevelScene(treefile.load_tree(path), final=True)
 
 
-def dual_job(scene: LevelScene, level: int, alpha: float = 0.0) -> DualResult:
-    """Dual mesh of one level."""
-    return compute_dual(scene.tree, level, alpha)
+class DualProgress:
+    """How far a dual mesh's improvement is: written by the worker, read by the GUI thread's timer.
+
+    ``fraction`` stays None while the core reports no progress (the bar then only says it is busy).
+    """
+
+    def __init__(self) -> None:
+        self.fraction: float | None = None
+
+    def __call__(self, fraction: float) -> None:
+        self.fraction = min(max(float(fraction), 0.0), 1.0)
+
+
+def raw_dual_job(scene: LevelScene, level: int, alpha: float = 0.0) -> DualResult:
+    """The raw dual of one level (milliseconds): on screen while the improved one is made."""
+    return raw_dual(scene.tree, level, alpha)
+
+
+def dual_job(scene: LevelScene, level: int, alpha: float = 0.0, progress: DualProgress | None = None) -> DualResult:
+    """The improved dual mesh of one level (what ``fiedler remesh`` writes)."""
+    return compute_dual(scene.tree, level, alpha, progress=progress)
 
 
 def fiedler_job(scene: LevelScene, level: int) -> np.ndarray:

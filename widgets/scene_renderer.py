@@ -112,6 +112,8 @@ class SceneRenderer:
         self.picked_actor = None
         self.dual_actor = None
         self.note = ""
+        #: What the quality colouring says while this level has no dual mesh yet (or none can be made).
+        self.dual_wait_note = ""
         self._surface_bar = None
         self._bar_key = None
         self._dual_mesh: pv.PolyData | None = None
@@ -527,7 +529,13 @@ class SceneRenderer:
                 prop.EdgeVisibilityOn()
                 prop.SetLineWidth(1.0)
                 prop.LightingOn()
-        self._note.SetVisibility(bool(self.note) and self.surface_actor.GetVisibility())
+        note = self.note
+        if mode == "quality" and not current:
+            note = self.dual_wait_note or f"Computing the dual mesh of level {self.level}…"
+        elif mode == "quality" and self.dual is not None and getattr(self.dual, "raw", False):
+            note = "Raw dual mesh: improving it…"
+        self._note.SetInput(note)
+        self._note.SetVisibility(bool(note) and (self.surface_actor.GetVisibility() or mode == "quality"))
         if bar is None:
             self._bar.VisibilityOff()
         else:

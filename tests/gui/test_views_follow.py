@@ -160,3 +160,78 @@ def test_linked_cameras_follow_either_view(qtbot, built, dragged):
     after = drawn_frame(other)
     other.plotter.render()
     np.testing.assert_array_equal(drawn_frame(other), after)
+
+
+# ------------------------------------------------------------------ item 3 (and issue 24's viewer part)
+def radius_ratios(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """2 r_in / r_circ of every triangle, from the side lengths (the test's own formula)."""
+    p = vertices[faces]
+    a = np.linalg.norm(p[:, 1] - p[:, 2], axis=1)
+    b = np.linalg.norm(p[:, 2] - p[:, 0], axis=1)
+    c = np.linalg.norm(p[:, 0] - p[:, 1], axis=1)
+    s = 0.5 * (a + b + c)
+    return np.clip(8.0 * (s - a) * (s - b) * (s - c) / (a * b * c), 0.0, 1.0)
+
+
+def choose_colour(qtbot, window, mode: str) -> None:
+    from fiedler.widgets.model.scene import COLOR_MODES
+
+    combo = window.color_combo
+    combo.setFocus()
+    target = list(COLOR_MODES).index(mode)
+    while combo.currentIndex() != target:
+        key = QtCore.Qt.Key.Key_Down if combo.currentIndex() < target else QtCore.Qt.Key.Key_Up
+        qtbot.keyClick(combo, key)
+    assert window.model.color_mode == mode
+
+
+def test_quality_shows_the_raw_dual_at_once_then_the_improved_one(qtbot, built, monkeypatch):
+    """Dual mesh quality at a level not seen before: a word at once ("Computing the dual mesh…"),
+    the raw dual as soon as it is made, "Improving … dual mesh…" with a bar in the status line,
+    and the improved mesh in its place when ready; never an empty colour bar without a word."""
+    import threading
+
+    from fiedler.app import workers
+    from fiedler.widgets.model.colors import map_values
+
+    window = built
+    raw_go, improved_go = threading.Event(), threading.Event()
+    real_raw, real_dual = workers.raw_dual_job, workers.dual_job
+
+    def raw_dual_job(*args):
+        raw_go.wait(30)
+        return real_raw(*args)
+
+    def dual_job(scene, level, alpha=0.0, progress=None):
+        progress(0.25)
+        improved_go.wait(30)
+        return real_dual(scene, level, alpha)
+
+    monkeypatch.setattr(workers, "raw_dual_job", raw_dual_job)
+    monkeypatch.setattr(workers, "dual_job", dual_job)
+    renderer = window.view_a.renderer
+    try:
+        choose_colour(qtbot, window, "quality")
+        qtbot.waitUntil(lambda: window.dual_status.isVisible(), timeout=3000)
+        assert "Improving the dual mesh" in window.dual_status.text() and window.dual_bar.isVisible()
+        qtbot.waitUntil(lambda: window.dual_bar.maximum() == 1000 and window.dual_bar.value() == 250, timeout=3000)
+        # nothing to colour yet: the view says what it waits for
+        assert renderer._note.GetVisibility() and "Computing the dual mesh" in renderer._note.GetInput()
+        raw_go.set()
+        qtbot.waitUntil(lambda: renderer.dual is not None and renderer.dual.raw, timeout=5000)
+        assert renderer.dual_actor.GetVisibility() and renderer._bar.GetVisibility()
+        assert "improving" in renderer._note.GetInput()
+        mesh = renderer._dual_mesh
+        np.testing.assert_array_equal(np.asarray(mesh.cell_data["quality_rgb"]),
+                                      map_values(radius_ratios(np.asarray(mesh.points, float),
+                                                               renderer.dual.faces), 0.0, 1.0, "quality"))
+        assert window.dual_status.isVisible()  # still improving
+        improved_go.set()
+        qtbot.waitUntil(lambda: renderer.dual is not None and not renderer.dual.raw, timeout=60000)
+        qtbot.waitUntil(lambda: not window.dual_status.isVisible() and not window.dual_bar.isVisible(), timeout=3000)
+        assert renderer.dual_actor.GetVisibility() and renderer._bar.GetVisibility()
+        assert not renderer._note.GetVisibility()
+    finally:
+        raw_go.set()
+        improved_go.set()
+        qtbot.waitUntil(lambda: not window.busy(), timeout=60000)

@@ -8,11 +8,14 @@ only updates arrays in place. Both the window and ``fiedler render`` draw from i
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import inspect
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from fiedler.core.analysis import wavelets
+from fiedler.core.dual import extraction
 from fiedler.core.dual import uniform as dual
 from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.geometry import radius_ratio
@@ -122,6 +125,9 @@ class DualResult:
     violations: int = 0
     note: str = ""
     cleaned: bool = False
+    #: The raw dual of the level (patch centres, no repair or improvement): drawn at once while
+    #: the improved mesh is computed.
+    raw: bool = False
 
     def summary(self) -> dict:
         """Counts and radius-ratio statistics for the statistics panel."""
@@ -135,18 +141,36 @@ class DualResult:
         }
 
 
-def compute_dual(tree: FiedlerTree, level: int, alpha: float = 0.0) -> DualResult:
+def compute_dual(tree: FiedlerTree, level: int, alpha: float = 0.0,
+                 progress: Callable[[float], None] | None = None) -> DualResult:
     """The dual mesh of ``tree`` at ``level`` (worker-safe: numpy only): exactly the mesh
     ``fiedler remesh --level LEVEL --alpha ALPHA`` writes.
 
     ``alpha`` moves each dual vertex from the patch's centre of mass (0) towards its
     quadric-error vertex (1). Like ``remesh``: closed-ball violations are repaired by
     merging (or refining) the patches involved, and at alpha 0 the clean-up runs (on a mesh
-    without violations).
+    without violations). ``progress(fraction)`` is called along the way where the core's uniform
+    pipeline reports its progress (an optional argument of ``uniform_mesh``).
     """
     alpha = float(alpha)
-    mesh = dual.uniform_mesh(tree, int(level), repair=True, clean=remesh_cleans(alpha), alpha=alpha)
+    extra = {}
+    if progress is not None and "progress" in inspect.signature(dual.uniform_mesh).parameters:
+        extra["progress"] = progress
+    mesh = dual.uniform_mesh(tree, int(level), repair=True, clean=remesh_cleans(alpha), alpha=alpha, **extra)
     return dual_result(mesh, level, alpha)
+
+
+def raw_dual(tree: FiedlerTree, level: int, alpha: float = 0.0) -> DualResult:
+    """The raw dual of ``tree`` at ``level``: one vertex per patch (embedded with ``alpha``), one
+    triangle where three patches meet, before any repair, size fitting or improvement. Cheap
+    (milliseconds on the sample), so the viewer draws it at once while :func:`compute_dual` runs;
+    where the level breaks the closed-ball property it is not a manifold, which its note says."""
+    mesh = extraction.level_mesh(tree, int(level), float(alpha))
+    result = dual_result(mesh, level, alpha)
+    note = f"Level {int(level)}: raw dual (patch centres, not improved yet)"
+    if result.violations:
+        note += f"; {result.violations} closed-ball violations, not a manifold yet"
+    return replace(result, note=note, raw=True)
 
 
 def remesh_cleans(alpha: float) -> bool:

@@ -43,6 +43,8 @@ FIELDS: dict[str, Any] = {
     "building": False,          # a tree build runs
     "build_progress": None,     # fraction 0..1 of the running build, 1.0 when done, None otherwise
     "build_status": "No build running",  # the last word about the build
+    "dual_status": "",          # what dual-mesh work runs ("improving the dual mesh…"), "" when none
+    "dual_progress": None,      # its fraction 0..1, or None while the core reports none
 }
 
 
@@ -93,11 +95,11 @@ def _check(name: str, value: Any) -> Any:
             raise ValueError(f"alpha must be between 0 and 1, not {value}")
     elif name in ("show_lines", "show_wireframe", "playing", "comparing", "building"):
         value = bool(value)
-    elif name == "build_progress":
+    elif name in ("build_progress", "dual_progress"):
         value = None if value is None else min(max(float(value), 0.0), 1.0)
     elif name == "picked":
         value = None if value is None else (str(value[0]), int(value[1]))
-    elif name in ("source", "build_status"):
+    elif name in ("source", "build_status", "dual_status"):
         value = str(value)
     return value
 

@@ -117,7 +117,9 @@ def export_labels(path: str | os.PathLike, scene: LevelScene, level: int) -> Pat
 
     ``.ply``: the refined mesh with an int face property ``patch`` and the patch colours as
     uchar ``red``, ``green``, ``blue``;
-    ``.csv``: one row ``face,patch`` per refined triangle.
+    ``.csv``: one row ``face,patch`` per *input* triangle (the patch holding most of its area,
+    :meth:`fiedler.core.tree.tree.FiedlerTree.input_labels`), so that the table lines up with the
+    file the user opened.
     """
     suffix = _suffix(path, LABEL_SUFFIXES, "patch labels")
     labels = np.asarray(scene.labels(level), dtype=np.int64)
@@ -128,6 +130,10 @@ def export_labels(path: str | os.PathLike, scene: LevelScene, level: int) -> Pat
         return export_mesh(path, scene.vertices, scene.faces,
                            face_data={"patch": labels.astype(np.int32), "red": rgb[:, 0], "green": rgb[:, 1],
                                       "blue": rgb[:, 2]})
+    try:
+        labels = np.asarray(scene.tree.input_labels(level), dtype=np.int64)
+    except ValueError as error:  # a tree file written before face_origin was stored
+        raise ExportError(path, str(error)) from error
     buffer = io.StringIO()
     buffer.write("face,patch\n")
     np.savetxt(buffer, np.stack([np.arange(labels.size), labels], axis=1), fmt="%d", delimiter=",")

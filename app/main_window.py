@@ -530,8 +530,8 @@ class MainWindow(QtWidgets.QMainWindow):
         end before ``start()`` returns, and a signal connected after that is never delivered.
         ``attach(worker)`` runs before the start, to keep the worker's handle where its slots look."""
         def failed(error: Exception) -> None:
-            if errored is not None:
-                errored(error)
+            if errored is not None and errored(error) is True:  # True: handled, no dialog
+                return
             self._show_error(what, error)
 
         worker = create_worker(func, *args, _start_thread=False, _connect={"errored": failed})
@@ -1083,8 +1083,8 @@ class MainWindow(QtWidgets.QMainWindow):
                     and pending not in side.raw_duals and pending not in side.duals:
                 self._start_raw_dual(side, pending)
 
-        self._start(workers.raw_dual_job, scene, key[0], key[1], what="Drawing the raw dual mesh",
-                    returned=done, errored=lambda _error: None, finished=finished,
+        self._start(workers.raw_dual_job, scene, key[0], key[1], what="Computing the raw dual mesh",
+                    returned=done, errored=lambda _error: True, finished=finished,
                     attach=lambda worker: setattr(side, "raw_worker", worker))
 
     def _start_dual(self, side: Side, key: tuple[int, float]) -> None:
@@ -1121,7 +1121,7 @@ class MainWindow(QtWidgets.QMainWindow):
             side.dual_worker = worker
             side.dual_progress = progress
 
-        self._start(workers.dual_job, scene, key[0], key[1], progress, what="Improving the dual mesh",
+        self._start(workers.dual_job, scene, key[0], key[1], progress, what="Computing the dual mesh",
                     returned=done, errored=failed, finished=finished, attach=attach)
         self._update_dual_status()
 
@@ -1146,14 +1146,24 @@ class MainWindow(QtWidgets.QMainWindow):
         side.view.renderer.set_dual(result)
         side.view.render()
         self._refresh_stats()
-        self.dualReady.emit(side.key)
+        if not result.raw:  # the improved mesh (the raw one only stands in for it)
+            self.dualReady.emit(side.key)
 
     def current_dual(self, key: str = "original"):
-        """The dual mesh shown for a side's current level, or None while it is computed."""
+        """The improved dual mesh of a side's current level, or None while it is computed."""
         side = self.sides[key]
         if side.scene is None:
             return None
         return side.duals.get((side.scene.clamp(self.level), self.alpha()))
+
+    def shown_dual(self, key: str = "original"):
+        """The dual mesh drawn for a side's current level: the improved one, else the raw one
+        while it is improved, else None."""
+        side = self.sides[key]
+        if side.scene is None:
+            return None
+        level_key = (side.scene.clamp(self.level), self.alpha())
+        return side.duals.get(level_key) or side.raw_duals.get(level_key)
 
     # ---------------------------------------------------------------- stats, picking
     def _refresh_stats(self) -> None:
@@ -1165,7 +1175,7 @@ class MainWindow(QtWidgets.QMainWindow):
             if side.scene is None or (key == "noisy" and not self._comparing):
                 self.stats.set_stats(column, None)
                 continue
-            shown = side.adaptive.mesh if side.adaptive is not None else self.current_dual(key)
+            shown = side.adaptive.mesh if side.adaptive is not None else self.shown_dual(key)
             self.stats.set_stats(column, side.scene.stats(self.level), shown.summary() if shown else None)
             if shown is not None:
                 series.append(("original" if key == "original" else "noisy", shown.quality))
@@ -1180,7 +1190,7 @@ class MainWindow(QtWidgets.QMainWindow):
             side = self.sides[key]
             if side.scene is None or (key == "noisy" and not self._comparing):
                 continue
-            shown = side.adaptive.mesh if side.adaptive is not None else self.current_dual(key)
+            shown = side.adaptive.mesh if side.adaptive is not None else self.shown_dual(key)
             if shown is not None and shown.note:
                 notes.append(("Noisy: " if key == "noisy" else "") + shown.note)
         self.dual_note.setText("\n".join(notes))

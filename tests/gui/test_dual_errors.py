@@ -10,7 +10,7 @@ pytestmark = pytest.mark.gui
 
 
 def test_dual_failure_shown_once(qtbot, built, monkeypatch):
-    def broken(scene, level, alpha=0.0):
+    def broken(scene, level, alpha=0.0, progress=None):
         raise ValueError("no dual today")
 
     monkeypatch.setattr(workers, "dual_job", broken)

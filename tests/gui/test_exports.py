@@ -50,8 +50,22 @@ def test_export_everything(qtbot, built, tmp_path):
     path = tmp_path / "labels.csv"
     export(qtbot, built, "labels", path)
     table = np.loadtxt(path, delimiter=",", skiprows=1, dtype=np.int64)
-    np.testing.assert_array_equal(table[:, 0], np.arange(labels.size))
-    np.testing.assert_array_equal(table[:, 1], labels)
+    # one row per input triangle (not per refined one), labelled with the patch that holds most of
+    # its area: the test's own vote over the refined triangles cut from it
+    tree = scene.tree
+    n_input = np.asarray(tree.input_faces).shape[0]
+    np.testing.assert_array_equal(table[:, 0], np.arange(n_input))
+    v, f = np.asarray(tree.vertices), np.asarray(tree.faces)
+    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    expected = np.empty(n_input, np.int64)
+    for face in range(n_input):
+        mine = np.flatnonzero(np.asarray(tree.face_origin) == face)
+        votes: dict[int, float] = {}
+        for k in mine:
+            votes[int(labels[k])] = votes.get(int(labels[k]), 0.0) + area[k]
+        best = max(votes.values())
+        expected[face] = min(label for label, a in votes.items() if a >= best * (1 - 1e-12))
+    np.testing.assert_array_equal(table[:, 1], expected)
 
     path = tmp_path / "wavelets.npz"
     export(qtbot, built, "wavelets", path)

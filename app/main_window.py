@@ -148,7 +148,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self._closing = False
         mode = self.settings.color_mode()
         #: The viewer's state (GUI-free); widgets and renderers are bound to it below.
-        self.model = ViewerModel(color_mode=mode if mode in COLOR_MODES else "patches")
+        self.model = ViewerModel(color_mode=mode if mode in COLOR_MODES else "patches",
+                                 levels=min(self.settings.levels(DEFAULT_LEVELS), MAX_VIEWER_LEVELS))
         self._follow_build = True  # show each new level while building, until the user picks one
         self._following = False
         self._installing: Side | None = None  # the side whose new scene _apply_scene is drawing
@@ -202,6 +203,14 @@ class MainWindow(QtWidgets.QMainWindow):
         self.alpha_slider.valueChanged.connect(lambda v: setattr(model, "alpha", v / 10.0))
         self.slider.levelChanged.connect(lambda level: setattr(model, "level", level))
         self.play_button.toggled.connect(lambda on: setattr(model, "playing", on))
+        self.levels_spin.valueChanged.connect(lambda n: setattr(model, "levels", n))
+        self.noise_amount.valueChanged.connect(lambda a: setattr(model, "noise_amount", a))
+        self.noise_region.currentTextChanged.connect(lambda r: setattr(model, "noise_region", r))
+        self.noise_seed.valueChanged.connect(lambda n: setattr(model, "noise_seed", n))
+        self.adaptive_target.valueChanged.connect(lambda n: setattr(model, "adaptive_target", n))
+        self.adaptive_by.currentIndexChanged.connect(
+            lambda i: setattr(model, "adaptive_by", self.adaptive_by.itemData(i)))
+        self.axes_action.toggled.connect(lambda on: setattr(model, "show_axes", on))
         # model -> widgets
         events.color_mode.connect(lambda m: show(self.color_combo, self.color_combo.setCurrentIndex,
                                                  list(COLOR_MODES).index(m)))
@@ -213,6 +222,18 @@ class MainWindow(QtWidgets.QMainWindow):
         events.alpha.connect(lambda a: show(self.alpha_slider, self.alpha_slider.setValue, int(round(a * 10))))
         events.alpha.connect(lambda a: self.alpha_label.setText(f"α = {a:.1f}"))
         events.playing.connect(lambda on: show(self.play_button, self.play_button.setChecked, on))
+        events.levels.connect(lambda n: show(self.levels_spin, self.levels_spin.setValue, n))
+        events.levels.connect(self._levels_changed)
+        events.noise_amount.connect(lambda a: show(self.noise_amount, self.noise_amount.setValue, a))
+        events.noise_region.connect(lambda r: show(self.noise_region, self.noise_region.setCurrentText, r))
+        events.noise_seed.connect(lambda n: show(self.noise_seed, self.noise_seed.setValue, n))
+        events.adaptive_target.connect(lambda n: show(self.adaptive_target, self.adaptive_target.setValue, n))
+        events.adaptive_by.connect(lambda b: show(self.adaptive_by, self.adaptive_by.setCurrentIndex,
+                                                  self.adaptive_by.findData(b)))
+        events.levels_available.connect(lambda _n: self._show_level_range())
+        events.levels_requested.connect(lambda _n: self._show_level_range())
+        events.show_axes.connect(lambda on: show(self.axes_action, self.axes_action.setChecked, on))
+        events.show_axes.connect(self._on_axes)
         events.building.connect(self.progress.set_running)
         events.build_progress.connect(self.progress.set_fraction)
         events.build_status.connect(self.progress.set_status)
@@ -297,10 +318,9 @@ class MainWindow(QtWidgets.QMainWindow):
                                         "Fiedler vector, then cuts each half again, level after level.")
         self.levels_spin = QtWidgets.QSpinBox()
         self.levels_spin.setRange(1, MAX_LEVELS_ACCEPTED)
-        self.levels_spin.setValue(min(self.settings.levels(DEFAULT_LEVELS), MAX_VIEWER_LEVELS))
+        self.levels_spin.setValue(self.model.levels)
         self.levels_spin.setToolTip("How many times every patch is cut in two (level j has up to 2^j patches); "
                                     f"the viewer builds at most {MAX_VIEWER_LEVELS}.")
-        self.levels_spin.valueChanged.connect(self._levels_changed)
         self.levels_note = QtWidgets.QLabel()
         self.levels_note.setWordWrap(True)
         self.levels_note.setStyleSheet("color: #a33;")
@@ -509,6 +529,11 @@ class MainWindow(QtWidgets.QMainWindow):
         self.wireframe_action.setCheckable(True)
         self.wireframe_action.setShortcut(QtGui.QKeySequence("W"))
         self.wireframe_action.toggled.connect(lambda on: setattr(self.model, "show_wireframe", on))
+        self.axes_action = view_menu.addAction("Orientation &axes")
+        self.axes_action.setCheckable(True)
+        self.axes_action.setChecked(True)
+        self.axes_action.setShortcut(QtGui.QKeySequence("A"))
+        self.axes_action.setToolTip("The x (red), y (green), z (blue) axes in the lower left corner of each view.")
         presets = view_menu.addMenu("View &from")
         self.preset_actions = {}
         for name, key in (("front", "1"), ("side", "2"), ("top", "3")):
@@ -724,7 +749,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._cancel(side, detach=True)
         if key == "original" and side.scene is None:
             self._follow_build = True
-        levels = int(self.levels_spin.value())
+        levels = self.model.levels
         if levels > MAX_VIEWER_LEVELS:
             self._levels_changed(levels)
             return
@@ -881,12 +906,16 @@ class MainWindow(QtWidgets.QMainWindow):
         return [s for s in sides if s.scene is not None]
 
     def _update_slider_range(self) -> None:
+        """The level range (model.levels_available / levels_requested) from the sides shown."""
         sides = self._shown_sides()
         available = max((s.levels_built for s in sides), default=0)
         requested = max([s.levels_requested for s in self.sides.values() if s.building] + [available])
+        self.model.update(levels_available=available, levels_requested=requested)
+
+    def _show_level_range(self) -> None:
         self._following = True
         try:
-            self.slider.set_range(available, requested)
+            self.slider.set_range(self.model.levels_available, self.model.levels_requested)
         finally:
             self._following = False
 
@@ -976,6 +1005,10 @@ class MainWindow(QtWidgets.QMainWindow):
         for side in self.sides.values():
             side.view.renderer.set_shading(shading)
             side.view.render()
+
+    def _on_axes(self, visible: bool) -> None:
+        for side in self.sides.values():
+            side.view.set_axes_visible(visible)
 
     def _on_wireframe(self, visible: bool) -> None:
         for side in self.sides.values():
@@ -1229,14 +1262,14 @@ class MainWindow(QtWidgets.QMainWindow):
             else:
                 side.view.renderer.highlight_newest = playing
         if playing:
-            if self.model.level >= self.slider.available():
+            if self.model.level >= self.model.levels_available:
                 self.model.level = 0
             self._play_timer.start()
         else:
             self._play_timer.stop()
 
     def _play_step(self) -> None:
-        if self.model.level >= self.slider.available():
+        if self.model.level >= self.model.levels_available:
             self.set_playing(False)
             return
         self.model.level += 1
@@ -1252,9 +1285,9 @@ class MainWindow(QtWidgets.QMainWindow):
         original = self.sides["original"]
         if original.vertices is None:
             return
-        amount = float(self.noise_amount.value() if amount is None else amount)
-        region = str(self.noise_region.currentText() if region is None else region)
-        seed = int(self.noise_seed.value() if seed is None else seed)
+        amount = float(self.model.noise_amount if amount is None else amount)
+        region = str(self.model.noise_region if region is None else region)
+        seed = int(self.model.noise_seed if seed is None else seed)
         noisy = self.sides["noisy"]
         self._cancel(noisy, detach=True)
         noisy.scene = None
@@ -1303,8 +1336,8 @@ class MainWindow(QtWidgets.QMainWindow):
         side = self.sides["original"]
         if side.scene is None:
             return
-        n = int(self.adaptive_target.value() if n_vertices is None else n_vertices)
-        by = str(self.adaptive_by.currentData() if by is None else by)
+        n = int(self.model.adaptive_target if n_vertices is None else n_vertices)
+        by = str(self.model.adaptive_by if by is None else by)
         scene = side.scene
 
         def done(output: workers.AdaptiveOutput) -> None:
@@ -1401,7 +1434,7 @@ class MainWindow(QtWidgets.QMainWindow):
         side = self.sides["original"] if hasattr(self, "sides") else None
         has_mesh = side is not None and side.vertices is not None
         has_tree = side is not None and side.scene is not None
-        self.build_button.setEnabled(has_mesh and self.levels_spin.value() <= MAX_VIEWER_LEVELS)
+        self.build_button.setEnabled(has_mesh and self.model.levels <= MAX_VIEWER_LEVELS)
         self.save_tree_action.setEnabled(has_tree and side.scene.final)
         for key, action in self.export_actions.items():
             action.setEnabled(has_tree or key == "screenshot")

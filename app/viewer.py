@@ -47,7 +47,7 @@ def make_window(argv: Sequence[str] | None = None):
     app.setApplicationName(APP_NAME)
     window = MainWindow()
     if args.levels:
-        window.levels_spin.setValue(args.levels)
+        window.model.levels = args.levels
     window.show()
     if args.mesh:
         # A file that fails at start-up leaves no current mesh: show the sample instead.

@@ -105,6 +105,14 @@ class MeshView(QtWidgets.QWidget):
         self._closed = False
 
     # ------------------------------------------------------------------ content
+    def set_axes_visible(self, visible: bool) -> None:
+        """Show or hide the orientation axes (View > Orientation axes)."""
+        self.axes.SetVisibility(bool(visible))
+        self.render()
+
+    def axes_visible(self) -> bool:
+        return bool(self.axes.GetVisibility())
+
     def set_title(self, text: str) -> None:
         self.title.setText(text)
 

@@ -26,6 +26,8 @@ DUAL_MODES = {
     "alone": "Only the dual mesh of the current level: the uniform remeshing the tree gives at this scale.",
 }
 SHADINGS = ("smooth", "flat")
+NOISE_REGIONS = ("all", "half")
+ADAPTIVE_BY = ("feature", "quadric")
 
 #: Every field with its default value.
 FIELDS: dict[str, Any] = {
@@ -43,6 +45,15 @@ FIELDS: dict[str, Any] = {
     "building": False,          # a tree build runs
     "build_progress": None,     # fraction 0..1 of the running build, 1.0 when done, None otherwise
     "build_status": "No build running",  # the last word about the build
+    "levels": 8,                # the depth the next build asks for (the Levels box)
+    "levels_available": 0,      # deepest level that can be shown (built) on the sides shown
+    "levels_requested": 0,      # depth the running builds are going to (>= levels_available)
+    "noise_amount": 0.5,        # the noisy copy: largest displacement in mean edge lengths
+    "noise_region": "all",      # "all" or "half"
+    "noise_seed": 0,
+    "adaptive_target": 200,     # adaptive mesh: vertices asked
+    "adaptive_by": "feature",   # "feature" or "quadric"
+    "show_axes": True,          # orientation axes in the corner of each view
     "dual_status": "",          # what dual-mesh work runs ("improving the dual mesh…"), "" when none
     "dual_progress": None,      # its fraction 0..1, or None while the core reports none
 }
@@ -86,6 +97,18 @@ def _check(name: str, value: Any) -> Any:
     elif name == "dual_mode":
         if value not in DUAL_MODES:
             raise ValueError(f"unknown dual mode {value!r}")
+    elif name in ("levels", "levels_available", "levels_requested", "noise_seed", "adaptive_target"):
+        value = int(value)
+        if value < 0:
+            raise ValueError(f"{name} must be at least 0, not {value}")
+    elif name == "noise_amount":
+        value = float(value)
+    elif name == "noise_region":
+        if value not in NOISE_REGIONS:
+            raise ValueError(f"unknown noise region {value!r}")
+    elif name == "adaptive_by":
+        if value not in ADAPTIVE_BY:
+            raise ValueError(f"unknown adaptive driver {value!r}")
     elif name == "shading":
         if value not in SHADINGS:
             raise ValueError(f"unknown shading {value!r}")
@@ -93,7 +116,7 @@ def _check(name: str, value: Any) -> Any:
         value = round(float(value), 1)
         if not 0.0 <= value <= 1.0:
             raise ValueError(f"alpha must be between 0 and 1, not {value}")
-    elif name in ("show_lines", "show_wireframe", "playing", "comparing", "building"):
+    elif name in ("show_lines", "show_wireframe", "playing", "comparing", "building", "show_axes"):
         value = bool(value)
     elif name in ("build_progress", "dual_progress"):
         value = None if value is None else min(max(float(value), 0.0), 1.0)

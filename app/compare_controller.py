@@ -58,6 +58,8 @@ class CompareController(QtCore.QObject):
         self.window = window
         self.comparison = None
         self.alignment = None
+        #: The second mesh compared (from File > Compare with mesh… until the comparison ends).
+        self.mesh_b: str | None = None
         self.link: ComparisonLink | None = None
         self.worker = None
         self._job: compare_jobs.CompareJob | None = None
@@ -162,6 +164,8 @@ class CompareController(QtCore.QObject):
         side.source = str(path)
         window.view_b.set_title(f"B · {name} (building…)")
         window.view_a.set_title("A · " + Path(original.source).name)
+        self.mesh_b = str(path)
+        self._set_headers(("A", "B"))  # already while B builds: B is not a noisy copy
         window.view_b.show()
         window.view_a.link_camera(window.view_b)
         window.stats.set_columns(2)
@@ -321,8 +325,16 @@ class CompareController(QtCore.QObject):
         if not isinstance(scene, MatchedScene) or scene.comparison is not self.comparison:
             self.clear()
 
+    @property
+    def comparing_mesh(self) -> bool:
+        """Whether the second side is another mesh (A / B), not a noisy copy."""
+        return self.mesh_b is not None
+
     def clear(self) -> None:
         """Forget the comparison (the window's close_comparison, or a new tree on a side)."""
+        if self.mesh_b is not None and not self.window.model.comparing:
+            self.mesh_b = None
+            self._set_headers(("Original", "Noisy"))
         if self.comparison is None and self.link is None:
             return
         if self.link is not None:

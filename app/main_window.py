@@ -51,6 +51,8 @@ PLAY_INTERVAL_MS = 900
 DUAL_CACHE = 24
 #: While a tree builds, the view follows the newest level up to this one (a readable picture).
 FOLLOW_LEVELS = 6
+#: The previous / next level keys, which step the level wherever the focus is.
+LEVEL_KEYS = (QtCore.Qt.Key.Key_BracketLeft, QtCore.Qt.Key.Key_BracketRight)
 
 
 def sample_input() -> str:
@@ -87,6 +89,8 @@ class Side:
         self.fiedler_worker = None
         self.fiedler_failed: set[tuple[int, int]] = set()
         self.adaptive = None
+        #: Wall time of the last build of this side (None for a tree read from a file).
+        self.build_seconds: float | None = None
         #: The last word about this side's tree (shown in the Tree box when it is the one shown).
         self.status = ""
 
@@ -111,6 +115,7 @@ class Side:
         self.fiedler_failed = set()
         self.adaptive = None
         self.status = ""
+        self.build_seconds = None
 
     def set_scene(self, scene: LevelScene) -> None:
         if self.scene is None or scene.tree is not self.scene.tree:
@@ -255,6 +260,9 @@ class MainWindow(QtWidgets.QMainWindow):
         # Whoever shows or hides the second view (the noise comparison here, or a controller
         # comparing with another mesh) tells the model through this filter.
         self.view_b.installEventFilter(self)
+        for box in self.findChildren(QtWidgets.QAbstractSpinBox):
+            box.installEventFilter(self)
+            box.findChild(QtWidgets.QLineEdit).installEventFilter(self)
 
     def _show_dual_status(self, text: str) -> None:
         self.dual_status.setText(text)
@@ -269,6 +277,10 @@ class MainWindow(QtWidgets.QMainWindow):
             self.dual_bar.setValue(int(round(1000 * fraction)))
 
     def eventFilter(self, watched, event) -> bool:  # noqa: N802
+        if event.type() == QtCore.QEvent.Type.ShortcutOverride and isinstance(event, QtGui.QKeyEvent) \
+                and event.key() in LEVEL_KEYS and event.modifiers() == QtCore.Qt.KeyboardModifier.NoModifier:
+            event.ignore()  # a spin box would take [ and ] as typing: they step the level anywhere
+            return True
         if watched is getattr(self, "view_b", None) and not event.spontaneous() and \
                 event.type() in (QtCore.QEvent.Type.Show, QtCore.QEvent.Type.Hide):
             self.model.comparing = event.type() == QtCore.QEvent.Type.Show
@@ -645,12 +657,13 @@ class MainWindow(QtWidgets.QMainWindow):
             side.faces = np.asarray(scene.tree.input_faces)
             side.source = str(path)
             side.levels_requested = scene.max_level
+            self.model.levels = scene.max_level  # the Levels box says what this tree has
             side.adaptive = None
             side.duals = {}
             self.patch_info.clear_info()
             self._show_source(side, f"tree of {scene.max_level} levels")
             self._apply_scene(side, scene, reset_camera=True)
-            side.status = f"Loaded tree: {scene.max_level} levels (built in {scene.stats(0)['build_seconds']:.2f} s)"
+            side.status = f"Loaded tree: {scene.max_level} levels (built in {scene.stats(0)['build_seconds']:.1f} s)"
             self._build_ended(side.status, done=True)
             memory.give_memory_back()  # the tree this one replaced
 
@@ -694,13 +707,20 @@ class MainWindow(QtWidgets.QMainWindow):
         if build:
             self.start_build("original")
 
-    def _show_source(self, side: Side, what: str = "") -> None:
-        """Window title, view title and status bar name the file just opened (mesh or tree)."""
+    def _title_view(self, side: Side, what: str | None = None) -> str:
+        """The view's title: the file, its size (and ``what`` it is, kept for later calls)."""
         source = side.source
         name = Path(source).name if os.sep in source or "." in source else source
-        extra = f", {what}" if what else ""
+        if what is not None:
+            side.what = what
+        extra = f", {side.what}" if getattr(side, "what", "") else ""
         side.view.set_title(f"{name} · {side.vertices.shape[0]:,} vertices, {side.faces.shape[0]:,} "
                             f"triangles{extra}")
+        return name
+
+    def _show_source(self, side: Side, what: str = "") -> None:
+        """Window title, view title and status bar name the file just opened (mesh or tree)."""
+        name = self._title_view(side, what)
         self.setWindowTitle(f"{name} – {APP_NAME}")
         self.statusBar().showMessage(f"Opened {name}. Drag to rotate, scroll to zoom, click a patch.", 8000)
 
@@ -756,6 +776,8 @@ class MainWindow(QtWidgets.QMainWindow):
         side.levels_requested = levels
         what = "Building the tree" if key == "original" else "Building the noisy tree"
         self.model.update(building=True, build_progress=0.0, build_status=what)
+        started = time.monotonic()
+        side.build_seconds = None
 
         def step(update: workers.BuildStep | None) -> None:
             if update is None or side.build_worker is not worker:  # None: a killed build's last word
@@ -778,11 +800,12 @@ class MainWindow(QtWidgets.QMainWindow):
             side.build_worker = None
             side.build_job = None
             side.pending = None
+            # The wall time the progress counter showed (the statistics' "Build time" too), not
+            # the tree's own solve times, which leave out loading, the helper and the scenes.
+            side.build_seconds = time.monotonic() - started
             self._apply_scene(side, scene, reset_camera=side.scene is None)
-            # The same number as the statistics' "Build time": the tree's own level times.
-            seconds = scene.stats(0)["build_seconds"]
             side.status = f"{'Noisy tree' if key == 'noisy' else 'Tree'}: {scene.max_level} levels built in " \
-                          f"{seconds:.2f} s"
+                          f"{side.build_seconds:.1f} s"
             self._build_ended(side.status, done=True)
             self.statusBar().showMessage(side.status, 8000)
             self._update_slider_range()
@@ -948,8 +971,8 @@ class MainWindow(QtWidgets.QMainWindow):
                 continue
             side.view.renderer.set_level(self.level)
             side.view.render()
-        if self.patch_info.info is not None:
-            self.patch_info.clear_info()
+        if self.model.picked is not None:
+            self._show_picked(self.model.picked, announce=False)  # the outline follows: so do the numbers
         if installing is None:  # else _apply_scene refreshes them once the scene is drawn
             self._refresh_stats()
             self._schedule_duals()
@@ -958,6 +981,7 @@ class MainWindow(QtWidgets.QMainWindow):
         side.adaptive = None
         side.view.renderer.dual_mode = self.model.dual_mode
         side.view.renderer.set_dual(None)
+        self._refresh_stats()  # its figures go with it
         self._update_enabled()
 
     def set_color_mode(self, mode: str) -> None:
@@ -1209,9 +1233,14 @@ class MainWindow(QtWidgets.QMainWindow):
                 self.stats.set_stats(column, None)
                 continue
             shown = side.adaptive.mesh if side.adaptive is not None else self.shown_dual(key)
-            self.stats.set_stats(column, side.scene.stats(self.level), shown.summary() if shown else None)
+            stats = side.scene.stats(self.level)
+            if side.build_seconds is not None:
+                stats["build_seconds"] = side.build_seconds
+            if side.building:  # "level 2 of 4 (2 built)", as the slider says
+                stats.update(levels=side.levels_requested, built=side.levels_built)
+            self.stats.set_stats(column, stats, shown.summary() if shown else None)
             if shown is not None:
-                series.append(("original" if key == "original" else "noisy", shown.quality))
+                series.append((self.side_name(key), shown.quality))
         if not sides:
             original = self.sides["original"]
             self.stats.set_stats(0, None if original.vertices is None else {
@@ -1225,7 +1254,7 @@ class MainWindow(QtWidgets.QMainWindow):
                 continue
             shown = side.adaptive.mesh if side.adaptive is not None else self.shown_dual(key)
             if shown is not None and shown.note:
-                notes.append(("Noisy: " if key == "noisy" else "") + shown.note)
+                notes.append((f"{self.side_name(key)}: " if self._comparing else "") + shown.note)
         self.dual_note.setText("\n".join(notes))
         self.dual_note.setVisible(bool(notes))
 
@@ -1236,18 +1265,33 @@ class MainWindow(QtWidgets.QMainWindow):
         self.model.picked = None  # a second click on the same triangle shows it again
         self.model.picked = (key, face)
 
-    def _show_picked(self, picked) -> None:
+    def _show_picked(self, picked, announce: bool = True) -> None:
         if picked is None:
+            self.patch_info.clear_info()
             return
         key, face = picked
         side = self.sides[key]
         if side.scene is None:
             return
-        info = side.scene.patch_info(face, self.level)
-        self.patch_info.show_info(info, "Noisy" if key == "noisy" else "")
+        # The newest tree of a running build knows which patches are split (the drawn one may be older).
+        newest = side.pending if side.pending is not None else side.scene
+        info = newest.patch_info(face, self.level)
+        if not newest.final and info["level"] >= newest.max_level:
+            info["split"] = None  # not known yet: its level is the deepest built so far
+        self.patch_info.show_info(info, self.side_name(key) if key == "noisy" or self.compare.alignment else "")
         side.view.renderer.set_picked_face(face)
         side.view.render()
-        self.statusBar().showMessage(f"Patch {info['id']} at level {info['level']}: area {info['area']:.4g}", 5000)
+        if announce:
+            self.statusBar().showMessage(f"Patch {info['id']} at level {info['level']}: area {info['area']:.4g}",
+                                         5000)
+
+    def side_name(self, key: str) -> str:
+        """What a side is called on screen: A / B for a comparison with another mesh, else
+        Original / Noisy."""
+        compare = getattr(self, "compare", None)
+        if compare is not None and (compare.alignment is not None or compare.comparing_mesh):
+            return "A" if key == "original" else "B"
+        return "Original" if key == "original" else "Noisy"
 
     # ---------------------------------------------------------------- teaching mode
     def set_playing(self, playing: bool) -> None:
@@ -1324,6 +1368,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.view_b.clear()
         noisy.forget()
         original = self.sides["original"]
+        if original.vertices is not None:
+            self._title_view(original)
         if not original.building:
             self._build_ended(original.status or "No build running")
         self.stats.set_columns(1)

@@ -25,7 +25,9 @@ ROWS = (
                                    "when siblings of similar area swapped their order."),
     ("paired", "Well-matched patches", f"Patches of B whose partner overlaps them by at least "
                                        f"{MATCH_THRESHOLD:.0%} of their union (coloured alike; the rest grey)."),
-    ("quality", "Dual radius ratio A / B", "Mean radius ratio of each tree's dual mesh at this level."),
+    ("quality", "Raw dual radius ratio A / B", "Mean radius ratio of each tree's raw dual (one vertex per patch "
+                                               "centre, before repair and improvement), as `fiedler compare` "
+                                               "reports it; the statistics above show the improved mesh drawn."),
 )
 
 

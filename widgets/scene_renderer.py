@@ -460,6 +460,11 @@ class SceneRenderer:
                 rgb = None
                 note = (f"Level {level} is the deepest: its patches are not split, so they have no\n"
                         "detail coefficient (grey). Go up a level to see the detail magnitudes.")
+        elif mode == "fiedler" and level >= scene.max_level:
+            rgb = None
+            deepest = "the deepest" if getattr(scene, "final", True) else "the deepest built so far"
+            note = (f"Level {level} is {deepest}: its patches are not split (yet), so there is no\n"
+                    "next cut and no Fiedler vector to show (grey). Go up a level to see it.")
         elif mode == "fiedler":
             values = scene.fiedler_values(level)
             if values is None:  # until the worker's vector arrives: the sign sides of the next split

@@ -71,10 +71,12 @@ class StatsPanel(QtWidgets.QWidget):
         cell = self.cells
         if stats:
             cell[("input", column)].setText(f"{stats['input_V']:,} / {stats['input_F']:,}")
-            cell[("level", column)].setText(f"{stats['level']} of {stats['levels']}")
+            built = stats.get("built")
+            cell[("level", column)].setText(f"{stats['level']} of {stats['levels']}" + (
+                f" ({built} built)" if built is not None and built < stats["levels"] else ""))
             cell[("patches", column)].setText(f"{stats['patches']:,}")
             build = stats.get("build_seconds")
-            cell[("build", column)].setText(_fmt(build, ".2f") + " s" if build else "–")
+            cell[("build", column)].setText(_fmt(build, ".1f") + " s" if build else "–")
         else:
             for key in ("input", "level", "patches", "build"):
                 cell[(key, column)].setText("–")
@@ -109,6 +111,8 @@ class PatchInfo(QtWidgets.QLabel):
             f"<b>{head}patch {info['id']}</b> (level {info['level']})",
             f"area {info['area']:.4g}",
             f"Fiedler eigenvalue {_fmt(info['eigenvalue'], '.4g')}",
-            f"feature ||d|| {_fmt(info['feature'], '.3g')}" + ("" if info.get("split") else " (not split)"),
+            f"feature ||d|| {_fmt(info['feature'], '.3g')}" + (
+                "" if info.get("split") else " (deepest level built so far)" if info.get("split") is None
+                else " (not split)"),
         ]
         self.setText("<br>".join(rows))

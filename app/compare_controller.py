@@ -365,13 +365,13 @@ class CompareController(QtCore.QObject):
     # ------------------------------------------------------------------ exports
     def _ask_path(self, default: str, filters: str) -> str | None:
         window = self.window
-        folder = window.settings.last_folder()
+        folder = window.settings.save_folder()
         path, chosen = QtWidgets.QFileDialog.getSaveFileName(window, "Export", str(Path(folder) / default), filters)
         if not path:
             return None
         if not Path(path).suffix:
             path += chosen[chosen.rfind("*.") + 1: chosen.rfind(")")]
-        window.settings.set_last_folder(str(Path(path).parent))
+        window.settings.set_save_folder(str(Path(path).parent))
         return path
 
     def _stem(self) -> str:
@@ -408,7 +408,10 @@ class CompareController(QtCore.QObject):
             window._show_error("Export", FiedlerError("there is no comparison to export"))
             return
         try:
-            save_side_by_side([window.view_a.plotter, window.view_b.plotter], path)
+            names = [Path(window.sides[key].source).name or window.side_name(key) for key in ("original", "noisy")]
+            heads = [window.side_name("original"), window.side_name("noisy")]
+            captions = [f"{head} · {name} · level {window.level}" for head, name in zip(heads, names, strict=True)]
+            save_side_by_side([window.view_a.plotter, window.view_b.plotter], path, captions)
         except FiedlerError as error:
             window._show_error("Export", error)
             return

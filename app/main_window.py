@@ -55,6 +55,15 @@ FOLLOW_LEVELS = 6
 LEVEL_KEYS = (QtCore.Qt.Key.Key_BracketLeft, QtCore.Qt.Key.Key_BracketRight)
 
 
+def load_message(name: str, lines) -> str:
+    """The status line after a load: what the loader repaired, apart from what it only found
+    (an open surface, several components), which is not a repair."""
+    found = [line for line in lines if line.startswith("open surface") or line.endswith("connected components")]
+    repaired = [line for line in lines if line not in found]
+    text = f"Loaded {name}" + (f" ({'; '.join(found)})" if found else "")
+    return text + (f"; repaired: {'; '.join(repaired)}" if repaired else "")
+
+
 def sample_input() -> str:
     """Path of the bundled sample mesh."""
     return str(sample_mesh_path())
@@ -448,7 +457,7 @@ class MainWindow(QtWidgets.QMainWindow):
         scroll = QtWidgets.QScrollArea()
         scroll.setWidget(panel)
         scroll.setWidgetResizable(True)
-        scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAsNeeded)  # never cut off
         scroll.setMinimumWidth(PANEL_MIN_WIDTH)
         self.controls_dock = self._add_dock("Controls", "controls", scroll, QtCore.Qt.DockWidgetArea.LeftDockWidgetArea)
 
@@ -492,7 +501,7 @@ class MainWindow(QtWidgets.QMainWindow):
         scroll = QtWidgets.QScrollArea()  # a short window scrolls the numbers instead of cutting them off
         scroll.setWidget(panel)
         scroll.setWidgetResizable(True)
-        scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAsNeeded)  # never cut off
         scroll.setMinimumWidth(PANEL_MIN_WIDTH)
         self.stats_dock = self._add_dock("Statistics", "statistics", scroll,
                                          QtCore.Qt.DockWidgetArea.RightDockWidgetArea)
@@ -627,7 +636,18 @@ class MainWindow(QtWidgets.QMainWindow):
             self.open_tree(path)
 
     def open_path(self, path: str, on_error=None) -> None:
-        """Open a mesh or a tree file, by extension; ``on_error(exception)`` runs if it fails."""
+        """Open a mesh or a tree file, by extension; ``on_error(exception)`` runs if it fails.
+
+        The file whose finished tree is on screen (as deep as the Levels box asks) is kept: the
+        build is deterministic, so building it again would give the same tree."""
+        side = self.sides["original"]
+        if side.scene is not None and side.scene.final and not side.building and side.source \
+                and Path(side.source).resolve() == Path(path).resolve() and side.scene.max_level >= self.model.levels:
+            self._remember(str(path))
+            self.statusBar().showMessage(f"{Path(path).name} is already open with its {side.scene.max_level}-level "
+                                         "tree; kept (the build is deterministic).", 8000)
+            self.jobFinished.emit("Opening the mesh")
+            return
         if workers.file_kind(path) == "tree":
             self.open_tree(path, on_error=on_error)
         else:
@@ -641,8 +661,7 @@ class MainWindow(QtWidgets.QMainWindow):
             self._remember(result.path)
             self.set_mesh(result.vertices, result.faces, result.path, build=build, normals=result.normals)
             if result.repairs:
-                self.statusBar().showMessage(f"Loaded {Path(result.path).name}; repaired: "
-                                             + "; ".join(result.repairs), 10000)
+                self.statusBar().showMessage(load_message(Path(result.path).name, result.repairs), 10000)
 
         self._start(workers.load_mesh_job, str(path), what="Opening the mesh", returned=loaded, errored=on_error)
 
@@ -1226,6 +1245,7 @@ class MainWindow(QtWidgets.QMainWindow):
     def _refresh_stats(self) -> None:
         sides = self._shown_sides()
         self.stats.set_columns(2 if self._comparing else 1)
+        self.stats.set_mesh_kind(self.sides["original"].adaptive is not None)
         series = []
         for column, key in enumerate(("original", "noisy")):
             side = self.sides[key]
@@ -1427,14 +1447,14 @@ class MainWindow(QtWidgets.QMainWindow):
         default = {"dual": f"{stem}-dual-L{self.level}.ply", "adaptive": f"{stem}-adaptive.ply",
                    "labels": f"{stem}-labels-L{self.level}.ply", "wavelets": f"{stem}-wavelets.npz",
                    "screenshot": self.screenshot_name(stem), "tree": f"{stem}-tree.npz"}[kind]
-        folder = self.settings.last_folder()
+        folder = self.settings.save_folder()
         path, chosen = QtWidgets.QFileDialog.getSaveFileName(self, "Export", str(Path(folder) / default),
                                                              self.EXPORT_FILTERS[kind])
         if not path:
             return
         if not Path(path).suffix:
             path += chosen[chosen.rfind("*.") + 1: chosen.rfind(")")]
-        self.settings.set_last_folder(str(Path(path).parent))
+        self.settings.set_save_folder(str(Path(path).parent))
         self.export(kind, path)
 
     def export(self, kind: str, path: str) -> None:

@@ -53,6 +53,27 @@ class Settings:
     def set_last_folder(self, folder: str) -> None:
         self.qsettings.setValue("files/last_folder", str(folder))
 
+    def save_folder(self) -> str:
+        """Where save dialogs start: the folder last saved to, else the folder last opened from
+        unless it is inside the installed package (the sample's ``resources/``) or read-only,
+        else the home folder."""
+        import os
+
+        import fiedler
+
+        for key in ("files/save_folder", "files/last_folder"):
+            folder = self._get(key, "", str)
+            if not folder or not Path(folder).is_dir() or not os.access(folder, os.W_OK):
+                continue
+            package = Path(fiedler.__file__).resolve().parent
+            if Path(folder).resolve() == package or package in Path(folder).resolve().parents:
+                continue
+            return folder
+        return str(Path.home())
+
+    def set_save_folder(self, folder: str) -> None:
+        self.qsettings.setValue("files/save_folder", str(folder))
+
     def recent(self) -> list[str]:
         value = self.qsettings.value("files/recent", [])
         if isinstance(value, str):

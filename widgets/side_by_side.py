@@ -28,11 +28,26 @@ def side_by_side(images: list[np.ndarray], gap: int = GAP) -> np.ndarray:
     return out
 
 
-def png_data(image: np.ndarray) -> bytes:
-    """PNG encoding (through QImage) of an (h, w, 3) uint8 image whose first row is the top one."""
+def png_data(image: np.ndarray, captions: list[tuple[int, str]] = ()) -> bytes:
+    """PNG encoding (through QImage) of an (h, w, 3) uint8 image whose first row is the top one,
+    with each ``(x, text)`` of ``captions`` written at the top left of x on a white box."""
     image = np.ascontiguousarray(image[..., :3], dtype=np.uint8)
     height, width, _ = image.shape
-    qimage = QtGui.QImage(image.data, width, height, 3 * width, QtGui.QImage.Format.Format_RGB888)
+    qimage = QtGui.QImage(image.data, width, height, 3 * width, QtGui.QImage.Format.Format_RGB888).copy()
+    if captions:
+        painter = QtGui.QPainter(qimage)
+        font = painter.font()
+        font.setPixelSize(15)
+        font.setBold(True)
+        painter.setFont(font)
+        metrics = QtGui.QFontMetrics(font)
+        for x, text in captions:
+            box = metrics.boundingRect(text).adjusted(-6, -4, 6, 4)
+            box.moveTo(x + 6, 6)
+            painter.fillRect(box, QtGui.QColor(255, 255, 255, 230))
+            painter.setPen(QtGui.QColor(20, 20, 20))
+            painter.drawText(box, int(QtCore.Qt.AlignmentFlag.AlignCenter), text)
+        painter.end()
     buffer = QtCore.QBuffer()
     buffer.open(QtCore.QIODevice.OpenModeFlag.WriteOnly)
     if not qimage.save(buffer, "PNG"):
@@ -40,8 +55,9 @@ def png_data(image: np.ndarray) -> bytes:
     return bytes(buffer.data())
 
 
-def save_side_by_side(plotters, path: str | os.PathLike) -> Path:
-    """Render every plotter and write their pictures, left to right, as one PNG (atomically).
+def save_side_by_side(plotters, path: str | os.PathLike, captions: list[str] | None = None) -> Path:
+    """Render every plotter and write their pictures, left to right, as one PNG (atomically);
+    ``captions`` (one per plotter, e.g. "A · bunny.ply · level 6") are written on each picture.
 
     Raises
     ------
@@ -56,7 +72,14 @@ def save_side_by_side(plotters, path: str | os.PathLike) -> Path:
         for plotter in plotters:
             plotter.render()
             images.append(np.asarray(plotter.screenshot(None, return_img=True), dtype=np.uint8))
-        data = png_data(side_by_side(images))
+        placed = []
+        x = 0
+        for image, text in zip(images, captions or [], strict=False):
+            placed.append((x, text))
+            x += image.shape[1] + GAP
+        if not captions:
+            placed = []
+        data = png_data(side_by_side(images), placed)
     except Exception as error:
         raise ExportError(path, f"cannot make the picture ({error})") from error
     write_atomically(path, lambda stream: stream.write(data))

@@ -35,10 +35,12 @@ class StatsPanel(QtWidgets.QWidget):
         self.grid.setVerticalSpacing(3)
         self.headers: list[QtWidgets.QLabel] = []
         self.cells: dict[tuple[str, int], QtWidgets.QLabel] = {}
-        for row, (_key, text, tip) in enumerate(ROWS, start=1):
+        self.names: dict[str, QtWidgets.QLabel] = {}
+        for row, (key, text, tip) in enumerate(ROWS, start=1):
             name = QtWidgets.QLabel(text)
             name.setToolTip(tip)
             self.grid.addWidget(name, row, 0)
+            self.names[key] = name
         for column in range(2):
             header = QtWidgets.QLabel(("Original", "Noisy")[column])
             header.setStyleSheet("font-weight: 600;")
@@ -60,6 +62,10 @@ class StatsPanel(QtWidgets.QWidget):
             self.headers[column].setVisible(visible)
             for key, *_ in ROWS:
                 self.cells[(key, column)].setVisible(visible)
+
+    def set_mesh_kind(self, adaptive: bool) -> None:
+        """Name the mesh rows after what is drawn: the adaptive preview, or the level's dual."""
+        self.names["dual"].setText("Adaptive V / F" if adaptive else "Dual V / F")
 
     def text(self, key: str, column: int = 0) -> str:
         return self.cells[(key, column)].text()

@@ -208,3 +208,79 @@ def click_front_face(qtbot, view, scene) -> int:
     centroid = np.asarray(scene.vertices)[np.asarray(scene.faces)[face]].mean(axis=0)
     click(qtbot, widget, qt_point(view, centroid))
     return face
+
+
+# ------------------------------------------------------------------ menus, clicked once
+def menu_of(window, title: str):
+    """The menu-bar menu called ``title`` (without its "&")."""
+    for action in window.menuBar().actions():
+        if action.text().replace("&", "") == title:
+            return action.menu()
+    raise AssertionError(f"no {title} menu")
+
+
+def menu_item(menu, text: str):
+    for action in menu.actions():
+        if action.text().replace("&", "").rstrip("…") == text:
+            return action
+    raise AssertionError(f"no '{text}' in {[a.text() for a in menu.actions()]}")
+
+
+def ui_state(window) -> str:
+    """What a lost click may have met: open popup, active window, focus, jobs."""
+    from qtpy import QtWidgets
+
+    app = QtWidgets.QApplication.instance()
+    popup = app.activePopupWidget()
+    return (f"popup={type(popup).__name__ if popup else None} {getattr(popup, 'title', lambda: '')()!r}, "
+            f"active window={type(app.activeWindow()).__name__ if app.activeWindow() else None}, "
+            f"focus={type(app.focusWidget()).__name__ if app.focusWidget() else None}, "
+            f"busy={window.busy()}")
+
+
+def wait_idle(qtbot, window, timeout: int = 10000) -> None:
+    """Wait until no popup is open, the window is the active one and its jobs have ended, and
+    the events already queued have run: a click then lands on what the test sees."""
+    from qtpy import QtWidgets
+
+    app = QtWidgets.QApplication.instance()
+    window.activateWindow()
+    qtbot.waitUntil(lambda: app.activePopupWidget() is None and app.activeWindow() is window and not window.busy(),
+                    timeout=timeout)
+    app.processEvents()
+
+
+def open_menu_with_click(qtbot, window, widget, pos, menu) -> None:
+    """One click on ``widget`` at ``pos`` must open ``menu``; a lost click fails at once, with the
+    state the click met."""
+    from pytestqt.exceptions import TimeoutError as QtTimeoutError
+    from qtpy import QtCore
+
+    before = ui_state(window)
+    qtbot.mouseClick(widget, QtCore.Qt.MouseButton.LeftButton, QtCore.Qt.KeyboardModifier.NoModifier, pos)
+    try:
+        qtbot.waitUntil(menu.isVisible, timeout=3000)
+    except QtTimeoutError:
+        pytest.fail(f"the click on {type(widget).__name__} at {pos} did not open {menu.title()!r}: "
+                    f"before it {before}; after it {ui_state(window)}", pytrace=False)
+
+
+def click_menu_item(qtbot, window, path: list[str], before=None) -> None:
+    """Mouse clicks on the menu bar, then down the menus (submenus open on a click too), each
+    made once the window is idle and no popup is open."""
+    from qtpy import QtCore
+
+    wait_idle(qtbot, window)
+    bar = window.menuBar()
+    menu = menu_of(window, path[0])
+    open_menu_with_click(qtbot, window, bar, bar.actionGeometry(menu.menuAction()).center(), menu)
+    for text in path[1:-1]:
+        action = menu_item(menu, text)
+        parent, menu = menu, action.menu()
+        open_menu_with_click(qtbot, window, parent, parent.actionGeometry(action).center(), menu)
+    if before is not None:
+        before()
+    action = menu_item(menu, path[-1])
+    assert action.isEnabled(), path
+    qtbot.mouseClick(menu, QtCore.Qt.MouseButton.LeftButton, QtCore.Qt.KeyboardModifier.NoModifier,
+                     menu.actionGeometry(action).center())

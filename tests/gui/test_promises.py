@@ -13,13 +13,12 @@ import warnings
 from pathlib import Path
 
 import pytest
-from pytestqt.exceptions import TimeoutError as QtTimeoutError
 from qtpy import QtCore, QtGui, QtWidgets
 
 from fiedler.core.formats.loading import save_mesh
 from fiedler.core.mesh.shapes import ellipsoid
 
-from .conftest import wait_build
+from .conftest import click_menu_item, menu_item, menu_of, wait_build
 
 pytestmark = pytest.mark.gui
 LEFT = QtCore.Qt.MouseButton.LeftButton
@@ -36,50 +35,9 @@ def mesh_files(tmp_path):
     return paths
 
 
-def _menu(window, title: str) -> QtWidgets.QMenu:
-    for action in window.menuBar().actions():
-        if action.text().replace("&", "") == title:
-            return action.menu()
-    raise AssertionError(f"no {title} menu")
-
-
-def _item(menu: QtWidgets.QMenu, text: str) -> QtGui.QAction:
-    for action in menu.actions():
-        if action.text().replace("&", "").rstrip("…") == text:
-            return action
-    raise AssertionError(f"no '{text}' in {[a.text() for a in menu.actions()]}")
-
-
-def _open_with_click(qtbot, widget, pos, menu: QtWidgets.QMenu, tries: int = 3) -> None:
-    """Click ``widget`` at ``pos`` until ``menu`` shows, as a person clicks again when a click is lost.
-
-    Under a loaded X server a click on the menu bar right after a menu closed is sometimes
-    taken as closing it; more than ``tries`` clicks without the menu is a failure.
-    """
-    for attempt in range(tries):
-        qtbot.mouseClick(widget, LEFT, NONE, pos)
-        try:
-            qtbot.waitUntil(menu.isVisible, timeout=3000)
-            return
-        except QtTimeoutError:
-            if attempt == tries - 1:
-                raise
-
-
-def _click_menu_item(qtbot, window, path: list[str], before=None) -> None:
-    """Mouse clicks on the menu bar, then down the menus (submenus open on a click too)."""
-    bar = window.menuBar()
-    menu = _menu(window, path[0])
-    _open_with_click(qtbot, bar, bar.actionGeometry(menu.menuAction()).center(), menu)
-    for text in path[1:-1]:
-        action = _item(menu, text)
-        parent, menu = menu, action.menu()
-        _open_with_click(qtbot, parent, parent.actionGeometry(action).center(), menu)
-    if before is not None:
-        before()
-    action = _item(menu, path[-1])
-    assert action.isEnabled(), path
-    qtbot.mouseClick(menu, LEFT, NONE, menu.actionGeometry(action).center())
+_menu = menu_of
+_item = menu_item
+_click_menu_item = click_menu_item
 
 
 @pytest.fixture

@@ -180,3 +180,121 @@ def test_build_figures_agree_while_and_after_building(qtbot, window, small_mesh,
     assert window.progress.text.text().endswith(f"built in {shown}")
     seconds = float(shown.split()[0])
     assert 0 < seconds <= wall + 0.05 and seconds >= 0.5 * wall
+
+
+# ------------------------------------------------------------------ item 4
+@pytest.mark.parametrize("size", [(1400, 860), (1024, 640), (800, 500)])
+def test_no_control_or_figure_is_cut_off_at_any_window_size(qtbot, built, size):
+    """Every control and every figure of both statistics columns can be seen whole: on screen
+    or reachable with the panel's scroll bars (never cut with no way to see the rest)."""
+    from qtpy import QtWidgets
+
+    window = built
+    with qtbot.waitSignal(window.buildFinished, timeout=120000, check_params_cb=lambda k, _o: k == "noisy"):
+        qtbot.mouseClick(window.compare_button, LEFT)
+    qtbot.waitUntil(lambda: not window.busy(), timeout=60000)
+    window.resize(*size)
+    qtbot.wait(200)
+    controls = [window.build_button, window.levels_spin, window.color_combo, window.dual_combo,
+                window.close_compare_button, window.compare_button, window.alpha_label, window.adaptive_export]
+    figures = [window.stats.cells[(k, c)] for k in ("input", "dual", "rr_mean") for c in (0, 1)]
+    figures += [window.stats.names["rr_mean"], window.histogram]
+    for dock, widgets in ((window.controls_dock, controls), (window.stats_dock, figures)):
+        dock.raise_()
+        qtbot.wait(50)
+        scroll = dock.widget()
+        assert isinstance(scroll, QtWidgets.QScrollArea)
+        for widget in widgets:
+            assert widget.isVisible(), widget
+            scroll.ensureWidgetVisible(widget, 0, 0)
+            QtWidgets.QApplication.processEvents()
+            seen = widget.visibleRegion().boundingRect()
+            what = (size, type(widget).__name__, getattr(widget, "text", lambda: "")(), seen, widget.rect())
+            # inside the panel (not cut by its own layout) ...
+            panel = scroll.widget()
+            placed = QtCore.QRect(widget.mapTo(panel, QtCore.QPoint(0, 0)), widget.size())
+            assert panel.rect().contains(placed), what
+            # ... and what the viewport cuts off can be scrolled to
+            if seen.width() < widget.width() - 1:
+                assert scroll.horizontalScrollBar().isVisible(), what
+            if seen.height() < widget.height() - 1:
+                assert scroll.verticalScrollBar().isVisible(), what
+            assert seen.width() > 0 and seen.height() > 0, what
+
+
+# ------------------------------------------------------------------ items 12-14
+def test_reopening_the_open_file_keeps_its_finished_tree(qtbot, window, tmp_path):
+    from fiedler.core.formats.loading import save_mesh
+    from fiedler.core.mesh.shapes import ellipsoid
+
+    path = tmp_path / "e.ply"
+    save_mesh(str(path), *ellipsoid(1.0, 0.7, 0.5, 2))
+    window.levels_spin.setValue(3)
+    assert wait_build(qtbot, window, start=lambda: window.open_mesh(str(path))) == "done"
+    tree = window.sides["original"].scene.tree
+    recent = window.recent_menu.actions()[0]
+    assert recent.toolTip() == str(path)
+    recent.trigger()
+    qtbot.wait(300)
+    qtbot.waitUntil(lambda: not window.busy(), timeout=30000)
+    assert window.sides["original"].scene.tree is tree and "kept" in window.statusBar().currentMessage()
+
+
+def test_save_dialogs_never_start_in_the_package(qtbot, built, monkeypatch, tmp_path):
+    from qtpy import QtWidgets
+
+    import fiedler
+    from fiedler.resources import sample_mesh_path
+
+    window = built
+    window.settings.set_last_folder(str(sample_mesh_path().parent))
+    asked = []
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getSaveFileName",
+                        lambda _p, _c, start, _f: asked.append(start) or ("", ""))
+    window._ask_export("labels")
+    package = str(__import__("pathlib").Path(fiedler.__file__).resolve().parent)
+    assert asked and not asked[0].startswith(package), asked
+
+
+def test_load_message_does_not_call_a_finding_a_repair():
+    from fiedler.app.main_window import load_message
+
+    assert load_message("m.ply", ["open surface: 1 boundary loop"]) == "Loaded m.ply (open surface: 1 boundary loop)"
+    assert load_message("m.ply", ["merged 2 duplicated vertices", "open surface: 1 boundary loop"]) == \
+        "Loaded m.ply (open surface: 1 boundary loop); repaired: merged 2 duplicated vertices"
+
+
+def test_adaptive_mesh_rows_are_named_so(qtbot, built):
+    window = built
+    window.adaptive_target.setFocus()
+    window.adaptive_target.selectAll()
+    qtbot.keyClicks(window.adaptive_target, "20")
+    with qtbot.waitSignal(window.jobFinished, timeout=60000, check_params_cb=lambda w: w == "Adaptive meshing"):
+        qtbot.mouseClick(window.adaptive_preview, LEFT)
+    assert window.stats.names["dual"].text() == "Adaptive V / F"
+    window.slider.slider.setFocus()
+    key(qtbot, window.slider.slider, QtCore.Qt.Key.Key_Left)
+    assert window.stats.names["dual"].text() == "Dual V / F"
+
+
+def test_side_by_side_picture_names_both_sides_and_the_level(qtbot, need_display, tmp_path):
+    import pyvista as pv
+    from qtpy import QtGui
+
+    from fiedler.widgets.side_by_side import save_side_by_side
+
+    plotters = [pv.Plotter(off_screen=True, window_size=(240, 180)) for _ in range(2)]
+    try:
+        for p in plotters:
+            p.add_mesh(pv.Sphere())
+        plain, named = tmp_path / "plain.png", tmp_path / "named.png"
+        save_side_by_side(plotters, plain)
+        save_side_by_side(plotters, named, ["A · a.ply · level 3", "B · b.ply · level 3"])
+    finally:
+        for p in plotters:
+            p.close()
+    a, b = QtGui.QImage(str(plain)), QtGui.QImage(str(named))
+    assert (a.width(), a.height()) == (b.width(), b.height())
+    differ = [(x, y) for x in range(0, a.width(), 2) for y in range(0, 40, 2) if a.pixel(x, y) != b.pixel(x, y)]
+    xs = [x for x, _y in differ]
+    assert differ and min(xs) < 240 and max(xs) > 246  # a caption on each picture, at its top

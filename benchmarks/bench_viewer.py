@@ -8,6 +8,11 @@ and also in a ``pyvistaqt.QtInteractor`` when a display is available (run under
 ``benchmarks/out/armadillo-L12.npz``.
 
     .venv/bin/python benchmarks/bench_viewer.py
+    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_viewer.py --igea
+
+``--igea`` measures only the responsiveness of the real window on igea's 12-level tree (level
+step, nodal lines, colour modes, a pick) beside a bare redraw of the same view, issue 21's target
+(its own section of RESULTS.md).
 """
 
 from __future__ import annotations
@@ -493,5 +498,148 @@ def main() -> None:
     write_section("viewer", text)
 
 
+# ---------------------------------------------------------------------------- igea responsiveness
+IGEA = MESH.parent / "igea.ply"
+IGEA_CACHE = HERE / "out" / "igea-L12.npz"
+#: Issue 21: each interaction within one bare redraw of the same view + this many seconds.
+BUDGET = 0.100
+
+
+def igea_tree() -> float | None:
+    """Build (once) and cache igea's 12-level tree; returns the build seconds (None: cached)."""
+    if IGEA_CACHE.exists():
+        return None
+    from fiedler.core.formats.loading import load_mesh
+    from fiedler.core.tree.builder import build_tree
+    from fiedler.core.tree.treefile import save_tree
+
+    mesh = load_mesh(IGEA)
+    start = time.perf_counter()
+    tree = build_tree(mesh.vertices, mesh.faces, LEVELS, source=str(IGEA))
+    seconds = time.perf_counter() - start
+    IGEA_CACHE.parent.mkdir(exist_ok=True)
+    save_tree(IGEA_CACHE, tree)
+    return seconds
+
+
+def igea_benchmark(repeats: int = 8) -> str:
+    """Input event -> last frame in the real window on igea's 12-level tree, beside a bare redraw
+    of the same view in the same run: level step, nodal lines, colour modes, a pick."""
+    import tempfile
+
+    from qtpy import QtCore, QtWidgets
+    from qtpy.QtTest import QTest
+
+    from fiedler.app.main_window import MainWindow
+    from fiedler.app.settings import Settings
+
+    Qt = QtCore.Qt
+    build_seconds = igea_tree()
+    load = os.getloadavg()
+    app = QtWidgets.QApplication.instance() or QtWidgets.QApplication([])
+    window = MainWindow(Settings(Path(tempfile.mkdtemp()) / "viewer.ini"))
+    window.resize(1400, 860)
+    window.show()
+    window.activateWindow()
+    for _ in range(20):
+        app.processEvents()
+        time.sleep(0.01)
+
+    def wait_idle(timeout=300.0):
+        end = time.perf_counter() + timeout
+        while (window.busy() or window._dual_timer.isActive()) and time.perf_counter() < end:
+            app.processEvents()
+            time.sleep(0.005)
+        app.processEvents()
+
+    rows: list[tuple[str, list[float]]] = []
+    try:
+        window.open_tree(str(IGEA_CACHE))
+        wait_idle()
+        view = window.view_a
+        clock = FrameClock(app, view.plotter)
+        slider = window.slider.slider
+        slider.setFocus()
+        QTest.keyClick(slider, Qt.Key.Key_End)
+        QTest.keyClick(slider, Qt.Key.Key_Left)  # level 11: every mode has something to show
+        wait_idle()
+        render = view.plotter.render_window.Render
+        bare = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            render()
+            bare.append(time.perf_counter() - t0)
+        rows.append(("bare redraw (render_window.Render)", bare))
+
+        def measure(name, send):
+            times = []
+            for _ in range(repeats):
+                times.append(clock.time(send))
+                wait_idle()
+            rows.append((name, times))
+            print(f"  {name}: median {statistics.median(times) * 1000:.0f} ms", flush=True)
+
+        slider.setFocus()
+        steps = iter(range(10 ** 6))
+        measure("level step 11 <-> 10 (arrow key)",
+                lambda: QTest.keyClick(slider, Qt.Key.Key_Left if next(steps) % 2 == 0 else Qt.Key.Key_Right))
+        measure("nodal lines on/off (click)",
+                lambda: QTest.mouseClick(window.lines_check, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier,
+                                         QtCore.QPoint(8, window.lines_check.height() // 2)))
+        combo = window.color_combo
+        for mode in ("details", "fiedler", "patches"):
+            times = []
+            for _ in range(repeats):
+                target = combo.findData(mode)
+                combo.setCurrentIndex(target - 1 if target > 0 else target + 1)
+                wait_idle()
+                combo.setFocus()
+                key = Qt.Key.Key_Down if combo.currentIndex() < target else Qt.Key.Key_Up
+                times.append(clock.time(lambda key=key: QTest.keyClick(combo, key)))
+                wait_idle()
+            rows.append((f"colour mode -> {mode} (key on the combo)", times))
+        interactor = view.plotter.interactor
+        centre = interactor.rect().center()
+        offsets = iter(range(10 ** 6))
+
+        def pick():
+            k = next(offsets) % 4
+            QTest.mouseClick(interactor, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier,
+                             centre + QtCore.QPoint(12 * (k - 2), 8 * (k % 2)))
+        measure("pick a patch (click in the view)", pick)
+        tree = window.sides["original"].scene.tree
+        size = f"{tree.vertices.shape[0]:,} vertices, {tree.faces.shape[0]:,} refined triangles"
+    finally:
+        window.shutdown()
+        window.close()
+    floor = statistics.median(rows[0][1])
+    lines = [
+        "## Viewer responsiveness on igea (issue 21)",
+        "",
+        machine_line(),
+        "",
+        f"igea's {LEVELS}-level tree ({size}; "
+        + (f"built in {build_seconds:.1f} s" if build_seconds else "from the cache") + ") in the real "
+        f"`MainWindow` at 1400x860, OpenGL {gl_renderer()}; QTest events on the real widgets, timed from the "
+        "event to the end of the last frame it caused; "
+        f"{repeats} repeats each. Load average before the run: {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} "
+        "(2 cores shared with other jobs). Target: median within one bare redraw of the same view (same run) "
+        f"+ {BUDGET * 1000:.0f} ms = {(floor + BUDGET) * 1000:.0f} ms.",
+        "",
+        "| interaction (igea, level 11) | median ms | max ms | median - bare redraw | within bare + 100 ms |",
+        "|---|---|---|---|---|",
+    ]
+    for name, times in rows:
+        med, worst = statistics.median(times), max(times)
+        within = "floor" if name.startswith("bare") else ("yes" if med <= floor + BUDGET else "**no**")
+        lines.append(f"| {name} | {med * 1000:.0f} | {worst * 1000:.0f} | {(med - floor) * 1000:+.0f} | {within} |")
+    return "\n".join(lines) + "\n"
+
+
 if __name__ == "__main__":
-    main()
+    if "--igea" in sys.argv:
+        text = igea_benchmark()
+        print(text)
+        write_section("viewer-igea", text)
+    else:
+        main()

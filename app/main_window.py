@@ -17,18 +17,22 @@ import numpy as np
 from qtpy import QtCore, QtGui, QtWidgets
 from superqt.utils import create_worker
 
-from fiedler.app import export, memory, workers
+from fiedler.app import export, memory, window_layout, workers
 from fiedler.app.compare_controller import CompareController
+from fiedler.app.dual_jobs import DualJobs
 from fiedler.app.settings import Settings
+from fiedler.app.sides import Side
+from fiedler.app.window_layout import (  # noqa: F401 (the window's limits, named here too)
+    MAX_LEVELS_ACCEPTED,
+    MAX_VIEWER_LEVELS,
+    PANEL_MAX_WIDTH,
+    PANEL_MIN_WIDTH,
+    PANEL_SHARE,
+)
 from fiedler.core.errors import FiedlerError
 from fiedler.resources import sample_mesh_path
-from fiedler.widgets.histogram import Histogram
-from fiedler.widgets.level_slider import LevelSlider
-from fiedler.widgets.mesh_view import MeshView
 from fiedler.widgets.model.scene import COLOR_LABELS, COLOR_MODES, LevelScene
 from fiedler.widgets.model.viewer import DUAL_MODES, ViewerModel
-from fiedler.widgets.progress import BuildProgress
-from fiedler.widgets.stats_panel import PatchInfo, StatsPanel
 
 APP_NAME = "Fiedler Tree Studio"
 PAPER_CITATION = ("M. Berger, L. G. Nonato, V. Pascucci, C. T. Silva: <i>Fiedler Trees for Multiscale Surface "
@@ -36,17 +40,8 @@ PAPER_CITATION = ("M. Berger, L. G. Nonato, V. Pascucci, C. T. Silva: <i>Fiedler
 MESH_FILTER = "Meshes (*.obj *.off *.ply *.stl);;All files (*)"
 TREE_FILTER = "Fiedler trees (*.npz)"
 DEFAULT_LEVELS = 8
-#: The deepest tree the viewer builds: beyond it the patches are a few triangles each and the
-#: scene of a large mesh no longer fits in memory (``fiedler build`` goes further).
-MAX_VIEWER_LEVELS = 16
-#: Side panels are never narrower than this, and take at most PANEL_SHARE of the window each.
-PANEL_MIN_WIDTH = 230
-PANEL_MAX_WIDTH = 380
-PANEL_SHARE = 0.24
 #: Below this window width both panels share one column (as tabs), so the 3D view keeps most of it.
 COMPACT_WIDTH = 1200
-#: What the Levels box accepts (the core's limit), so that asking for more gets an answer.
-MAX_LEVELS_ACCEPTED = 20
 PLAY_INTERVAL_MS = 900
 DUAL_CACHE = 24
 #: While a tree builds, the view follows the newest level up to this one (a readable picture).
@@ -67,71 +62,6 @@ def load_message(name: str, lines) -> str:
 def sample_input() -> str:
     """Path of the bundled sample mesh."""
     return str(sample_mesh_path())
-
-
-class Side:
-    """One mesh with its tree and its view (the original, or the noisy copy)."""
-
-    def __init__(self, key: str, view: MeshView) -> None:
-        self.key = key
-        self.view = view
-        self.vertices: np.ndarray | None = None
-        self.faces: np.ndarray | None = None
-        self.source = ""
-        self.scene: LevelScene | None = None
-        #: The newest scene of a running build, not drawn yet: installing a scene redraws the whole
-        #: refined mesh, so while the view shows a level the build has passed, newer scenes wait
-        #: here until a level needs them (or the build ends) instead of blocking the GUI thread.
-        self.pending: LevelScene | None = None
-        self.build_worker = None
-        self.build_job: workers.BuildJob | None = None
-        self.levels_requested = 0
-        self.duals: dict[tuple[int, float], object] = {}
-        self.dual_failed: set[tuple[int, float]] = set()
-        self.dual_worker = None
-        self.dual_pending: tuple[int, float] | None = None
-        self.dual_progress: workers.DualProgress | None = None  # the running improvement's
-        #: Raw duals (drawn at once while the improved one is made) and their quick worker.
-        self.raw_duals: dict[tuple[int, float], object] = {}
-        self.raw_worker = None
-        self.raw_pending: tuple[int, float] | None = None
-        self.fiedler_worker = None
-        self.fiedler_failed: set[tuple[int, int]] = set()
-        self.adaptive = None
-        #: Wall time of the last build of this side (None for a tree read from a file).
-        self.build_seconds: float | None = None
-        #: The last word about this side's tree (shown in the Tree box when it is the one shown).
-        self.status = ""
-
-    @property
-    def building(self) -> bool:
-        return self.build_worker is not None
-
-    @property
-    def levels_built(self) -> int:
-        """Deepest level built so far (drawn or pending)."""
-        newest = self.pending if self.pending is not None else self.scene
-        return newest.max_level if newest is not None else 0
-
-    def forget(self) -> None:
-        """Drop the mesh, the tree and everything computed from them (the view is cleared apart)."""
-        self.vertices = self.faces = None
-        self.scene = self.pending = None
-        self.duals = {}
-        self.raw_duals = {}
-        self.dual_failed = set()
-        self.dual_pending = None
-        self.fiedler_failed = set()
-        self.adaptive = None
-        self.status = ""
-        self.build_seconds = None
-
-    def set_scene(self, scene: LevelScene) -> None:
-        if self.scene is None or scene.tree is not self.scene.tree:
-            self.duals = {}
-            self.raw_duals = {}
-            self.dual_failed = set()
-        self.scene = scene
 
 
 class MainWindow(QtWidgets.QMainWindow):
@@ -173,9 +103,8 @@ class MainWindow(QtWidgets.QMainWindow):
             "noisy": Side("noisy", self.view_b),
         }
         self._dual_timer = QtCore.QTimer(self, singleShot=True, interval=120)
-        self._dual_timer.timeout.connect(self._request_duals)
-        self._dual_poll = QtCore.QTimer(self, interval=250)  # the improvement's progress, 4 times a second
-        self._dual_poll.timeout.connect(self._update_dual_status)
+        self.duals = DualJobs(self)
+        self._dual_timer.timeout.connect(self.duals.request)
         self._play_timer = QtCore.QTimer(self, interval=PLAY_INTERVAL_MS)
         self._play_timer.timeout.connect(self._play_step)
         self._bind_model()
@@ -297,275 +226,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # ================================================================== UI
     def _build_ui(self) -> None:
-        self.resize(1400, 860)
-        self.view_a = MeshView("Original")
-        self.view_b = MeshView("Noisy copy")
-        self.view_b.hide()
-        self.view_a.setToolTip("Drag to rotate, scroll to zoom, click a patch to see its numbers.")
-        self.splitter = QtWidgets.QSplitter(QtCore.Qt.Orientation.Horizontal)
-        self.splitter.addWidget(self.view_a)
-        self.splitter.addWidget(self.view_b)
-        self.setCentralWidget(self.splitter)
-        self.view_a.facePicked.connect(lambda face: self._face_picked("original", face))
-        self.view_b.facePicked.connect(lambda face: self._face_picked("noisy", face))
-
-        self._build_controls()
-        self._build_stats()
-        self._build_menus()
-        self.statusBar().showMessage("Open a mesh (File > Open, or drop a file here).")
-        # "Improving the dual mesh…" and its bar, at the right of the status line while it runs.
-        self.dual_status = QtWidgets.QLabel()
-        self.dual_bar = QtWidgets.QProgressBar()
-        self.dual_bar.setMaximumWidth(160)
-        self.dual_bar.setMaximumHeight(14)
-        self.dual_bar.setTextVisible(False)
-        for widget in (self.dual_status, self.dual_bar):
-            widget.hide()
-            self.statusBar().addPermanentWidget(widget)
-
-    def _group(self, title: str, tip: str) -> tuple[QtWidgets.QGroupBox, QtWidgets.QFormLayout]:
-        box = QtWidgets.QGroupBox(title)
-        box.setToolTip(tip)
-        form = QtWidgets.QFormLayout(box)
-        form.setFieldGrowthPolicy(QtWidgets.QFormLayout.FieldGrowthPolicy.AllNonFixedFieldsGrow)
-        return box, form
-
-    def _build_controls(self) -> None:
-        panel = QtWidgets.QWidget()
-        column = QtWidgets.QVBoxLayout(panel)
-
-        # --- build
-        box, form = self._group("Tree", "The Fiedler tree cuts the surface in two along the zero set of its "
-                                        "Fiedler vector, then cuts each half again, level after level.")
-        self.levels_spin = QtWidgets.QSpinBox()
-        self.levels_spin.setRange(1, MAX_LEVELS_ACCEPTED)
-        self.levels_spin.setValue(self.model.levels)
-        self.levels_spin.setToolTip("How many times every patch is cut in two (level j has up to 2^j patches); "
-                                    f"the viewer builds at most {MAX_VIEWER_LEVELS}.")
-        self.levels_note = QtWidgets.QLabel()
-        self.levels_note.setWordWrap(True)
-        self.levels_note.setStyleSheet("color: #a33;")
-        self.levels_note.hide()
-        self.build_button = QtWidgets.QPushButton("Build tree")
-        self.build_button.setToolTip("Build the tree of the loaded mesh with this many levels (in the background).")
-        self.build_button.clicked.connect(lambda: self.start_build("original"))
-        row = QtWidgets.QHBoxLayout()
-        row.addWidget(self.levels_spin)
-        row.addWidget(self.build_button, 1)
-        form.addRow("Levels", row)
-        form.addRow(self.levels_note)
-        self.progress = BuildProgress()
-        self.progress.cancelRequested.connect(self.cancel_builds)
-        form.addRow(self.progress)
-        column.addWidget(box)
-
-        # --- explore
-        box, form = self._group("View", "What the 3D view shows.")
-        self.slider = LevelSlider()
-        form.addRow(self.slider)
-        self.play_button = QtWidgets.QPushButton("▶ Play")
-        self.play_button.setCheckable(True)
-        self.play_button.setToolTip("Teaching mode: step through the levels one by one; the newest cuts "
-                                    "are drawn in yellow.")
-        form.addRow(self.play_button)
-        self.color_combo = QtWidgets.QComboBox()
-        for key, label in COLOR_LABELS.items():
-            self.color_combo.addItem(label, key)
-            self.color_combo.setItemData(self.color_combo.count() - 1, COLOR_MODES[key],
-                                         QtCore.Qt.ItemDataRole.ToolTipRole)
-        self.color_combo.setCurrentIndex(list(COLOR_MODES).index(self.mode))
-        self.color_combo.setToolTip(COLOR_MODES[self.mode])
-        form.addRow("Colour by", self.color_combo)
-        self.lines_check = QtWidgets.QCheckBox("Nodal lines")
-        self.lines_check.setChecked(True)
-        self.lines_check.setToolTip("Draw the patch boundaries: the zero sets of the Fiedler vectors that cut them.")
-        form.addRow(self.lines_check)
-        self.dual_combo = QtWidgets.QComboBox()
-        for key in DUAL_MODES:
-            self.dual_combo.addItem({"hidden": "Hidden", "wireframe": "Wireframe over surface",
-                                     "alone": "Dual mesh alone"}[key], key)
-            self.dual_combo.setItemData(self.dual_combo.count() - 1, DUAL_MODES[key],
-                                        QtCore.Qt.ItemDataRole.ToolTipRole)
-        self.dual_combo.setToolTip("The dual mesh: one vertex per patch, one triangle where three patches meet.")
-        form.addRow("Dual mesh", self.dual_combo)
-        self.alpha_slider = QtWidgets.QSlider(QtCore.Qt.Orientation.Horizontal)
-        self.alpha_slider.setRange(0, 10)
-        self.alpha_slider.setPageStep(1)
-        self.alpha_label = QtWidgets.QLabel("α = 0.0")
-        self.alpha_slider.setToolTip("Embedding of the dual vertices: 0 puts them at the patch centres of mass "
-                                     "(best triangles), 1 at the quadric-error points (sharpest features).")
-        row = QtWidgets.QHBoxLayout()
-        row.addWidget(self.alpha_slider, 1)
-        row.addWidget(self.alpha_label)
-        form.addRow("Embedding", row)
-        column.addWidget(box)
-
-        # --- noise
-        box, form = self._group("Original vs noisy", "Add noise to a copy of the mesh, build its tree too, and "
-                                                      "compare both side by side with linked cameras.")
-        self.noise_amount = QtWidgets.QDoubleSpinBox()
-        self.noise_amount.setRange(0.0, 5.0)
-        self.noise_amount.setSingleStep(0.1)
-        self.noise_amount.setValue(0.5)
-        self.noise_amount.setToolTip("Largest displacement, in mean edge lengths.")
-        self.noise_region = QtWidgets.QComboBox()
-        self.noise_region.addItems(["all", "half"])
-        self.noise_region.setToolTip("Noise on the whole surface, or on one half only.")
-        self.noise_seed = QtWidgets.QSpinBox()
-        self.noise_seed.setRange(0, 2 ** 31 - 1)
-        self.noise_seed.setToolTip("Seed of the noise: the same seed gives the same noisy mesh.")
-        form.addRow("Amount", self.noise_amount)
-        form.addRow("Region", self.noise_region)
-        form.addRow("Seed", self.noise_seed)
-        self.compare_button = QtWidgets.QPushButton("Compare with noisy copy")
-        self.compare_button.setToolTip("Make the noisy copy, build its tree and show it beside the original.")
-        self.compare_button.clicked.connect(lambda: self.start_comparison())
-        self.close_compare_button = QtWidgets.QPushButton("Close comparison")
-        self.close_compare_button.clicked.connect(self.close_comparison)
-        row = QtWidgets.QHBoxLayout()
-        row.addWidget(self.compare_button, 1)
-        row.addWidget(self.close_compare_button)
-        form.addRow(row)
-        column.addWidget(box)
-
-        # --- adaptive
-        box, form = self._group("Adaptive mesh", "A mesh denser where the surface has features: patches of "
-                                                 "different levels, merged where the surface is flat.")
-        self.adaptive_target = QtWidgets.QSpinBox()
-        self.adaptive_target.setRange(4, 10 ** 7)
-        self.adaptive_target.setValue(200)
-        self.adaptive_target.setToolTip("Number of vertices of the adaptive mesh (one per patch).")
-        self.adaptive_by = QtWidgets.QComboBox()
-        self.adaptive_by.addItem("feature (normal details)", "feature")
-        self.adaptive_by.addItem("quadric error", "quadric")
-        self.adaptive_by.setToolTip("Merge first where the normals vary least (feature) or where the patch is "
-                                    "flattest (quadric error).")
-        form.addRow("Vertices", self.adaptive_target)
-        form.addRow("Driven by", self.adaptive_by)
-        self.adaptive_preview = QtWidgets.QPushButton("Preview")
-        self.adaptive_preview.setToolTip("Compute the adaptive mesh and show it in the view.")
-        self.adaptive_preview.clicked.connect(lambda: self.preview_adaptive())
-        self.adaptive_export = QtWidgets.QPushButton("Export…")
-        self.adaptive_export.clicked.connect(lambda: self._ask_export("adaptive"))
-        row = QtWidgets.QHBoxLayout()
-        row.addWidget(self.adaptive_preview, 1)
-        row.addWidget(self.adaptive_export)
-        form.addRow(row)
-        column.addWidget(box)
-        column.addStretch(1)
-
-        scroll = QtWidgets.QScrollArea()
-        scroll.setWidget(panel)
-        scroll.setWidgetResizable(True)
-        scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAsNeeded)  # never cut off
-        scroll.setMinimumWidth(PANEL_MIN_WIDTH)
-        self.controls_dock = self._add_dock("Controls", "controls", scroll, QtCore.Qt.DockWidgetArea.LeftDockWidgetArea)
-
-    def _add_dock(self, title: str, name: str, widget: QtWidgets.QWidget,
-                  area: QtCore.Qt.DockWidgetArea) -> QtWidgets.QDockWidget:
-        """A movable, floatable, closable dock holding ``widget``; ``name`` keys the saved layout.
-
-        Closable, so that its View menu entry (``toggleViewAction``, which Qt greys out for a
-        dock that cannot be closed) hides and shows it.
-        """
-        dock = QtWidgets.QDockWidget(title)
-        dock.setObjectName(name)
-        dock.setWidget(widget)
-        dock.setFeatures(QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetMovable
-                         | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetFloatable
-                         | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetClosable)
-        self.addDockWidget(area, dock)
-        return dock
-
-    def _build_stats(self) -> None:
-        panel = QtWidgets.QWidget()
-        column = QtWidgets.QVBoxLayout(panel)
-        title = QtWidgets.QLabel("<b>Statistics</b>")
-        column.addWidget(title)
-        self.stats = StatsPanel()
-        column.addWidget(self.stats)
-        column.addWidget(QtWidgets.QLabel("<b>Dual triangle quality</b> (radius ratio)"))
-        self.histogram = Histogram()
-        column.addWidget(self.histogram)
-        self.dual_note = QtWidgets.QLabel()
-        self.dual_note.setWordWrap(True)
-        self.dual_note.setStyleSheet("color: #444;")
-        self.dual_note.setToolTip("The dual mesh shown is the one `fiedler remesh` writes: where the patches of a "
-                                  "level break the closed-ball property, they are merged into their parents (or "
-                                  "replaced by their children) so the mesh stays a manifold with the input's genus.")
-        column.addWidget(self.dual_note)
-        column.addWidget(QtWidgets.QLabel("<b>Picked patch</b>"))
-        self.patch_info = PatchInfo()
-        column.addWidget(self.patch_info)
-        column.addStretch(1)
-        scroll = QtWidgets.QScrollArea()  # a short window scrolls the numbers instead of cutting them off
-        scroll.setWidget(panel)
-        scroll.setWidgetResizable(True)
-        scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAsNeeded)  # never cut off
-        scroll.setMinimumWidth(PANEL_MIN_WIDTH)
-        self.stats_dock = self._add_dock("Statistics", "statistics", scroll,
-                                         QtCore.Qt.DockWidgetArea.RightDockWidgetArea)
-
-    def _build_menus(self) -> None:
-        bar = self.menuBar()
-        file_menu = bar.addMenu("&File")
-        self.open_action = file_menu.addAction("&Open mesh…", self._ask_open_mesh, QtGui.QKeySequence.StandardKey.Open)
-        self.open_tree_action = file_menu.addAction("Open &tree…", self._ask_open_tree)
-        self.recent_menu = file_menu.addMenu("Open &recent")
-        file_menu.addAction("Open &sample", self.open_sample)
-        file_menu.addSeparator()
-        self.save_tree_action = file_menu.addAction("&Save tree…", lambda: self._ask_export("tree"),
-                                                    QtGui.QKeySequence.StandardKey.Save)
-        export_menu = file_menu.addMenu("&Export")
-        self.export_actions = {
-            "dual": export_menu.addAction("&Dual mesh of this level…", lambda: self._ask_export("dual")),
-            "adaptive": export_menu.addAction("&Adaptive mesh…", lambda: self._ask_export("adaptive")),
-            "labels": export_menu.addAction("Patch &labels…", lambda: self._ask_export("labels")),
-            "wavelets": export_menu.addAction("&Wavelet coefficients…", lambda: self._ask_export("wavelets")),
-            "screenshot": export_menu.addAction("&Screenshot…", lambda: self._ask_export("screenshot"),
-                                                QtGui.QKeySequence("F12")),
-        }
-        file_menu.addSeparator()
-        file_menu.addAction("&Quit", self.close, QtGui.QKeySequence.StandardKey.Quit)
-        view_menu = bar.addMenu("&View")
-        view_menu.addAction("&Reset camera", self.reset_camera, "R")
-        previous = view_menu.addAction("&Previous level", lambda: self.slider.step(-1), "[")
-        following = view_menu.addAction("&Next level", lambda: self.slider.step(1), "]")
-        previous.setShortcutContext(QtCore.Qt.ShortcutContext.ApplicationShortcut)
-        following.setShortcutContext(QtCore.Qt.ShortcutContext.ApplicationShortcut)
-        view_menu.addSeparator()
-        for dock, keys in ((self.controls_dock, "Ctrl+1"), (self.stats_dock, "Ctrl+2")):
-            action = dock.toggleViewAction()
-            action.setShortcut(QtGui.QKeySequence(keys))
-            action.setShortcutContext(QtCore.Qt.ShortcutContext.ApplicationShortcut)
-            view_menu.addAction(action)
-        self.controls_action = self.controls_dock.toggleViewAction()
-        self.stats_action = self.stats_dock.toggleViewAction()
-        view_menu.addSeparator()
-        self.flat_action = view_menu.addAction("&Flat shading")
-        self.flat_action.setCheckable(True)
-        self.flat_action.setShortcut(QtGui.QKeySequence("F"))
-        self.flat_action.toggled.connect(lambda on: setattr(self.model, "shading", "flat" if on else "smooth"))
-        self.wireframe_action = view_menu.addAction("Input mesh &wireframe")
-        self.wireframe_action.setCheckable(True)
-        self.wireframe_action.setShortcut(QtGui.QKeySequence("W"))
-        self.wireframe_action.toggled.connect(lambda on: setattr(self.model, "show_wireframe", on))
-        self.axes_action = view_menu.addAction("Orientation &axes")
-        self.axes_action.setCheckable(True)
-        self.axes_action.setChecked(True)
-        self.axes_action.setShortcut(QtGui.QKeySequence("A"))
-        self.axes_action.setToolTip("The x (red), y (green), z (blue) axes in the lower left corner of each view.")
-        presets = view_menu.addMenu("View &from")
-        self.preset_actions = {}
-        for name, key in (("front", "1"), ("side", "2"), ("top", "3")):
-            action = presets.addAction(name.capitalize(), lambda n=name: self.view_from(n), QtGui.QKeySequence(key))
-            self.preset_actions[name] = action
-        help_menu = bar.addMenu("&Help")
-        help_menu.addAction("What am I looking at?", self._show_help)
-        self.shortcuts_action = help_menu.addAction("&Keyboard shortcuts", self._show_shortcuts,
-                                                    QtGui.QKeySequence("F1"))
-        self.about_action = help_menu.addAction("&About", self._show_about)
-        self._rebuild_recent_menu()
+        window_layout.build_ui(self)
 
     # ================================================================== workers
     def _start(self, func, *args, what: str, returned=None, yielded=None, aborted=None, errored=None,
@@ -1068,178 +729,13 @@ class MainWindow(QtWidgets.QMainWindow):
     def _schedule_duals(self) -> None:
         self._dual_timer.start()
 
-    def _request_fiedler(self) -> None:
-        """Recompute the Fiedler vectors of the current level's patches (colour mode "fiedler")."""
-        if self.mode != "fiedler":
-            return
-        for side in self._shown_sides():
-            scene = side.scene
-            level = scene.clamp(self.level)
-            key = (id(scene.tree), level)
-            if scene.fiedler_values(level) is not None or side.fiedler_worker is not None \
-                    or key in side.fiedler_failed:
-                continue
-
-            def done(values, side=side, scene=scene, level=level) -> None:
-                scene.set_fiedler_values(level, values)
-                if side.scene is scene and scene.clamp(self.level) == level and self.mode == "fiedler":
-                    side.view.renderer.update(lines=False, outline=False)
-                    side.view.render()
-                    self.fiedlerReady.emit(side.key)
-
-            def failed(_error, side=side, key=key) -> None:
-                side.fiedler_failed.add(key)
-
-            def finished(side=side) -> None:
-                side.fiedler_worker = None
-                if not self._closing:
-                    self._request_fiedler()  # the level may have moved meanwhile
-
-            self._start(workers.fiedler_job, scene, level, what="Computing Fiedler vectors",
-                        returned=done, errored=failed, finished=finished,
-                        attach=lambda worker, side=side: setattr(side, "fiedler_worker", worker))
-
-    def _dual_needed(self) -> bool:
-        """The dual mesh is computed only while it is drawn (a dual mode, or the quality colours):
-        at the deep levels its repair and clean-up take seconds of a worker that shares the GIL."""
-        return self.model.dual_mode != "hidden" or self.model.color_mode == "quality"
-
-    def _request_duals(self) -> None:
-        self._request_fiedler()
-        if not self._dual_needed():
-            return
-        key = (self.level, self.alpha())
-        for side in self._shown_sides():
-            if side.adaptive is not None:
-                continue
-            level_key = (side.scene.clamp(key[0]), key[1])
-            cached = side.duals.get(level_key)
-            failed = level_key in side.dual_failed
-            note = f"The dual mesh of level {level_key[0]} could not be made (see the status bar)." if failed else ""
-            if side.view.renderer.dual_wait_note != note:
-                side.view.renderer.dual_wait_note = note
-                side.view.renderer.update(colors=False, lines=False, outline=False)
-                side.view.render()
-            if failed:
-                continue
-            if cached is not None:
-                self._show_dual(side, cached)
-                continue
-            # Progressive: the raw dual at once (milliseconds), the improved one when it is ready.
-            raw = side.raw_duals.get(level_key)
-            if raw is not None:
-                self._show_dual(side, raw)
-            elif side.raw_worker is not None:
-                side.raw_pending = level_key
-            else:
-                self._start_raw_dual(side, level_key)
-            if side.dual_worker is not None:
-                side.dual_pending = level_key
-            else:
-                self._start_dual(side, level_key)
-
-    def _current_key(self, side: Side) -> tuple[int, float] | None:
-        return None if side.scene is None else (side.scene.clamp(self.level), self.alpha())
-
-    def _start_raw_dual(self, side: Side, key: tuple[int, float]) -> None:
-        scene = side.scene
-
-        def done(result) -> None:
-            if side.scene is scene:
-                side.raw_duals[key] = result
-                while len(side.raw_duals) > DUAL_CACHE:
-                    side.raw_duals.pop(next(iter(side.raw_duals)))
-                if key == self._current_key(side) and side.adaptive is None and key not in side.duals:
-                    self._show_dual(side, result)
-
-        def finished() -> None:
-            side.raw_worker = None
-            pending, side.raw_pending = side.raw_pending, None
-            if pending is not None and side.scene is not None and not self._closing \
-                    and pending not in side.raw_duals and pending not in side.duals:
-                self._start_raw_dual(side, pending)
-
-        self._start(workers.raw_dual_job, scene, key[0], key[1], what="Computing the raw dual mesh",
-                    returned=done, errored=lambda _error: True, finished=finished,
-                    attach=lambda worker: setattr(side, "raw_worker", worker))
-
-    def _start_dual(self, side: Side, key: tuple[int, float]) -> None:
-        scene = side.scene
-        progress = workers.DualProgress()
-
-        def done(result) -> None:
-            if side.scene is scene:
-                side.duals[key] = result
-                while len(side.duals) > DUAL_CACHE:
-                    side.duals.pop(next(iter(side.duals)))
-                if key == self._current_key(side) and side.adaptive is None:
-                    self._show_dual(side, result)
-
-        def finished(_what=None) -> None:
-            side.dual_worker = None
-            side.dual_progress = None
-            self._update_dual_status()
-            pending, side.dual_pending = side.dual_pending, None
-            if pending is not None and side.scene is not None and not self._closing:
-                if pending in side.dual_failed:
-                    return
-                if pending in side.duals:
-                    self._request_duals()
-                else:
-                    self._start_dual(side, pending)
-
-        def failed(_error: Exception) -> None:
-            if side.scene is scene:
-                side.dual_failed.add(key)  # shown once, not at every slider step
-                self._schedule_duals()  # the views say so
-
-        def attach(worker) -> None:
-            side.dual_worker = worker
-            side.dual_progress = progress
-
-        self._start(workers.dual_job, scene, key[0], key[1], progress, what="Computing the dual mesh",
-                    returned=done, errored=failed, finished=finished, attach=attach)
-        self._update_dual_status()
-
-    def _update_dual_status(self) -> None:
-        """The status line says which dual meshes are being improved, with the fraction done."""
-        running = [(key, side) for key, side in self.sides.items() if side.dual_worker is not None]
-        if not running or self._closing:
-            self.model.update(dual_status="", dual_progress=None)
-            self._dual_poll.stop()
-            return
-        compare = getattr(self, "compare", None)
-        names = " and ".join(("the noisy copy's" if key == "noisy" and (compare is None or compare.alignment is None)
-                              else "B's" if key == "noisy" else "the") for key, _side in running)
-        self.model.dual_status = f"Improving {names} dual mesh…"
-        fractions = [side.dual_progress.fraction for _key, side in running if side.dual_progress is not None]
-        known = [f for f in fractions if f is not None]
-        self.model.dual_progress = min(known) if known and len(known) == len(running) else None
-        if not self._dual_poll.isActive():
-            self._dual_poll.start()
-
-    def _show_dual(self, side: Side, result) -> None:
-        side.view.renderer.set_dual(result)
-        side.view.render()
-        self._refresh_stats()
-        if not result.raw:  # the improved mesh (the raw one only stands in for it)
-            self.dualReady.emit(side.key)
-
     def current_dual(self, key: str = "original"):
         """The improved dual mesh of a side's current level, or None while it is computed."""
-        side = self.sides[key]
-        if side.scene is None:
-            return None
-        return side.duals.get((side.scene.clamp(self.level), self.alpha()))
+        return self.duals.current_dual(key)
 
     def shown_dual(self, key: str = "original"):
-        """The dual mesh drawn for a side's current level: the improved one, else the raw one
-        while it is improved, else None."""
-        side = self.sides[key]
-        if side.scene is None:
-            return None
-        level_key = (side.scene.clamp(self.level), self.alpha())
-        return side.duals.get(level_key) or side.raw_duals.get(level_key)
+        """The dual mesh drawn for a side's current level (improved, else raw), or None."""
+        return self.duals.shown_dual(key)
 
     # ---------------------------------------------------------------- stats, picking
     def _refresh_stats(self) -> None:
@@ -1558,7 +1054,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._closing = True
         self._play_timer.stop()
         self._dual_timer.stop()
-        self._dual_poll.stop()
+        self.duals.stop()
         for worker in list(self._workers):
             worker.quit()
         pool = QtCore.QThreadPool.globalInstance()

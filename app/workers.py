@@ -68,7 +68,7 @@ def build_job(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 
                             float(step.fraction), scene)
     finally:
         gen.close()
-    return LevelScene(tree, final=True)
+    return prepared(LevelScene(tree, final=True))
 
 
 #: Meshes of at least this many triangles are built in a process of their own
@@ -139,9 +139,21 @@ def load_mesh_job(path: str) -> LoadedInput:
     return LoadedInput(str(path), vertices, faces, tuple(mesh.repairs), vertex_normals(vertices, faces))
 
 
+def prepared(scene: LevelScene) -> LevelScene:
+    """The scene with its detail magnitudes and pick triangles made (here, on the worker: on igea
+    they take 1.7 s and 1 s, which a first pick or the detail colours would otherwise wait for on
+    the GUI thread)."""
+    try:
+        scene.feature()
+    except Exception:  # noqa: BLE001 (a tree without them says so when they are shown)
+        pass
+    scene.pick_triangles()  # the first click does not wait for them either
+    return scene
+
+
 def load_tree_job(path: str) -> LevelScene:
     """Read a tree file (raises TreeFileError) and prepare its scene."""
-    return LevelScene(treefile.load_tree(path), final=True)
+    return prepared(LevelScene(treefile.load_tree(path), final=True))
 
 
 class DualProgress:

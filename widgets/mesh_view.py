@@ -8,10 +8,12 @@ from pathlib import Path
 import numpy as np
 from pyvistaqt import QtInteractor
 from qtpy import QtCore, QtWidgets
-from vtkmodules.vtkRenderingCore import vtkCamera, vtkCellPicker, vtkCoordinate
+from vtkmodules.vtkRenderingCore import vtkCamera, vtkCoordinate
 
 from fiedler.core.errors import ExportError
 from fiedler.core.formats.atomic import write_atomically
+from fiedler.widgets.model.picking import Triangles, ray_triangles
+from fiedler.widgets.model.scene import LevelScene
 from fiedler.widgets.scene_renderer import SceneRenderer
 
 #: MSAA samples of the 3D views: 0 by default, since with software OpenGL (Mesa llvmpipe)
@@ -91,8 +93,7 @@ class MeshView(QtWidgets.QWidget):
         self.renderer = SceneRenderer(self.plotter)
         # Orientation axes in the lower left corner (x red, y green, z blue).
         self.axes = self.plotter.add_axes(interactive=False, line_width=2, labels_off=False)
-        self._picker = vtkCellPicker()
-        self._picker.SetTolerance(0.0005)
+        self._triangle_cache = None
         self._press: tuple[int, int] | None = None
         self.plotter.iren.add_observer("LeftButtonPressEvent", self._on_press)
         self.plotter.iren.add_observer("LeftButtonReleaseEvent", self._on_release)
@@ -165,17 +166,38 @@ class MeshView(QtWidgets.QWidget):
             self.pick_at(x, y)
 
     def pick_at(self, x: int, y: int) -> int:
-        """Pick the refined triangle at display position (x, y); emits facePicked. Returns -1 on a miss."""
+        """Pick the refined triangle at display position (x, y); emits facePicked. Returns -1 on a miss.
+
+        The ray through the pixel is intersected with every triangle of the surface at once
+        (:func:`ray_triangles`, a few tens of ms on igea's 509K triangles, where VTK's cell picker
+        took 0.6 s testing them one by one)."""
         actor = self.renderer.surface_actor
-        if actor is None or not actor.GetVisibility():
+        surface = self.renderer.surface
+        if actor is None or not actor.GetVisibility() or surface is None:
             return -1
-        self._picker.Pick(x, y, 0, self.plotter.renderer)
-        if self._picker.GetActor() is not actor:
-            return -1
-        cell = int(self._picker.GetCellId())
+        renderer = self.plotter.renderer
+        ends = []
+        for depth in (0.0, 1.0):
+            renderer.SetDisplayPoint(float(x), float(y), depth)
+            renderer.DisplayToWorld()
+            point = np.asarray(renderer.GetWorldPoint(), dtype=np.float64)
+            ends.append(point[:3] / point[3])
+        cell = ray_triangles(self._triangles(surface), ends[0], ends[1] - ends[0])
         if cell >= 0:
             self.facePicked.emit(cell)
         return cell
+
+    def _triangles(self, surface) -> Triangles:
+        """The surface's triangles prepared for picks, kept while the surface's points are."""
+        key = (id(surface), surface.n_cells, surface.GetPoints().GetMTime())
+        if self._triangle_cache is None or self._triangle_cache[0] != key:
+            scene = self.renderer.scene
+            if type(scene) is LevelScene and surface.n_points == scene.vertices.shape[0]:
+                triangles = scene.pick_triangles()  # made on the worker that made the scene
+            else:
+                triangles = Triangles(surface.points, surface.regular_faces)
+            self._triangle_cache = (key, triangles)
+        return self._triangle_cache[1]
 
     def display_position(self, point: np.ndarray) -> tuple[int, int]:
         """Display coordinates of a world point (for tests and tools)."""

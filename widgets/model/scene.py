@@ -391,6 +391,15 @@ class LevelScene:
         self.coefficients()
         return self._feature
 
+    def pick_triangles(self):
+        """The refined triangles prepared for picking (:class:`~fiedler.widgets.model.picking.Triangles`),
+        made once."""
+        if getattr(self, "_pick_triangles", None) is None:
+            from fiedler.widgets.model.picking import Triangles
+
+            self._pick_triangles = Triangles(self.vertices, self.faces)
+        return self._pick_triangles
+
     def detail_values(self, level: int) -> np.ndarray:
         """(nf,) float64: detail magnitude of each triangle's patch at ``level`` (NaN if not split)."""
         feature = self.feature()

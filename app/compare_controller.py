@@ -89,10 +89,7 @@ class CompareController(QtCore.QObject):
         """A controller hooked into ``window``: its File and Export menus, its statistics column
         (the comparison box below the dual-mesh note), drops on the right half of the view."""
         controller = cls(window)
-        menus = {a.text(): a.menu() for a in window.menuBar().actions() if a.menu() is not None}
-        file_menu = menus["&File"]
-        submenus = {a.text(): a.menu() for a in file_menu.actions() if a.menu() is not None}
-        controller.add_actions(file_menu, submenus["&Export"], before=window.open_tree_action)
+        controller.add_actions(window.file_menu, window.export_menu, before=window.open_tree_action)
         column = window.dual_note.parentWidget().layout()
         column.insertWidget(column.indexOf(window.dual_note) + 1, controller.panel)
         window.installEventFilter(controller)
@@ -181,7 +178,7 @@ class CompareController(QtCore.QObject):
                 window.progress.set_step(update.message)
             window.model.build_progress = update.fraction
             if build is not None and build.scene is not None:
-                window._apply_scene(side, build.scene, reset_camera=False)
+                window.apply_scene(side, build.scene, reset_camera=False)
 
         def done(out: compare_jobs.CompareOutput) -> None:
             if side.build_worker is not worker:
@@ -190,12 +187,12 @@ class CompareController(QtCore.QObject):
             self.worker = self._job = None
             side.vertices, side.faces, side.source = out.vertices, out.faces, out.source
             side.status = f"Compared with {name}: {levels} levels each"
-            window._build_ended(side.status, done=True)
+            window.build_ended(side.status, done=True)
             window.statusBar().showMessage(f"Compared with {name}; {out.alignment.describe()}.", 15000)
             self._show(out.comparison, out.scene, out.alignment)
-            window._update_slider_range()
+            window.update_slider_range()
             window.buildFinished.emit("noisy", "done")
-            window._update_enabled()
+            window.update_enabled()
             self.update_enabled()
 
         def stopped() -> None:
@@ -204,11 +201,11 @@ class CompareController(QtCore.QObject):
             side.build_worker = None
             self.worker = self._job = None
             side.status = f"Comparison with {name} cancelled."
-            window._build_ended(side.status)
+            window.build_ended(side.status)
             window.statusBar().showMessage(side.status, 8000)
-            window._update_slider_range()
+            window.update_slider_range()
             window.buildFinished.emit("noisy", "cancelled")
-            window._update_enabled()
+            window.update_enabled()
 
         def failed(_error: Exception) -> None:
             if side.build_worker is not worker:
@@ -216,7 +213,7 @@ class CompareController(QtCore.QObject):
             side.build_worker = None
             self.worker = self._job = None
             side.status = f"Comparison with {name} failed."
-            window._build_ended(side.status)
+            window.build_ended(side.status)
             window.close_comparison()
             self.clear()
             window.buildFinished.emit("noisy", "failed")
@@ -230,10 +227,10 @@ class CompareController(QtCore.QObject):
             worker = side.build_worker = self.worker = started
             self._job = job
 
-        window._start(job.run, what="Comparing with a mesh", yielded=step, returned=done,
+        window.start_job(job.run, what="Comparing with a mesh", yielded=step, returned=done,
                       aborted=stopped, errored=failed, finished=lambda: job.close(), attach=attach)
-        window._update_slider_range()
-        window._update_enabled()
+        window.update_slider_range()
+        window.update_enabled()
         self.update_enabled()
 
     def _build_finished(self, key: str, outcome: str) -> None:
@@ -249,12 +246,12 @@ class CompareController(QtCore.QObject):
 
         def done(comparison) -> None:
             self._noisy_worker = None
-            if window.sides["noisy"].scene is scene_b and window._comparing:
+            if window.sides["noisy"].scene is scene_b and window.model.comparing:
                 window.statusBar().showMessage("Noisy copy compared with the original (matched colours, "
                                                "agreement in the statistics).", 8000)
                 self._show(comparison, scene_b, None)
 
-        window._start(compare_jobs.comparison_job, tree_a, tree_b, None, original.source, side.source,
+        window.start_job(compare_jobs.comparison_job, tree_a, tree_b, None, original.source, side.source,
                       what="Comparing the trees", returned=done,
                       attach=lambda worker: setattr(self, "_noisy_worker", worker))
 
@@ -267,8 +264,8 @@ class CompareController(QtCore.QObject):
         transform = alignment.matrix if alignment is not None and alignment.needed else None
         shown_a = MatchedScene(_base(original.scene), comparison, "a")
         shown_b = MatchedScene(_base(scene_b), comparison, "b", transform=transform)
-        window._apply_scene(original, shown_a, reset_camera=False)
-        window._apply_scene(side, shown_b, reset_camera=transform is not None)
+        window.apply_scene(original, shown_a, reset_camera=False)
+        window.apply_scene(side, shown_b, reset_camera=transform is not None)
         if self.link is not None:
             self.link.close()
         # Picks come from the viewer model (model.picked), not from the views directly.
@@ -344,7 +341,7 @@ class CompareController(QtCore.QObject):
         self.alignment = None
         original = self.window.sides["original"]
         if isinstance(original.scene, MatchedScene):
-            self.window._apply_scene(original, original.scene.base, reset_camera=False)
+            self.window.apply_scene(original, original.scene.base, reset_camera=False)
         self.panel.set_comparison(None)
         self._set_headers(("Original", "Noisy"))
         self.update_enabled()
@@ -393,19 +390,19 @@ class CompareController(QtCore.QObject):
         """Write the comparison table (``.csv``, or JSON for ``.json``) on a worker, atomically."""
         window = self.window
         if self.comparison is None:
-            window._show_error("Export", FiedlerError("there is no comparison to export"))
+            window.show_error("Export", FiedlerError("there is no comparison to export"))
             return
         if Path(path).suffix.lower() not in (".csv", ".json"):
-            window._show_error("Export", FiedlerError(f"{path}: the comparison table is saved as .csv or .json"))
+            window.show_error("Export", FiedlerError(f"{path}: the comparison table is saved as .csv or .json"))
             return
-        window._start(workers.export_job, self.comparison.save, path, what="Export",
+        window.start_job(workers.export_job, self.comparison.save, path, what="Export",
                       returned=lambda p: window.statusBar().showMessage(f"Saved {p}", 5000))
 
     def export_picture(self, path: str) -> None:
         """Write both views, side by side, as one PNG (GUI thread: it renders)."""
         window = self.window
         if self.comparison is None:
-            window._show_error("Export", FiedlerError("there is no comparison to export"))
+            window.show_error("Export", FiedlerError("there is no comparison to export"))
             return
         try:
             names = [Path(window.sides[key].source).name or window.side_name(key) for key in ("original", "noisy")]
@@ -413,7 +410,7 @@ class CompareController(QtCore.QObject):
             captions = [f"{head} · {name} · level {window.level}" for head, name in zip(heads, names, strict=True)]
             save_side_by_side([window.view_a.plotter, window.view_b.plotter], path, captions)
         except FiedlerError as error:
-            window._show_error("Export", error)
+            window.show_error("Export", error)
             return
         window.statusBar().showMessage(f"Saved {path}", 5000)
         window.jobFinished.emit("Export")

@@ -16,6 +16,17 @@ from fiedler.widgets.model.viewer import DUAL_MODES
 from fiedler.widgets.progress import BuildProgress
 from fiedler.widgets.stats_panel import PatchInfo, StatsPanel
 
+APP_NAME = "Fiedler Tree Studio"
+PAPER_CITATION = ("M. Berger, L. G. Nonato, V. Pascucci, C. T. Silva: <i>Fiedler Trees for Multiscale Surface "
+                  "Analysis</i>. Computers &amp; Graphics 34(3), 2010 (Shape Modeling International 2010).")
+MESH_FILTER = "Meshes (*.obj *.off *.ply *.stl);;All files (*)"
+TREE_FILTER = "Fiedler trees (*.npz)"
+DEFAULT_LEVELS = 8
+#: Below this window width both panels share one column (as tabs), so the 3D view keeps most of it.
+COMPACT_WIDTH = 1200
+PLAY_INTERVAL_MS = 900
+#: While a tree builds, the view follows the newest level up to this one (a readable picture).
+FOLLOW_LEVELS = 6
 #: The deepest tree the viewer builds: beyond it the patches are a few triangles each and the
 #: scene of a large mesh no longer fits in memory (``fiedler build`` goes further).
 MAX_VIEWER_LEVELS = 16
@@ -240,7 +251,7 @@ def build_stats(window) -> None:
 
 def build_menus(window) -> None:
     bar = window.menuBar()
-    file_menu = bar.addMenu("&File")
+    file_menu = window.file_menu = bar.addMenu("&File")
     window.open_action = file_menu.addAction("&Open mesh…", window._ask_open_mesh, QtGui.QKeySequence.StandardKey.Open)
     window.open_tree_action = file_menu.addAction("Open &tree…", window._ask_open_tree)
     window.recent_menu = file_menu.addMenu("Open &recent")
@@ -248,7 +259,7 @@ def build_menus(window) -> None:
     file_menu.addSeparator()
     window.save_tree_action = file_menu.addAction("&Save tree…", lambda: window._ask_export("tree"),
                                                 QtGui.QKeySequence.StandardKey.Save)
-    export_menu = file_menu.addMenu("&Export")
+    export_menu = window.export_menu = file_menu.addMenu("&Export")
     window.export_actions = {
         "dual": export_menu.addAction("&Dual mesh of this level…", lambda: window._ask_export("dual")),
         "adaptive": export_menu.addAction("&Adaptive mesh…", lambda: window._ask_export("adaptive")),
@@ -298,3 +309,24 @@ def build_menus(window) -> None:
                                                 QtGui.QKeySequence("F1"))
     window.about_action = help_menu.addAction("&About", window._show_about)
     window._rebuild_recent_menu()
+
+
+def fit_panels(window) -> None:
+    """Side panels give way on a small window: one tabbed column below COMPACT_WIDTH, each
+    panel at most PANEL_SHARE of the width, so the 3D view keeps most of the window."""
+    width = window.width()
+    compact = width < COMPACT_WIDTH
+    docks = (window.controls_dock, window.stats_dock)
+    if any(d.isFloating() for d in docks):
+        return
+    if compact != getattr(window, "_compact", None):
+        window._compact = compact
+        if compact:
+            window.tabifyDockWidget(window.controls_dock, window.stats_dock)
+            window.controls_dock.raise_()
+        else:
+            window.addDockWidget(QtCore.Qt.DockWidgetArea.RightDockWidgetArea, window.stats_dock)
+    share = int(min(max(PANEL_SHARE * width, PANEL_MIN_WIDTH), PANEL_MAX_WIDTH))
+    shown = [d for d in docks if d.isVisible()]
+    if shown:
+        window.resizeDocks(shown, [share] * len(shown), QtCore.Qt.Orientation.Horizontal)

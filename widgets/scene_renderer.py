@@ -80,6 +80,10 @@ def _lookup_table(name: str, lo: float, hi: float) -> vtkLookupTable:
     return lut
 
 
+#: Pixels the colour bar keeps free from its left side to the view's right edge (title included).
+BAR_ROOM = 130
+
+
 class SceneRenderer:
     """The actors of one tree in one plotter, updated in place.
 
@@ -137,6 +141,9 @@ class SceneRenderer:
             prop.SetItalic(False)
             prop.SetFontSize(12)
         self._bar.VisibilityOff()
+        # In a narrow view the bar moves left so that its title is not cut off by the right edge.
+        self.plotter.render_window.AddObserver("WindowResizeEvent", lambda *_: self._place_bar())
+        self._place_bar()
         self.plotter.add_actor(self._bar, reset_camera=False, name="scalar-bar", pickable=False, render=False)
         # A line of text where the scalar bar would say nothing useful (no detail at the deepest level).
         self._note = vtkTextActor()
@@ -146,6 +153,12 @@ class SceneRenderer:
         self._note.SetPosition(0.02, 0.03)
         self._note.VisibilityOff()
         self.plotter.add_actor(self._note, reset_camera=False, name="note", pickable=False, render=False)
+
+    def _place_bar(self) -> None:
+        """Keep BAR_ROOM pixels between the bar's left side and the view's right edge (its title
+        is centred on the bar and wider than it)."""
+        width = max(int(self.plotter.render_window.GetSize()[0]), 1)
+        self._bar.SetPosition(min(0.86, max(0.5, 1.0 - BAR_ROOM / width)), 0.06)
 
     # ------------------------------------------------------------------ set up
     def clear(self) -> None:

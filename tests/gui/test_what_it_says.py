@@ -298,3 +298,28 @@ def test_side_by_side_picture_names_both_sides_and_the_level(qtbot, need_display
     differ = [(x, y) for x in range(0, a.width(), 2) for y in range(0, 40, 2) if a.pixel(x, y) != b.pixel(x, y)]
     xs = [x for x, _y in differ]
     assert differ and min(xs) < 240 and max(xs) > 246  # a caption on each picture, at its top
+
+
+@pytest.mark.parametrize("width", [420, 700])
+def test_the_colour_bar_title_is_not_cut_off_in_a_narrow_view(need_display, width):
+    """Item 14: the screenshot of a narrow view (a comparison's half) cut the bar's title at the
+    right edge; no text pixel may touch the right edge at the bar's height."""
+    import pyvista as pv
+
+    from fiedler.core.mesh.shapes import ellipsoid
+    from fiedler.core.tree.builder import build_tree
+    from fiedler.widgets.model.scene import LevelScene
+    from fiedler.widgets.scene_renderer import SceneRenderer
+
+    plotter = pv.Plotter(off_screen=True, window_size=(width, 560))
+    try:
+        renderer = SceneRenderer(plotter)
+        renderer.set_scene(LevelScene(build_tree(*ellipsoid(1.0, 0.7, 0.5, 2), 3)), level=2)
+        renderer.set_mode("details")
+        plotter.camera.zoom(0.3)  # the surface away from the edges: only the bar's text can touch them
+        image = np.asarray(plotter.screenshot(None, return_img=True))[..., :3].astype(int)
+    finally:
+        plotter.close()
+    assert renderer._bar.GetVisibility()
+    edge = image[:, -3:]
+    assert not (edge.max(axis=2) < 90).any(), "dark (text) pixels at the right edge"

@@ -96,10 +96,15 @@ class MeshView(QtWidgets.QWidget):
         self._triangle_cache = None
         self._press: tuple[int, int] | None = None
         self.plotter.iren.add_observer("LeftButtonPressEvent", self._on_press)
-        self.plotter.iren.add_observer("LeftButtonReleaseEvent", self._on_release)
+        # Before the interactor style's own handler (priority 0), which renders the view once as
+        # the drag ends: a click's pick is drawn by that same frame instead of one more.
+        # (on the style: pyvista's own release handling lives there, the interactor swallows releases)
+        self.plotter.iren.style.AddObserver("LeftButtonReleaseEvent", self._on_release, 10.0)
         self._linked: list[MeshView] = []
         self._camera_observer = None  # (camera, observer id) while linked
-        self._drawn_observer = None
+        self._frames = 0  # frames drawn so far
+        self._style_renders = False  # a release is being handled: the style draws the next frame
+        self._drawn_observer = self.plotter.render_window.AddObserver("EndEvent", self._drawn)
         self._camera_drawn = 0  # the camera's modification time in the last frame drawn
         self._in_render = False
         self._rendering = False
@@ -138,8 +143,9 @@ class MeshView(QtWidgets.QWidget):
         self.render()
 
     def render(self) -> None:
-        """Render now, if the view is on screen (a hidden view is drawn when it is shown)."""
-        if not self._closed and self.isVisible():
+        """Render now, if the view is on screen (a hidden view is drawn when it is shown; during a
+        click's release the interactor style draws the next frame itself)."""
+        if not self._closed and self.isVisible() and not self._style_renders:
             self._in_render = True
             try:
                 self.plotter.render()
@@ -163,7 +169,14 @@ class MeshView(QtWidgets.QWidget):
         x0, y0 = self._press
         self._press = None
         if abs(x - x0) + abs(y - y0) <= 3:
-            self.pick_at(x, y)
+            frames = self._frames
+            self._style_renders = True  # the style's handler, next, renders the pick's outline
+            try:
+                self.pick_at(x, y)
+            finally:
+                self._style_renders = False
+            # ... and if it did not (another style), the view is drawn once the event is done
+            QtCore.QTimer.singleShot(0, lambda: self._frames == frames and self.render())
 
     def pick_at(self, x: int, y: int) -> int:
         """Pick the refined triangle at display position (x, y); emits facePicked. Returns -1 on a miss.
@@ -229,12 +242,10 @@ class MeshView(QtWidgets.QWidget):
         if self._camera_observer is not None:
             self._camera_observer[0].RemoveObserver(self._camera_observer[1])
         self._camera_observer = (camera, camera.AddObserver("ModifiedEvent", self._camera_moved))
-        if self._drawn_observer is None:
-            window = self.plotter.render_window
-            self._drawn_observer = window.AddObserver("EndEvent", self._drawn)
 
     def _drawn(self, *_args) -> None:
         """A frame was drawn: remember which state of the camera it shows."""
+        self._frames += 1
         self._camera_drawn = self.plotter.renderer.GetActiveCamera().GetMTime()
 
     def camera_is_drawn(self) -> bool:

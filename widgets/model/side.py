@@ -2,7 +2,7 @@
 
 A :class:`SideState` is document state only: the mesh, its tree scenes, the dual meshes made
 for it, the adaptive preview, its last word and build time. The application's ``Side``
-(:mod:`fiedler.app.sides`) adds the view it is drawn in and the handles of its running jobs.
+(in the application package, ``sides``) adds the view it is drawn in and the handles of its running jobs.
 Tested without Qt.
 """
 

@@ -1,119 +1,60 @@
-"""The Fiedler Tree Studio main window.
+"""The Fiedler Tree Studio main window: its layout bound to the viewer model.
 
-The window holds up to two "sides" (the loaded mesh and, for the noise comparison, a
-noisy copy), each a :class:`Side` with its mesh, its tree scene and its 3D view. Every
-long job (loading, building, dual meshes, noise, adaptive meshing, exports) runs in a
-superqt worker; results are applied here, on the GUI thread.
+The state the window shows lives in the GUI-free :class:`~fiedler.widgets.model.viewer.ViewerModel`
+(level, colour and dual modes, shading, axes, the level range, the depth asked, noise and adaptive
+parameters, build and dual progress) and in each side's
+:class:`~fiedler.widgets.model.side.SideState` (mesh, scenes, duals, adaptive preview, status). This
+module builds the layout (:mod:`fiedler.app.window_layout`), binds every widget to the model and
+the renderers to the fields they draw, and starts jobs (every slot connected before the worker
+starts). The window's work is split by concern: opening files (:mod:`~fiedler.app.window_loading`),
+builds (:mod:`~fiedler.app.window_builds`), the noisy copy (:mod:`~fiedler.app.window_noise`),
+exports and the adaptive preview (:mod:`~fiedler.app.window_exports`), statistics and picks
+(:mod:`~fiedler.app.window_stats`), help (:mod:`~fiedler.app.window_help`), dual meshes and
+Fiedler vectors (:mod:`~fiedler.app.dual_jobs`).
 """
 
 from __future__ import annotations
 
-import os
 import time
-from dataclasses import replace
-from pathlib import Path
 
-import numpy as np
 from qtpy import QtCore, QtGui, QtWidgets
 from superqt.utils import create_worker
 
-from fiedler.app import export, memory, workers
+from fiedler.app import memory, window_layout
 from fiedler.app.compare_controller import CompareController
+from fiedler.app.dual_jobs import DualJobs
 from fiedler.app.settings import Settings
+from fiedler.app.sides import Side
+from fiedler.app.window_builds import BuildMixin
+from fiedler.app.window_exports import ExportMixin
+from fiedler.app.window_help import HelpMixin
+from fiedler.app.window_layout import (  # noqa: F401 (the window's limits and names, here too)
+    APP_NAME,
+    COMPACT_WIDTH,
+    DEFAULT_LEVELS,
+    FOLLOW_LEVELS,
+    MAX_LEVELS_ACCEPTED,
+    MAX_VIEWER_LEVELS,
+    MESH_FILTER,
+    PANEL_MAX_WIDTH,
+    PANEL_MIN_WIDTH,
+    PANEL_SHARE,
+    PAPER_CITATION,
+    PLAY_INTERVAL_MS,
+    TREE_FILTER,
+)
+from fiedler.app.window_loading import LoadingMixin, load_message, sample_input  # noqa: F401
+from fiedler.app.window_noise import NoiseMixin
+from fiedler.app.window_stats import StatsMixin
 from fiedler.core.errors import FiedlerError
-from fiedler.resources import sample_mesh_path
-from fiedler.widgets.histogram import Histogram
-from fiedler.widgets.level_slider import LevelSlider
-from fiedler.widgets.mesh_view import MeshView
-from fiedler.widgets.model.scene import COLOR_LABELS, COLOR_MODES, LevelScene
+from fiedler.widgets.model.scene import COLOR_MODES
 from fiedler.widgets.model.viewer import DUAL_MODES, ViewerModel
-from fiedler.widgets.progress import BuildProgress
-from fiedler.widgets.stats_panel import PatchInfo, StatsPanel
 
-APP_NAME = "Fiedler Tree Studio"
-PAPER_CITATION = ("M. Berger, L. G. Nonato, V. Pascucci, C. T. Silva: <i>Fiedler Trees for Multiscale Surface "
-                  "Analysis</i>. Computers &amp; Graphics 34(3), 2010 (Shape Modeling International 2010).")
-MESH_FILTER = "Meshes (*.obj *.off *.ply *.stl);;All files (*)"
-TREE_FILTER = "Fiedler trees (*.npz)"
-DEFAULT_LEVELS = 8
-#: The deepest tree the viewer builds: beyond it the patches are a few triangles each and the
-#: scene of a large mesh no longer fits in memory (``fiedler build`` goes further).
-MAX_VIEWER_LEVELS = 16
-#: Side panels are never narrower than this, and take at most PANEL_SHARE of the window each.
-PANEL_MIN_WIDTH = 230
-PANEL_MAX_WIDTH = 380
-PANEL_SHARE = 0.24
-#: Below this window width both panels share one column (as tabs), so the 3D view keeps most of it.
-COMPACT_WIDTH = 1200
-#: What the Levels box accepts (the core's limit), so that asking for more gets an answer.
-MAX_LEVELS_ACCEPTED = 20
-PLAY_INTERVAL_MS = 900
-DUAL_CACHE = 24
-#: While a tree builds, the view follows the newest level up to this one (a readable picture).
-FOLLOW_LEVELS = 6
+#: The previous / next level keys, which step the level wherever the focus is.
+LEVEL_KEYS = (QtCore.Qt.Key.Key_BracketLeft, QtCore.Qt.Key.Key_BracketRight)
 
 
-def sample_input() -> str:
-    """Path of the bundled sample mesh."""
-    return str(sample_mesh_path())
-
-
-class Side:
-    """One mesh with its tree and its view (the original, or the noisy copy)."""
-
-    def __init__(self, key: str, view: MeshView) -> None:
-        self.key = key
-        self.view = view
-        self.vertices: np.ndarray | None = None
-        self.faces: np.ndarray | None = None
-        self.source = ""
-        self.scene: LevelScene | None = None
-        #: The newest scene of a running build, not drawn yet: installing a scene redraws the whole
-        #: refined mesh, so while the view shows a level the build has passed, newer scenes wait
-        #: here until a level needs them (or the build ends) instead of blocking the GUI thread.
-        self.pending: LevelScene | None = None
-        self.build_worker = None
-        self.build_job: workers.BuildJob | None = None
-        self.levels_requested = 0
-        self.duals: dict[tuple[int, float], object] = {}
-        self.dual_failed: set[tuple[int, float]] = set()
-        self.dual_worker = None
-        self.dual_pending: tuple[int, float] | None = None
-        self.fiedler_worker = None
-        self.fiedler_failed: set[tuple[int, int]] = set()
-        self.adaptive = None
-        #: The last word about this side's tree (shown in the Tree box when it is the one shown).
-        self.status = ""
-
-    @property
-    def building(self) -> bool:
-        return self.build_worker is not None
-
-    @property
-    def levels_built(self) -> int:
-        """Deepest level built so far (drawn or pending)."""
-        newest = self.pending if self.pending is not None else self.scene
-        return newest.max_level if newest is not None else 0
-
-    def forget(self) -> None:
-        """Drop the mesh, the tree and everything computed from them (the view is cleared apart)."""
-        self.vertices = self.faces = None
-        self.scene = self.pending = None
-        self.duals = {}
-        self.dual_failed = set()
-        self.dual_pending = None
-        self.fiedler_failed = set()
-        self.adaptive = None
-        self.status = ""
-
-    def set_scene(self, scene: LevelScene) -> None:
-        if self.scene is None or scene.tree is not self.scene.tree:
-            self.duals = {}
-            self.dual_failed = set()
-        self.scene = scene
-
-
-class MainWindow(QtWidgets.QMainWindow):
+class MainWindow(LoadingMixin, BuildMixin, NoiseMixin, ExportMixin, StatsMixin, HelpMixin, QtWidgets.QMainWindow):
     """The viewer's main window.
 
     Parameters
@@ -141,7 +82,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self._closing = False
         mode = self.settings.color_mode()
         #: The viewer's state (GUI-free); widgets and renderers are bound to it below.
-        self.model = ViewerModel(color_mode=mode if mode in COLOR_MODES else "patches")
+        self.model = ViewerModel(color_mode=mode if mode in COLOR_MODES else "patches",
+                                 levels=min(self.settings.levels(DEFAULT_LEVELS), MAX_VIEWER_LEVELS))
         self._follow_build = True  # show each new level while building, until the user picks one
         self._following = False
         self._installing: Side | None = None  # the side whose new scene _apply_scene is drawing
@@ -151,7 +93,8 @@ class MainWindow(QtWidgets.QMainWindow):
             "noisy": Side("noisy", self.view_b),
         }
         self._dual_timer = QtCore.QTimer(self, singleShot=True, interval=120)
-        self._dual_timer.timeout.connect(self._request_duals)
+        self.duals = DualJobs(self)
+        self._dual_timer.timeout.connect(self.duals.request)
         self._play_timer = QtCore.QTimer(self, interval=PLAY_INTERVAL_MS)
         self._play_timer.timeout.connect(self._play_step)
         self._bind_model()
@@ -193,6 +136,14 @@ class MainWindow(QtWidgets.QMainWindow):
         self.alpha_slider.valueChanged.connect(lambda v: setattr(model, "alpha", v / 10.0))
         self.slider.levelChanged.connect(lambda level: setattr(model, "level", level))
         self.play_button.toggled.connect(lambda on: setattr(model, "playing", on))
+        self.levels_spin.valueChanged.connect(lambda n: setattr(model, "levels", n))
+        self.noise_amount.valueChanged.connect(lambda a: setattr(model, "noise_amount", a))
+        self.noise_region.currentTextChanged.connect(lambda r: setattr(model, "noise_region", r))
+        self.noise_seed.valueChanged.connect(lambda n: setattr(model, "noise_seed", n))
+        self.adaptive_target.valueChanged.connect(lambda n: setattr(model, "adaptive_target", n))
+        self.adaptive_by.currentIndexChanged.connect(
+            lambda i: setattr(model, "adaptive_by", self.adaptive_by.itemData(i)))
+        self.axes_action.toggled.connect(lambda on: setattr(model, "show_axes", on))
         # model -> widgets
         events.color_mode.connect(lambda m: show(self.color_combo, self.color_combo.setCurrentIndex,
                                                  list(COLOR_MODES).index(m)))
@@ -204,10 +155,24 @@ class MainWindow(QtWidgets.QMainWindow):
         events.alpha.connect(lambda a: show(self.alpha_slider, self.alpha_slider.setValue, int(round(a * 10))))
         events.alpha.connect(lambda a: self.alpha_label.setText(f"α = {a:.1f}"))
         events.playing.connect(lambda on: show(self.play_button, self.play_button.setChecked, on))
+        events.levels.connect(lambda n: show(self.levels_spin, self.levels_spin.setValue, n))
+        events.levels.connect(self._levels_changed)
+        events.noise_amount.connect(lambda a: show(self.noise_amount, self.noise_amount.setValue, a))
+        events.noise_region.connect(lambda r: show(self.noise_region, self.noise_region.setCurrentText, r))
+        events.noise_seed.connect(lambda n: show(self.noise_seed, self.noise_seed.setValue, n))
+        events.adaptive_target.connect(lambda n: show(self.adaptive_target, self.adaptive_target.setValue, n))
+        events.adaptive_by.connect(lambda b: show(self.adaptive_by, self.adaptive_by.setCurrentIndex,
+                                                  self.adaptive_by.findData(b)))
+        events.levels_available.connect(lambda _n: self._show_level_range())
+        events.levels_requested.connect(lambda _n: self._show_level_range())
+        events.show_axes.connect(lambda on: show(self.axes_action, self.axes_action.setChecked, on))
+        events.show_axes.connect(self._on_axes)
         events.building.connect(self.progress.set_running)
         events.build_progress.connect(self.progress.set_fraction)
         events.build_status.connect(self.progress.set_status)
         events.picked.connect(self._show_picked)
+        events.dual_status.connect(self._show_dual_status)
+        events.dual_progress.connect(self._show_dual_progress)
         # model -> renderers and jobs
         events.level.connect(self._on_level)
         events.color_mode.connect(self._on_color_mode)
@@ -223,278 +188,69 @@ class MainWindow(QtWidgets.QMainWindow):
         # Whoever shows or hides the second view (the noise comparison here, or a controller
         # comparing with another mesh) tells the model through this filter.
         self.view_b.installEventFilter(self)
+        for box in self.findChildren(QtWidgets.QAbstractSpinBox):
+            box.installEventFilter(self)
+            box.findChild(QtWidgets.QLineEdit).installEventFilter(self)
+
+    def _show_dual_status(self, text: str) -> None:
+        self.dual_status.setText(text)
+        self.dual_status.setVisible(bool(text))
+        self.dual_bar.setVisible(bool(text))
+
+    def _show_dual_progress(self, fraction: float | None) -> None:
+        if fraction is None:
+            self.dual_bar.setRange(0, 0)  # busy: the core says nothing of how far it is
+        else:
+            self.dual_bar.setRange(0, 1000)
+            self.dual_bar.setValue(int(round(1000 * fraction)))
 
     def eventFilter(self, watched, event) -> bool:  # noqa: N802
+        if event.type() == QtCore.QEvent.Type.ShortcutOverride and isinstance(event, QtGui.QKeyEvent) \
+                and event.key() in LEVEL_KEYS and event.modifiers() == QtCore.Qt.KeyboardModifier.NoModifier:
+            event.ignore()  # a spin box would take [ and ] as typing: they step the level anywhere
+            return True
         if watched is getattr(self, "view_b", None) and not event.spontaneous() and \
                 event.type() in (QtCore.QEvent.Type.Show, QtCore.QEvent.Type.Hide):
             self.model.comparing = event.type() == QtCore.QEvent.Type.Show
         return super().eventFilter(watched, event)
 
+    # ================================================================== public API (the compare controller's)
+    def start_job(self, func, *args, **slots):
+        """Run ``func(*args)`` on a worker (see :meth:`_start` for the slots)."""
+        return self._start(func, *args, **slots)
+
+    def apply_scene(self, side: Side, scene, reset_camera: bool) -> None:
+        """Draw a new scene on a side."""
+        self._apply_scene(side, scene, reset_camera)
+
+    def build_ended(self, status: str, done: bool = False) -> None:
+        """The Tree box's last word (the bar full after a completed build)."""
+        self._build_ended(status, done)
+
+    def update_slider_range(self) -> None:
+        self._update_slider_range()
+
+    def update_enabled(self) -> None:
+        self._update_enabled()
+
+    def show_error(self, what: str, error: Exception) -> None:
+        self._show_error(what, error)
+
     # ================================================================== UI
     def _build_ui(self) -> None:
-        self.resize(1400, 860)
-        self.view_a = MeshView("Original")
-        self.view_b = MeshView("Noisy copy")
-        self.view_b.hide()
-        self.view_a.setToolTip("Drag to rotate, scroll to zoom, click a patch to see its numbers.")
-        self.splitter = QtWidgets.QSplitter(QtCore.Qt.Orientation.Horizontal)
-        self.splitter.addWidget(self.view_a)
-        self.splitter.addWidget(self.view_b)
-        self.setCentralWidget(self.splitter)
-        self.view_a.facePicked.connect(lambda face: self._face_picked("original", face))
-        self.view_b.facePicked.connect(lambda face: self._face_picked("noisy", face))
-
-        self._build_controls()
-        self._build_stats()
-        self._build_menus()
-        self.statusBar().showMessage("Open a mesh (File > Open, or drop a file here).")
-
-    def _group(self, title: str, tip: str) -> tuple[QtWidgets.QGroupBox, QtWidgets.QFormLayout]:
-        box = QtWidgets.QGroupBox(title)
-        box.setToolTip(tip)
-        form = QtWidgets.QFormLayout(box)
-        form.setFieldGrowthPolicy(QtWidgets.QFormLayout.FieldGrowthPolicy.AllNonFixedFieldsGrow)
-        return box, form
-
-    def _build_controls(self) -> None:
-        panel = QtWidgets.QWidget()
-        column = QtWidgets.QVBoxLayout(panel)
-
-        # --- build
-        box, form = self._group("Tree", "The Fiedler tree cuts the surface in two along the zero set of its "
-                                        "Fiedler vector, then cuts each half again, level after level.")
-        self.levels_spin = QtWidgets.QSpinBox()
-        self.levels_spin.setRange(1, MAX_LEVELS_ACCEPTED)
-        self.levels_spin.setValue(min(self.settings.levels(DEFAULT_LEVELS), MAX_VIEWER_LEVELS))
-        self.levels_spin.setToolTip("How many times every patch is cut in two (level j has up to 2^j patches); "
-                                    f"the viewer builds at most {MAX_VIEWER_LEVELS}.")
-        self.levels_spin.valueChanged.connect(self._levels_changed)
-        self.levels_note = QtWidgets.QLabel()
-        self.levels_note.setWordWrap(True)
-        self.levels_note.setStyleSheet("color: #a33;")
-        self.levels_note.hide()
-        self.build_button = QtWidgets.QPushButton("Build tree")
-        self.build_button.setToolTip("Build the tree of the loaded mesh with this many levels (in the background).")
-        self.build_button.clicked.connect(lambda: self.start_build("original"))
-        row = QtWidgets.QHBoxLayout()
-        row.addWidget(self.levels_spin)
-        row.addWidget(self.build_button, 1)
-        form.addRow("Levels", row)
-        form.addRow(self.levels_note)
-        self.progress = BuildProgress()
-        self.progress.cancelRequested.connect(self.cancel_builds)
-        form.addRow(self.progress)
-        column.addWidget(box)
-
-        # --- explore
-        box, form = self._group("View", "What the 3D view shows.")
-        self.slider = LevelSlider()
-        form.addRow(self.slider)
-        self.play_button = QtWidgets.QPushButton("▶ Play")
-        self.play_button.setCheckable(True)
-        self.play_button.setToolTip("Teaching mode: step through the levels one by one; the newest cuts "
-                                    "are drawn in yellow.")
-        form.addRow(self.play_button)
-        self.color_combo = QtWidgets.QComboBox()
-        for key, label in COLOR_LABELS.items():
-            self.color_combo.addItem(label, key)
-            self.color_combo.setItemData(self.color_combo.count() - 1, COLOR_MODES[key],
-                                         QtCore.Qt.ItemDataRole.ToolTipRole)
-        self.color_combo.setCurrentIndex(list(COLOR_MODES).index(self.mode))
-        self.color_combo.setToolTip(COLOR_MODES[self.mode])
-        form.addRow("Colour by", self.color_combo)
-        self.lines_check = QtWidgets.QCheckBox("Nodal lines")
-        self.lines_check.setChecked(True)
-        self.lines_check.setToolTip("Draw the patch boundaries: the zero sets of the Fiedler vectors that cut them.")
-        form.addRow(self.lines_check)
-        self.dual_combo = QtWidgets.QComboBox()
-        for key in DUAL_MODES:
-            self.dual_combo.addItem({"hidden": "Hidden", "wireframe": "Wireframe over surface",
-                                     "alone": "Dual mesh alone"}[key], key)
-            self.dual_combo.setItemData(self.dual_combo.count() - 1, DUAL_MODES[key],
-                                        QtCore.Qt.ItemDataRole.ToolTipRole)
-        self.dual_combo.setToolTip("The dual mesh: one vertex per patch, one triangle where three patches meet.")
-        form.addRow("Dual mesh", self.dual_combo)
-        self.alpha_slider = QtWidgets.QSlider(QtCore.Qt.Orientation.Horizontal)
-        self.alpha_slider.setRange(0, 10)
-        self.alpha_slider.setPageStep(1)
-        self.alpha_label = QtWidgets.QLabel("α = 0.0")
-        self.alpha_slider.setToolTip("Embedding of the dual vertices: 0 puts them at the patch centres of mass "
-                                     "(best triangles), 1 at the quadric-error points (sharpest features).")
-        row = QtWidgets.QHBoxLayout()
-        row.addWidget(self.alpha_slider, 1)
-        row.addWidget(self.alpha_label)
-        form.addRow("Embedding", row)
-        column.addWidget(box)
-
-        # --- noise
-        box, form = self._group("Original vs noisy", "Add noise to a copy of the mesh, build its tree too, and "
-                                                      "compare both side by side with linked cameras.")
-        self.noise_amount = QtWidgets.QDoubleSpinBox()
-        self.noise_amount.setRange(0.0, 5.0)
-        self.noise_amount.setSingleStep(0.1)
-        self.noise_amount.setValue(0.5)
-        self.noise_amount.setToolTip("Largest displacement, in mean edge lengths.")
-        self.noise_region = QtWidgets.QComboBox()
-        self.noise_region.addItems(["all", "half"])
-        self.noise_region.setToolTip("Noise on the whole surface, or on one half only.")
-        self.noise_seed = QtWidgets.QSpinBox()
-        self.noise_seed.setRange(0, 2 ** 31 - 1)
-        self.noise_seed.setToolTip("Seed of the noise: the same seed gives the same noisy mesh.")
-        form.addRow("Amount", self.noise_amount)
-        form.addRow("Region", self.noise_region)
-        form.addRow("Seed", self.noise_seed)
-        self.compare_button = QtWidgets.QPushButton("Compare with noisy copy")
-        self.compare_button.setToolTip("Make the noisy copy, build its tree and show it beside the original.")
-        self.compare_button.clicked.connect(lambda: self.start_comparison())
-        self.close_compare_button = QtWidgets.QPushButton("Close comparison")
-        self.close_compare_button.clicked.connect(self.close_comparison)
-        row = QtWidgets.QHBoxLayout()
-        row.addWidget(self.compare_button, 1)
-        row.addWidget(self.close_compare_button)
-        form.addRow(row)
-        column.addWidget(box)
-
-        # --- adaptive
-        box, form = self._group("Adaptive mesh", "A mesh denser where the surface has features: patches of "
-                                                 "different levels, merged where the surface is flat.")
-        self.adaptive_target = QtWidgets.QSpinBox()
-        self.adaptive_target.setRange(4, 10 ** 7)
-        self.adaptive_target.setValue(200)
-        self.adaptive_target.setToolTip("Number of vertices of the adaptive mesh (one per patch).")
-        self.adaptive_by = QtWidgets.QComboBox()
-        self.adaptive_by.addItem("feature (normal details)", "feature")
-        self.adaptive_by.addItem("quadric error", "quadric")
-        self.adaptive_by.setToolTip("Merge first where the normals vary least (feature) or where the patch is "
-                                    "flattest (quadric error).")
-        form.addRow("Vertices", self.adaptive_target)
-        form.addRow("Driven by", self.adaptive_by)
-        self.adaptive_preview = QtWidgets.QPushButton("Preview")
-        self.adaptive_preview.setToolTip("Compute the adaptive mesh and show it in the view.")
-        self.adaptive_preview.clicked.connect(lambda: self.preview_adaptive())
-        self.adaptive_export = QtWidgets.QPushButton("Export…")
-        self.adaptive_export.clicked.connect(lambda: self._ask_export("adaptive"))
-        row = QtWidgets.QHBoxLayout()
-        row.addWidget(self.adaptive_preview, 1)
-        row.addWidget(self.adaptive_export)
-        form.addRow(row)
-        column.addWidget(box)
-        column.addStretch(1)
-
-        scroll = QtWidgets.QScrollArea()
-        scroll.setWidget(panel)
-        scroll.setWidgetResizable(True)
-        scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
-        scroll.setMinimumWidth(PANEL_MIN_WIDTH)
-        self.controls_dock = self._add_dock("Controls", "controls", scroll, QtCore.Qt.DockWidgetArea.LeftDockWidgetArea)
-
-    def _add_dock(self, title: str, name: str, widget: QtWidgets.QWidget,
-                  area: QtCore.Qt.DockWidgetArea) -> QtWidgets.QDockWidget:
-        """A movable, floatable, closable dock holding ``widget``; ``name`` keys the saved layout.
-
-        Closable, so that its View menu entry (``toggleViewAction``, which Qt greys out for a
-        dock that cannot be closed) hides and shows it.
-        """
-        dock = QtWidgets.QDockWidget(title)
-        dock.setObjectName(name)
-        dock.setWidget(widget)
-        dock.setFeatures(QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetMovable
-                         | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetFloatable
-                         | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetClosable)
-        self.addDockWidget(area, dock)
-        return dock
-
-    def _build_stats(self) -> None:
-        panel = QtWidgets.QWidget()
-        column = QtWidgets.QVBoxLayout(panel)
-        title = QtWidgets.QLabel("<b>Statistics</b>")
-        column.addWidget(title)
-        self.stats = StatsPanel()
-        column.addWidget(self.stats)
-        column.addWidget(QtWidgets.QLabel("<b>Dual triangle quality</b> (radius ratio)"))
-        self.histogram = Histogram()
-        column.addWidget(self.histogram)
-        self.dual_note = QtWidgets.QLabel()
-        self.dual_note.setWordWrap(True)
-        self.dual_note.setStyleSheet("color: #444;")
-        self.dual_note.setToolTip("The dual mesh shown is the one `fiedler remesh` writes: where the patches of a "
-                                  "level break the closed-ball property, they are merged into their parents (or "
-                                  "replaced by their children) so the mesh stays a manifold with the input's genus.")
-        column.addWidget(self.dual_note)
-        column.addWidget(QtWidgets.QLabel("<b>Picked patch</b>"))
-        self.patch_info = PatchInfo()
-        column.addWidget(self.patch_info)
-        column.addStretch(1)
-        scroll = QtWidgets.QScrollArea()  # a short window scrolls the numbers instead of cutting them off
-        scroll.setWidget(panel)
-        scroll.setWidgetResizable(True)
-        scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
-        scroll.setMinimumWidth(PANEL_MIN_WIDTH)
-        self.stats_dock = self._add_dock("Statistics", "statistics", scroll,
-                                         QtCore.Qt.DockWidgetArea.RightDockWidgetArea)
-
-    def _build_menus(self) -> None:
-        bar = self.menuBar()
-        file_menu = bar.addMenu("&File")
-        self.open_action = file_menu.addAction("&Open mesh…", self._ask_open_mesh, QtGui.QKeySequence.StandardKey.Open)
-        self.open_tree_action = file_menu.addAction("Open &tree…", self._ask_open_tree)
-        self.recent_menu = file_menu.addMenu("Open &recent")
-        file_menu.addAction("Open &sample", self.open_sample)
-        file_menu.addSeparator()
-        self.save_tree_action = file_menu.addAction("&Save tree…", lambda: self._ask_export("tree"),
-                                                    QtGui.QKeySequence.StandardKey.Save)
-        export_menu = file_menu.addMenu("&Export")
-        self.export_actions = {
-            "dual": export_menu.addAction("&Dual mesh of this level…", lambda: self._ask_export("dual")),
-            "adaptive": export_menu.addAction("&Adaptive mesh…", lambda: self._ask_export("adaptive")),
-            "labels": export_menu.addAction("Patch &labels…", lambda: self._ask_export("labels")),
-            "wavelets": export_menu.addAction("&Wavelet coefficients…", lambda: self._ask_export("wavelets")),
-            "screenshot": export_menu.addAction("&Screenshot…", lambda: self._ask_export("screenshot"),
-                                                QtGui.QKeySequence("F12")),
-        }
-        file_menu.addSeparator()
-        file_menu.addAction("&Quit", self.close, QtGui.QKeySequence.StandardKey.Quit)
-        view_menu = bar.addMenu("&View")
-        view_menu.addAction("&Reset camera", self.reset_camera, "R")
-        previous = view_menu.addAction("&Previous level", lambda: self.slider.step(-1), "[")
-        following = view_menu.addAction("&Next level", lambda: self.slider.step(1), "]")
-        previous.setShortcutContext(QtCore.Qt.ShortcutContext.ApplicationShortcut)
-        following.setShortcutContext(QtCore.Qt.ShortcutContext.ApplicationShortcut)
-        view_menu.addSeparator()
-        for dock, keys in ((self.controls_dock, "Ctrl+1"), (self.stats_dock, "Ctrl+2")):
-            action = dock.toggleViewAction()
-            action.setShortcut(QtGui.QKeySequence(keys))
-            action.setShortcutContext(QtCore.Qt.ShortcutContext.ApplicationShortcut)
-            view_menu.addAction(action)
-        self.controls_action = self.controls_dock.toggleViewAction()
-        self.stats_action = self.stats_dock.toggleViewAction()
-        view_menu.addSeparator()
-        self.flat_action = view_menu.addAction("&Flat shading")
-        self.flat_action.setCheckable(True)
-        self.flat_action.setShortcut(QtGui.QKeySequence("F"))
-        self.flat_action.toggled.connect(lambda on: setattr(self.model, "shading", "flat" if on else "smooth"))
-        self.wireframe_action = view_menu.addAction("Input mesh &wireframe")
-        self.wireframe_action.setCheckable(True)
-        self.wireframe_action.setShortcut(QtGui.QKeySequence("W"))
-        self.wireframe_action.toggled.connect(lambda on: setattr(self.model, "show_wireframe", on))
-        presets = view_menu.addMenu("View &from")
-        self.preset_actions = {}
-        for name, key in (("front", "1"), ("side", "2"), ("top", "3")):
-            action = presets.addAction(name.capitalize(), lambda n=name: self.view_from(n), QtGui.QKeySequence(key))
-            self.preset_actions[name] = action
-        help_menu = bar.addMenu("&Help")
-        help_menu.addAction("What am I looking at?", self._show_help)
-        self.shortcuts_action = help_menu.addAction("&Keyboard shortcuts", self._show_shortcuts,
-                                                    QtGui.QKeySequence("F1"))
-        self.about_action = help_menu.addAction("&About", self._show_about)
-        self._rebuild_recent_menu()
+        window_layout.build_ui(self)
 
     # ================================================================== workers
-    def _start(self, func, *args, what: str, returned=None, yielded=None, aborted=None, errored=None):
-        """Run ``func(*args)`` in a superqt worker; errors go to a dialog unless ``errored`` takes them."""
+    def _start(self, func, *args, what: str, returned=None, yielded=None, aborted=None, errored=None,
+               finished=None, attach=None):
+        """Run ``func(*args)`` in a superqt worker; errors go to a dialog unless ``errored`` takes them.
+
+        Every slot (``finished`` included) is connected before the worker starts: a quick job can
+        end before ``start()`` returns, and a signal connected after that is never delivered.
+        ``attach(worker)`` runs before the start, to keep the worker's handle where its slots look."""
         def failed(error: Exception) -> None:
-            if errored is not None:
-                errored(error)
+            if errored is not None and errored(error) is True:  # True: handled, no dialog
+                return
             self._show_error(what, error)
 
         worker = create_worker(func, *args, _start_thread=False, _connect={"errored": failed})
@@ -505,7 +261,11 @@ class MainWindow(QtWidgets.QMainWindow):
         if aborted is not None and hasattr(worker, "aborted"):
             worker.aborted.connect(aborted)
         self._workers.add(worker)
+        if finished is not None:
+            worker.finished.connect(finished)
         worker.finished.connect(lambda: self._worker_done(worker, what))
+        if attach is not None:
+            attach(worker)
         worker.start()
         return worker
 
@@ -537,313 +297,6 @@ class MainWindow(QtWidgets.QMainWindow):
         self.statusBar().showMessage(f"{what} failed: {text}", 10000)
         QtWidgets.QMessageBox.warning(self, f"{APP_NAME}: {what} failed", text)
 
-    # ================================================================== loading
-    def _ask_open_mesh(self) -> None:
-        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Open mesh", self.settings.last_folder(), MESH_FILTER)
-        if path:
-            self.open_path(path)
-
-    def _ask_open_tree(self) -> None:
-        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Open tree", self.settings.last_folder(), TREE_FILTER)
-        if path:
-            self.open_tree(path)
-
-    def open_path(self, path: str, on_error=None) -> None:
-        """Open a mesh or a tree file, by extension; ``on_error(exception)`` runs if it fails."""
-        if workers.file_kind(path) == "tree":
-            self.open_tree(path, on_error=on_error)
-        else:
-            self.open_mesh(path, on_error=on_error)
-
-    def open_mesh(self, path: str, build: bool = True, on_error=None) -> None:
-        """Load a mesh in the background; on success it replaces the current one and its tree is built."""
-        self.statusBar().showMessage(f"Loading {path} …")
-
-        def loaded(result: workers.LoadedInput) -> None:
-            self._remember(result.path)
-            self.set_mesh(result.vertices, result.faces, result.path, build=build, normals=result.normals)
-            if result.repairs:
-                self.statusBar().showMessage(f"Loaded {Path(result.path).name}; repaired: "
-                                             + "; ".join(result.repairs), 10000)
-
-        self._start(workers.load_mesh_job, str(path), what="Opening the mesh", returned=loaded, errored=on_error)
-
-    def open_tree(self, path: str, on_error=None) -> None:
-        """Load a tree file in the background and show it."""
-        def loaded(scene: LevelScene) -> None:
-            self._remember(str(path))
-            self._close_comparison()
-            self.cancel_builds(detach=True)
-            side = self.sides["original"]
-            side.vertices = np.asarray(scene.tree.input_vertices)
-            side.faces = np.asarray(scene.tree.input_faces)
-            side.source = str(path)
-            side.levels_requested = scene.max_level
-            side.adaptive = None
-            side.duals = {}
-            self.patch_info.clear_info()
-            self._show_source(side, f"tree of {scene.max_level} levels")
-            self._apply_scene(side, scene, reset_camera=True)
-            side.status = f"Loaded tree: {scene.max_level} levels (built in {scene.stats(0)['build_seconds']:.2f} s)"
-            self._build_ended(side.status, done=True)
-            memory.give_memory_back()  # the tree this one replaced
-
-        self._start(workers.load_tree_job, str(path), what="Opening the tree", returned=loaded, errored=on_error)
-
-    def open_sample(self) -> None:
-        """Open the bundled sample mesh and build its tree."""
-        self.open_mesh(sample_input())
-
-    def set_mesh(self, vertices: np.ndarray, faces: np.ndarray, source: str, build: bool = True,
-                 normals: np.ndarray | None = None) -> None:
-        """Make (vertices, faces) the current mesh (GUI thread).
-
-        Parameters
-        ----------
-        vertices : (nv, 3) float
-        faces : (nf, 3) int
-        source : str
-            The file (or a name) the mesh came from.
-        build : bool
-            Start building its tree.
-        normals : (nv, 3) float32, optional
-            Its smooth-shading normals, when a worker made them (else computed here).
-        """
-        self._close_comparison()
-        self.cancel_builds(detach=True)
-        side = self.sides["original"]
-        side.forget()
-        side.view.renderer.clear()
-        side.vertices = np.asarray(vertices, dtype=np.float64)
-        side.faces = np.asarray(faces, dtype=np.int64)
-        side.source = str(source)
-        side.view.show_mesh(side.vertices, side.faces, normals)  # on screen now; level 0 follows when built
-        # The old tree, its scene and its actors are gone (the render released their buffers): so
-        # is their memory.
-        memory.give_memory_back()
-        self.patch_info.clear_info()
-        self._show_source(side)
-        self._refresh_stats()
-        self._update_enabled()
-        if build:
-            self.start_build("original")
-
-    def _show_source(self, side: Side, what: str = "") -> None:
-        """Window title, view title and status bar name the file just opened (mesh or tree)."""
-        source = side.source
-        name = Path(source).name if os.sep in source or "." in source else source
-        extra = f", {what}" if what else ""
-        side.view.set_title(f"{name} · {side.vertices.shape[0]:,} vertices, {side.faces.shape[0]:,} "
-                            f"triangles{extra}")
-        self.setWindowTitle(f"{name} – {APP_NAME}")
-        self.statusBar().showMessage(f"Opened {name}. Drag to rotate, scroll to zoom, click a patch.", 8000)
-
-    def _levels_changed(self, levels: int) -> None:
-        """Deeper than the viewer builds: say why and refuse (Build greyed) instead of stopping silently."""
-        too_deep = levels > MAX_VIEWER_LEVELS
-        if too_deep:
-            self.levels_note.setText(f"At most {MAX_VIEWER_LEVELS} levels in the viewer: level {levels} would have "
-                                     f"up to {2 ** levels:,} patches of a few triangles and need several GB. "
-                                     f"Use `fiedler build --levels {levels}` on the command line.")
-        else:
-            self.settings.set_levels(levels)
-        self.levels_note.setVisible(too_deep)
-        self._update_enabled()
-
-    def _remember(self, path: str) -> None:
-        self.settings.add_recent(path)
-        self.settings.set_last_folder(str(Path(path).parent))
-        self._rebuild_recent_menu()
-
-    def _rebuild_recent_menu(self) -> None:
-        self.recent_menu.clear()
-        recent = self.settings.recent()
-        for path in recent:
-            action = self.recent_menu.addAction(Path(path).name, lambda p=path: self.open_path(p))
-            action.setToolTip(path)
-        self.recent_menu.setEnabled(bool(recent))
-
-    def dragEnterEvent(self, event: QtGui.QDragEnterEvent) -> None:  # noqa: N802
-        if event.mimeData().hasUrls() and any(u.isLocalFile() for u in event.mimeData().urls()):
-            event.acceptProposedAction()
-
-    def dropEvent(self, event: QtGui.QDropEvent) -> None:  # noqa: N802
-        for url in event.mimeData().urls():
-            if url.isLocalFile():
-                self.open_path(url.toLocalFile())
-                event.acceptProposedAction()
-                return
-
-    # ================================================================== building
-    def start_build(self, key: str = "original") -> None:
-        """Build the tree of a side's mesh in the background (the current one is cancelled)."""
-        side = self.sides[key]
-        if side.vertices is None:
-            return
-        self._cancel(side, detach=True)
-        if key == "original" and side.scene is None:
-            self._follow_build = True
-        levels = int(self.levels_spin.value())
-        if levels > MAX_VIEWER_LEVELS:
-            self._levels_changed(levels)
-            return
-        side.levels_requested = levels
-        what = "Building the tree" if key == "original" else "Building the noisy tree"
-        self.model.update(building=True, build_progress=0.0, build_status=what)
-
-        def step(update: workers.BuildStep | None) -> None:
-            if update is None or side.build_worker is not worker:  # None: a killed build's last word
-                return
-            self.progress.set_step(f"level {update.level + 1} of {levels} · {update.nodes_done} / "
-                                   f"{update.nodes_total} nodes")
-            self.model.build_progress = update.fraction
-            if update.scene is not None:
-                following = self._follow_build and key == "original" and update.scene.max_level <= FOLLOW_LEVELS
-                if side.scene is None or following or self.level > side.scene.max_level:
-                    side.pending = None
-                    self._apply_scene(side, update.scene, reset_camera=side.scene is None)
-                else:
-                    side.pending = update.scene
-                    self._update_slider_range()
-
-        def done(scene: LevelScene) -> None:
-            if side.build_worker is not worker:
-                return
-            side.build_worker = None
-            side.build_job = None
-            side.pending = None
-            self._apply_scene(side, scene, reset_camera=side.scene is None)
-            # The same number as the statistics' "Build time": the tree's own level times.
-            seconds = scene.stats(0)["build_seconds"]
-            side.status = f"{'Noisy tree' if key == 'noisy' else 'Tree'}: {scene.max_level} levels built in " \
-                          f"{seconds:.2f} s"
-            self._build_ended(side.status, done=True)
-            self.statusBar().showMessage(side.status, 8000)
-            self._update_slider_range()
-            self.buildFinished.emit(key, "done")
-            self._update_enabled()
-            self._after_build(key)
-
-        def stopped() -> None:
-            if side.build_worker is not worker:
-                return
-            side.build_worker = None
-            side.build_job = None
-            if side.pending is not None:
-                scene, side.pending = side.pending, None
-                self._apply_scene(side, scene, reset_camera=False)
-            built = side.scene.max_level if side.scene is not None else 0
-            side.status = f"Build cancelled; levels 0–{built} can be explored."
-            self._build_ended(side.status)
-            self.statusBar().showMessage(side.status, 8000)
-            self._update_slider_range()
-            self.buildFinished.emit(key, "cancelled")
-            self._update_enabled()
-
-        def failed(_error: Exception) -> None:
-            if side.build_worker is not worker:
-                return
-            side.build_worker = None
-            side.build_job = None
-            side.status = "Build failed."
-            self._build_ended(side.status)
-            self._update_slider_range()
-            self.buildFinished.emit(key, "failed")
-            self._update_enabled()
-
-        job = workers.BuildJob(side.vertices, side.faces, levels, 0, side.source)
-        worker = self._start(job.run, what=what, yielded=step, returned=done, aborted=stopped, errored=failed)
-        # A cancelled build's helper process is killed now, not at exit. A closure, not the bound
-        # method: Qt keeps only a weak reference to a bound method's object, and nothing else
-        # holds the job once its generator has ended (release_worker lets the closure go).
-        worker.finished.connect(lambda: job.close())
-        side.build_worker = worker
-        side.build_job = job
-        self._update_slider_range()
-        self._update_enabled()
-
-    def _build_ended(self, status: str, done: bool = False) -> None:
-        """The Tree box's last word: the bar is full after a completed build, empty otherwise."""
-        building = any(side.building for side in self.sides.values())
-        self.model.update(building=building, build_progress=1.0 if done else None, build_status=status)
-
-    def _cancel(self, side: Side, detach: bool = False) -> None:
-        """Ask a side's build to stop; ``detach`` also drops its later results (it is being replaced)."""
-        worker = side.build_worker
-        if worker is not None:
-            worker.quit()
-            if side.build_job is not None:
-                side.build_job.cancel()  # a build in its own process stops now, not after its step
-            side.build_job = None
-            if detach:
-                self._detached.add(worker)
-                side.build_worker = None
-                side.status = "Build stopped."
-                self._build_ended(side.status)
-                self._update_slider_range()
-
-    def cancel_builds(self, detach: bool = False) -> None:
-        """Ask every running build to stop at its next step (the Cancel button)."""
-        for side in self.sides.values():
-            self._cancel(side, detach=detach)
-
-    def _after_build(self, key: str) -> None:
-        noisy = self.sides["noisy"]
-        if key == "original" and self._comparing and noisy.vertices is not None and noisy.scene is None \
-                and not noisy.building:
-            self.start_build("noisy")
-
-    def _apply_scene(self, side: Side, scene: LevelScene, reset_camera: bool) -> None:
-        """Draw a new scene on a side: one render (the level it follows is set first, without
-        drawing the old scene at it)."""
-        side.pending = None
-        side.set_scene(scene)
-        if self._follow_build and side.key == "original":
-            self._update_slider_range()  # the new scene's levels can be chosen
-            self._following = True
-            self._installing = side  # _on_level leaves this side to set_scene below
-            try:
-                self.model.level = min(scene.max_level, FOLLOW_LEVELS)
-            finally:
-                self._following = False
-                self._installing = None
-        side.adaptive = None
-        model = self.model
-        side.view.renderer.highlight_newest = model.playing
-        side.view.renderer.mode = model.color_mode
-        side.view.renderer.show_lines = model.show_lines
-        side.view.renderer.dual_mode = model.dual_mode
-        side.view.renderer.shading = model.shading
-        side.view.renderer.show_wireframe = model.show_wireframe
-        side.view.set_scene(scene, level=self.level, reset_camera=reset_camera)
-        self._update_slider_range()
-        if self.slider.value() != self.level:
-            self._following = True
-            try:
-                self.slider.set_value(self.level)
-            finally:
-                self._following = False
-        self._refresh_stats()
-        self._schedule_duals()
-        self._update_enabled()
-        self.sceneChanged.emit(side.key)
-
-    def _shown_sides(self) -> list[Side]:
-        sides = [self.sides["original"]]
-        if self._comparing:
-            sides.append(self.sides["noisy"])
-        return [s for s in sides if s.scene is not None]
-
-    def _update_slider_range(self) -> None:
-        sides = self._shown_sides()
-        available = max((s.levels_built for s in sides), default=0)
-        requested = max([s.levels_requested for s in self.sides.values() if s.building] + [available])
-        self._following = True
-        try:
-            self.slider.set_range(available, requested)
-        finally:
-            self._following = False
-
     # ================================================================== exploring
     def set_level(self, level: int) -> None:
         """Show ``level`` in every view (colours and lines updated in place)."""
@@ -873,8 +326,8 @@ class MainWindow(QtWidgets.QMainWindow):
                 continue
             side.view.renderer.set_level(self.level)
             side.view.render()
-        if self.patch_info.info is not None:
-            self.patch_info.clear_info()
+        if self.model.picked is not None:
+            self._show_picked(self.model.picked, announce=False)  # the outline follows: so do the numbers
         if installing is None:  # else _apply_scene refreshes them once the scene is drawn
             self._refresh_stats()
             self._schedule_duals()
@@ -883,6 +336,7 @@ class MainWindow(QtWidgets.QMainWindow):
         side.adaptive = None
         side.view.renderer.dual_mode = self.model.dual_mode
         side.view.renderer.set_dual(None)
+        self._refresh_stats()  # its figures go with it
         self._update_enabled()
 
     def set_color_mode(self, mode: str) -> None:
@@ -931,6 +385,10 @@ class MainWindow(QtWidgets.QMainWindow):
             side.view.renderer.set_shading(shading)
             side.view.render()
 
+    def _on_axes(self, visible: bool) -> None:
+        for side in self.sides.values():
+            side.view.set_axes_visible(visible)
+
     def _on_wireframe(self, visible: bool) -> None:
         for side in self.sides.values():
             side.view.renderer.set_wireframe_visible(visible)
@@ -946,156 +404,13 @@ class MainWindow(QtWidgets.QMainWindow):
     def _schedule_duals(self) -> None:
         self._dual_timer.start()
 
-    def _request_fiedler(self) -> None:
-        """Recompute the Fiedler vectors of the current level's patches (colour mode "fiedler")."""
-        if self.mode != "fiedler":
-            return
-        for side in self._shown_sides():
-            scene = side.scene
-            level = scene.clamp(self.level)
-            key = (id(scene.tree), level)
-            if scene.fiedler_values(level) is not None or side.fiedler_worker is not None \
-                    or key in side.fiedler_failed:
-                continue
-
-            def done(values, side=side, scene=scene, level=level) -> None:
-                scene.set_fiedler_values(level, values)
-                if side.scene is scene and scene.clamp(self.level) == level and self.mode == "fiedler":
-                    side.view.renderer.update(lines=False, outline=False)
-                    side.view.render()
-                    self.fiedlerReady.emit(side.key)
-
-            def failed(_error, side=side, key=key) -> None:
-                side.fiedler_failed.add(key)
-
-            def finished(side=side) -> None:
-                side.fiedler_worker = None
-                if not self._closing:
-                    self._request_fiedler()  # the level may have moved meanwhile
-
-            worker = self._start(workers.fiedler_job, scene, level, what="Computing Fiedler vectors",
-                                 returned=done, errored=failed)
-            worker.finished.connect(finished)
-            side.fiedler_worker = worker
-
-    def _dual_needed(self) -> bool:
-        """The dual mesh is computed only while it is drawn (a dual mode, or the quality colours):
-        at the deep levels its repair and clean-up take seconds of a worker that shares the GIL."""
-        return self.model.dual_mode != "hidden" or self.model.color_mode == "quality"
-
-    def _request_duals(self) -> None:
-        self._request_fiedler()
-        if not self._dual_needed():
-            return
-        key = (self.level, self.alpha())
-        for side in self._shown_sides():
-            if side.adaptive is not None:
-                continue
-            level_key = (side.scene.clamp(key[0]), key[1])
-            cached = side.duals.get(level_key)
-            if level_key in side.dual_failed:
-                continue
-            if cached is not None:
-                self._show_dual(side, cached)
-            elif side.dual_worker is not None:
-                side.dual_pending = level_key
-            else:
-                self._start_dual(side, level_key)
-
-    def _start_dual(self, side: Side, key: tuple[int, float]) -> None:
-        scene = side.scene
-
-        def done(result) -> None:
-            if side.scene is scene:
-                side.duals[key] = result
-                while len(side.duals) > DUAL_CACHE:
-                    side.duals.pop(next(iter(side.duals)))
-                if key == (side.scene.clamp(self.level), self.alpha()) and side.adaptive is None:
-                    self._show_dual(side, result)
-
-        def finished(_what=None) -> None:
-            side.dual_worker = None
-            pending, side.dual_pending = side.dual_pending, None
-            if pending is not None and side.scene is not None and not self._closing:
-                if pending in side.dual_failed:
-                    return
-                if pending in side.duals:
-                    self._request_duals()
-                else:
-                    self._start_dual(side, pending)
-
-        def failed(_error: Exception) -> None:
-            if side.scene is scene:
-                side.dual_failed.add(key)  # shown once, not at every slider step
-
-        worker = self._start(workers.dual_job, scene, key[0], key[1], what="Computing the dual mesh",
-                             returned=done, errored=failed)
-        worker.finished.connect(finished)
-        side.dual_worker = worker
-
-    def _show_dual(self, side: Side, result) -> None:
-        side.view.renderer.set_dual(result)
-        side.view.render()
-        self._refresh_stats()
-        self.dualReady.emit(side.key)
-
     def current_dual(self, key: str = "original"):
-        """The dual mesh shown for a side's current level, or None while it is computed."""
-        side = self.sides[key]
-        if side.scene is None:
-            return None
-        return side.duals.get((side.scene.clamp(self.level), self.alpha()))
+        """The improved dual mesh of a side's current level, or None while it is computed."""
+        return self.duals.current_dual(key)
 
-    # ---------------------------------------------------------------- stats, picking
-    def _refresh_stats(self) -> None:
-        sides = self._shown_sides()
-        self.stats.set_columns(2 if self._comparing else 1)
-        series = []
-        for column, key in enumerate(("original", "noisy")):
-            side = self.sides[key]
-            if side.scene is None or (key == "noisy" and not self._comparing):
-                self.stats.set_stats(column, None)
-                continue
-            shown = side.adaptive.mesh if side.adaptive is not None else self.current_dual(key)
-            self.stats.set_stats(column, side.scene.stats(self.level), shown.summary() if shown else None)
-            if shown is not None:
-                series.append(("original" if key == "original" else "noisy", shown.quality))
-        if not sides:
-            original = self.sides["original"]
-            self.stats.set_stats(0, None if original.vertices is None else {
-                "input_V": original.vertices.shape[0], "input_F": original.faces.shape[0], "level": 0, "levels": 0,
-                "patches": 1, "build_seconds": None})
-        self.histogram.set_series(series)
-        notes = []
-        for key in ("original", "noisy"):
-            side = self.sides[key]
-            if side.scene is None or (key == "noisy" and not self._comparing):
-                continue
-            shown = side.adaptive.mesh if side.adaptive is not None else self.current_dual(key)
-            if shown is not None and shown.note:
-                notes.append(("Noisy: " if key == "noisy" else "") + shown.note)
-        self.dual_note.setText("\n".join(notes))
-        self.dual_note.setVisible(bool(notes))
-
-    def _face_picked(self, key: str, face: int) -> None:
-        side = self.sides[key]
-        if side.scene is None or face < 0 or face >= side.scene.faces.shape[0]:
-            return
-        self.model.picked = None  # a second click on the same triangle shows it again
-        self.model.picked = (key, face)
-
-    def _show_picked(self, picked) -> None:
-        if picked is None:
-            return
-        key, face = picked
-        side = self.sides[key]
-        if side.scene is None:
-            return
-        info = side.scene.patch_info(face, self.level)
-        self.patch_info.show_info(info, "Noisy" if key == "noisy" else "")
-        side.view.renderer.set_picked_face(face)
-        side.view.render()
-        self.statusBar().showMessage(f"Patch {info['id']} at level {info['level']}: area {info['area']:.4g}", 5000)
+    def shown_dual(self, key: str = "original"):
+        """The dual mesh drawn for a side's current level (improved, else raw), or None."""
+        return self.duals.shown_dual(key)
 
     # ---------------------------------------------------------------- teaching mode
     def set_playing(self, playing: bool) -> None:
@@ -1110,179 +425,24 @@ class MainWindow(QtWidgets.QMainWindow):
             else:
                 side.view.renderer.highlight_newest = playing
         if playing:
-            if self.model.level >= self.slider.available():
+            if self.model.level >= self.model.levels_available:
                 self.model.level = 0
             self._play_timer.start()
         else:
             self._play_timer.stop()
 
     def _play_step(self) -> None:
-        if self.model.level >= self.slider.available():
+        if self.model.level >= self.model.levels_available:
             self.set_playing(False)
             return
         self.model.level += 1
-
-    # ================================================================== noise comparison
-    @property
-    def _comparing(self) -> bool:
-        return self.model.comparing
-
-    def start_comparison(self, amount: float | None = None, region: str | None = None,
-                         seed: int | None = None) -> None:
-        """Make a noisy copy of the mesh, build its tree and show both with linked cameras."""
-        original = self.sides["original"]
-        if original.vertices is None:
-            return
-        amount = float(self.noise_amount.value() if amount is None else amount)
-        region = str(self.noise_region.currentText() if region is None else region)
-        seed = int(self.noise_seed.value() if seed is None else seed)
-        noisy = self.sides["noisy"]
-        self._cancel(noisy, detach=True)
-        noisy.scene = None
-        noisy.pending = None
-        noisy.duals = {}
-        noisy.view.clear()
-
-        def made(vertices: np.ndarray) -> None:
-            noisy.vertices = vertices
-            noisy.faces = original.faces
-            noisy.source = f"{original.source} + noise {amount:g} ({region}, seed {seed})"
-            self.view_b.set_title(f"Noisy copy · amount {amount:g}, region {region}, seed {seed}")
-            self.view_a.set_title("Original · " + Path(original.source).name)
-            self.view_b.show()  # sets model.comparing (eventFilter)
-            self.view_a.link_camera(self.view_b)
-            self.stats.set_columns(2)
-            if not original.building:
-                self.start_build("noisy")
-
-        self._start(workers.noise_job, original.vertices, original.faces, amount, region, seed,
-                    what="Adding noise", returned=made)
-
-    def close_comparison(self) -> None:
-        """Hide the second view and forget its mesh and tree; their memory goes back to the system."""
-        self._close_comparison()
-        memory.give_memory_back()
-
-    def _close_comparison(self) -> None:
-        noisy = self.sides["noisy"]
-        self._cancel(noisy, detach=True)
-        if self._comparing:
-            self.view_a.unlink_cameras()
-            self.view_b.hide()
-        self.view_b.clear()
-        noisy.forget()
-        original = self.sides["original"]
-        if not original.building:
-            self._build_ended(original.status or "No build running")
-        self.stats.set_columns(1)
-        self._update_slider_range()
-        self._refresh_stats()
-        self._update_enabled()
-
-    # ================================================================== adaptive
-    def preview_adaptive(self, n_vertices: int | None = None, by: str | None = None) -> None:
-        side = self.sides["original"]
-        if side.scene is None:
-            return
-        n = int(self.adaptive_target.value() if n_vertices is None else n_vertices)
-        by = str(self.adaptive_by.currentData() if by is None else by)
-        scene = side.scene
-
-        def done(output: workers.AdaptiveOutput) -> None:
-            if side.scene is not scene:
-                return
-            mesh = output.mesh
-            side.adaptive = output
-            side.view.renderer.set_dual(replace(mesh, level=side.view.renderer.level))
-            side.view.renderer.set_dual_mode("alone")
-            side.view.render()
-            self._refresh_stats()
-            self.statusBar().showMessage(f"Adaptive mesh: {mesh.vertices.shape[0]:,} vertices, "
-                                         f"{mesh.faces.shape[0]:,} triangles (by {output.by}); move the level "
-                                         "slider to go back.", 10000)
-            self._update_enabled()
-
-        self._start(workers.adaptive_job, scene, n, by, what="Adaptive meshing", returned=done)
-
-    # ================================================================== export
-    EXPORT_FILTERS = {
-        "dual": "PLY (*.ply);;OBJ (*.obj);;OFF (*.off);;STL (*.stl)",
-        "adaptive": "PLY (*.ply);;OBJ (*.obj);;OFF (*.off);;STL (*.stl)",
-        "labels": "PLY with a face property (*.ply);;CSV (*.csv)",
-        "wavelets": "NumPy archive (*.npz);;CSV (*.csv)",
-        "screenshot": "PNG image (*.png)",
-        "tree": TREE_FILTER,
-    }
-
-    def screenshot_name(self, stem: str) -> str:
-        """A screenshot's default file name says what it shows (adaptive preview, or level,
-        colour mode and dual mesh)."""
-        side = self.sides["original"]
-        if side.adaptive is not None:
-            return f"{stem}-adaptive-{side.adaptive.by}-{side.adaptive.mesh.vertices.shape[0]}v.png"
-        dual = side.view.renderer.effective_dual_mode
-        extra = "" if dual == "hidden" else f"-dual-{dual}"
-        return f"{stem}-L{self.level}-{self.mode}{extra}.png"
-
-    def _ask_export(self, kind: str) -> None:
-        stem = Path(self.sides["original"].source).stem or "fiedler"
-        default = {"dual": f"{stem}-dual-L{self.level}.ply", "adaptive": f"{stem}-adaptive.ply",
-                   "labels": f"{stem}-labels-L{self.level}.ply", "wavelets": f"{stem}-wavelets.npz",
-                   "screenshot": self.screenshot_name(stem), "tree": f"{stem}-tree.npz"}[kind]
-        folder = self.settings.last_folder()
-        path, chosen = QtWidgets.QFileDialog.getSaveFileName(self, "Export", str(Path(folder) / default),
-                                                             self.EXPORT_FILTERS[kind])
-        if not path:
-            return
-        if not Path(path).suffix:
-            path += chosen[chosen.rfind("*.") + 1: chosen.rfind(")")]
-        self.settings.set_last_folder(str(Path(path).parent))
-        self.export(kind, path)
-
-    def export(self, kind: str, path: str) -> None:
-        """Write one kind of output ("dual", "adaptive", "labels", "wavelets", "screenshot", "tree")."""
-        side = self.sides["original"]
-        if kind == "screenshot":
-            try:
-                side.view.screenshot(path)
-            except FiedlerError as error:
-                self._show_error("Export", error)
-                return
-            self.statusBar().showMessage(f"Saved {path}", 5000)
-            self.jobFinished.emit("Export")
-            return
-        if side.scene is None:
-            self._show_error("Export", FiedlerError("there is no tree to export yet"))
-            return
-        scene = side.scene
-        if kind == "dual":
-            dual = self.current_dual()
-            if dual is None:  # not shown (or not ready): the export job makes the same mesh
-                args = (export.export_dual, path, scene.tree, scene.clamp(self.level), self.alpha())
-            else:
-                args = (export.export_mesh, path, dual.vertices, dual.faces)
-        elif kind == "adaptive":
-            if side.adaptive is None:
-                self._show_error("Export", FiedlerError("preview an adaptive mesh first"))
-                return
-            args = (export.export_mesh, path, side.adaptive.mesh.vertices, side.adaptive.mesh.faces)
-        elif kind == "labels":
-            args = (export.export_labels, path, scene, self.level)
-        elif kind == "wavelets":
-            args = (export.export_wavelets, path, scene)
-        elif kind == "tree":
-            args = (export.export_tree, path, scene)
-        else:
-            raise ValueError(f"unknown export kind {kind!r}")
-        self._start(workers.export_job, *args, what="Export",
-                    returned=lambda p: self.statusBar().showMessage(f"Saved {p}", 5000))
 
     # ================================================================== misc
     def _update_enabled(self) -> None:
         side = self.sides["original"] if hasattr(self, "sides") else None
         has_mesh = side is not None and side.vertices is not None
         has_tree = side is not None and side.scene is not None
-        self.build_button.setEnabled(has_mesh and self.levels_spin.value() <= MAX_VIEWER_LEVELS)
+        self.build_button.setEnabled(has_mesh and self.model.levels <= MAX_VIEWER_LEVELS)
         self.save_tree_action.setEnabled(has_tree and side.scene.final)
         for key, action in self.export_actions.items():
             action.setEnabled(has_tree or key == "screenshot")
@@ -1292,47 +452,6 @@ class MainWindow(QtWidgets.QMainWindow):
         self.adaptive_export.setEnabled(side is not None and side.adaptive is not None)
         self.export_actions["adaptive"].setEnabled(side is not None and side.adaptive is not None)
 
-    def shortcut_table(self) -> list[tuple[str, str]]:
-        """(keys, what) for every action with a shortcut, in menu order, plus the view's mouse."""
-        rows = []
-        for menu_action in self.menuBar().actions():
-            stack = [menu_action.menu()]
-            while stack:
-                menu = stack.pop(0)
-                for action in menu.actions():
-                    if action.menu() is not None:
-                        stack.append(action.menu())
-                    elif not action.shortcut().isEmpty():
-                        keys = action.shortcut().toString(QtGui.QKeySequence.SequenceFormat.NativeText)
-                        rows.append((keys, action.text().replace("&", "").rstrip("…")))
-        rows += [("Left drag", "Rotate"), ("Scroll / right drag", "Zoom"), ("Middle or Shift+drag", "Pan"),
-                 ("Click", "Pick a patch"), ("← → / Home End", "Level (slider focused)")]
-        return rows
-
-    def _show_shortcuts(self) -> None:
-        text = "<table>" + "".join(f"<tr><td><b>{keys}</b>&nbsp;&nbsp;</td><td>{what}</td></tr>"
-                                   for keys, what in self.shortcut_table()) + "</table>"
-        QtWidgets.QMessageBox.information(self, "Keyboard shortcuts", text)
-
-    def about_text(self) -> str:
-        from fiedler.app.cli import version
-
-        return (f"<p><b>{APP_NAME}</b> {version()}</p>"
-                "<p>Multiscale analysis of triangle meshes with the Fiedler tree.</p>"
-                f"<p>{PAPER_CITATION}</p>")
-
-    def _show_about(self) -> None:
-        QtWidgets.QMessageBox.about(self, f"About {APP_NAME}", self.about_text())
-
-    def _show_help(self) -> None:
-        text = "<p>The <b>Fiedler tree</b> cuts the surface in two along the zero set of its Fiedler vector " \
-               "(the smoothest non-constant vibration mode), then each half again, level after level.</p><ul>"
-        for key, tip in COLOR_MODES.items():
-            text += f"<li><b>{COLOR_LABELS[key]}</b>: {tip}</li>"
-        text += "</ul><p>Black lines are the nodal lines (patch boundaries). Use [ and ] or the slider to change " \
-                "level, and Play to watch the cuts happen one level at a time.</p>"
-        QtWidgets.QMessageBox.information(self, "What am I looking at?", text)
-
     def shutdown(self) -> None:
         """Stop the workers, wait for them and close the 3D views."""
         if self._closing:
@@ -1340,6 +459,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._closing = True
         self._play_timer.stop()
         self._dual_timer.stop()
+        self.duals.stop()
         for worker in list(self._workers):
             worker.quit()
         pool = QtCore.QThreadPool.globalInstance()
@@ -1355,27 +475,7 @@ class MainWindow(QtWidgets.QMainWindow):
     def resizeEvent(self, event: QtGui.QResizeEvent) -> None:  # noqa: N802
         super().resizeEvent(event)
         if hasattr(self, "stats_dock"):
-            self._fit_panels()
-
-    def _fit_panels(self) -> None:
-        """Side panels give way on a small window: one tabbed column below COMPACT_WIDTH, each
-        panel at most PANEL_SHARE of the width, so the 3D view keeps most of the window."""
-        width = self.width()
-        compact = width < COMPACT_WIDTH
-        docks = (self.controls_dock, self.stats_dock)
-        if any(d.isFloating() for d in docks):
-            return
-        if compact != getattr(self, "_compact", None):
-            self._compact = compact
-            if compact:
-                self.tabifyDockWidget(self.controls_dock, self.stats_dock)
-                self.controls_dock.raise_()
-            else:
-                self.addDockWidget(QtCore.Qt.DockWidgetArea.RightDockWidgetArea, self.stats_dock)
-        share = int(min(max(PANEL_SHARE * width, PANEL_MIN_WIDTH), PANEL_MAX_WIDTH))
-        shown = [d for d in docks if d.isVisible()]
-        if shown:
-            self.resizeDocks(shown, [share] * len(shown), QtCore.Qt.Orientation.Horizontal)
+            window_layout.fit_panels(self)
 
     def closeEvent(self, event: QtGui.QCloseEvent) -> None:  # noqa: N802
         self.shutdown()

@@ -17,7 +17,14 @@ import numpy as np
 from fiedler.core.analysis import noise
 from fiedler.core.formats import loading as mesh_io
 from fiedler.core.tree import builder, treefile
-from fiedler.widgets.model.scene import DualResult, LevelScene, compute_dual, dual_result, vertex_normals
+from fiedler.widgets.model.scene import (
+    DualResult,
+    LevelScene,
+    compute_dual,
+    dual_result,
+    raw_dual,
+    vertex_normals,
+)
 
 #: The generator used to build trees; tests may replace it (same contract as
 #: ``fiedler.core.tree.builder.iter_build``). None means the core builder.
@@ -61,7 +68,7 @@ def build_job(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 
                             float(step.fraction), scene)
     finally:
         gen.close()
-    return LevelScene(tree, final=True)
+    return prepared(LevelScene(tree, final=True))
 
 
 #: Meshes of at least this many triangles are built in a process of their own
@@ -132,14 +139,44 @@ def load_mesh_job(path: str) -> LoadedInput:
     return LoadedInput(str(path), vertices, faces, tuple(mesh.repairs), vertex_normals(vertices, faces))
 
 
+def prepared(scene: LevelScene) -> LevelScene:
+    """The scene with its detail magnitudes and pick triangles made (here, on the worker: on igea
+    they take 1.7 s and 1 s, which a first pick or the detail colours would otherwise wait for on
+    the GUI thread)."""
+    try:
+        scene.feature()
+    except Exception:  # noqa: BLE001 (a tree without them says so when they are shown)
+        pass
+    scene.pick_triangles()  # the first click does not wait for them either
+    return scene
+
+
 def load_tree_job(path: str) -> LevelScene:
     """Read a tree file (raises TreeFileError) and prepare its scene."""
-    return LevelScene(treefile.load_tree(path), final=True)
+    return prepared(LevelScene(treefile.load_tree(path), final=True))
 
 
-def dual_job(scene: LevelScene, level: int, alpha: float = 0.0) -> DualResult:
-    """Dual mesh of one level."""
-    return compute_dual(scene.tree, level, alpha)
+class DualProgress:
+    """How far a dual mesh's improvement is: written by the worker, read by the GUI thread's timer.
+
+    ``fraction`` stays None while the core reports no progress (the bar then only says it is busy).
+    """
+
+    def __init__(self) -> None:
+        self.fraction: float | None = None
+
+    def __call__(self, fraction: float) -> None:
+        self.fraction = min(max(float(fraction), 0.0), 1.0)
+
+
+def raw_dual_job(scene: LevelScene, level: int, alpha: float = 0.0) -> DualResult:
+    """The raw dual of one level (milliseconds): on screen while the improved one is made."""
+    return raw_dual(scene.tree, level, alpha)
+
+
+def dual_job(scene: LevelScene, level: int, alpha: float = 0.0, progress: DualProgress | None = None) -> DualResult:
+    """The improved dual mesh of one level (what ``fiedler remesh`` writes)."""
+    return compute_dual(scene.tree, level, alpha, progress=progress)
 
 
 def fiedler_job(scene: LevelScene, level: int) -> np.ndarray:

@@ -8,10 +8,12 @@ from pathlib import Path
 import numpy as np
 from pyvistaqt import QtInteractor
 from qtpy import QtCore, QtWidgets
-from vtkmodules.vtkRenderingCore import vtkCamera, vtkCellPicker, vtkCoordinate
+from vtkmodules.vtkRenderingCore import vtkCamera, vtkCoordinate
 
 from fiedler.core.errors import ExportError
 from fiedler.core.formats.atomic import write_atomically
+from fiedler.widgets.model.picking import Triangles, ray_triangles
+from fiedler.widgets.model.scene import LevelScene
 from fiedler.widgets.scene_renderer import SceneRenderer
 
 #: MSAA samples of the 3D views: 0 by default, since with software OpenGL (Mesa llvmpipe)
@@ -91,17 +93,32 @@ class MeshView(QtWidgets.QWidget):
         self.renderer = SceneRenderer(self.plotter)
         # Orientation axes in the lower left corner (x red, y green, z blue).
         self.axes = self.plotter.add_axes(interactive=False, line_width=2, labels_off=False)
-        self._picker = vtkCellPicker()
-        self._picker.SetTolerance(0.0005)
+        self._triangle_cache = None
         self._press: tuple[int, int] | None = None
         self.plotter.iren.add_observer("LeftButtonPressEvent", self._on_press)
-        self.plotter.iren.add_observer("LeftButtonReleaseEvent", self._on_release)
+        # Before the interactor style's own handler (priority 0), which renders the view once as
+        # the drag ends: a click's pick is drawn by that same frame instead of one more.
+        # (on the style: pyvista's own release handling lives there, the interactor swallows releases)
+        self.plotter.iren.style.AddObserver("LeftButtonReleaseEvent", self._on_release, 10.0)
         self._linked: list[MeshView] = []
-        self._camera_observer = None
+        self._camera_observer = None  # (camera, observer id) while linked
+        self._frames = 0  # frames drawn so far
+        self._style_renders = False  # a release is being handled: the style draws the next frame
+        self._drawn_observer = self.plotter.render_window.AddObserver("EndEvent", self._drawn)
+        self._camera_drawn = 0  # the camera's modification time in the last frame drawn
+        self._in_render = False
         self._rendering = False
         self._closed = False
 
     # ------------------------------------------------------------------ content
+    def set_axes_visible(self, visible: bool) -> None:
+        """Show or hide the orientation axes (View > Orientation axes)."""
+        self.axes.SetVisibility(bool(visible))
+        self.render()
+
+    def axes_visible(self) -> bool:
+        return bool(self.axes.GetVisibility())
+
     def set_title(self, text: str) -> None:
         self.title.setText(text)
 
@@ -126,9 +143,14 @@ class MeshView(QtWidgets.QWidget):
         self.render()
 
     def render(self) -> None:
-        """Render now, if the view is on screen (a hidden view is drawn when it is shown)."""
-        if not self._closed and self.isVisible():
-            self.plotter.render()
+        """Render now, if the view is on screen (a hidden view is drawn when it is shown; during a
+        click's release the interactor style draws the next frame itself)."""
+        if not self._closed and self.isVisible() and not self._style_renders:
+            self._in_render = True
+            try:
+                self.plotter.render()
+            finally:
+                self._in_render = False
 
     # ------------------------------------------------------------------ picking
     # pyvista passes the observers the interactor *style*, which has no event position:
@@ -147,20 +169,48 @@ class MeshView(QtWidgets.QWidget):
         x0, y0 = self._press
         self._press = None
         if abs(x - x0) + abs(y - y0) <= 3:
-            self.pick_at(x, y)
+            frames = self._frames
+            self._style_renders = True  # the style's handler, next, renders the pick's outline
+            try:
+                self.pick_at(x, y)
+            finally:
+                self._style_renders = False
+            # ... and if it did not (another style), the view is drawn once the event is done
+            QtCore.QTimer.singleShot(0, lambda: self._frames == frames and self.render())
 
     def pick_at(self, x: int, y: int) -> int:
-        """Pick the refined triangle at display position (x, y); emits facePicked. Returns -1 on a miss."""
+        """Pick the refined triangle at display position (x, y); emits facePicked. Returns -1 on a miss.
+
+        The ray through the pixel is intersected with every triangle of the surface at once
+        (:func:`ray_triangles`, a few tens of ms on igea's 509K triangles, where VTK's cell picker
+        took 0.6 s testing them one by one)."""
         actor = self.renderer.surface_actor
-        if actor is None or not actor.GetVisibility():
+        surface = self.renderer.surface
+        if actor is None or not actor.GetVisibility() or surface is None:
             return -1
-        self._picker.Pick(x, y, 0, self.plotter.renderer)
-        if self._picker.GetActor() is not actor:
-            return -1
-        cell = int(self._picker.GetCellId())
+        renderer = self.plotter.renderer
+        ends = []
+        for depth in (0.0, 1.0):
+            renderer.SetDisplayPoint(float(x), float(y), depth)
+            renderer.DisplayToWorld()
+            point = np.asarray(renderer.GetWorldPoint(), dtype=np.float64)
+            ends.append(point[:3] / point[3])
+        cell = ray_triangles(self._triangles(surface), ends[0], ends[1] - ends[0])
         if cell >= 0:
             self.facePicked.emit(cell)
         return cell
+
+    def _triangles(self, surface) -> Triangles:
+        """The surface's triangles prepared for picks, kept while the surface's points are."""
+        key = (id(surface), surface.n_cells, surface.GetPoints().GetMTime())
+        if self._triangle_cache is None or self._triangle_cache[0] != key:
+            scene = self.renderer.scene
+            if type(scene) is LevelScene and surface.n_points == scene.vertices.shape[0]:
+                triangles = scene.pick_triangles()  # made on the worker that made the scene
+            else:
+                triangles = Triangles(surface.points, surface.regular_faces)
+            self._triangle_cache = (key, triangles)
+        return self._triangle_cache[1]
 
     def display_position(self, point: np.ndarray) -> tuple[int, int]:
         """Display coordinates of a world point (for tests and tools)."""
@@ -172,20 +222,43 @@ class MeshView(QtWidgets.QWidget):
 
     # ------------------------------------------------------------------ cameras
     def link_camera(self, other: MeshView) -> None:
-        """Share this view's camera with ``other``: moving either moves both."""
+        """Share this view's camera with ``other``: moving either moves both.
+
+        The shared camera is watched once; when it changes (a drag or a zoom in any of the
+        views, a preset), every linked view that has not drawn it since is rendered once,
+        when the event loop is next free: the view being dragged draws itself, the others
+        follow."""
         other.plotter.renderer.camera = self.plotter.renderer.camera
-        self._linked.append(other)
-        other._linked.append(self)
-        if self._camera_observer is None:
-            self._camera_observer = self.plotter.renderer.camera.AddObserver("ModifiedEvent", self._camera_moved)
+        if other not in self._linked:
+            self._linked.append(other)
+        if self not in other._linked:
+            other._linked.append(self)
+        camera = self.plotter.renderer.camera
+        for view in (self, other):
+            view._watch_camera(camera)
         other.render()
+
+    def _watch_camera(self, camera) -> None:
+        if self._camera_observer is not None:
+            self._camera_observer[0].RemoveObserver(self._camera_observer[1])
+        self._camera_observer = (camera, camera.AddObserver("ModifiedEvent", self._camera_moved))
+
+    def _drawn(self, *_args) -> None:
+        """A frame was drawn: remember which state of the camera it shows."""
+        self._frames += 1
+        self._camera_drawn = self.plotter.renderer.GetActiveCamera().GetMTime()
+
+    def camera_is_drawn(self) -> bool:
+        """Whether the last frame of this view shows its camera as it is now."""
+        return self._camera_drawn >= self.plotter.renderer.GetActiveCamera().GetMTime()
 
     def unlink_cameras(self) -> None:
         """Give every linked view a camera of its own again."""
         camera = self.plotter.renderer.camera
-        if self._camera_observer is not None:
-            camera.RemoveObserver(self._camera_observer)
-            self._camera_observer = None
+        for view in [self, *self._linked]:
+            if view._camera_observer is not None:
+                view._camera_observer[0].RemoveObserver(view._camera_observer[1])
+                view._camera_observer = None
         for other in self._linked:
             if self in other._linked:
                 other._linked.remove(self)
@@ -197,17 +270,18 @@ class MeshView(QtWidgets.QWidget):
 
     def _camera_moved(self, *_args) -> None:
         # One camera change is several Modified events (position, focal point, up, clipping):
-        # the linked views are rendered once, when the event loop is next free.
-        if self._rendering:
+        # the linked views are rendered once, when the event loop is next free. A render's own
+        # clipping-range update is not a move.
+        if self._rendering or any(view._in_render for view in [self, *self._linked]):
             return
         self._rendering = True
         QtCore.QTimer.singleShot(0, self._render_linked)
 
     def _render_linked(self) -> None:
         self._rendering = False
-        for other in self._linked:
-            if not other._closed:
-                other.render()
+        stale = [view for view in [self, *self._linked] if not view._closed and not view.camera_is_drawn()]
+        for view in stale:
+            view.render()
 
     # ------------------------------------------------------------------ output
     def screenshot(self, path: str | os.PathLike) -> Path:

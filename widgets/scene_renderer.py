@@ -80,6 +80,10 @@ def _lookup_table(name: str, lo: float, hi: float) -> vtkLookupTable:
     return lut
 
 
+#: Pixels the colour bar keeps free from its left side to the view's right edge (title included).
+BAR_ROOM = 130
+
+
 class SceneRenderer:
     """The actors of one tree in one plotter, updated in place.
 
@@ -112,6 +116,8 @@ class SceneRenderer:
         self.picked_actor = None
         self.dual_actor = None
         self.note = ""
+        #: What the quality colouring says while this level has no dual mesh yet (or none can be made).
+        self.dual_wait_note = ""
         self._surface_bar = None
         self._bar_key = None
         self._dual_mesh: pv.PolyData | None = None
@@ -135,6 +141,9 @@ class SceneRenderer:
             prop.SetItalic(False)
             prop.SetFontSize(12)
         self._bar.VisibilityOff()
+        # In a narrow view the bar moves left so that its title is not cut off by the right edge.
+        self.plotter.render_window.AddObserver("WindowResizeEvent", lambda *_: self._place_bar())
+        self._place_bar()
         self.plotter.add_actor(self._bar, reset_camera=False, name="scalar-bar", pickable=False, render=False)
         # A line of text where the scalar bar would say nothing useful (no detail at the deepest level).
         self._note = vtkTextActor()
@@ -144,6 +153,12 @@ class SceneRenderer:
         self._note.SetPosition(0.02, 0.03)
         self._note.VisibilityOff()
         self.plotter.add_actor(self._note, reset_camera=False, name="note", pickable=False, render=False)
+
+    def _place_bar(self) -> None:
+        """Keep BAR_ROOM pixels between the bar's left side and the view's right edge (its title
+        is centred on the bar and wider than it)."""
+        width = max(int(self.plotter.render_window.GetSize()[0]), 1)
+        self._bar.SetPosition(min(0.86, max(0.5, 1.0 - BAR_ROOM / width)), 0.06)
 
     # ------------------------------------------------------------------ set up
     def clear(self) -> None:
@@ -458,6 +473,11 @@ class SceneRenderer:
                 rgb = None
                 note = (f"Level {level} is the deepest: its patches are not split, so they have no\n"
                         "detail coefficient (grey). Go up a level to see the detail magnitudes.")
+        elif mode == "fiedler" and level >= scene.max_level:
+            rgb = None
+            deepest = "the deepest" if getattr(scene, "final", True) else "the deepest built so far"
+            note = (f"Level {level} is {deepest}: its patches are not split (yet), so there is no\n"
+                    "next cut and no Fiedler vector to show (grey). Go up a level to see it.")
         elif mode == "fiedler":
             values = scene.fiedler_values(level)
             if values is None:  # until the worker's vector arrives: the sign sides of the next split
@@ -527,7 +547,13 @@ class SceneRenderer:
                 prop.EdgeVisibilityOn()
                 prop.SetLineWidth(1.0)
                 prop.LightingOn()
-        self._note.SetVisibility(bool(self.note) and self.surface_actor.GetVisibility())
+        note = self.note
+        if mode == "quality" and not current:
+            note = self.dual_wait_note or f"Computing the dual mesh of level {self.level}…"
+        elif mode == "quality" and self.dual is not None and getattr(self.dual, "raw", False):
+            note = "Raw dual mesh: improving it…"
+        self._note.SetInput(note)
+        self._note.SetVisibility(bool(note) and (self.surface_actor.GetVisibility() or mode == "quality"))
         if bar is None:
             self._bar.VisibilityOff()
         else:

@@ -35,10 +35,12 @@ class StatsPanel(QtWidgets.QWidget):
         self.grid.setVerticalSpacing(3)
         self.headers: list[QtWidgets.QLabel] = []
         self.cells: dict[tuple[str, int], QtWidgets.QLabel] = {}
-        for row, (_key, text, tip) in enumerate(ROWS, start=1):
+        self.names: dict[str, QtWidgets.QLabel] = {}
+        for row, (key, text, tip) in enumerate(ROWS, start=1):
             name = QtWidgets.QLabel(text)
             name.setToolTip(tip)
             self.grid.addWidget(name, row, 0)
+            self.names[key] = name
         for column in range(2):
             header = QtWidgets.QLabel(("Original", "Noisy")[column])
             header.setStyleSheet("font-weight: 600;")
@@ -61,6 +63,10 @@ class StatsPanel(QtWidgets.QWidget):
             for key, *_ in ROWS:
                 self.cells[(key, column)].setVisible(visible)
 
+    def set_mesh_kind(self, adaptive: bool) -> None:
+        """Name the mesh rows after what is drawn: the adaptive preview, or the level's dual."""
+        self.names["dual"].setText("Adaptive V / F" if adaptive else "Dual V / F")
+
     def text(self, key: str, column: int = 0) -> str:
         return self.cells[(key, column)].text()
 
@@ -71,10 +77,12 @@ class StatsPanel(QtWidgets.QWidget):
         cell = self.cells
         if stats:
             cell[("input", column)].setText(f"{stats['input_V']:,} / {stats['input_F']:,}")
-            cell[("level", column)].setText(f"{stats['level']} of {stats['levels']}")
+            built = stats.get("built")
+            cell[("level", column)].setText(f"{stats['level']} of {stats['levels']}" + (
+                f" ({built} built)" if built is not None and built < stats["levels"] else ""))
             cell[("patches", column)].setText(f"{stats['patches']:,}")
             build = stats.get("build_seconds")
-            cell[("build", column)].setText(_fmt(build, ".2f") + " s" if build else "–")
+            cell[("build", column)].setText(_fmt(build, ".1f") + " s" if build else "–")
         else:
             for key in ("input", "level", "patches", "build"):
                 cell[(key, column)].setText("–")
@@ -109,6 +117,8 @@ class PatchInfo(QtWidgets.QLabel):
             f"<b>{head}patch {info['id']}</b> (level {info['level']})",
             f"area {info['area']:.4g}",
             f"Fiedler eigenvalue {_fmt(info['eigenvalue'], '.4g')}",
-            f"feature ||d|| {_fmt(info['feature'], '.3g')}" + ("" if info.get("split") else " (not split)"),
+            f"feature ||d|| {_fmt(info['feature'], '.3g')}" + (
+                "" if info.get("split") else " (deepest level built so far)" if info.get("split") is None
+                else " (not split)"),
         ]
         self.setText("<br>".join(rows))

@@ -99,7 +99,9 @@ class LoadingMixin:
             self.patch_info.clear_info()
             self._show_source(side, f"tree of {scene.max_level} levels")
             self._apply_scene(side, scene, reset_camera=True)
-            side.status = f"Loaded tree: {scene.max_level} levels (built in {scene.stats(0)['build_seconds']:.1f} s)"
+            seconds = scene.stats(0)["build_seconds"]
+            built = f"built in {seconds:.1f} s" if seconds is not None else "build time not stored"
+            side.status = f"Loaded tree: {scene.max_level} levels ({built})"
             self._build_ended(side.status, done=True)
             memory.give_memory_back()  # the tree this one replaced
 

@@ -109,3 +109,16 @@ def test_a_ray_picks_the_first_triangle_it_meets():
         expected = np.flatnonzero(inside & (t > 0))
         assert face == expected[np.argmin(t[expected])]
     assert ray_triangles(triangles, np.array([5.0, 5.0, 5.0]), np.array([1.0, 0.0, 0.0])) == -1
+
+
+def test_a_tree_saved_without_timings_has_no_build_time_rather_than_nan(tmp_path):
+    from fiedler.core.mesh import shapes
+    from fiedler.core.tree.builder import build_tree
+    from fiedler.core.tree.treefile import load_tree, save_tree
+    from fiedler.widgets.model.scene import LevelScene
+
+    v, f = shapes.torus(1.0, 0.4, 16, 8)
+    built = build_tree(v, f, 3)
+    assert LevelScene(built).stats(0)["build_seconds"] >= 0.0
+    loaded = load_tree(save_tree(tmp_path / "t.npz", built))  # timings are stored only when asked
+    assert LevelScene(loaded).stats(0)["build_seconds"] is None

@@ -453,5 +453,7 @@ class LevelScene:
             "level": self.clamp(level),
             "levels": self.max_level,
             "patches": int(self._patch_counts[self.clamp(level)]),
-            "build_seconds": float(np.sum(tree.level_seconds)),
+            # None for a tree file saved without its timings (NaN there: unknown)
+            "build_seconds": (float(np.sum(tree.level_seconds))
+                              if np.isfinite(tree.level_seconds).all() else None),
         }

@@ -187,6 +187,12 @@ def _stage_seconds(steps) -> dict:
 
 
 _TREE = None  # the tree the level processes mesh (inherited when they fork)
+_BAR: ProgressBar | None = None  # the terminal's bar, for one level meshed in this process
+
+
+def _working(fraction: float, label: str, until: float):
+    """The bar's busy step for one level meshed in this process (nothing in a level process)."""
+    return _BAR.working(fraction, label, until=until) if _BAR is not None else contextlib.nullcontext()
 
 
 def _remesh_level(level: int, options: dict) -> dict:
@@ -198,7 +204,7 @@ def _remesh_level(level: int, options: dict) -> dict:
 
     tree = _TREE
     start = time.perf_counter()
-    with step(f"meshing level {level}", options["input"]):
+    with step(f"meshing level {level}", options["input"]), _working(0.5, f"meshing level {level}", 0.7):
         uniform = uniform_mesh(tree, level, repair=options["repair"], clean=False, alpha=options["alpha"])
     steps = list(uniform.details.steps)
     mesh = uniform
@@ -209,7 +215,8 @@ def _remesh_level(level: int, options: dict) -> dict:
         result["flips"] = 0
         result["clean_skipped"] = "the closed-ball property does not hold: the dual is left raw"
     elif clean:
-        with step(f"improving the mesh of level {level}", options["input"]):
+        with step(f"improving the mesh of level {level}", options["input"]), \
+                _working(0.7, "improving the triangles", 0.98):
             mesh, stats = finish_uniform(tree, uniform, records=steps)
         cleaned = mesh_quality(mesh.vertices, mesh.faces)
         result["raw"] = {key: raw[key] for key in JSON_KEYS}
@@ -296,8 +303,11 @@ def _remesh(args: argparse.Namespace) -> int:
         _TREE = tree
         start = time.perf_counter()
         processes = _level_processes(len(levels)) if several else 1
-        what = f"meshing level {levels[0]}" if not several else f"meshing levels {','.join(map(str, levels))}"
-        with bar.working(0.5, what, until=0.98):
+        global _BAR
+        _BAR = bar if processes == 1 else None
+        busy = bar.working(0.5, f"meshing levels {','.join(map(str, levels))}", until=0.98) if processes > 1 \
+            else contextlib.nullcontext()
+        with busy:
             if processes > 1:
                 import multiprocessing
 
@@ -311,6 +321,7 @@ def _remesh(args: argparse.Namespace) -> int:
             else:
                 results = [_remesh_level(level, options) for level in levels]
     finally:
+        _BAR = None
         bar.finish()
     wall = time.perf_counter() - start
     for result in results:

@@ -8,7 +8,6 @@ only updates arrays in place. Both the window and ``fiedler render`` draw from i
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -150,13 +149,12 @@ def compute_dual(tree: FiedlerTree, level: int, alpha: float = 0.0,
     quadric-error vertex (1). Like ``remesh``: closed-ball violations are repaired by
     merging (or refining) the patches involved, and at alpha 0 the clean-up runs (on a mesh
     without violations). ``progress(fraction)`` is called along the way where the core's uniform
-    pipeline reports its progress (an optional argument of ``uniform_mesh``).
+    pipeline reports its progress (``uniform_mesh``'s ``progress(fraction, message)``).
     """
     alpha = float(alpha)
-    extra = {}
-    if progress is not None and "progress" in inspect.signature(dual.uniform_mesh).parameters:
-        extra["progress"] = progress
-    mesh = dual.uniform_mesh(tree, int(level), repair=True, clean=remesh_cleans(alpha), alpha=alpha, **extra)
+    report = None if progress is None else (lambda fraction, _message="": progress(float(fraction)))
+    mesh = dual.uniform_mesh(tree, int(level), repair=True, clean=remesh_cleans(alpha), alpha=alpha,
+                             progress=report)
     return dual_result(mesh, level, alpha)
 
 

@@ -405,10 +405,7 @@ class CompareController(QtCore.QObject):
             window.show_error("Export", FiedlerError("there is no comparison to export"))
             return
         try:
-            names = [Path(window.sides[key].source).name or window.side_name(key) for key in ("original", "noisy")]
-            heads = [window.side_name("original"), window.side_name("noisy")]
-            captions = [f"{head} · {name} · level {window.level}" for head, name in zip(heads, names, strict=True)]
-            save_side_by_side([window.view_a.plotter, window.view_b.plotter], path, captions)
+            save_side_by_side([window.view_a.plotter, window.view_b.plotter], path, window.view_captions())
         except FiedlerError as error:
             window.show_error("Export", error)
             return

@@ -16,6 +16,7 @@ from fiedler.app.window_layout import (
     TREE_FILTER,
 )
 from fiedler.core.errors import FiedlerError
+from fiedler.widgets.side_by_side import save_side_by_side
 
 
 class ExportMixin:
@@ -64,7 +65,33 @@ class ExportMixin:
             return f"{stem}-adaptive-{side.adaptive.by}-{side.adaptive.mesh.vertices.shape[0]}v.png"
         dual = side.view.renderer.effective_dual_mode
         extra = "" if dual == "hidden" else f"-dual-{dual}"
+        if self._shows_both():
+            stem += f"-vs-{Path(self.sides['noisy'].source).stem or 'b'}"
         return f"{stem}-L{self.level}-{self.mode}{extra}.png"
+
+    def _shows_both(self) -> bool:
+        """Whether both views are on screen with a tree each (a comparison)."""
+        return self._comparing and all(self.sides[key].scene is not None for key in ("original", "noisy"))
+
+    def view_captions(self) -> list[str]:
+        """What each view shown is, written on its picture: "A · bunny.ply · level 6"."""
+        keys = ("original", "noisy") if self._shows_both() else ("original",)
+        return [f"{self.side_name(key)} · {Path(self.sides[key].source).name or self.side_name(key)} · "
+                f"level {self.level}" for key in keys]
+
+    def save_views(self, path: str) -> None:
+        """The picture of what is seen of the views: both side by side, each named (A / B or
+        Original / Noisy, file, level), while comparing; else the one view as drawn.
+
+        Raises
+        ------
+        FiedlerError
+            The picture cannot be made or written.
+        """
+        if self._shows_both():
+            save_side_by_side([self.view_a.plotter, self.view_b.plotter], path, self.view_captions())
+        else:
+            self.sides["original"].view.screenshot(path)
 
     def _ask_export(self, kind: str) -> None:
         stem = Path(self.sides["original"].source).stem or "fiedler"
@@ -86,7 +113,7 @@ class ExportMixin:
         side = self.sides["original"]
         if kind == "screenshot":
             try:
-                side.view.screenshot(path)
+                self.save_views(path)
             except FiedlerError as error:
                 self._show_error("Export", error)
                 return

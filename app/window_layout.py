@@ -268,6 +268,8 @@ def build_menus(window) -> None:
         "screenshot": export_menu.addAction("&Screenshot…", lambda: window._ask_export("screenshot"),
                                             QtGui.QKeySequence("F12")),
     }
+    window.export_actions["screenshot"].setToolTip("A PNG of the views as you see them: while comparing, both "
+                                                   "side by side, each named with its file and level.")
     file_menu.addSeparator()
     file_menu.addAction("&Quit", window.close, QtGui.QKeySequence.StandardKey.Quit)
     view_menu = bar.addMenu("&View")

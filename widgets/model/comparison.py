@@ -434,8 +434,8 @@ class ViewAlignment:
         if not self.needed:
             return "the second mesh already sits on the first (no alignment)"
         return (f"the second mesh is aligned for viewing by centroid and principal axes (scaled x{self.scale:.3g}, "
-                f"turned {self.angle_deg:.0f} deg, its centre moved by {self.offset:.2g} times the first mesh's radius); "
-                "the trees are not affected")
+                f"turned {self.angle_deg:.0f} deg, its centre moved by {self.offset:.2g} times the first mesh's "
+                "radius); the trees are not affected")
 
 
 def _moments(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -35,7 +35,17 @@ class BuildMixin:
             return
         side.levels_requested = levels
         what = "Building the tree" if key == "original" else "Building the noisy tree"
-        self.model.update(building=True, build_progress=0.0, build_status=what)
+        # A deeper build of the same mesh: the finished tree stays on screen (every level of it
+        # can be explored) until the new build passes its depth. The core cannot continue a
+        # finished tree (its last level drops the cotangents, components and, for the symbolic
+        # cut, the vertex weights a next level needs), so the build starts at level 0, unseen.
+        kept = side.scene.max_level if side.scene is not None and side.scene.final \
+            and side.scene.max_level < levels else 0
+        status = what if not kept else (f"{what} deeper ({kept} → {levels} levels); the {kept} levels built "
+                                        "stay on screen until it passes them")
+        self.model.update(building=True, build_progress=0.0, build_status=status)
+        if kept:
+            self.statusBar().showMessage(status[:1].upper() + status[1:] + ".", 10000)
         started = time.monotonic()
         side.build_seconds = None
 
@@ -45,6 +55,8 @@ class BuildMixin:
             self.progress.set_step(f"level {update.level + 1} of {levels} · {update.nodes_done} / "
                                    f"{update.nodes_total} nodes")
             self.model.build_progress = update.fraction
+            if update.scene is not None and update.scene.max_level <= kept:
+                return  # shallower than the tree kept on screen
             if update.scene is not None:
                 following = self._follow_build and key == "original" and update.scene.max_level <= FOLLOW_LEVELS
                 if side.scene is None or following or self.level > side.scene.max_level:

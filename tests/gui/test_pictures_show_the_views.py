@@ -61,3 +61,32 @@ def test_f12_on_one_view_saves_that_view(qtbot, built, monkeypatch, tmp_path):
     name, image = press_f12(qtbot, built, monkeypatch, tmp_path)
     assert (image.width(), image.height()) == tuple(built.view_a.plotter.render_window.GetSize())
     assert "-vs-" not in name
+
+
+def test_opening_an_open_surface_does_not_call_it_a_repair(qtbot, window, monkeypatch, tmp_path):
+    """File > Open (Ctrl+O) on an open rectangle with a duplicated vertex: the boundary loop is
+    found, not "repaired"; the merge is a repair."""
+    import numpy as np
+
+    from fiedler.core.formats.loading import save_mesh
+    from fiedler.core.mesh.shapes import rectangle
+
+    from .test_comparison import choose_file
+
+    v, f = rectangle(1.0, 0.6, 8, 6)
+    v = np.vstack([v, v[:1]])  # a copy of vertex 0, used by the first triangle: merged on load
+    f = f.copy()
+    f[0, list(f[0]).index(0)] = len(v) - 1
+    path = tmp_path / "sheet.ply"
+    save_mesh(str(path), v, f)
+    messages: list[str] = []
+    window.statusBar().messageChanged.connect(messages.append)
+    choose_file(monkeypatch, path)
+    window.levels_spin.setValue(2)
+    with qtbot.waitSignal(window.jobFinished, timeout=30000, check_params_cb=lambda w: w == "Opening the mesh"):
+        qtbot.keyClick(window, QtCore.Qt.Key.Key_O, QtCore.Qt.KeyboardModifier.ControlModifier)
+    qtbot.waitUntil(lambda: not window.busy(), timeout=60000)
+    loaded = [m for m in messages if m.startswith("Loaded sheet.ply")]
+    assert loaded, messages
+    assert "(open surface: 1 boundary loop)" in loaded[0] and "repaired: open surface" not in loaded[0]
+    assert "; repaired: merged" in loaded[0], loaded[0]

@@ -164,9 +164,12 @@ class DualProgress:
 
     def __init__(self) -> None:
         self.fraction: float | None = None
+        self.message = ""
 
-    def __call__(self, fraction: float) -> None:
+    def __call__(self, fraction: float, message: str = "") -> None:
+        """The core's ``progress(fraction, message)`` (:mod:`fiedler.core.dual.uniform`)."""
         self.fraction = min(max(float(fraction), 0.0), 1.0)
+        self.message = str(message)
 
 
 def raw_dual_job(scene: LevelScene, level: int, alpha: float = 0.0) -> DualResult:

@@ -19,6 +19,7 @@ the noisy copy. What is new lives here, so that the window only creates a
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 from qtpy import QtCore, QtGui, QtWidgets
@@ -56,10 +57,8 @@ class CompareController(QtCore.QObject):
     def __init__(self, window) -> None:
         super().__init__(window)
         self.window = window
-        self.comparison = None
-        self.alignment = None
-        #: The second mesh compared (from File > Compare with mesh… until the comparison ends).
-        self.mesh_b: str | None = None
+        #: The comparison's state (``comparison``, ``alignment``, ``mesh_b``) is the model's.
+        self.model = window.model
         self.link: ComparisonLink | None = None
         self.worker = None
         self._job: compare_jobs.CompareJob | None = None
@@ -83,6 +82,21 @@ class CompareController(QtCore.QObject):
         # and its trees at once, so their memory goes back.
         window.model.events.comparing.connect(lambda on: None if on else self.clear())
         self.update_enabled()
+
+    @property
+    def comparison(self):
+        """The :class:`~fiedler.widgets.model.comparison.Comparison` shown (``model.comparison``), or None."""
+        return self.model.comparison
+
+    @property
+    def alignment(self):
+        """How B is placed for viewing (``model.alignment``), None for a noisy copy."""
+        return self.model.alignment
+
+    @property
+    def mesh_b(self) -> str | None:
+        """The second mesh compared (``model.mesh_b``)."""
+        return self.model.mesh_b
 
     @classmethod
     def install(cls, window) -> CompareController:
@@ -156,12 +170,13 @@ class CompareController(QtCore.QObject):
         levels = int(tree_a.levels)
         job = compare_jobs.CompareJob(tree_a, path=str(path), name_a=original.source)
         name = Path(path).name
-        window.model.update(building=True, build_progress=0.0, build_status=f"Comparing with {name}")
+        window.model.update(build_started=time.monotonic(), building=True, build_progress=0.0,
+                            build_status=f"Comparing with {name}")
         side.levels_requested = levels
         side.source = str(path)
         window.view_b.set_title(f"B · {name} (building…)")
         window.view_a.set_title("A · " + Path(original.source).name)
-        self.mesh_b = str(path)
+        window.model.mesh_b = str(path)
         self._set_headers(("A", "B"))  # already while B builds: B is not a noisy copy
         window.view_b.show()
         window.view_a.link_camera(window.view_b)
@@ -172,10 +187,10 @@ class CompareController(QtCore.QObject):
                 return
             build = update.build
             if build is not None:
-                window.progress.set_step(f"B level {build.level + 1} of {levels} · {build.nodes_done} / "
-                                         f"{build.nodes_total} nodes")
+                window.model.build_step = (f"B level {build.level + 1} of {levels} · {build.nodes_done} / "
+                                           f"{build.nodes_total} nodes")
             else:
-                window.progress.set_step(update.message)
+                window.model.build_step = update.message
             window.model.build_progress = update.fraction
             if build is not None and build.scene is not None:
                 window.apply_scene(side, build.scene, reset_camera=False)
@@ -259,8 +274,7 @@ class CompareController(QtCore.QObject):
     def _show(self, comparison, scene_b, alignment) -> None:
         window = self.window
         original, side = window.sides["original"], window.sides["noisy"]
-        self.comparison = comparison
-        self.alignment = alignment
+        self.model.update(comparison=comparison, alignment=alignment)
         transform = alignment.matrix if alignment is not None and alignment.needed else None
         shown_a = MatchedScene(_base(original.scene), comparison, "a")
         shown_b = MatchedScene(_base(scene_b), comparison, "b", transform=transform)
@@ -325,20 +339,19 @@ class CompareController(QtCore.QObject):
     @property
     def comparing_mesh(self) -> bool:
         """Whether the second side is another mesh (A / B), not a noisy copy."""
-        return self.mesh_b is not None
+        return self.model.comparing_mesh
 
     def clear(self) -> None:
         """Forget the comparison (the window's close_comparison, or a new tree on a side)."""
         if self.mesh_b is not None and not self.window.model.comparing:
-            self.mesh_b = None
+            self.model.mesh_b = None
             self._set_headers(("Original", "Noisy"))
         if self.comparison is None and self.link is None:
             return
         if self.link is not None:
             self.link.close()
             self.link = None
-        self.comparison = None
-        self.alignment = None
+        self.model.update(comparison=None, alignment=None)
         original = self.window.sides["original"]
         if isinstance(original.scene, MatchedScene):
             self.window.apply_scene(original, original.scene.base, reset_camera=False)

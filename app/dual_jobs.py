@@ -169,8 +169,8 @@ class DualJobs(QtCore.QObject):
             self.window.model.update(dual_status="", dual_progress=None)
             self._dual_poll.stop()
             return
-        compare = getattr(self.window, "compare", None)
-        names = " and ".join(("the noisy copy's" if key == "noisy" and (compare is None or compare.alignment is None)
+        alignment = self.window.model.alignment
+        names = " and ".join(("the noisy copy's" if key == "noisy" and alignment is None
                               else "B's" if key == "noisy" else "the") for key, _side in running)
         self.window.model.dual_status = f"Improving {names} dual mesh…"
         fractions = [side.dual_progress.fraction for _key, side in running if side.dual_progress is not None]

@@ -167,6 +167,8 @@ class MainWindow(LoadingMixin, BuildMixin, NoiseMixin, ExportMixin, StatsMixin, 
         events.levels_requested.connect(lambda _n: self._show_level_range())
         events.show_axes.connect(lambda on: show(self.axes_action, self.axes_action.setChecked, on))
         events.show_axes.connect(self._on_axes)
+        events.build_started.connect(self.progress.set_started)
+        events.build_step.connect(self.progress.set_step)
         events.building.connect(self.progress.set_running)
         events.build_progress.connect(self.progress.set_fraction)
         events.build_status.connect(self.progress.set_status)

@@ -43,17 +43,18 @@ class BuildMixin:
             and side.scene.max_level < levels else 0
         status = what if not kept else (f"{what} deeper ({kept} → {levels} levels); the {kept} levels built "
                                         "stay on screen until it passes them")
-        self.model.update(building=True, build_progress=0.0, build_status=status)
+        started = time.monotonic()
+        self.model.update(build_started=started, build_step="", building=True, build_progress=0.0,
+                          build_status=status)
         if kept:
             self.statusBar().showMessage(status[:1].upper() + status[1:] + ".", 10000)
-        started = time.monotonic()
         side.build_seconds = None
 
         def step(update: workers.BuildStep | None) -> None:
             if update is None or side.build_worker is not worker:  # None: a killed build's last word
                 return
-            self.progress.set_step(f"level {update.level + 1} of {levels} · {update.nodes_done} / "
-                                   f"{update.nodes_total} nodes")
+            self.model.build_step = f"level {update.level + 1} of {levels} · {update.nodes_done} / " \
+                                    f"{update.nodes_total} nodes"
             self.model.build_progress = update.fraction
             if update.scene is not None and update.scene.max_level <= kept:
                 return  # shallower than the tree kept on screen
@@ -72,8 +73,9 @@ class BuildMixin:
             side.build_worker = None
             side.build_job = None
             side.pending = None
-            # The wall time the progress counter showed (the statistics' "Build time" too), not
-            # the tree's own solve times, which leave out loading, the helper and the scenes.
+            # The wall time the progress counter showed (from model.build_started; the statistics'
+            # "Build time" too), not the tree's own solve times, which leave out loading, the
+            # helper and the scenes.
             side.build_seconds = time.monotonic() - started
             self._apply_scene(side, scene, reset_camera=side.scene is None)
             side.status = f"{'Noisy tree' if key == 'noisy' else 'Tree'}: {scene.max_level} levels built in " \
@@ -132,6 +134,8 @@ class BuildMixin:
         """The Tree box's last word: the bar is full after a completed build, empty otherwise."""
         building = any(side.building for side in self.sides.values())
         self.model.update(building=building, build_progress=1.0 if done else None, build_status=status)
+        if not building:
+            self.model.update(build_started=None, build_step="")
 
     def _cancel(self, side: Side, detach: bool = False) -> None:
         """Ask a side's build to stop; ``detach`` also drops its later results (it is being replaced)."""

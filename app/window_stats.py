@@ -67,7 +67,7 @@ class StatsMixin:
         info = newest.patch_info(face, self.level)
         if not newest.final and info["level"] >= newest.max_level:
             info["split"] = None  # not known yet: its level is the deepest built so far
-        self.patch_info.show_info(info, self.side_name(key) if key == "noisy" or self.compare.alignment else "")
+        self.patch_info.show_info(info, self.side_name(key) if key == "noisy" or self.model.alignment else "")
         side.view.renderer.set_picked_face(face)
         side.view.render()
         if announce:
@@ -77,7 +77,6 @@ class StatsMixin:
     def side_name(self, key: str) -> str:
         """What a side is called on screen: A / B for a comparison with another mesh, else
         Original / Noisy."""
-        compare = getattr(self, "compare", None)
-        if compare is not None and (compare.alignment is not None or compare.comparing_mesh):
+        if self.model.alignment is not None or self.model.comparing_mesh:
             return "A" if key == "original" else "B"
         return "Original" if key == "original" else "Noisy"

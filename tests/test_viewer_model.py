@@ -62,6 +62,29 @@ def test_model_fields_notify_once_and_check_their_values():
             setattr(model, name, bad)
 
 
+def test_the_model_holds_the_comparison_and_the_build_clock():
+    """The comparison (objects holding arrays: a change is a new object) and the build's start
+    time are the model's; nothing in Qt holds them (issue 21, model ownership)."""
+    import numpy as np
+
+    from fiedler.widgets.model.comparison import ViewAlignment
+    from fiedler.widgets.model.viewer import ViewerModel
+
+    model = ViewerModel()
+    seen = []
+    for name in ("comparison", "alignment", "mesh_b", "build_started", "build_step"):
+        getattr(model.events, name).connect(lambda value, name=name: seen.append(name))
+    assert model.comparison is None and not model.comparing_mesh and model.build_elapsed(5.0) is None
+    alignment = ViewAlignment(np.eye(4), False, 1.0, 0.0, 0.0)
+    model.update(alignment=alignment, mesh_b="b.ply", build_started=10.0, build_step="level 1 of 4")
+    model.alignment = alignment  # the same object: nothing (an == on its matrix would raise)
+    model.alignment = ViewAlignment(np.eye(4), False, 1.0, 0.0, 0.0)  # an equal but new one: a change
+    assert seen == ["alignment", "mesh_b", "build_started", "build_step", "alignment"]
+    assert model.comparing_mesh and model.build_elapsed(12.5) == 2.5
+    model.update(mesh_b=None, build_started=None)
+    assert not model.comparing_mesh and model.build_elapsed(12.5) is None
+
+
 def test_a_side_shows_its_improved_dual_else_the_raw_one_and_forgets_them_with_its_tree():
     import numpy as np
 

@@ -49,11 +49,16 @@ class BuildProgress(QtWidgets.QWidget):
         self._fraction: float | None = None  # the bar's next value, shown at the next tick
 
     # ---------------------------------------------------------------- bound to the viewer model
+    def set_started(self, started: float | None) -> None:
+        """``model.build_started``: the ``time.monotonic()`` the elapsed time counts from."""
+        if started is not None:
+            self._start = float(started)
+
     def set_running(self, running: bool) -> None:
-        """``model.building``: Cancel enabled and the elapsed time ticking while a build runs."""
+        """``model.building``: Cancel enabled and the elapsed time (from ``model.build_started``)
+        ticking while a build runs."""
         self.cancel.setEnabled(running)
         if running and not self._timer.isActive():
-            self._start = time.monotonic()
             self._last = "starting"
             self._timer.start()
         elif not running:
@@ -92,10 +97,10 @@ class BuildProgress(QtWidgets.QWidget):
             self.text.setToolTip(text)
 
     def set_step(self, text: str) -> None:
-        """The current step of the running build ("level 3 of 8 · 12 / 16 nodes"), shown at the
+        """``model.build_step``: the current step of the running build ("level 3 of 8 · 12 / 16 nodes"), shown at the
         next tick (each new text repaints the window: see :meth:`set_fraction`)."""
-        self._last = text
-        if not self._timer.isActive():
+        self._last = text or "starting"
+        if text and not self._timer.isActive():
             self._tick()
 
     # ---------------------------------------------------------------- direct use

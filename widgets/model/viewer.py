@@ -56,7 +56,15 @@ FIELDS: dict[str, Any] = {
     "show_axes": True,          # orientation axes in the corner of each view
     "dual_status": "",          # what dual-mesh work runs ("improving the dual mesh…"), "" when none
     "dual_progress": None,      # its fraction 0..1, or None while the core reports none
+    "build_started": None,      # time.monotonic() when the running build started, None when none runs
+    "build_step": "",           # the running build's current step ("level 3 of 8 · 12 / 16 nodes")
+    "comparison": None,         # the Comparison of the two sides shown (matched patches, agreement), or None
+    "alignment": None,          # how a second mesh is placed for viewing (ViewAlignment), None for a noisy copy
+    "mesh_b": None,             # path of the second mesh compared, from Compare with mesh… to the comparison's end
 }
+
+#: Fields holding objects (arrays inside): a change is a different object, not an unequal one.
+BY_IDENTITY = ("comparison", "alignment")
 
 
 class Signal:
@@ -122,8 +130,12 @@ def _check(name: str, value: Any) -> Any:
         value = None if value is None else min(max(float(value), 0.0), 1.0)
     elif name == "picked":
         value = None if value is None else (str(value[0]), int(value[1]))
-    elif name in ("source", "build_status", "dual_status"):
+    elif name in ("source", "build_status", "dual_status", "build_step"):
         value = str(value)
+    elif name == "build_started":
+        value = None if value is None else float(value)
+    elif name == "mesh_b":
+        value = None if value is None else str(value)
     return value
 
 
@@ -147,7 +159,10 @@ class ViewerModel:
         if name not in FIELDS:
             raise AttributeError(f"{type(self).__name__} has no field {name!r}")
         value = _check(name, value)
-        if self._values[name] == value and type(self._values[name]) is type(value):
+        if name in BY_IDENTITY:
+            if self._values[name] is value:
+                return
+        elif self._values[name] == value and type(self._values[name]) is type(value):
             return
         self._values[name] = value
         getattr(self.events, name).emit(value)
@@ -156,6 +171,15 @@ class ViewerModel:
         """Set several fields (each emits its own event, in the order given)."""
         for name, value in values.items():
             setattr(self, name, value)
+
+    def build_elapsed(self, now: float) -> float | None:
+        """Seconds the running build has taken at ``now`` (a ``time.monotonic()`` reading), or None."""
+        return None if self.build_started is None else now - self.build_started
+
+    @property
+    def comparing_mesh(self) -> bool:
+        """Whether the second side is another mesh (A / B), not a noisy copy."""
+        return self.mesh_b is not None
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self._values)

@@ -120,6 +120,9 @@ class MainWindow(LoadingMixin, BuildMixin, NoiseMixin, ExportMixin, StatsMixin, 
         """Widgets edit the model; the model's events update widgets and renderers. Each
         widget shows the model's value (signals blocked while it is set, so no loop)."""
         model, events = self.model, self.model.events
+        # model -> renderers first: the window's own handlers below render what they drew
+        for side in self.sides.values():
+            side.view.renderer.follow(model)
 
         def show(widget, setter, value) -> None:
             blocked = widget.blockSignals(True)
@@ -344,22 +347,21 @@ class MainWindow(LoadingMixin, BuildMixin, NoiseMixin, ExportMixin, StatsMixin, 
     def set_color_mode(self, mode: str) -> None:
         self.model.color_mode = mode  # ValueError for an unknown mode
 
-    def _on_color_mode(self, mode: str) -> None:
+    def _on_color_mode(self, _mode: str) -> None:
+        self._render_scenes()  # the renderers follow model.color_mode (colours and bar only)
+        self._schedule_duals()
+
+    def _render_scenes(self) -> None:
+        """Render every view that holds a tree (after a model field its renderer follows changed)."""
         for side in self.sides.values():
             if side.scene is not None:
-                side.view.renderer.set_mode(mode)  # colours and bar only
                 side.view.render()
-            else:
-                side.view.renderer.mode = mode
-        self._schedule_duals()
 
     def set_lines_visible(self, visible: bool) -> None:
         self.model.show_lines = visible
 
-    def _on_show_lines(self, visible: bool) -> None:
-        for side in self.sides.values():
-            side.view.renderer.set_lines_visible(visible)
-            side.view.render()
+    def _on_show_lines(self, _visible: bool) -> None:
+        self._render_scenes()
 
     def set_dual_mode(self, mode: str) -> None:
         self.model.dual_mode = mode
@@ -368,8 +370,7 @@ class MainWindow(LoadingMixin, BuildMixin, NoiseMixin, ExportMixin, StatsMixin, 
         for side in self.sides.values():
             if side.adaptive is not None:
                 self._end_adaptive_preview(side)
-            side.view.renderer.set_dual_mode(mode)
-            side.view.render()
+        self._render_scenes()
         self._schedule_duals()
 
     def alpha(self) -> float:
@@ -382,19 +383,16 @@ class MainWindow(LoadingMixin, BuildMixin, NoiseMixin, ExportMixin, StatsMixin, 
             side.view.plotter.camera.zoom(1.25)
             side.view.render()
 
-    def _on_shading(self, shading: str) -> None:
-        for side in self.sides.values():
-            side.view.renderer.set_shading(shading)
+    def _on_shading(self, _shading: str) -> None:
+        for side in self.sides.values():  # the input mesh drawn while its tree builds is shaded too
             side.view.render()
 
     def _on_axes(self, visible: bool) -> None:
         for side in self.sides.values():
             side.view.set_axes_visible(visible)
 
-    def _on_wireframe(self, visible: bool) -> None:
-        for side in self.sides.values():
-            side.view.renderer.set_wireframe_visible(visible)
-            side.view.render()
+    def _on_wireframe(self, _visible: bool) -> None:
+        self._render_scenes()
 
     def reset_camera(self) -> None:
         for side in self._shown_sides():
@@ -420,12 +418,7 @@ class MainWindow(LoadingMixin, BuildMixin, NoiseMixin, ExportMixin, StatsMixin, 
 
     def _on_playing(self, playing: bool) -> None:
         self.play_button.setText("■ Stop" if playing else "▶ Play")
-        for side in self.sides.values():
-            if side.scene is not None:
-                side.view.renderer.set_highlight_newest(playing)
-                side.view.render()
-            else:
-                side.view.renderer.highlight_newest = playing
+        self._render_scenes()  # the renderers follow model.playing (newest cuts in yellow)
         if playing:
             if self.model.level >= self.model.levels_available:
                 self.model.level = 0

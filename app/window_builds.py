@@ -177,14 +177,11 @@ class BuildMixin:
             finally:
                 self._following = False
                 self._installing = None
-        side.adaptive = None
-        model = self.model
-        side.view.renderer.highlight_newest = model.playing
-        side.view.renderer.mode = model.color_mode
-        side.view.renderer.show_lines = model.show_lines
-        side.view.renderer.dual_mode = model.dual_mode
-        side.view.renderer.shading = model.shading
-        side.view.renderer.show_wireframe = model.show_wireframe
+        if side.adaptive is not None:  # the preview's own dual mode ("alone") ends with it
+            side.adaptive = None
+            side.view.renderer.dual_mode = self.model.dual_mode
+        # The renderer draws the model's colour mode, lines, dual mode, shading, wireframe and
+        # highlight already (SceneRenderer.follow): the scene only comes with its level.
         side.view.set_scene(scene, level=self.level, reset_camera=reset_camera)
         self._update_slider_range()
         if self.slider.value() != self.level:

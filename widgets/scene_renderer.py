@@ -304,6 +304,21 @@ class SceneRenderer:
         renderer.camera_set = True  # else pyvista's first `plotter.camera` puts its own default view back
 
     # ------------------------------------------------------------------ state
+    #: The viewer-model fields a renderer draws, and the setter each one calls.
+    FOLLOWS = {"color_mode": "set_mode", "show_lines": "set_lines_visible", "dual_mode": "set_dual_mode",
+               "shading": "set_shading", "show_wireframe": "set_wireframe_visible",
+               "playing": "set_highlight_newest"}
+
+    def follow(self, model) -> None:
+        """Draw what ``model`` (a :class:`~fiedler.widgets.model.viewer.ViewerModel`) says: its
+        colour mode, nodal lines, dual mode, shading, input wireframe and teaching highlight,
+        taken now and on every change of them (in place, no render: the caller renders). The
+        level stays the caller's, which clamps it to the levels built and follows a build."""
+        for field, setter in self.FOLLOWS.items():
+            method = getattr(self, setter)
+            method(getattr(model, field))
+            getattr(model.events, field).connect(method)
+
     def set_level(self, level: int) -> None:
         """Show another level: new colours and lines written in place."""
         if self.scene is None:

@@ -140,3 +140,41 @@ def test_viewer_main_opens_sample(need_display, qtbot, tmp_path, monkeypatch):
     assert viewer.main(["--levels", "3"]) == 0
     assert seen["source"].endswith("sample.ply")
     assert seen["level"] == 3  # the view followed the build to its last level
+
+
+def test_a_renderer_follows_the_model_fields_it_draws(need_display):
+    """SceneRenderer.follow: colour mode, lines, dual mode, shading, wireframe and the teaching
+    highlight come from the viewer model, at once and on every change (no window copies them)."""
+    import numpy as np
+    import pyvista as pv
+
+    from fiedler.core.mesh.shapes import ellipsoid
+    from fiedler.core.tree.builder import build_tree
+    from fiedler.widgets.model.scene import LevelScene
+    from fiedler.widgets.model.viewer import ViewerModel
+    from fiedler.widgets.scene_renderer import SceneRenderer
+
+    model = ViewerModel(color_mode="details", shading="flat")
+    plotter = pv.Plotter(off_screen=True, window_size=(200, 160))
+    try:
+        renderer = SceneRenderer(plotter)
+        renderer.follow(model)
+        scene = LevelScene(build_tree(*ellipsoid(1.0, 0.7, 0.5, 2), 3))
+        renderer.set_scene(scene, level=2)
+        prop = renderer.surface_actor.GetProperty()
+        assert renderer.mode == "details" and prop.GetInterpolationAsString() == "Flat"
+        details = np.asarray(renderer.surface.cell_data["rgb"]).copy()
+        model.update(color_mode="patches", shading="smooth", show_lines=False, show_wireframe=True,
+                     dual_mode="wireframe", playing=True)
+        assert (renderer.mode, renderer.show_lines, renderer.show_wireframe, renderer.dual_mode,
+                renderer.highlight_newest) == ("patches", False, True, "wireframe", True)
+        assert prop.GetInterpolationAsString() == "Gouraud"
+        assert not renderer.lines_actor.GetVisibility() and renderer.wireframe_actor.GetVisibility()
+        patches = np.asarray(renderer.surface.cell_data["rgb"])
+        assert not np.array_equal(patches, details)
+        labels = np.asarray(scene.labels(2))  # one colour per patch of level 2
+        assert len(np.unique(patches, axis=0)) == len(np.unique(labels))
+        for label in np.unique(labels):
+            assert len(np.unique(patches[labels == label], axis=0)) == 1
+    finally:
+        plotter.close()

@@ -65,13 +65,15 @@ class ProcessBuild:
     levels : int
     seed : int
     source : str
+    resume : FiedlerTree, optional
+        A finished tree of this mesh to continue (sent to the child with the mesh).
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
-                 source: str = "") -> None:
+                 source: str = "", resume=None) -> None:
         self._request = {"vertices": np.ascontiguousarray(vertices, dtype=np.float64),
                          "faces": np.ascontiguousarray(faces, dtype=np.int64),
-                         "levels": int(levels), "seed": int(seed), "source": str(source)}
+                         "levels": int(levels), "seed": int(seed), "source": str(source), "resume": resume}
         self.process: subprocess.Popen | None = None
         self.killed = False
 

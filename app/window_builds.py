@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from fiedler.app import workers
 from fiedler.app.sides import Side
 from fiedler.app.window_layout import (
     FOLLOW_LEVELS,
     MAX_VIEWER_LEVELS,
 )
+from fiedler.core.tree.builder import DEFAULT_CUT
 from fiedler.widgets.model.scene import LevelScene
 
 
@@ -36,13 +39,14 @@ class BuildMixin:
         side.levels_requested = levels
         what = "Building the tree" if key == "original" else "Building the noisy tree"
         # A deeper build of the same mesh: the finished tree stays on screen (every level of it
-        # can be explored) until the new build passes its depth. The core cannot continue a
-        # finished tree (its last level drops the cotangents, components and, for the symbolic
-        # cut, the vertex weights a next level needs), so the build starts at level 0, unseen.
+        # can be explored) until the new build passes its depth, and the build continues from
+        # it when the core can (exact cut, same mesh: bit for bit the tree built at once).
         kept = side.scene.max_level if side.scene is not None and side.scene.final \
             and side.scene.max_level < levels else 0
-        status = what if not kept else (f"{what} deeper ({kept} → {levels} levels); the {kept} levels built "
-                                        "stay on screen until it passes them")
+        resume = self._continuable(side) if kept else None
+        how = f"continuing from level {kept}" if resume is not None else "starting again at level 0"
+        status = what if not kept else (f"{what} deeper ({kept} → {levels} levels, {how}); the {kept} levels "
+                                        "built stay on screen until it passes them")
         started = time.monotonic()
         self.model.update(build_started=started, build_step="", building=True, build_progress=0.0,
                           build_status=status)
@@ -79,7 +83,8 @@ class BuildMixin:
             side.build_seconds = time.monotonic() - started
             self._apply_scene(side, scene, reset_camera=side.scene is None)
             side.status = f"{'Noisy tree' if key == 'noisy' else 'Tree'}: {scene.max_level} levels built in " \
-                          f"{side.build_seconds:.1f} s"
+                          f"{side.build_seconds:.1f} s" + (f" (levels {kept + 1}–{scene.max_level}, continued from "
+                                                           f"the {kept} built)" if resume is not None else "")
             self._build_ended(side.status, done=True)
             self.statusBar().showMessage(side.status, 8000)
             self._update_slider_range()
@@ -114,7 +119,7 @@ class BuildMixin:
             self.buildFinished.emit(key, "failed")
             self._update_enabled()
 
-        job = workers.BuildJob(side.vertices, side.faces, levels, 0, side.source)
+        job = workers.BuildJob(side.vertices, side.faces, levels, 0, side.source, resume=resume)
         # A cancelled build's helper process is killed now, not at exit. A closure, not the bound
         # method: Qt keeps only a weak reference to a bound method's object, and nothing else
         # holds the job once its generator has ended (release_worker lets the closure go).
@@ -129,6 +134,20 @@ class BuildMixin:
         side.build_job = job
         self._update_slider_range()
         self._update_enabled()
+
+    @staticmethod
+    def _continuable(side: Side):
+        """The finished tree on a side that a deeper build can continue (built by the viewer,
+        seed 0, exact cut, of the side's mesh, with the core's builder, not a test's stand-in),
+        or None."""
+        scene = getattr(side.scene, "base", side.scene)
+        tree = getattr(scene, "tree", None)
+        if tree is None or workers.ITER_BUILD is not None or tree.cut != "exact" or DEFAULT_CUT != "exact" \
+                or int(tree.seed) != 0 \
+                or tree.n_input_vertices != len(side.vertices) or not np.array_equal(tree.input_faces, side.faces) \
+                or not np.array_equal(tree.input_vertices, side.vertices):
+            return None
+        return tree
 
     def _build_ended(self, status: str, done: bool = False) -> None:
         """The Tree box's last word: the bar is full after a completed build, empty otherwise."""

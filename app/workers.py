@@ -17,6 +17,7 @@ import numpy as np
 from fiedler.core.analysis import noise
 from fiedler.core.formats import loading as mesh_io
 from fiedler.core.tree import builder, treefile
+from fiedler.core.tree.tree import FiedlerTree
 from fiedler.widgets.model.scene import (
     DualResult,
     LevelScene,
@@ -51,9 +52,11 @@ class BuildStep:
 
 
 def build_job(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
-              source: str = "") -> Generator[BuildStep, None, LevelScene]:
-    """Build a tree, yielding progress and per-level scenes; returns the final scene."""
-    gen = iter_build_function()(vertices, faces, levels, seed=seed, source=source)
+              source: str = "", resume: FiedlerTree | None = None) -> Generator[BuildStep, None, LevelScene]:
+    """Build a tree, yielding progress and per-level scenes; returns the final scene.
+    ``resume``: a finished tree of this mesh to continue (``iter_build``'s ``resume``)."""
+    more = {} if resume is None else {"resume": resume}
+    gen = iter_build_function()(vertices, faces, levels, seed=seed, source=source, **more)
     try:
         while True:
             try:
@@ -91,17 +94,17 @@ class BuildJob:
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
-                 source: str = "", in_process: bool | None = None) -> None:
+                 source: str = "", in_process: bool | None = None, resume: FiedlerTree | None = None) -> None:
         if in_process is None:  # a test's stand-in builder (ITER_BUILD) runs where the test put it
             in_process = ITER_BUILD is None and np.asarray(faces).shape[0] >= PROCESS_MIN_FACES
         self.process = None
         if in_process:
             from fiedler.app.build_process import ProcessBuild
 
-            self.process = ProcessBuild(vertices, faces, levels, seed=seed, source=source)
+            self.process = ProcessBuild(vertices, faces, levels, seed=seed, source=source, resume=resume)
             self._gen = self.process.run()
         else:
-            self._gen = build_job(vertices, faces, levels, seed=seed, source=source)
+            self._gen = build_job(vertices, faces, levels, seed=seed, source=source, resume=resume)
 
     def run(self) -> Generator[BuildStep | None, None, LevelScene]:
         """The generator the worker drives (progress steps; returns the final scene). After

@@ -159,12 +159,17 @@ def build_tree(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
 
 def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int = 0,
                source: str = "", snapshots: bool = True,
-               worker: SolveWorker | SolvePool | None = None, cut: str = DEFAULT_CUT
-               ) -> Generator[Progress, None, FiedlerTree]:
+               worker: SolveWorker | SolvePool | None = None, cut: str = DEFAULT_CUT,
+               resume: FiedlerTree | None = None) -> Generator[Progress, None, FiedlerTree]:
     """Generator form of :func:`build_tree`: yields progress, returns the tree.
 
     With ``snapshots`` (the default) the progress of every finished level carries the
     tree of the levels done so far (a copy of the refined mesh each time).
+
+    ``resume``, a finished tree of this mesh, seed and (exact) cut with at most ``levels``
+    levels, is continued from its last level instead of starting at the root: the build is
+    deterministic, so the result is the tree built to ``levels`` at once, bit for bit
+    (its level times apart).
     """
     V = np.ascontiguousarray(vertices, dtype=np.float64)
     F = np.ascontiguousarray(faces, dtype=np.int64)
@@ -189,9 +194,10 @@ def iter_build(vertices: np.ndarray, faces: np.ndarray, levels: int, seed: int =
         if worker is None and levels >= 2 and len(F) >= SPLIT_MIN_FACES // 4:
             worker = SolvePool.start()
         state.worker = worker
+        first = state.continue_from(resume) if resume is not None else 0
         total_work = float(sum(2.0 ** (0.35 * j) for j in range(levels))) or 1.0
-        done_work = 0.0
-        for level in range(levels):
+        done_work = float(sum(2.0 ** (0.35 * j) for j in range(first)))
+        for level in range(first, levels):
             t0 = time.perf_counter()
             candidates = state.candidates(level)
             n_total = len(candidates)
@@ -325,6 +331,50 @@ class _State:
         self.reason[1] = StopReason.MAX_LEVEL if self.levels == 0 else StopReason.NONE
         self.pairs = face_pairs(F, len(V))
         self.component = face_components(F, len(V), self.labels, self.pairs)
+
+    def continue_from(self, tree: FiedlerTree) -> int:
+        """Take over ``tree``, a finished tree of this input, seed and exact cut: its refined
+        mesh, labels and node data, and what its last level did not keep (cotangents, patch
+        components, triangle adjacency), recomputed as the next level needs them. Returns its
+        number of levels.
+
+        Raises
+        ------
+        FiedlerError
+            A symbolic-cut tree (its vertex weights are not stored), another seed or mesh, or
+            a tree deeper than the build.
+        """
+        k = int(tree.levels)
+        if self.symbolic or tree.cut != "exact":
+            raise FiedlerError("only a tree of the exact cut can be continued (the symbolic cut's vertex weights "
+                               "are not stored in a tree)")
+        if k > self.levels:
+            raise FiedlerError(f"the tree to continue has {k} levels, more than the {self.levels} asked")
+        if int(tree.seed) != self.seed:
+            raise FiedlerError(f"the tree to continue was built with seed {tree.seed}, not {self.seed}")
+        s = self.scale
+        if tree.n_input_vertices != self.n_input_vertices or not np.array_equal(tree.input_faces, self.input_faces) \
+                or not np.array_equal(np.asarray(tree.input_vertices) * s, self.V):
+            raise FiedlerError("the tree to continue is not a tree of this mesh")
+        self.V = np.ascontiguousarray(np.asarray(tree.vertices, dtype=np.float64) * s)
+        self.F = np.ascontiguousarray(tree.faces, dtype=np.int64)
+        self.labels = np.array(tree.labels, dtype=np.int64)
+        self.origin = np.array(tree.face_origin, dtype=np.int64)
+        n = 1 << (k + 1)
+        self.area[:n] = np.asarray(tree.node_area) * (s * s)
+        self.eigenvalue[:n] = np.asarray(tree.node_eigenvalue) / (s * s)
+        self.nodal_length[:n] = np.asarray(tree.node_nodal_length) * s
+        self.split[:n] = tree.node_split
+        self.split_kind[:n] = tree.node_split_kind
+        reason = np.array(tree.node_reason, dtype=np.int8)
+        leaves = np.arange(n >> 1, n)
+        reason[leaves[reason[leaves] == StopReason.MAX_LEVEL]] = StopReason.NONE  # they go on
+        self.reason[:n] = reason
+        self.level_seconds[:k] = tree.level_seconds
+        self.face_cot, self.face_area = corner_cotangents(self.V, self.F)
+        self.pairs = face_pairs(self.F, len(self.V))
+        self.component = face_components(self.F, len(self.V), self.labels, self.pairs)
+        return k
 
     # ----------------------------------------------------------------- levels
     def candidates(self, level: int) -> np.ndarray:

@@ -78,6 +78,7 @@ class CompareController(QtCore.QObject):
         window.sceneChanged.connect(self._scene_changed)
         window.model.events.level.connect(self.set_level)
         window.model.events.picked.connect(self._picked)
+        window.model.events.comparison.connect(self._comparison_changed)
         # The second view hidden (Close comparison, a new mesh or tree): forget the comparison
         # and its trees at once, so their memory goes back.
         window.model.events.comparing.connect(lambda on: None if on else self.clear())
@@ -274,7 +275,7 @@ class CompareController(QtCore.QObject):
     def _show(self, comparison, scene_b, alignment) -> None:
         window = self.window
         original, side = window.sides["original"], window.sides["noisy"]
-        self.model.update(comparison=comparison, alignment=alignment)
+        self.model.update(alignment=alignment, comparison=comparison)  # the panel reads the alignment
         transform = alignment.matrix if alignment is not None and alignment.needed else None
         shown_a = MatchedScene(_base(original.scene), comparison, "a")
         shown_b = MatchedScene(_base(scene_b), comparison, "b", transform=transform)
@@ -287,12 +288,17 @@ class CompareController(QtCore.QObject):
         self.link.partnerPicked.connect(self._partner_picked)
         name = Path(side.source).name or side.source
         window.view_b.set_title(f"B · {name}" + (" (aligned for viewing)" if transform is not None else ""))
-        note = alignment.describe() if alignment is not None else "noisy copy of A"
-        self.panel.set_comparison(comparison, note=note[:1].upper() + note[1:])
         self._set_headers(("A", "B") if alignment is not None else ("Original", "Noisy"))
         self.panel.set_level(window.level)
         self.update_enabled()
         self.comparisonReady.emit()
+
+    def _comparison_changed(self, comparison) -> None:
+        """``model.comparison``: the panel shows it, with how B is placed; the exports follow it."""
+        alignment = self.model.alignment
+        note = alignment.describe() if alignment is not None else "noisy copy of A"
+        self.panel.set_comparison(comparison, note=note[:1].upper() + note[1:] if comparison is not None else "")
+        self.update_enabled()
 
     def _partner_picked(self, side: str, level: int, label: int, partner: int) -> None:
         """Say in the status bar which patch a pick paired, and how well."""
@@ -355,7 +361,6 @@ class CompareController(QtCore.QObject):
         original = self.window.sides["original"]
         if isinstance(original.scene, MatchedScene):
             self.window.apply_scene(original, original.scene.base, reset_camera=False)
-        self.panel.set_comparison(None)
         self._set_headers(("Original", "Noisy"))
         self.update_enabled()
         self.comparisonCleared.emit()

@@ -19,6 +19,7 @@ the noisy copy. What is new lives here, so that the window only creates a
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 from qtpy import QtCore, QtGui, QtWidgets
@@ -56,10 +57,8 @@ class CompareController(QtCore.QObject):
     def __init__(self, window) -> None:
         super().__init__(window)
         self.window = window
-        self.comparison = None
-        self.alignment = None
-        #: The second mesh compared (from File > Compare with mesh… until the comparison ends).
-        self.mesh_b: str | None = None
+        #: The comparison's state (``comparison``, ``alignment``, ``mesh_b``) is the model's.
+        self.model = window.model
         self.link: ComparisonLink | None = None
         self.worker = None
         self._job: compare_jobs.CompareJob | None = None
@@ -79,10 +78,26 @@ class CompareController(QtCore.QObject):
         window.sceneChanged.connect(self._scene_changed)
         window.model.events.level.connect(self.set_level)
         window.model.events.picked.connect(self._picked)
+        window.model.events.comparison.connect(self._comparison_changed)
         # The second view hidden (Close comparison, a new mesh or tree): forget the comparison
         # and its trees at once, so their memory goes back.
         window.model.events.comparing.connect(lambda on: None if on else self.clear())
         self.update_enabled()
+
+    @property
+    def comparison(self):
+        """The :class:`~fiedler.widgets.model.comparison.Comparison` shown (``model.comparison``), or None."""
+        return self.model.comparison
+
+    @property
+    def alignment(self):
+        """How B is placed for viewing (``model.alignment``), None for a noisy copy."""
+        return self.model.alignment
+
+    @property
+    def mesh_b(self) -> str | None:
+        """The second mesh compared (``model.mesh_b``)."""
+        return self.model.mesh_b
 
     @classmethod
     def install(cls, window) -> CompareController:
@@ -156,12 +171,13 @@ class CompareController(QtCore.QObject):
         levels = int(tree_a.levels)
         job = compare_jobs.CompareJob(tree_a, path=str(path), name_a=original.source)
         name = Path(path).name
-        window.model.update(building=True, build_progress=0.0, build_status=f"Comparing with {name}")
+        window.model.update(build_started=time.monotonic(), building=True, build_progress=0.0,
+                            build_status=f"Comparing with {name}")
         side.levels_requested = levels
         side.source = str(path)
         window.view_b.set_title(f"B · {name} (building…)")
         window.view_a.set_title("A · " + Path(original.source).name)
-        self.mesh_b = str(path)
+        window.model.mesh_b = str(path)
         self._set_headers(("A", "B"))  # already while B builds: B is not a noisy copy
         window.view_b.show()
         window.view_a.link_camera(window.view_b)
@@ -172,10 +188,10 @@ class CompareController(QtCore.QObject):
                 return
             build = update.build
             if build is not None:
-                window.progress.set_step(f"B level {build.level + 1} of {levels} · {build.nodes_done} / "
-                                         f"{build.nodes_total} nodes")
+                window.model.build_step = (f"B level {build.level + 1} of {levels} · {build.nodes_done} / "
+                                           f"{build.nodes_total} nodes")
             else:
-                window.progress.set_step(update.message)
+                window.model.build_step = update.message
             window.model.build_progress = update.fraction
             if build is not None and build.scene is not None:
                 window.apply_scene(side, build.scene, reset_camera=False)
@@ -259,8 +275,7 @@ class CompareController(QtCore.QObject):
     def _show(self, comparison, scene_b, alignment) -> None:
         window = self.window
         original, side = window.sides["original"], window.sides["noisy"]
-        self.comparison = comparison
-        self.alignment = alignment
+        self.model.update(alignment=alignment, comparison=comparison)  # the panel reads the alignment
         transform = alignment.matrix if alignment is not None and alignment.needed else None
         shown_a = MatchedScene(_base(original.scene), comparison, "a")
         shown_b = MatchedScene(_base(scene_b), comparison, "b", transform=transform)
@@ -273,12 +288,17 @@ class CompareController(QtCore.QObject):
         self.link.partnerPicked.connect(self._partner_picked)
         name = Path(side.source).name or side.source
         window.view_b.set_title(f"B · {name}" + (" (aligned for viewing)" if transform is not None else ""))
-        note = alignment.describe() if alignment is not None else "noisy copy of A"
-        self.panel.set_comparison(comparison, note=note[:1].upper() + note[1:])
         self._set_headers(("A", "B") if alignment is not None else ("Original", "Noisy"))
         self.panel.set_level(window.level)
         self.update_enabled()
         self.comparisonReady.emit()
+
+    def _comparison_changed(self, comparison) -> None:
+        """``model.comparison``: the panel shows it, with how B is placed; the exports follow it."""
+        alignment = self.model.alignment
+        note = alignment.describe() if alignment is not None else "noisy copy of A"
+        self.panel.set_comparison(comparison, note=note[:1].upper() + note[1:] if comparison is not None else "")
+        self.update_enabled()
 
     def _partner_picked(self, side: str, level: int, label: int, partner: int) -> None:
         """Say in the status bar which patch a pick paired, and how well."""
@@ -325,24 +345,22 @@ class CompareController(QtCore.QObject):
     @property
     def comparing_mesh(self) -> bool:
         """Whether the second side is another mesh (A / B), not a noisy copy."""
-        return self.mesh_b is not None
+        return self.model.comparing_mesh
 
     def clear(self) -> None:
         """Forget the comparison (the window's close_comparison, or a new tree on a side)."""
         if self.mesh_b is not None and not self.window.model.comparing:
-            self.mesh_b = None
+            self.model.mesh_b = None
             self._set_headers(("Original", "Noisy"))
         if self.comparison is None and self.link is None:
             return
         if self.link is not None:
             self.link.close()
             self.link = None
-        self.comparison = None
-        self.alignment = None
+        self.model.update(comparison=None, alignment=None)
         original = self.window.sides["original"]
         if isinstance(original.scene, MatchedScene):
             self.window.apply_scene(original, original.scene.base, reset_camera=False)
-        self.panel.set_comparison(None)
         self._set_headers(("Original", "Noisy"))
         self.update_enabled()
         self.comparisonCleared.emit()
@@ -405,10 +423,7 @@ class CompareController(QtCore.QObject):
             window.show_error("Export", FiedlerError("there is no comparison to export"))
             return
         try:
-            names = [Path(window.sides[key].source).name or window.side_name(key) for key in ("original", "noisy")]
-            heads = [window.side_name("original"), window.side_name("noisy")]
-            captions = [f"{head} · {name} · level {window.level}" for head, name in zip(heads, names, strict=True)]
-            save_side_by_side([window.view_a.plotter, window.view_b.plotter], path, captions)
+            save_side_by_side([window.view_a.plotter, window.view_b.plotter], path, window.view_captions())
         except FiedlerError as error:
             window.show_error("Export", error)
             return

@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from fiedler.app import workers
 from fiedler.app.sides import Side
 from fiedler.app.window_layout import (
     FOLLOW_LEVELS,
     MAX_VIEWER_LEVELS,
 )
+from fiedler.core.tree.builder import DEFAULT_CUT
 from fiedler.widgets.model.scene import LevelScene
 
 
@@ -35,16 +38,30 @@ class BuildMixin:
             return
         side.levels_requested = levels
         what = "Building the tree" if key == "original" else "Building the noisy tree"
-        self.model.update(building=True, build_progress=0.0, build_status=what)
+        # A deeper build of the same mesh: the finished tree stays on screen (every level of it
+        # can be explored) until the new build passes its depth, and the build continues from
+        # it when the core can (exact cut, same mesh: bit for bit the tree built at once).
+        kept = side.scene.max_level if side.scene is not None and side.scene.final \
+            and side.scene.max_level < levels else 0
+        resume = self._continuable(side) if kept else None
+        how = f"continuing from level {kept}" if resume is not None else "starting again at level 0"
+        status = what if not kept else (f"{what} deeper ({kept} → {levels} levels, {how}); the {kept} levels "
+                                        "built stay on screen until it passes them")
         started = time.monotonic()
+        self.model.update(build_started=started, build_step="", building=True, build_progress=0.0,
+                          build_status=status)
+        if kept:
+            self.statusBar().showMessage(status[:1].upper() + status[1:] + ".", 10000)
         side.build_seconds = None
 
         def step(update: workers.BuildStep | None) -> None:
             if update is None or side.build_worker is not worker:  # None: a killed build's last word
                 return
-            self.progress.set_step(f"level {update.level + 1} of {levels} · {update.nodes_done} / "
-                                   f"{update.nodes_total} nodes")
+            self.model.build_step = f"level {update.level + 1} of {levels} · {update.nodes_done} / " \
+                                    f"{update.nodes_total} nodes"
             self.model.build_progress = update.fraction
+            if update.scene is not None and update.scene.max_level <= kept:
+                return  # shallower than the tree kept on screen
             if update.scene is not None:
                 following = self._follow_build and key == "original" and update.scene.max_level <= FOLLOW_LEVELS
                 if side.scene is None or following or self.level > side.scene.max_level:
@@ -60,12 +77,14 @@ class BuildMixin:
             side.build_worker = None
             side.build_job = None
             side.pending = None
-            # The wall time the progress counter showed (the statistics' "Build time" too), not
-            # the tree's own solve times, which leave out loading, the helper and the scenes.
+            # The wall time the progress counter showed (from model.build_started; the statistics'
+            # "Build time" too), not the tree's own solve times, which leave out loading, the
+            # helper and the scenes.
             side.build_seconds = time.monotonic() - started
             self._apply_scene(side, scene, reset_camera=side.scene is None)
             side.status = f"{'Noisy tree' if key == 'noisy' else 'Tree'}: {scene.max_level} levels built in " \
-                          f"{side.build_seconds:.1f} s"
+                          f"{side.build_seconds:.1f} s" + (f" (levels {kept + 1}–{scene.max_level}, continued from "
+                                                           f"the {kept} built)" if resume is not None else "")
             self._build_ended(side.status, done=True)
             self.statusBar().showMessage(side.status, 8000)
             self._update_slider_range()
@@ -100,7 +119,7 @@ class BuildMixin:
             self.buildFinished.emit(key, "failed")
             self._update_enabled()
 
-        job = workers.BuildJob(side.vertices, side.faces, levels, 0, side.source)
+        job = workers.BuildJob(side.vertices, side.faces, levels, 0, side.source, resume=resume)
         # A cancelled build's helper process is killed now, not at exit. A closure, not the bound
         # method: Qt keeps only a weak reference to a bound method's object, and nothing else
         # holds the job once its generator has ended (release_worker lets the closure go).
@@ -116,10 +135,26 @@ class BuildMixin:
         self._update_slider_range()
         self._update_enabled()
 
+    @staticmethod
+    def _continuable(side: Side):
+        """The finished tree on a side that a deeper build can continue (built by the viewer,
+        seed 0, exact cut, of the side's mesh, with the core's builder, not a test's stand-in),
+        or None."""
+        scene = getattr(side.scene, "base", side.scene)
+        tree = getattr(scene, "tree", None)
+        if tree is None or workers.ITER_BUILD is not None or tree.cut != "exact" or DEFAULT_CUT != "exact" \
+                or int(tree.seed) != 0 \
+                or tree.n_input_vertices != len(side.vertices) or not np.array_equal(tree.input_faces, side.faces) \
+                or not np.array_equal(tree.input_vertices, side.vertices):
+            return None
+        return tree
+
     def _build_ended(self, status: str, done: bool = False) -> None:
         """The Tree box's last word: the bar is full after a completed build, empty otherwise."""
         building = any(side.building for side in self.sides.values())
         self.model.update(building=building, build_progress=1.0 if done else None, build_status=status)
+        if not building:
+            self.model.update(build_started=None, build_step="")
 
     def _cancel(self, side: Side, detach: bool = False) -> None:
         """Ask a side's build to stop; ``detach`` also drops its later results (it is being replaced)."""
@@ -161,14 +196,11 @@ class BuildMixin:
             finally:
                 self._following = False
                 self._installing = None
-        side.adaptive = None
-        model = self.model
-        side.view.renderer.highlight_newest = model.playing
-        side.view.renderer.mode = model.color_mode
-        side.view.renderer.show_lines = model.show_lines
-        side.view.renderer.dual_mode = model.dual_mode
-        side.view.renderer.shading = model.shading
-        side.view.renderer.show_wireframe = model.show_wireframe
+        if side.adaptive is not None:  # the preview's own dual mode ("alone") ends with it
+            side.adaptive = None
+            side.view.renderer.dual_mode = self.model.dual_mode
+        # The renderer draws the model's colour mode, lines, dual mode, shading, wireframe and
+        # highlight already (SceneRenderer.follow): the scene only comes with its level.
         side.view.set_scene(scene, level=self.level, reset_camera=reset_camera)
         self._update_slider_range()
         if self.slider.value() != self.level:

@@ -141,7 +141,7 @@ class DualResult:
 
 
 def compute_dual(tree: FiedlerTree, level: int, alpha: float = 0.0,
-                 progress: Callable[[float], None] | None = None) -> DualResult:
+                 progress: Callable[[float, str], None] | None = None) -> DualResult:
     """The dual mesh of ``tree`` at ``level`` (worker-safe: numpy only): exactly the mesh
     ``fiedler remesh --level LEVEL --alpha ALPHA`` writes.
 
@@ -152,9 +152,8 @@ def compute_dual(tree: FiedlerTree, level: int, alpha: float = 0.0,
     pipeline reports its progress (``uniform_mesh``'s ``progress(fraction, message)``).
     """
     alpha = float(alpha)
-    report = None if progress is None else (lambda fraction, _message="": progress(float(fraction)))
     mesh = dual.uniform_mesh(tree, int(level), repair=True, clean=remesh_cleans(alpha), alpha=alpha,
-                             progress=report)
+                             progress=progress)
     return dual_result(mesh, level, alpha)
 
 

@@ -12,6 +12,15 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED_MESHES = Path(os.environ.get("FIEDLER_SHARED_MESHES", REPO.parent / "shared" / "meshes"))
 
 
+
+def one_line_error(run, code: int, *words: str) -> None:
+    """Exit ``code``, one line on stderr with every word in it, no traceback."""
+    assert run.returncode == code, (run.returncode, run.stderr)
+    assert run.stderr.count("\n") == 1 and run.stderr.endswith("\n"), run.stderr
+    assert "Traceback" not in run.stderr
+    for word in words:
+        assert str(word) in run.stderr, (word, run.stderr)
+
 def shared_mesh_path(kind: str, name: str) -> Path:
     """Path of a shared test mesh, skipping the test when ``../shared`` is absent.
 

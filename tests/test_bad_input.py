@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import shared_mesh_path
+from conftest import one_line_error, shared_mesh_path
 
 from fiedler.core.errors import MeshError, TreeFileError
 from fiedler.core.formats.atomic import STALE_SECONDS, write_atomically
@@ -39,14 +39,6 @@ def fiedler(*args, env=None, timeout=300):
     return subprocess.run([sys.executable, "-m", "fiedler", *map(str, args)], capture_output=True, text=True,
                           env=run_env, timeout=timeout)
 
-
-def one_line_error(run, code: int, *words: str) -> None:
-    """Exit ``code``, one line on stderr with every word in it, no traceback."""
-    assert run.returncode == code, (run.returncode, run.stderr)
-    assert run.stderr.count("\n") == 1 and run.stderr.endswith("\n"), run.stderr
-    assert "Traceback" not in run.stderr
-    for word in words:
-        assert str(word) in run.stderr, (word, run.stderr)
 
 
 @contextlib.contextmanager

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import one_line_error
 
 import fiedler
 from fiedler.core.errors import MeshError, TreeFileError
@@ -38,14 +39,6 @@ def fiedler_cli(*args, timeout=300, env=None, **kwargs):
     run_env.pop("FIEDLER_DEBUG", None)
     return subprocess.run([str(FIEDLER), *map(str, args)], capture_output=True, text=True, env=run_env,
                           timeout=timeout, **kwargs)
-
-
-def one_line_error(run, code: int, *words: str) -> None:
-    assert run.returncode == code, (run.returncode, run.stderr)
-    assert run.stderr.count("\n") == 1 and run.stderr.endswith("\n"), run.stderr
-    assert "Traceback" not in run.stderr
-    for word in words:
-        assert str(word) in run.stderr, (word, run.stderr)
 
 
 @pytest.fixture(scope="module")

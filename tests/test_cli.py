@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import json
 import os
-import pty
 import subprocess
 import sys
 import time
 
 import pytest
+from terminal import run_on_a_terminal
 
 from fiedler.app import cmd_common
 from fiedler.app.cli import build_parser, main
@@ -117,21 +117,7 @@ def test_json_is_one_line_one_object(ball, tmp_path):
 
 def _run_on_a_terminal(argv, cwd) -> tuple[int, str]:
     """Run with stderr on a pseudo-terminal; returns the exit code and what the terminal got."""
-    master, slave = pty.openpty()
-    process = subprocess.Popen([sys.executable, "-m", "fiedler", *map(str, argv)], stdout=subprocess.DEVNULL,
-                               stderr=slave, stdin=subprocess.DEVNULL, cwd=cwd)
-    os.close(slave)
-    chunks = []
-    while True:
-        try:
-            data = os.read(master, 4096)
-        except OSError:
-            break
-        if not data:
-            break
-        chunks.append(data)
-    os.close(master)
-    return process.wait(timeout=120), b"".join(chunks).decode("utf-8", "replace")
+    return run_on_a_terminal([sys.executable, "-m", "fiedler", *argv], cwd=cwd, timeout=120)
 
 
 def test_progress_bar_only_on_a_terminal_and_not_with_quiet(ball, tmp_path):

@@ -5,20 +5,17 @@ and ``fiedler labels`` with RGB and a per-input-triangle CSV; all through the in
 from __future__ import annotations
 
 import csv
-import fcntl
 import json
 import os
-import pty
 import re
-import struct
 import subprocess
 import sys
-import termios
 from pathlib import Path
 
 import numpy as np
 import pytest
 from meshcheck import binary_ply_elements, triangle_areas
+from terminal import run_on_a_terminal
 
 from fiedler.core.formats.loading import save_mesh
 from fiedler.core.mesh import shapes
@@ -49,25 +46,11 @@ def files(tmp_path_factory):
 
 def _on_a_terminal(argv, columns: int) -> str:
     """What a terminal of ``columns`` columns shows on stderr while ``argv`` runs (exit code checked)."""
-    master, slave = pty.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, columns, 0, 0))
     env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}
     env["OMP_NUM_THREADS"] = "1"
-    process = subprocess.Popen([str(FIEDLER), *map(str, argv)], stdout=subprocess.DEVNULL, stderr=slave,
-                               stdin=subprocess.DEVNULL, env=env)
-    os.close(slave)
-    chunks = []
-    while True:
-        try:
-            data = os.read(master, 4096)
-        except OSError:
-            break
-        if not data:
-            break
-        chunks.append(data)
-    os.close(master)
-    assert process.wait(timeout=600) == 0
-    return b"".join(chunks).decode("utf-8", "replace")
+    code, text = run_on_a_terminal([FIEDLER, *argv], columns, env=env)
+    assert code == 0
+    return text
 
 
 @pytest.mark.parametrize("columns", [50, 80])

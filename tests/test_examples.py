@@ -11,25 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 from meshcheck import binary_ply_elements, euler_characteristic
+from optional_imports import BLOCKED as BLOCKER
 
 from fiedler.core.formats.loading import load_mesh
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 #: Scripts that need only the core (numpy, scipy, threadpoolctl, pymetis).
 CORE_ONLY = ("remesh_levels.py", "haar_features.py")
-#: Top-level modules of the optional extras: none may be needed by the core.
-OPTIONAL = ("PySide6", "shiboken6", "qtpy", "pyvista", "pyvistaqt", "vtk", "vtkmodules", "superqt", "open3d",
-            "trimesh")
-
-#: Runs a script with every OPTIONAL module refusing to import, as on a core-only install.
-BLOCKED = f"""
-import runpy, sys
-class Blocker:
-    def find_spec(self, name, path=None, target=None):
-        if name.split(".")[0] in {OPTIONAL!r}:
-            raise ModuleNotFoundError(f"No module named {{name!r}} (blocked by the test)", name=name)
-        return None
-sys.meta_path.insert(0, Blocker())
+#: Runs a script with every optional module refusing to import, as on a core-only install.
+BLOCKED = BLOCKER + """
+import runpy
 script = sys.argv[1]
 sys.argv = sys.argv[1:]
 runpy.run_path(script, run_name="__main__")

@@ -10,22 +10,11 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from optional_imports import BLOCKED
 
 tomllib = pytest.importorskip("tomllib")  # Python 3.11+
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
-OPTIONAL = ("PySide6", "shiboken6", "qtpy", "pyvista", "pyvistaqt", "vtk", "vtkmodules", "superqt", "open3d",
-            "trimesh")
-
-BLOCKED = f"""
-import sys
-class Blocker:
-    def find_spec(self, name, path=None, target=None):
-        if name.split(".")[0] in {OPTIONAL!r}:
-            raise ModuleNotFoundError(f"No module named {{name!r}} (blocked by the test)", name=name)
-        return None
-sys.meta_path.insert(0, Blocker())
-"""
 
 
 def _names(requirements: list[str]) -> set[str]:

@@ -58,6 +58,18 @@ class PatchSolution:
     corner_values: np.ndarray
 
 
+
+def _patch_rows(F: np.ndarray, labels: np.ndarray, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One row per (patch, vertex) of the patches' triangles.
+
+    Returns the sorted keys ``label * nv + vertex`` ((r,) int64), each triangle corner's row
+    ((m, 3) int64) and the row ranges of the patches in key order ((p + 1,) int64).
+    """
+    key, rows = unique_ints(np.asarray(labels, dtype=np.int64)[:, None] * nv + F, return_inverse=True)
+    block_label = key // nv
+    starts = np.flatnonzero(np.r_[True, block_label[1:] != block_label[:-1]])
+    return key, rows.reshape(-1, 3), np.r_[starts, len(key)]
+
 def patch_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
                   cotangents: tuple[np.ndarray, np.ndarray] | None = None, seed: int | tuple[int, ...] = 0,
                   push_seed: tuple[int, ...] | None = None) -> PatchSolution:
@@ -84,12 +96,8 @@ def patch_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     """
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
+    key, rows, ptr = _patch_rows(F, labels, len(V))
     nv = len(V)
-    key, rows = unique_ints(np.asarray(labels, dtype=np.int64)[:, None] * nv + F, return_inverse=True)
-    rows = rows.reshape(-1, 3)
-    block_label = key // nv
-    starts = np.flatnonzero(np.r_[True, block_label[1:] != block_label[:-1]])
-    ptr = np.r_[starts, len(key)]
     er, ec, ew, corner_mass = stiffness_triplets(V, F, corner_rows=rows, cotangents=cotangents)
     mass = np.bincount(rows.ravel(), weights=np.repeat(corner_mass, 3), minlength=len(key))
     mass = np.maximum(mass, 1e-12 * max(float(mass.max(initial=0.0)), 1e-300))
@@ -97,7 +105,7 @@ def patch_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     values = sol.vectors
     if push_seed is not None:
         values = _push_from_zero(values, rows, np.random.default_rng(list(push_seed)))
-    return PatchSolution(labels=block_label[starts], eigenvalues=sol.eigenvalues, ok=sol.ok,
+    return PatchSolution(labels=key[ptr[:-1]] // nv, eigenvalues=sol.eigenvalues, ok=sol.ok,
                          corner_values=values[rows])
 
 
@@ -138,16 +146,12 @@ def piece_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, c
     """
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
+    key, rows, ptr = _patch_rows(F, labels, len(V))
     nv = len(V)
-    key, rows = unique_ints(np.asarray(labels, dtype=np.int64)[:, None] * nv + F, return_inverse=True)
-    rows = rows.reshape(-1, 3)
-    block_label = key // nv
-    starts = np.flatnonzero(np.r_[True, block_label[1:] != block_label[:-1]])
-    ptr = np.r_[starts, len(key)]
     er, ec, ew, corner_mass = piece_triplets(rows, cotangents, fraction, corner_mass)
     mass = np.bincount(rows.ravel(), weights=corner_mass, minlength=len(key))
     if sliver > 0:
-        return _without_slivers(V, key, rows, ptr, er, ec, ew, mass, fraction, corner_mass, block_label, starts,
+        return _without_slivers(V, key, rows, ptr, er, ec, ew, mass, fraction, corner_mass,
                                 sliver, seed, push_seed)
     # Sliver rows (a hat whose support in the patch is a thin corner) are kept, their mass floored.
     mass = np.maximum(mass, 1e-12 * max(float(mass.max(initial=0.0)), 1e-300))
@@ -155,11 +159,11 @@ def piece_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, c
     values = sol.vectors
     if push_seed is not None:
         values = _push_from_zero(values, rows, np.random.default_rng(list(push_seed)))
-    return PatchSolution(labels=block_label[starts], eigenvalues=sol.eigenvalues, ok=sol.ok,
+    return PatchSolution(labels=key[ptr[:-1]] // nv, eigenvalues=sol.eigenvalues, ok=sol.ok,
                          corner_values=values[rows])
 
 
-def _without_slivers(V, key, rows, ptr, er, ec, ew, mass, fraction, corner_mass, block_label, starts, sliver,
+def _without_slivers(V, key, rows, ptr, er, ec, ew, mass, fraction, corner_mass, sliver,
                      seed, push_seed) -> PatchSolution:
     """:func:`piece_fiedler` with the sliver rows dropped (measured against keeping them:
     benchmarks/RESULTS.md): a row whose mass is below ``sliver`` times the mass its hat would
@@ -188,7 +192,7 @@ def _without_slivers(V, key, rows, ptr, er, ec, ew, mass, fraction, corner_mass,
     values[drop] = np.where(den[drop] != 0, num[drop] / np.where(den[drop] != 0, den[drop], 1.0), 0.0)
     if push_seed is not None:
         values = _push_from_zero(values, rows, np.random.default_rng(list(push_seed)))
-    return PatchSolution(labels=block_label[starts], eigenvalues=sol.eigenvalues, ok=sol.ok,
+    return PatchSolution(labels=key[ptr[:-1]] // nv, eigenvalues=sol.eigenvalues, ok=sol.ok,
                          corner_values=values[rows])
 
 

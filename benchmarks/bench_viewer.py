@@ -226,17 +226,15 @@ def block_note(beat: Heartbeat, renders: RenderLog, plotter) -> str:
             f"{bare_redraw(plotter) * 1000:.0f} ms")
 
 
-def window_benchmark(repeats: int = 10) -> list[str]:
-    """Input event -> rendered frame in the real MainWindow on armadillo level 12 (tree file)."""
+def _shown_window():
+    """The real main window at 1400x860, shown, and a function that waits until it is idle."""
     import tempfile
 
-    from qtpy import QtCore, QtWidgets
-    from qtpy.QtTest import QTest
+    from qtpy import QtWidgets
 
     from fiedler.app.main_window import MainWindow
     from fiedler.app.settings import Settings
 
-    Qt = QtCore.Qt
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication([])
     folder = tempfile.mkdtemp()
     window = MainWindow(Settings(Path(folder) / "viewer.ini"))
@@ -253,6 +251,19 @@ def window_benchmark(repeats: int = 10) -> list[str]:
             app.processEvents()
             time.sleep(0.005)
         app.processEvents()
+
+    return app, window, folder, wait_idle
+
+
+def window_benchmark(repeats: int = 10) -> list[str]:
+    """Input event -> rendered frame in the real MainWindow on armadillo level 12 (tree file)."""
+
+    from qtpy import QtCore
+    from qtpy.QtTest import QTest
+
+
+    Qt = QtCore.Qt
+    app, window, _folder, wait_idle = _shown_window()
 
     rows: list[tuple[str, list[float]]] = []
     notes: list[str] = []
@@ -525,32 +536,15 @@ def igea_tree() -> float | None:
 def igea_benchmark(repeats: int = 8) -> str:
     """Input event -> last frame in the real window on igea's 12-level tree, beside a bare redraw
     of the same view in the same run: level step, nodal lines, colour modes, a pick."""
-    import tempfile
 
-    from qtpy import QtCore, QtWidgets
+    from qtpy import QtCore
     from qtpy.QtTest import QTest
 
-    from fiedler.app.main_window import MainWindow
-    from fiedler.app.settings import Settings
 
     Qt = QtCore.Qt
     build_seconds = igea_tree()
     load = os.getloadavg()
-    app = QtWidgets.QApplication.instance() or QtWidgets.QApplication([])
-    window = MainWindow(Settings(Path(tempfile.mkdtemp()) / "viewer.ini"))
-    window.resize(1400, 860)
-    window.show()
-    window.activateWindow()
-    for _ in range(20):
-        app.processEvents()
-        time.sleep(0.01)
-
-    def wait_idle(timeout=300.0):
-        end = time.perf_counter() + timeout
-        while (window.busy() or window._dual_timer.isActive()) and time.perf_counter() < end:
-            app.processEvents()
-            time.sleep(0.005)
-        app.processEvents()
+    app, window, _folder, wait_idle = _shown_window()
 
     rows: list[tuple[str, list[float]]] = []
     try:

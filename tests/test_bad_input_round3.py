@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import one_line_error
+from processes import HELPER, process_pids
 
 import fiedler
 from fiedler.core.errors import MeshError, TreeFileError
@@ -355,13 +356,18 @@ def test_sigterm_during_metis_ends_the_process_as_sigterm_does():
 
 
 def test_sigterm_during_a_build_is_a_clean_interruption(tmp_path):
-    v, f = shapes.icosphere(5)  # 10K vertices: a build of a few seconds
+    v, f = shapes.icosphere(6)  # 41K vertices to 14 levels: several seconds even on a quiet machine
     mesh = tmp_path / "ball.ply"
     save_mesh(mesh, v, f)
     out = tmp_path / "ball.npz"
-    proc = subprocess.Popen([str(FIEDLER), "build", str(mesh), "--levels", "12", "-o", str(out)],
+    proc = subprocess.Popen([str(FIEDLER), "build", str(mesh), "--levels", "14", "-o", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.5)
+    # the signal lands inside the build: once its helper process runs (or after 3 s on one CPU)
+    waited = time.monotonic() + 3.0
+    while not process_pids(HELPER, descendants=True) and time.monotonic() < waited and proc.poll() is None:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    assert proc.poll() is None, "the build ended before the signal: the case needs a longer build"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143, (proc.returncode, err)

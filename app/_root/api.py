@@ -27,6 +27,7 @@ from fiedler.core.analysis import wavelets
 from fiedler.core.errors import ArgumentError, MeshError
 from fiedler.core.formats import loading
 from fiedler.core.formats.repair import repair, validate
+from fiedler.core.mesh.geometry import barycentric_coordinates
 from fiedler.core.tree import builder, treefile
 from fiedler.core.tree.tree import FiedlerTree
 from fiedler.mesh import Mesh, as_arrays
@@ -278,31 +279,19 @@ class Tree:
             In ``[-1, 1]``; NaN on the vertices of patches that are not split at ``level``
             (leaves, and every patch at ``level == levels``).
         """
-        from fiedler.core.tree.patches import level_fiedler
-        from fiedler.core.tree.tree import level_seed
+        from fiedler.core.tree.patches import split_vectors
 
         level = self._level(level)
         core = self._core
         out = np.full(core.vertices.shape[0], np.nan)
-        if level >= core.levels:
-            return out
-        here, below = core.labels_at(level), core.labels_at(level + 1)
-        act = np.flatnonzero(below != here)
-        if act.size == 0:
-            return out
-        faces = np.asarray(core.faces, dtype=np.int64)[act]
-        solution = level_fiedler(np.asarray(core.vertices, dtype=np.float64), faces, here[act],
-                                 seed=level_seed(core.seed, level), push=False)
-        block = np.searchsorted(solution.labels, here[act])
-        corners = solution.corner_values
-        lean = np.bincount(block, weights=np.where((below[act] & 1) == 0, 1.0, -1.0) * corners.mean(axis=1),
-                           minlength=solution.labels.size)
-        corners = corners * np.where(lean[block] > 0, -1.0, 1.0)[:, None]
-        usable = solution.ok[block]
+        split = split_vectors(core, level, core.seed)
+        faces = np.asarray(core.faces, dtype=np.int64)[split.faces]
+        here = core.labels_at(level)[split.faces]
+        usable = split.ok
         owner = np.full(core.vertices.shape[0], np.iinfo(np.int64).max)
-        np.minimum.at(owner, faces[usable].ravel(), np.repeat(here[act][usable], 3))
-        mine = usable[:, None] & (owner[faces] == here[act][:, None])
-        out[faces[mine]] = corners[mine]
+        np.minimum.at(owner, faces[usable].ravel(), np.repeat(here[usable], 3))
+        mine = usable[:, None] & (owner[faces] == here[:, None])
+        out[faces[mine]] = split.corner_values[mine]
         return out
 
     # ------------------------------------------------------------------ meshes
@@ -574,16 +563,8 @@ def _refined_from_input_vertices(core: FiedlerTree, values: np.ndarray) -> np.nd
     first[used] = at // 3
     new = np.arange(n0, nv)
     corners = np.asarray(core.input_faces)[core.face_origin[first[new]]]
-    a, b, c = (core.vertices[corners[:, i]] for i in range(3))
-    p = core.vertices[new]
-    e0, e1, ep = b - a, c - a, p - a
-    d00, d01, d11 = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
-    d20, d21 = (ep * e0).sum(1), (ep * e1).sum(1)
-    denom = d00 * d11 - d01 * d01
-    safe = np.where(denom > 0, denom, 1.0)
-    v = np.where(denom > 0, (d11 * d20 - d01 * d21) / safe, 1 / 3)
-    w = np.where(denom > 0, (d00 * d21 - d01 * d20) / safe, 1 / 3)
-    bary = np.clip(np.stack([1.0 - v - w, v, w], axis=1), 0.0, None)
+    bary = barycentric_coordinates(core.vertices[new], core.vertices[corners])
+    bary = np.clip(bary, 0.0, None)
     bary /= bary.sum(axis=1, keepdims=True)
     shape = (-1,) + (1,) * (values.ndim - 1)
     out[n0:] = sum(bary[:, i].reshape(shape) * values[corners[:, i]] for i in range(3))

@@ -417,3 +417,19 @@ class ProximityIndex:
     def largest_distance(self, points: np.ndarray) -> float:
         """Exact largest distance of the points to the mesh (:func:`largest_distance_to_mesh`), float."""
         return largest_distance_to_mesh(points, self.vertices, self.faces)
+
+
+def barycentric_coordinates(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(c, 3) float64 barycentric coordinates of ``points`` ((c, 3) float64) in the triangles
+    ``corners`` ((c, 3, 3) float64), from the projection on each triangle's plane (the
+    barycentre of a degenerate triangle)."""
+    a = corners[:, 0]
+    e1, e2, d = corners[:, 1] - a, corners[:, 2] - a, points - a
+    g11, g12, g22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+    r1, r2 = (d * e1).sum(1), (d * e2).sum(1)
+    det = g11 * g22 - g12 * g12
+    ok = det > 0
+    safe = np.where(ok, det, 1.0)
+    u = np.where(ok, (g22 * r1 - g12 * r2) / safe, 1.0 / 3.0)
+    v = np.where(ok, (g11 * r2 - g12 * r1) / safe, 1.0 / 3.0)
+    return np.stack([1.0 - u - v, u, v], axis=1)

@@ -54,7 +54,7 @@ from threadpoolctl import ThreadpoolController
 from fiedler.core.errors import BuildCancelled, FiedlerError
 from fiedler.core.formats.loading import MIN_EXTENT
 from fiedler.core.mesh.arrays import unique_ints
-from fiedler.core.mesh.geometry import face_areas, unit_scale
+from fiedler.core.mesh.geometry import barycentric_coordinates, face_areas, unit_scale
 from fiedler.core.mesh.operators import corner_cotangents
 from fiedler.core.mesh.topology import face_components, face_pairs
 from fiedler.core.tree.cut import cut_mesh
@@ -474,7 +474,7 @@ class _State:
             centroid = np.stack([np.bincount(of, weights=moment[:, i], minlength=nc) for i in range(3)], axis=1)
             centroid /= np.where(cell_area > 0, cell_area, 1.0)[:, None]
             tri = cell_tri[cells]
-            corner_mass = cell_area[:, None] * _barycentric_of(centroid, self.input_V[self.input_faces[tri]])
+            corner_mass = cell_area[:, None] * barycentric_coordinates(centroid, self.input_V[self.input_faces[tri]])
             fraction = cell_area / self.input_area[tri]
             sol = level_piece_fiedler(self.V, self.input_faces[tri], cell_label[cells], self.input_cot[tri], fraction,
                                       corner_mass, seed=level_seed(self.seed, level), worker=self.worker,
@@ -620,21 +620,6 @@ class _State:
             n_input_vertices=self.n_input_vertices, face_origin=self.origin,
             cut="symbolic" if self.symbolic else "exact",
         ), self.scale)
-
-
-def _barycentric_of(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
-    """(c, 3) barycentric coordinates of ``points`` (c, 3) in the triangles ``corners`` (c, 3, 3),
-    from the projection on each triangle's plane (the barycentre of a degenerate triangle)."""
-    a = corners[:, 0]
-    e1, e2, d = corners[:, 1] - a, corners[:, 2] - a, points - a
-    g11, g12, g22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
-    r1, r2 = (d * e1).sum(1), (d * e2).sum(1)
-    det = g11 * g22 - g12 * g12
-    ok = det > 0
-    safe = np.where(ok, det, 1.0)
-    u = np.where(ok, (g22 * r1 - g12 * r2) / safe, 1.0 / 3.0)
-    v = np.where(ok, (g11 * r2 - g12 * r1) / safe, 1.0 / 3.0)
-    return np.stack([1.0 - u - v, u, v], axis=1)
 
 
 def _updated_pairs(pairs: tuple[np.ndarray, np.ndarray], parent: np.ndarray, n_kept: int, F: np.ndarray,

@@ -97,16 +97,9 @@ def patch_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
     key, rows, ptr = _patch_rows(F, labels, len(V))
-    nv = len(V)
     er, ec, ew, corner_mass = stiffness_triplets(V, F, corner_rows=rows, cotangents=cotangents)
     mass = np.bincount(rows.ravel(), weights=np.repeat(corner_mass, 3), minlength=len(key))
-    mass = np.maximum(mass, 1e-12 * max(float(mass.max(initial=0.0)), 1e-300))
-    sol = edge_fiedler(er, ec, ew, mass, ptr, V[key % nv], seed=seed)
-    values = sol.vectors
-    if push_seed is not None:
-        values = _push_from_zero(values, rows, np.random.default_rng(list(push_seed)))
-    return PatchSolution(labels=key[ptr[:-1]] // nv, eigenvalues=sol.eigenvalues, ok=sol.ok,
-                         corner_values=values[rows])
+    return _solved(V, key, rows, ptr, er, ec, ew, mass, seed, push_seed)
 
 
 def piece_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, cotangents: np.ndarray,
@@ -147,13 +140,19 @@ def piece_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, c
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
     key, rows, ptr = _patch_rows(F, labels, len(V))
-    nv = len(V)
     er, ec, ew, corner_mass = piece_triplets(rows, cotangents, fraction, corner_mass)
     mass = np.bincount(rows.ravel(), weights=corner_mass, minlength=len(key))
     if sliver > 0:
         return _without_slivers(V, key, rows, ptr, er, ec, ew, mass, fraction, corner_mass,
                                 sliver, seed, push_seed)
     # Sliver rows (a hat whose support in the patch is a thin corner) are kept, their mass floored.
+    return _solved(V, key, rows, ptr, er, ec, ew, mass, seed, push_seed)
+
+
+def _solved(V, key, rows, ptr, er, ec, ew, mass, seed, push_seed) -> PatchSolution:
+    """Every patch's Fiedler vector from its stiffness triplets and lumped mass (floored at 1e-12
+    of the largest, so no row is singular), pushed from zero where asked, at the triangles' corners."""
+    nv = len(V)
     mass = np.maximum(mass, 1e-12 * max(float(mass.max(initial=0.0)), 1e-300))
     sol = edge_fiedler(er, ec, ew, mass, ptr, V[key % nv], seed=seed)
     values = sol.vectors
@@ -440,3 +439,44 @@ def _push_from_zero(values: np.ndarray, rows: np.ndarray, rng: np.random.Generat
         factor = rng.uniform(1.0, 1.5, size=grow.size)
         values[grow] = np.sign(values[grow]) * np.maximum(np.abs(values[grow]), need[grow] * factor)
     return values
+
+
+@dataclass(frozen=True)
+class SplitVectors:
+    """The Fiedler vectors that split the patches of one level (:func:`split_vectors`).
+
+    Attributes
+    ----------
+    faces : (m,) int64
+        The refined triangles of the patches split at the level.
+    corner_values : (m, 3) float64
+        Each triangle's values at its corners, scaled to a largest absolute value of 1 per
+        patch and signed so that the child ``2k`` is on the negative side.
+    ok : (m,) bool
+        Whether the triangle's patch was solved.
+    """
+
+    faces: np.ndarray
+    corner_values: np.ndarray
+    ok: np.ndarray
+
+
+def split_vectors(tree, level: int, seed: int) -> SplitVectors:
+    """Solve again, on its own refined triangles (free boundary, no near-zero push), every patch
+    of ``tree`` that is split at ``level``, as the builder solved it (seed ``level_seed(seed, level)``).
+    """
+    from fiedler.core.tree.tree import level_seed
+
+    here, below = tree.labels_at(level), tree.labels_at(level + 1)
+    act = np.flatnonzero(below != here) if level < tree.levels else np.zeros(0, dtype=np.int64)
+    if act.size == 0:
+        return SplitVectors(act, np.zeros((0, 3)), np.zeros(0, dtype=bool))
+    F = np.asarray(tree.faces, dtype=np.int64)[act]
+    solution = level_fiedler(np.asarray(tree.vertices, dtype=np.float64), F, here[act],
+                             seed=level_seed(seed, level), push=False)
+    block = np.searchsorted(solution.labels, here[act])
+    corners = solution.corner_values
+    even = (below[act] & 1) == 0
+    lean = np.bincount(block, weights=np.where(even, 1.0, -1.0) * corners.mean(axis=1),
+                       minlength=solution.labels.size)
+    return SplitVectors(act, corners * np.where(lean[block] > 0, -1.0, 1.0)[:, None], solution.ok[block])

@@ -19,8 +19,8 @@ from fiedler.core.dual import uniform as dual
 from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.geometry import radius_ratio
 from fiedler.core.mesh.topology import edge_keys
-from fiedler.core.tree.patches import level_fiedler
-from fiedler.core.tree.tree import FiedlerTree, ancestor_at, common_ancestor, level_of, level_seed
+from fiedler.core.tree.patches import split_vectors
+from fiedler.core.tree.tree import FiedlerTree, ancestor_at, common_ancestor, level_of
 from fiedler.widgets.model.colors import node_colors
 
 #: Colour modes, in menu order, with the one sentence a tooltip shows for each.
@@ -218,24 +218,9 @@ def patch_fiedler_values(tree: FiedlerTree, level: int, seed: int = 0) -> np.nda
         Mean of the three corner values on every refined triangle, in [-1, 1]; NaN on the
         triangles of patches that are not split.
     """
-    V = np.asarray(tree.vertices, dtype=np.float64)
-    labels = tree.labels_at(level)
-    out = np.full(labels.shape[0], np.nan)
-    if level >= tree.levels:
-        return out
-    below = tree.labels_at(level + 1)
-    act = np.flatnonzero(below != labels)
-    if act.size == 0:
-        return out
-    F = np.asarray(tree.faces, dtype=np.int64)[act]
-    solution = level_fiedler(V, F, labels[act], seed=level_seed(seed, level), push=False)
-    values = solution.corner_values.mean(axis=1)
-    block = np.searchsorted(solution.labels, labels[act])
-    even = (below[act] & 1) == 0
-    lean = np.bincount(block, weights=np.where(even, values, -values), minlength=solution.labels.size)
-    values = np.where(lean[block] > 0, -values, values)
-    values[~solution.ok[block]] = np.nan
-    out[act] = values
+    out = np.full(tree.faces.shape[0], np.nan)
+    split = split_vectors(tree, level, seed)
+    out[split.faces] = np.where(split.ok, split.corner_values.mean(axis=1), np.nan)
     return out
 
 

@@ -238,15 +238,28 @@ def ui_state(window) -> str:
             f"busy={window.busy()}")
 
 
-def wait_idle(qtbot, window, timeout: int = 10000) -> None:
-    """Wait until no popup is open, the window is the active one and its jobs have ended, and
-    the events already queued have run: a click then lands on what the test sees."""
-    from qtpy import QtWidgets
+def wait_idle(qtbot, window, timeout: int = 60000) -> None:
+    """Wait until no popup is open, the window is the active one and its jobs have ended (an
+    improved dual mesh takes seconds on a loaded machine), and the events already queued have
+    run: a click then lands on what the test sees. Fails with the state it met."""
+    from pytestqt.exceptions import TimeoutError as QtTimeoutError
+    from qtpy import QtCore, QtWidgets
 
     app = QtWidgets.QApplication.instance()
     window.activateWindow()
-    qtbot.waitUntil(lambda: app.activePopupWidget() is None and app.activeWindow() is window and not window.busy(),
-                    timeout=timeout)
+    # a menu left open by the last action (the stand-in file dialog returns inside the menu's click):
+    # closed as a person would, with Escape (a real key event on it), before anything is clicked
+    for _ in range(5):
+        popup = app.activePopupWidget()
+        if popup is None:
+            break
+        qtbot.keyClick(popup, QtCore.Qt.Key.Key_Escape)
+        app.processEvents()
+    try:
+        qtbot.waitUntil(lambda: app.activePopupWidget() is None and app.activeWindow() is window
+                        and not window.busy(), timeout=timeout)
+    except QtTimeoutError:
+        pytest.fail(f"the window never became idle: {ui_state(window)}", pytrace=False)
     app.processEvents()
 
 

@@ -4,8 +4,10 @@ how far the second mesh moved in words. Real key events (F12, Ctrl+Shift+O) on t
 from __future__ import annotations
 
 import pytest
+from pytestqt.exceptions import TimeoutError as QtTimeoutError
 from qtpy import QtCore, QtGui, QtWidgets
 
+from .conftest import ui_state, wait_idle
 from .test_comparison import compare_by_shortcut, files, opened  # noqa: F401 (fixtures)
 
 pytestmark = pytest.mark.gui
@@ -83,8 +85,14 @@ def test_opening_an_open_surface_does_not_call_it_a_repair(qtbot, window, monkey
     window.statusBar().messageChanged.connect(messages.append)
     choose_file(monkeypatch, path)
     window.levels_spin.setValue(2)
-    with qtbot.waitSignal(window.jobFinished, timeout=30000, check_params_cb=lambda w: w == "Opening the mesh"):
-        qtbot.keyClick(window, QtCore.Qt.Key.Key_O, QtCore.Qt.KeyboardModifier.ControlModifier)
+    wait_idle(qtbot, window)  # the key press goes to the active window, as a user's does
+    jobs: list[str] = []
+    window.jobFinished.connect(jobs.append)
+    qtbot.keyClick(window, QtCore.Qt.Key.Key_O, QtCore.Qt.KeyboardModifier.ControlModifier)
+    try:
+        qtbot.waitUntil(lambda: "Opening the mesh" in jobs, timeout=60000)
+    except QtTimeoutError:
+        pytest.fail(f"Ctrl+O opened nothing: jobs {jobs}, status {messages}, {ui_state(window)}", pytrace=False)
     qtbot.waitUntil(lambda: not window.busy(), timeout=60000)
     loaded = [m for m in messages if m.startswith("Loaded sheet.ply")]
     assert loaded, messages

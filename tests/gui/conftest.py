@@ -102,13 +102,33 @@ def small_mesh():
     return ellipsoid(1.0, 0.7, 0.5, 3)
 
 
+#: What a worker may raise and the window report as a failure of the user's input or files; any
+#: other exception in a worker is a bug and fails the test (its dialog would show a type name).
+EXPECTED_WORKER_ERRORS: tuple[type[BaseException], ...] = (OSError,)
+
+
 @pytest.fixture
-def window(need_display, qtbot, settings, monkeypatch):
-    """A shown main window; closed (workers stopped, interactors closed) at the end."""
+def window(need_display, qtbot, settings, monkeypatch, request):
+    """A shown main window; closed (workers stopped, interactors closed) at the end.
+
+    An exception raised in one of its workers fails the test, unless it is a
+    :class:`~fiedler.core.errors.FiedlerError` or an ``OSError`` (bad input, a file that
+    cannot be read or written) or the test is marked ``worker_error`` (it makes one on purpose)."""
     from qtpy import QtWidgets
 
+    from fiedler.app import main_window
     from fiedler.app.main_window import MainWindow
+    from fiedler.core.errors import FiedlerError
 
+    worker_errors: list[BaseException] = []
+    make_worker = main_window.create_worker
+
+    def recording(func, *args, **kwargs):
+        worker = make_worker(func, *args, **kwargs)
+        worker.errored.connect(worker_errors.append)
+        return worker
+
+    monkeypatch.setattr(main_window, "create_worker", recording)
     dialogs: list[tuple[str, str]] = []
 
     def record(_parent, title, text, *args, **kwargs):
@@ -129,6 +149,9 @@ def window(need_display, qtbot, settings, monkeypatch):
     qtbot.waitActive(win)
     yield win
     win.close()
+    unexpected = [e for e in worker_errors if not isinstance(e, (FiedlerError, *EXPECTED_WORKER_ERRORS))]
+    if unexpected and request.node.get_closest_marker("worker_error") is None:
+        pytest.fail("a worker raised " + "; ".join(f"{type(e).__name__}: {e}" for e in unexpected), pytrace=False)
 
 
 def wait_build(qtbot, window, key="original", timeout=60000, start=None):

@@ -9,6 +9,7 @@ from fiedler.app import workers
 pytestmark = pytest.mark.gui
 
 
+@pytest.mark.worker_error
 def test_dual_failure_shown_once(qtbot, built, monkeypatch):
     def broken(scene, level, alpha=0.0, progress=None):
         raise ValueError("no dual today")

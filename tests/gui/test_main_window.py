@@ -158,6 +158,7 @@ def test_faulty_file_keeps_mesh(qtbot, built, shared_mesh):
     assert built.sides["original"].vertices.shape[0] == 642
 
 
+@pytest.mark.worker_error
 def test_worker_exception_is_shown(qtbot, built, monkeypatch):
     def broken(*args, **kwargs):
         raise RuntimeError("solver exploded")

@@ -13,6 +13,10 @@ and also in a ``pyvistaqt.QtInteractor`` when a display is available (run under
 ``--igea`` measures only the responsiveness of the real window on igea's 12-level tree (level
 step, nodal lines, colour modes, a pick) beside a bare redraw of the same view, issue 21's target
 (its own section of RESULTS.md).
+
+``--dual`` measures issue 24's viewer target: with the dual mesh shown alone, how long after a
+level is chosen (an arrow key on the slider, a level not seen before) the raw dual and then the
+improved dual of armadillo's 12-level tree are on screen (its own section, ``viewer-dual``).
 """
 
 from __future__ import annotations
@@ -630,8 +634,87 @@ def igea_benchmark(repeats: int = 8) -> str:
     return "\n".join(lines) + "\n"
 
 
+# ---------------------------------------------------------------------------- dual on screen
+#: Issue 24: the improved dual of any level up to 12 of armadillo on screen within this many seconds.
+DUAL_BUDGET = 1.0
+
+
+def dual_benchmark() -> str:
+    """Arrow key on the level slider -> raw dual drawn -> improved dual drawn, every level 0..12 of
+    armadillo's 12-level tree in the real window, dual mode "alone", each level seen for the first time."""
+    from qtpy import QtCore
+    from qtpy.QtTest import QTest
+
+    Qt = QtCore.Qt
+    armadillo_tree()
+    load = os.getloadavg()
+    app, window, _folder, wait_idle = _shown_window()
+    rows: list[tuple[int, float, float, int]] = []
+    try:
+        window.open_tree(str(CACHE))
+        wait_idle()
+        slider = window.slider.slider
+        slider.setFocus()
+        QTest.keyClick(slider, Qt.Key.Key_Home)
+        wait_idle()
+        combo = window.dual_combo
+        combo.setFocus()
+        while combo.currentData() != "alone":  # key presses on the combo, as a user chooses
+            QTest.keyClick(combo, Qt.Key.Key_Down)
+        wait_idle()
+        view = window.view_a
+        frames: list[float] = []
+        view.plotter.render_window.AddObserver("EndEvent", lambda *_: frames.append(time.perf_counter()))
+        ready: list[float] = []
+        window.dualReady.connect(lambda _key: ready.append(time.perf_counter()))
+        for level in range(1, LEVELS + 1):
+            slider.setFocus()
+            frames.clear()
+            ready.clear()
+            start = time.perf_counter()
+            QTest.keyClick(slider, Qt.Key.Key_Right)
+            deadline = start + 120.0
+            while not ready and time.perf_counter() < deadline:
+                app.processEvents()
+                time.sleep(0.001)
+            first = (frames[0] - start) if frames else float("nan")
+            improved = (ready[0] - start) if ready else float("nan")
+            dual = window.duals.current_dual("original")
+            rows.append((level, first, improved, 0 if dual is None else len(dual.vertices)))
+            print(f"  level {level}: first frame {first * 1000:.0f} ms, improved dual {improved * 1000:.0f} ms",
+                  flush=True)
+            wait_idle()
+    finally:
+        window.shutdown()
+        window.close()
+    met = sum(1 for _, _, improved, _ in rows if improved <= DUAL_BUDGET)
+    lines = [
+        "## Viewer: the improved dual mesh on screen (issue 24)",
+        "",
+        machine_line(),
+        "",
+        f"armadillo's {LEVELS}-level tree in the real `MainWindow` at 1400x860 (OpenGL {gl_renderer()}), the dual "
+        "mesh shown alone (chosen by keys on its combo box); each level chosen by an arrow key on the slider, "
+        "the first time it is seen (no cache), timed from the key event to the first frame (the patches and the "
+        "raw dual) and to the frame of the improved dual (`dualReady`). Load average before the run: "
+        f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f}. Target: the improved dual within {DUAL_BUDGET:.0f} s "
+        f"at every level; met at {met} of {len(rows)}.",
+        "",
+        "| level | dual vertices | first frame ms | improved dual on screen ms | within 1 s |",
+        "|---|---|---|---|---|",
+    ]
+    for level, first, improved, nv in rows:
+        lines.append(f"| {level} | {nv:,} | {first * 1000:.0f} | {improved * 1000:.0f} | "
+                     f"{'yes' if improved <= DUAL_BUDGET else '**no**'} |")
+    return "\n".join(lines) + "\n"
+
+
 if __name__ == "__main__":
-    if "--igea" in sys.argv:
+    if "--dual" in sys.argv:
+        text = dual_benchmark()
+        print(text)
+        write_section("viewer-dual", text)
+    elif "--igea" in sys.argv:
         text = igea_benchmark()
         print(text)
         write_section("viewer-igea", text)

@@ -114,7 +114,7 @@ def window(need_display, qtbot, settings, monkeypatch, request):
     An exception raised in one of its workers fails the test, unless it is a
     :class:`~fiedler.core.errors.FiedlerError` or an ``OSError`` (bad input, a file that
     cannot be read or written) or the test is marked ``worker_error`` (it makes one on purpose)."""
-    from qtpy import QtWidgets
+    from qtpy import QtCore, QtWidgets
 
     from fiedler.app import main_window
     from fiedler.app.main_window import MainWindow
@@ -148,6 +148,16 @@ def window(need_display, qtbot, settings, monkeypatch, request):
     win.activateWindow()
     qtbot.waitActive(win)
     yield win
+    # A menu a stand-in file dialog left open (it returns inside the menu's click, where a real
+    # modal dialog would have closed the menu) would outlive the window and take the next
+    # test's key presses: closed as a person would, with Escape.
+    app = QtWidgets.QApplication.instance()
+    for _ in range(5):
+        popup = app.activePopupWidget()
+        if popup is None:
+            break
+        qtbot.keyClick(popup, QtCore.Qt.Key.Key_Escape)
+        app.processEvents()
     win.close()
     unexpected = [e for e in worker_errors if not isinstance(e, (FiedlerError, *EXPECTED_WORKER_ERRORS))]
     if unexpected and request.node.get_closest_marker("worker_error") is None:

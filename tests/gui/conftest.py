@@ -114,7 +114,7 @@ def window(need_display, qtbot, settings, monkeypatch, request):
     An exception raised in one of its workers fails the test, unless it is a
     :class:`~fiedler.core.errors.FiedlerError` or an ``OSError`` (bad input, a file that
     cannot be read or written) or the test is marked ``worker_error`` (it makes one on purpose)."""
-    from qtpy import QtCore, QtWidgets
+    from qtpy import QtWidgets
 
     from fiedler.app import main_window
     from fiedler.app.main_window import MainWindow
@@ -148,16 +148,7 @@ def window(need_display, qtbot, settings, monkeypatch, request):
     win.activateWindow()
     qtbot.waitActive(win)
     yield win
-    # A menu a stand-in file dialog left open (it returns inside the menu's click, where a real
-    # modal dialog would have closed the menu) would outlive the window and take the next
-    # test's key presses: closed as a person would, with Escape.
-    app = QtWidgets.QApplication.instance()
-    for _ in range(5):
-        popup = app.activePopupWidget()
-        if popup is None:
-            break
-        qtbot.keyClick(popup, QtCore.Qt.Key.Key_Escape)
-        app.processEvents()
+    close_popups(qtbot)  # else it outlives the window and takes the next test's key presses
     win.close()
     unexpected = [e for e in worker_errors if not isinstance(e, (FiedlerError, *EXPECTED_WORKER_ERRORS))]
     if unexpected and request.node.get_closest_marker("worker_error") is None:
@@ -271,23 +262,32 @@ def ui_state(window) -> str:
             f"busy={window.busy()}")
 
 
-def wait_idle(qtbot, window, timeout: int = 60000) -> None:
-    """Wait until no popup is open, the window is the active one and its jobs have ended (an
-    improved dual mesh takes seconds on a loaded machine), and the events already queued have
-    run: a click then lands on what the test sees. Fails with the state it met."""
-    from pytestqt.exceptions import TimeoutError as QtTimeoutError
+def close_popups(qtbot) -> None:
+    """Close a menu the last action left open, as a person would: Escape, a real key event on it.
+
+    A stand-in file dialog returns inside the menu's click, where a real modal dialog would
+    have closed the menu first."""
     from qtpy import QtCore, QtWidgets
 
     app = QtWidgets.QApplication.instance()
-    window.activateWindow()
-    # a menu left open by the last action (the stand-in file dialog returns inside the menu's click):
-    # closed as a person would, with Escape (a real key event on it), before anything is clicked
     for _ in range(5):
         popup = app.activePopupWidget()
         if popup is None:
             break
         qtbot.keyClick(popup, QtCore.Qt.Key.Key_Escape)
         app.processEvents()
+
+
+def wait_idle(qtbot, window, timeout: int = 60000) -> None:
+    """Wait until no popup is open, the window is the active one and its jobs have ended (an
+    improved dual mesh takes seconds on a loaded machine), and the events already queued have
+    run: a click then lands on what the test sees. Fails with the state it met."""
+    from pytestqt.exceptions import TimeoutError as QtTimeoutError
+    from qtpy import QtWidgets
+
+    app = QtWidgets.QApplication.instance()
+    window.activateWindow()
+    close_popups(qtbot)
     try:
         qtbot.waitUntil(lambda: app.activePopupWidget() is None and app.activeWindow() is window
                         and not window.busy(), timeout=timeout)

@@ -308,16 +308,16 @@ class MainWindow(LoadingMixin, BuildMixin, NoiseMixin, ExportMixin, StatsMixin, 
         self.model.level = level
 
     def _on_level(self, level: int) -> None:
-        if self.slider.value() != level:
+        if level > self.model.levels_available:  # the model's level range: the levels built
+            self.model.level = self.model.levels_available
+            return
+        if self.slider.value() != level:  # the slider shows the model's level
             following = self._following
             self._following = True
             try:
-                self.slider.set_value(level)  # clamps to the levels built
+                self.slider.set_value(level)
             finally:
                 self._following = following
-            if self.slider.value() != level:
-                self.model.level = self.slider.value()
-                return
         if not self._following:
             self._follow_build = False
         installing = self._installing

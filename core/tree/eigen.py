@@ -240,15 +240,15 @@ def _solve_sparse(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray,
 
     rng = np.random.default_rng(seed)
     p = points[rows]
-    S = sp.csr_matrix((np.ones(n), (blk, np.arange(n))), shape=(nb, n))
-    X = np.concatenate([p - _block_mean(p, m, S)[blk], rng.standard_normal((n, _SUBSPACE - 3))], axis=1)
+    S = _Blocks(blk, nb)
+    X = np.concatenate([p - S.mean(p, m), rng.standard_normal((n, _SUBSPACE - 3))], axis=1)
     theta = np.full(nb, np.inf)
     done = np.zeros(nb, dtype=bool)
     it = 0
     for it in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
         X = lu.solve(m[:, None] * X)
-        X -= _block_mean(X, m, S)[blk]
-        X, theta, residual = _rayleigh_ritz(A, X, m, blk, S)
+        X -= S.mean(X, m)
+        X, theta, residual = _rayleigh_ritz(A, X, m, S)
         done = residual < tol
         if done.all():
             break
@@ -294,18 +294,57 @@ class _GroupedLU:
         return out
 
 
-def _block_mean(X: np.ndarray, m: np.ndarray, S: sp.csr_matrix) -> np.ndarray:
-    """Mass-weighted mean of every column over every block, shape (nb, k)."""
-    return (S @ (m[:, None] * X)) / (S @ m)[:, None]
+class _Blocks:
+    """Sums over the blocks of the sparse solve's rows: per-block slices and BLAS when the blocks'
+    rows are contiguous and few (the common case: 1-60 blocks per part), one sparse product otherwise.
+
+    Parameters
+    ----------
+    blk : (n,) int64
+        Block of every row, 0 .. nb - 1.
+    nb : int
+        Number of blocks.
+    """
+
+    #: Up to this many contiguous blocks the sums loop over slices; above, one vectorised pass.
+    LOOP_MAX = 64
+
+    def __init__(self, blk: np.ndarray, nb: int) -> None:
+        self.blk = blk
+        self.nb = nb
+        n = len(blk)
+        contiguous = n == 0 or bool(np.all(blk[1:] >= blk[:-1]))
+        self.ptr = np.searchsorted(blk, np.arange(nb + 1)) if contiguous else None
+        self.loop = contiguous and nb <= self.LOOP_MAX
+        self.S = None if contiguous else sp.csr_matrix((np.ones(n), (blk, np.arange(n))), shape=(nb, n))
+
+    def sum(self, Z: np.ndarray) -> np.ndarray:
+        """Per-block sums of the rows of ``Z`` ((n,) or (n, c)), shape (nb,) or (nb, c)."""
+        if self.S is not None:
+            return self.S @ Z
+        return np.add.reduceat(Z, self.ptr[:-1], axis=0)
+
+    def mean(self, X: np.ndarray, m: np.ndarray) -> np.ndarray:
+        """Mass-weighted mean of every column over its block, broadcast back to the rows, shape (n, k)."""
+        return (self.sum(m[:, None] * X) / self.sum(m)[:, None])[self.blk]
+
+    def gram(self, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """Per-block ``X_b^T Y_b``, shape (nb, k, k)."""
+        k = X.shape[1]
+        if self.loop:
+            p = self.ptr
+            return np.stack([X[p[b]:p[b + 1]].T @ Y[p[b]:p[b + 1]] for b in range(self.nb)])
+        return self.sum((X[:, :, None] * Y[:, None, :]).reshape(len(X), k * k)).reshape(-1, k, k)
+
+    def combine(self, X: np.ndarray, C: np.ndarray) -> np.ndarray:
+        """Every block's rows of ``X`` (n, k) times its own ``C[b]`` (nb, k, j), shape (n, j)."""
+        if self.loop:
+            p = self.ptr
+            return np.concatenate([X[p[b]:p[b + 1]] @ C[b] for b in range(self.nb)])
+        return np.einsum("ij,ijk->ik", X, C[self.blk])
 
 
-def _block_gram(X: np.ndarray, Y: np.ndarray, S: sp.csr_matrix) -> np.ndarray:
-    """Per-block ``X_b^T Y_b``, shape (nb, k, k); ``S`` sums rows into blocks."""
-    k = X.shape[1]
-    return (S @ (X[:, :, None] * Y[:, None, :]).reshape(len(X), k * k)).reshape(-1, k, k)
-
-
-def _rayleigh_ritz(A: sp.csc_matrix, X: np.ndarray, m: np.ndarray, blk: np.ndarray, S: sp.csr_matrix
+def _rayleigh_ritz(A: sp.csc_matrix, X: np.ndarray, m: np.ndarray, S: _Blocks
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ritz vectors (M-orthonormal, ascending) of every block's subspace.
 
@@ -314,8 +353,8 @@ def _rayleigh_ritz(A: sp.csc_matrix, X: np.ndarray, m: np.ndarray, blk: np.ndarr
     """
     k = X.shape[1]
     AX = A @ X
-    GM = _block_gram(X, m[:, None] * X, S)
-    GA = _block_gram(X, AX, S)
+    GM = S.gram(X, m[:, None] * X)
+    GA = S.gram(X, AX)
     GM = 0.5 * (GM + GM.transpose(0, 2, 1))
     GA = 0.5 * (GA + GA.transpose(0, 2, 1))
     # M-orthonormalise through an eigen-decomposition of the Gram matrix (robust to rank loss).
@@ -327,11 +366,11 @@ def _rayleigh_ritz(A: sp.csc_matrix, X: np.ndarray, m: np.ndarray, blk: np.ndarr
     H[:, np.arange(k), np.arange(k)] += np.where(inv_sqrt == 0, 1e300, 0.0)
     w, Z = np.linalg.eigh(H)
     C = T @ Z
-    Xn = np.einsum("ij,ijk->ik", X, C[blk])
-    AXn = np.einsum("ij,ijk->ik", AX, C[blk])
+    Xn = S.combine(X, C)
+    AXn = S.combine(AX, C)
     theta = w[:, 0]
-    r = AXn[:, 0] - theta[blk] * m * Xn[:, 0]
-    rnorm = np.sqrt(S @ (r * r / m))
-    scale = np.sqrt(S @ (AXn[:, 0] ** 2 / m))
+    r = AXn[:, 0] - theta[S.blk] * m * Xn[:, 0]
+    rnorm = np.sqrt(S.sum(r * r / m))
+    scale = np.sqrt(S.sum(AXn[:, 0] ** 2 / m))
     residual = rnorm / np.where(scale > 0, scale, 1.0)
     return Xn, theta, residual

@@ -54,7 +54,7 @@ from threadpoolctl import ThreadpoolController
 from fiedler.core.errors import BuildCancelled, FiedlerError
 from fiedler.core.formats.loading import MIN_EXTENT
 from fiedler.core.mesh.arrays import unique_ints
-from fiedler.core.mesh.geometry import barycentric_coordinates, face_areas, unit_scale
+from fiedler.core.mesh.geometry import face_areas, unit_scale
 from fiedler.core.mesh.operators import corner_cotangents
 from fiedler.core.mesh.topology import face_components, face_pairs
 from fiedler.core.tree.cut import cut_mesh
@@ -77,7 +77,6 @@ DEFAULT_CUT = os.environ.get("FIEDLER_CUT", "exact")
 #: cannot follow the patch (benchmarks/RESULTS.md, "tree-cuts").
 SYMBOLIC_MIN_ROWS = int(os.environ.get("FIEDLER_SYMBOLIC_MIN_ROWS", "64"))
 _FINE_SEED = 1 << 40
-_CHUNK = 1 << 17
 
 
 @dataclass(frozen=True)
@@ -446,10 +445,8 @@ class _State:
         if small.size:
             fine = np.isin(labels, small)
             ff = F[fine]
-            cot, area = np.empty((len(ff), 3)), np.empty(len(ff))
-            for i in range(0, len(ff), _CHUNK):  # in chunks: its (m, 3, 3) temporaries set the last level's peak
-                cot[i:i + _CHUNK], area[i:i + _CHUNK] = corner_cotangents(self.V, ff[i:i + _CHUNK])
-            exact = level_fiedler(self.V, ff, labels[fine], (cot, area),
+            fa = act[fine]  # their cotangents are kept up to date by the cut, as the exact cut's
+            exact = level_fiedler(self.V, ff, labels[fine], (self.face_cot[fa], self.face_area[fa]),
                                   seed=level_seed(self.seed, level) + _FINE_SEED, worker=self.worker,
                                   vertex_token=self.token)
             values[fine] = exact.corner_values
@@ -466,23 +463,23 @@ class _State:
             of = renumber[cell_of[coarse]]
             nc = len(cells)
             cell_area = np.bincount(of, weights=area, minlength=nc)
-            # Integral of each corner's hat over a cell: its area times the hat at its centroid.
+            # Integral of each input corner's hat over a cell: over each of its refined triangles, the
+            # triangle's area times the mean of the hat at its three vertices (the hat is linear there),
+            # from the vertices' exact weights (no projection of a centroid).
             fc = F[coarse]
-            moment = self.V[fc[:, 0]] + self.V[fc[:, 1]]  # corner by corner: no (m, 3, 3) copy
-            moment += self.V[fc[:, 2]]
-            moment *= (area / 3.0)[:, None]
-            centroid = np.stack([np.bincount(of, weights=moment[:, i], minlength=nc) for i in range(3)], axis=1)
-            centroid /= np.where(cell_area > 0, cell_area, 1.0)[:, None]
+            corners = self.input_faces[origin[coarse]]
+            bary = [self._barycentric(fc[:, k], corners) for k in range(3)]  # also interpolate the values below
+            hat = (bary[0] + bary[1] + bary[2]) * (area / 3.0)[:, None]
+            corner_mass = np.stack([np.bincount(of, weights=hat[:, i], minlength=nc) for i in range(3)], axis=1)
+            del hat
             tri = cell_tri[cells]
-            corner_mass = cell_area[:, None] * barycentric_coordinates(centroid, self.input_V[self.input_faces[tri]])
             fraction = cell_area / self.input_area[tri]
             sol = level_piece_fiedler(self.V, self.input_faces[tri], cell_label[cells], self.input_cot[tri], fraction,
                                       corner_mass, seed=level_seed(self.seed, level), worker=self.worker,
                                       vertex_token=self.token)
             cell_values = sol.corner_values[of]
-            corners = self.input_faces[origin[coarse]]
             for k in range(3):
-                b = self._barycentric(fc[:, k], corners)
+                b = bary[k]
                 # the same sum for a vertex on an input edge from either side (the third term is 0)
                 values[coarse, k] = (b[:, 0] * cell_values[:, 0] + b[:, 1] * cell_values[:, 1]
                                      + b[:, 2] * cell_values[:, 2])
@@ -535,7 +532,7 @@ class _State:
         active = at_level & is_f[np.minimum(labels, 2 * lo - 1)]
 
         last = level + 1 == self.levels
-        if last or self.symbolic:  # cotangents not used again (last level, or solved on the input's)
+        if last:  # cotangents not used again
             self.face_cot = np.zeros((0, 3))
         result = cut_mesh(self.V, self.F, labels, plan.corner_values, active, overwrite_values=True)
         self.V, self.F = result.vertices, result.faces
@@ -547,7 +544,7 @@ class _State:
         kept = parent[: result.n_kept]
         if self.symbolic and not last:
             self._add_vertices(result.new_lo, result.new_hi, result.new_t)
-        if not last and not self.symbolic:
+        if not last:  # the symbolic cut's too: its patches below SYMBOLIC_MIN_ROWS are solved on them
             new_cot, new_area = corner_cotangents(self.V, self.F[result.n_kept:])
             self.face_cot = np.concatenate([self.face_cot[kept], new_cot])
         else:

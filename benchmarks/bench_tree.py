@@ -298,6 +298,8 @@ def main() -> None:
     parser.add_argument("--ordering", action="store_true", help="measure the sparse orderings instead")
     parser.add_argument("--cuts", action="store_true",
                         help="instead: the symbolic and exact cuts side by side (section tree-cuts)")
+    parser.add_argument("--only", nargs="+", metavar="MESH",
+                        help="with --cuts: only these meshes of the comparison (e.g. rocker-arm.obj armadillo.obj)")
     parser.add_argument("--big", type=int, default=0, metavar="K", choices=(1, 2),
                         help="instead: igea Loop-subdivided once (K=1, 537K vertices, 16 levels) or twice (K=2, 2.1M "
                              "vertices, 18 levels), with the default helpers only (section tree-big-K)")
@@ -310,7 +312,10 @@ def main() -> None:
         print(text)
         return
     if args.cuts:
-        text = cut_section(CUT_CASES[:1] if args.quick else CUT_CASES, args.repeat)
+        cut_cases = CUT_CASES[:1] if args.quick else CUT_CASES
+        if args.only:
+            cut_cases = [c for c in CUT_CASES if c[0] in args.only]
+        text = cut_section(cut_cases, args.repeat)
         write_section("tree-cuts", text)
         print(text)
         return

@@ -218,7 +218,7 @@ def cut_section(cases: list[tuple[str, int]], repeat: int) -> str:
         for (cut, seed), (b, _) in runs.items():
             if seed:
                 continue
-            rows.append(f"| {name} | {b['input']['V']:,} | {levels} | {cut} | {b['build_seconds']:.2f} | "
+            rows.append(f"| {name} | {b['input_mesh']['V']:,} | {levels} | {cut} | {b['build_seconds']:.2f} | "
                         f"{ref['solve']:.2f} | {b['build_seconds'] / ref['solve']:.1f} | "
                         f"{b['build_cpu_seconds']:.2f} | {ref['cpu']:.2f} | "
                         f"{b['build_cpu_seconds'] / ref['cpu']:.1f} | "
@@ -334,9 +334,9 @@ def main() -> None:
                                            key=lambda b: b["build_seconds"])
         build = min((run_json(cmd) for _ in range(args.repeat)), key=lambda b: b["build_seconds"])
         stats = tree_stats(tree_path)
-        ratio = build["refined"]["F"] / build["input"]["F"]
+        ratio = build["refined"]["F"] / build["input_mesh"]["F"]
         rows.append(
-            f"| {name} | {build['input']['V']:,} | {levels} | {build['build_seconds']:.2f} | "
+            f"| {name} | {build['input_mesh']['V']:,} | {levels} | {build['build_seconds']:.2f} | "
             f"{'-' if single is None else format(single['build_seconds'], '.2f')} | "
             f"{'-' if single is None else format(single['build_seconds'] / cpus, '.2f')} | "
             f"{ref['solve']:.2f} ({ref['factor']:.2f} + {ref['eigsh']:.2f}) | "

@@ -93,3 +93,41 @@ def test_orderings_agree_and_blocks_split_between_metis_and_mmd(monkeypatch):
         s = np.sign(np.repeat([sol.vectors[: ptr[1]] @ results[0].vectors[: ptr[1]],
                                sol.vectors[ptr[1]:] @ results[0].vectors[ptr[1]:]], np.diff(ptr)))
         assert np.abs(sol.vectors - s * results[0].vectors).max() < 1e-5
+
+
+def test_sparse_block_sums_by_slices_by_reduceat_and_by_sparse_product_give_the_dense_eigenpairs(monkeypatch):
+    """The sparse iteration's per-block sums (slices, one reduceat pass, or a sparse product when
+    an ordering interleaves the blocks' rows) all give each block's Fiedler pair as dense eigh does."""
+    import scipy.linalg as sla
+
+    from fiedler.core.tree import eigen
+
+    parts = [shapes.rectangle(2.0, 1.0, 24, 12), shapes.rectangle(3.0, 1.0, 30, 10), shapes.ellipsoid(1.5, 1.0, 0.7, 2)]
+    Ls, masses, points, ptr = [], [], [], [0]
+    oracle = []
+    for v, f in parts:
+        L, m = laplacian(v, f)
+        Ls.append(L), masses.append(m), points.append(v), ptr.append(ptr[-1] + len(v))
+        w, U = sla.eigh(L.toarray(), np.diag(m), subset_by_index=[1, 1])
+        oracle.append((w[0], U[:, 0]))
+    args = (sp.block_diag(Ls).tocsr(), np.concatenate(masses), np.array(ptr), np.concatenate(points))
+    seen = []
+    real_init = eigen._Blocks.__init__
+
+    def spy(self, blk, nb):
+        real_init(self, blk, nb)
+        seen.append("slices" if self.loop else "reduceat" if self.S is None else "sparse product")
+
+    monkeypatch.setattr(eigen._Blocks, "__init__", spy)
+    for loop_max, metis_min in ((64, 60000), (0, 60000), (64, 100)):
+        monkeypatch.setattr(eigen._Blocks, "LOOP_MAX", loop_max)
+        monkeypatch.setattr(eigen, "METIS_MIN_ROWS", metis_min)
+        sol = block_fiedler(*args, dense_max=8, tol=1e-10, max_iter=300)
+        assert sol.ok.all()
+        for b, (lam, u) in enumerate(oracle):
+            assert np.isclose(sol.eigenvalues[b], lam, rtol=1e-8)
+            x = sol.vectors[ptr[b]:ptr[b + 1]]
+            x = x / np.abs(x).max()
+            u = u / np.abs(u).max() * np.sign(u @ x)
+            assert np.abs(x - u).max() < 1e-4
+    assert seen == ["slices", "reduceat", "sparse product"]

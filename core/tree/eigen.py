@@ -37,7 +37,8 @@ from fiedler.core.tree.ordering import metis_order, nested_dissection
 DENSE_MAX = 192
 _DENSE_SIZES = (4, 6, 8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48, 56, 64, 80, 96, 112, 128, 160, 192, 256)
 #: Up to this padded size one batched ``eigh`` is fastest; above it, LAPACK's
-#: ``dsyevr`` asked for the two smallest pairs only, block by block.
+#: ``dsyevr`` asked for the second smallest pair only (the first is the constant), block by block:
+#: 12-18 % less than asking for both (benchmarks/RESULTS.md, "tree-cuts").
 _BATCH_MAX = 16
 _SUBSPACE = 4
 #: Blocks with at least this many rows are ordered by METIS, the others by SuperLU's
@@ -199,10 +200,11 @@ def _solve_dense(r: np.ndarray, c: np.ndarray, w: np.ndarray, mass: np.ndarray, 
             continue
         second = np.zeros((len(members), s))
         for i, n in enumerate(sizes[members]):
-            lam, z, _, _, info = lapack.dsyevr(A[i, :n, :n], compute_v=1, range="I", il=1, iu=2, overwrite_a=1)
+            lam, z, _, _, info = lapack.dsyevr(A[i, :n, :n], compute_v=1, range="I", il=2, iu=2, lower=1,
+                                               overwrite_a=1)
             if info == 0:
-                eigenvalues[members[i]] = lam[1]
-                second[i, :n] = z[:, 1]
+                eigenvalues[members[i]] = lam[0]
+                second[i, :n] = z[:, 0]
         vectors[rows[valid]] = second[valid] * scale[rows[valid]]
 
 

@@ -36,6 +36,15 @@ __all__ = ["SOFT_FLOOR", "OptimizeResult", "largest_gap", "optimize_quality", "i
 #: Radius ratios below this are penalised (four times their shortfall) in a vertex's score.
 SOFT_FLOOR = 0.6
 
+#: A guard point whose triangle changed is searched again on the mesh only where its distance to
+#: that triangle (an upper bound) is above this fraction of the guard's bound.
+SEARCH_ABOVE = 0.5
+
+#: The coverage step screens each candidate on this many of a corner's points (those that can end
+#: farthest), then confirms the best on all of them, at most ``COVER_CHECKS`` candidates a corner.
+COVER_SCREEN = 24
+COVER_CHECKS = 4
+
 _ANGLES = 12
 _RADII = (0.04, 0.12, 0.3)
 
@@ -94,23 +103,40 @@ def largest_gap(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
 
 
 def _refresh_cover(x: np.ndarray, f: np.ndarray, points: np.ndarray, cover: _Cover, stale: np.ndarray,
-                   beyond: float = np.inf) -> _Cover:
-    """``cover`` with the points whose triangle is ``stale`` ((m,) bool: moved or flipped) searched again.
+                   beyond: float = np.inf, search_above: float = 0.0) -> _Cover:
+    """``cover`` updated where its triangles are ``stale`` ((m,) bool: moved or flipped), locally.
 
-    A point whose triangle did not change keeps it and its exact distance to it: an upper bound
-    of its distance to the mesh, so a guard on it stays safe (local update, no whole-mesh search).
-    The points farther than ``beyond`` are searched again too (a moved triangle may now be nearer).
+    A point whose triangle did not change keeps it and its exact distance to it. A point whose
+    triangle changed is measured again on that triangle (one closest point, no search): the
+    exact distance to a triangle of the mesh, so an upper bound of its distance to the mesh,
+    and a guard on it stays safe. Only the points whose bound is above ``search_above`` (the
+    ones a guard or the largest gap can see) are searched again on the mesh, and the points
+    farther than ``beyond`` too (a moved triangle may now be nearer); ``search_above`` 0
+    searches every changed point.
     """
-    idx = np.flatnonzero(stale[cover.triangle] | (cover.distance > beyond))
-    if idx.size == 0:
+    changed = stale[cover.triangle]
+    if not changed.any() and not np.isfinite(beyond):
         return cover
-    if idx.size > points.shape[0] // 2:
+    tri, dist, w = cover.triangle, cover.distance.copy(), cover.weights
+    if search_above > 0.0 and changed.any():
+        idx = np.flatnonzero(changed)
+        corners = f[tri[idx]]
+        cp = closest_points_on_triangles(points[idx], x[corners[:, 0]], x[corners[:, 1]], x[corners[:, 2]])
+        dist[idx] = np.linalg.norm(cp - points[idx], axis=1)
+        w = w.copy()
+        w[idx] = _weights(x, corners, cp)
+        search = np.flatnonzero((changed & (dist > search_above)) | (dist > beyond))
+    else:
+        search = np.flatnonzero(changed | (cover.distance > beyond))
+    if search.size == 0:
+        return _Cover(tri, dist, w)
+    if search.size > points.shape[0] // 2:
         return _cover(x, f, points)
-    close = SurfaceProjector(x, f, k=6).closest(points[idx])
-    tri, dist, w = cover.triangle.copy(), cover.distance.copy(), cover.weights.copy()
-    tri[idx] = close.triangle
-    dist[idx] = np.linalg.norm(close.point - points[idx], axis=1)
-    w[idx] = _weights(x, f[close.triangle], close.point)
+    close = SurfaceProjector(x, f, k=6).closest(points[search])
+    tri, w = tri.copy(), w.copy() if w is cover.weights else w
+    tri[search] = close.triangle
+    dist[search] = np.linalg.norm(close.point - points[search], axis=1)
+    w[search] = _weights(x, f[close.triangle], close.point)
     return _Cover(tri, dist, w)
 
 
@@ -129,14 +155,14 @@ def _covered_flips(x: np.ndarray, f: np.ndarray, vertex_normals: np.ndarray | No
         cover = _cover(x, f, points)
     if not n:
         return g, n, cover
-    new = _refresh_cover(x, g, points, cover, np.any(g != f, axis=1))
+    new = _refresh_cover(x, g, points, cover, np.any(g != f, axis=1), search_above=SEARCH_ABOVE * bound)
     if new.distance.max() > bound:
         return f, 0, cover
     return g, n, new
 
 
 def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.ndarray, cover: _Cover,
-                    threshold: float) -> np.ndarray:
+                    threshold: float, only: np.ndarray | None = None, top: int = 0) -> np.ndarray:
     """Largest squared distance of a corner's points to its moved triangles, per candidate, (p, k) float64.
 
     Every point is paired with the corners of its closest triangle; for candidate ``k`` of a
@@ -145,6 +171,9 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.n
     no triangle). Only points that can end beyond ``threshold`` are paired (a corner moved by
     ``s`` moves a point's closest point on its triangle by its barycentric weight ``w`` times
     ``s``, so its distance grows by at most ``w s``); ``-inf`` where a corner has none.
+    With ``only`` ((p,) bool) only those corners are paired (the other rows are ``-inf``); with
+    ``top`` > 0 each corner keeps only its ``top`` points that can end farthest (``d + w s``):
+    a screen whose values are at most the full ones.
     """
     p, k = proj.shape[:2]
     out = np.full((p, k), -np.inf)
@@ -152,10 +181,19 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.n
     reach = np.linalg.norm(proj - x[:, None, :], axis=2).max(axis=1)
     pair_v = f[cover.triangle].ravel()
     pair_q = np.repeat(np.arange(points.shape[0]), 3)
-    keep = d[pair_q] + cover.weights.ravel() * reach[pair_v] > threshold
+    can = d[pair_q] + cover.weights.ravel() * reach[pair_v]
+    keep = can > threshold
+    if only is not None:
+        keep &= np.asarray(only, dtype=bool)[pair_v]
     if not keep.any():
         return out
-    pair_v, pair_q = pair_v[keep], pair_q[keep]
+    pair_v, pair_q, can = pair_v[keep], pair_q[keep], can[keep]
+    if top > 0:
+        order = np.lexsort((pair_q, -can, pair_v))  # per corner, the farthest first (ties: the lower point)
+        pair_v, pair_q = pair_v[order], pair_q[order]
+        first = np.flatnonzero(np.r_[True, pair_v[1:] != pair_v[:-1]])
+        rank = np.arange(pair_v.size) - np.repeat(first, np.diff(np.r_[first, pair_v.size]))
+        pair_v, pair_q = pair_v[rank < top], pair_q[rank < top]
     corner_v = f.ravel()
     order = np.argsort(corner_v, kind="stable")
     ptr = np.concatenate([[0], np.cumsum(np.bincount(corner_v, minlength=p))])
@@ -383,7 +421,7 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
         dirty[f[touched].ravel()] = True
         dirty |= mover & ~pick  # movers left out by a neighbour's move try again
         if cover is not None:
-            cover = _refresh_cover(x, f, guard_points, cover, touched)
+            cover = _refresh_cover(x, f, guard_points, cover, touched, search_above=SEARCH_ABOVE * bound)
     f, n, _ = _covered_flips(x, f, vertex_normals, guard_points, bound, cover)
     flips += n
     return OptimizeResult(x, f, moves, flips)
@@ -440,21 +478,36 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         cr = _corners(f)
         proj = _candidates(x, f, cr, project, project_boundary, on_bnd, mover)
         rings = _rings(x, f, cr, proj, mover)
-        far = np.sqrt(np.maximum(_pair_distances(x, f, proj, pts, cover, band * gap), 0.0))
-        gain = far[:, :1] - far
+        # screen: every candidate judged on the corner's COVER_SCREEN points that can end farthest;
+        # confirm: the best one judged on all of them, the next best where that fails
+        screen = np.sqrt(np.maximum(_pair_distances(x, f, proj, pts, cover, band * gap, mover, COVER_SCREEN), 0.0))
+        gain = screen[:, :1] - screen
         valid = (rings.ok & (rings.worst >= np.minimum(rings.worst[:, :1], target[1]) - 1e-12)
-                 & (far <= gap) & (gain > 1e-9 * gap) & mover[:, None])
+                 & (screen <= gap) & (gain > 1e-9 * gap) & mover[:, None])
         valid[:, 0] = False
         gain = np.where(valid, gain, -np.inf)
-        best = np.argmax(gain, axis=1)
         rows = np.arange(p)
-        best_gain = gain[rows, best]
+        far0 = np.zeros(p)
+        best_gain = np.full(p, -np.inf)
+        best = np.zeros(p, dtype=np.int64)
+        todo = mover.copy()
+        for _check in range(COVER_CHECKS):
+            pick_j = np.argmax(gain, axis=1)
+            todo &= np.isfinite(gain[rows, pick_j])
+            if not todo.any():
+                break
+            pair = np.stack([x, proj[rows, pick_j]], axis=1)
+            full = np.sqrt(np.maximum(_pair_distances(x, f, pair, pts, cover, band * gap, todo), 0.0))
+            ok = todo & (full[:, 1] <= gap) & (full[:, 0] - full[:, 1] > 1e-9 * gap)
+            best[ok], best_gain[ok], far0[ok] = pick_j[ok], (full[:, 0] - full[:, 1])[ok], full[ok, 0]
+            todo &= ~ok
+            gain[todo, pick_j[todo]] = -np.inf
         can = np.isfinite(best_gain)
         if not can.any():
             break
         pick = _independent(can, np.where(can, best_gain, -np.inf), f, cr)
         idx = np.flatnonzero(pick)
-        idx = idx[np.lexsort((idx, -best_gain[idx], -far[idx, 0]))]  # the farthest points' corners first
+        idx = idx[np.lexsort((idx, -best_gain[idx], -far0[idx]))]  # the farthest points' corners first
         cost = rings.total[idx, 0] - rings.total[idx, best[idx]]
         take = idx[np.cumsum(cost) <= slack]
         if take.size == 0:
@@ -465,5 +518,5 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         moves += int(take.size)
         moved = np.zeros(p, dtype=bool)
         moved[take] = True
-        cover = _refresh_cover(x, f, pts, cover, moved[f].any(axis=1), 0.5 * band * gap)
+        cover = _refresh_cover(x, f, pts, cover, moved[f].any(axis=1), 0.5 * band * gap, 0.5 * band * gap)
     return OptimizeResult(x, f.copy(), moves, 0)

@@ -44,6 +44,8 @@ SEARCH_ABOVE = 0.5
 #: farthest), then confirms the best on all of them, at most ``COVER_CHECKS`` candidates a corner.
 COVER_SCREEN = 24
 COVER_CHECKS = 4
+#: ... of the candidates that keep the quality, only the ones stepping most towards the corner's farthest point.
+COVER_DIRECTIONS = 8
 
 _ANGLES = 12
 _RADII = (0.04, 0.12, 0.3)
@@ -234,13 +236,8 @@ def _ring_offsets() -> np.ndarray:
     return np.concatenate([[(0.0, 0.0)], [(r * np.cos(t), r * np.sin(t)) for r in _RADII for t in theta]])
 
 
-def _candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Callable[[np.ndarray], np.ndarray],
-                project_boundary: Callable[[np.ndarray], np.ndarray], on_bnd: np.ndarray,
-                only: np.ndarray | None = None) -> np.ndarray:
-    """Candidate positions of every vertex, (p, k, 3) float64: tangent steps projected, the first its own place.
-
-    With ``only`` ((p,) bool), the other vertices' candidates are all their own place.
-    """
+def _tangent_steps(x: np.ndarray, f: np.ndarray, cr: _Corners) -> np.ndarray:
+    """The candidate steps of every vertex in its tangent plane, not projected, (p, k, 3) float64."""
     p = x.shape[0]
     vn = vertex_normals(x, f)
     e_len = np.linalg.norm(x[cr.next1] - x[cr.v], axis=1)
@@ -249,8 +246,19 @@ def _candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Callable[[n
     t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
     t2 = np.cross(vn, t1)
     ring = _ring_offsets()
-    k = ring.shape[0]
-    cand = x[:, None, :] + h[:, None, None] * (ring[None, :, :1] * t1[:, None, :] + ring[None, :, 1:] * t2[:, None, :])
+    return x[:, None, :] + h[:, None, None] * (ring[None, :, :1] * t1[:, None, :] + ring[None, :, 1:] * t2[:, None, :])
+
+
+def _candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Callable[[np.ndarray], np.ndarray],
+                project_boundary: Callable[[np.ndarray], np.ndarray], on_bnd: np.ndarray,
+                only: np.ndarray | None = None) -> np.ndarray:
+    """Candidate positions of every vertex, (p, k, 3) float64: tangent steps projected, the first its own place.
+
+    With ``only`` ((p,) bool), the other vertices' candidates are all their own place.
+    """
+    p = x.shape[0]
+    cand = _tangent_steps(x, f, cr)
+    k = cand.shape[1]
     sel = np.ones(p, dtype=bool) if only is None else np.asarray(only, dtype=bool)
     proj = np.repeat(x[:, None, :], k, axis=1)
     inner = np.flatnonzero(sel & ~on_bnd)
@@ -261,6 +269,37 @@ def _candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Callable[[n
         proj[b] = project_boundary(cand[b].reshape(-1, 3)).reshape(b.size, k, 3)
     proj[:, 0] = x
     return proj
+
+
+def _screened_candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Callable[[np.ndarray], np.ndarray],
+                         project_boundary: Callable[[np.ndarray], np.ndarray], on_bnd: np.ndarray,
+                         only: np.ndarray, keep: int) -> np.ndarray:
+    """The ``keep`` most promising candidates of every vertex, projected, (p, keep + 1, 3) float64, the first its place.
+
+    The screen: the one-ring scores (:func:`_rings`) of the tangent steps *before* projection
+    (the boundary vertices' after their projection onto the boundary, few); only the
+    ``keep`` best that fold nothing are projected onto the input (rows of vertices outside
+    ``only`` are their own place).
+    """
+    p = x.shape[0]
+    cand = _tangent_steps(x, f, cr)
+    sel = np.asarray(only, dtype=bool)
+    b = np.flatnonzero(sel & on_bnd)
+    if b.size:
+        cand[b] = project_boundary(cand[b].reshape(-1, 3)).reshape(b.size, cand.shape[1], 3)
+    cand[:, 0] = x
+    rings = _rings(x, f, cr, cand, sel)
+    score = np.where(rings.ok, rings.score, -np.inf)
+    score[:, 0] = np.inf  # the own place first, always kept
+    order = np.argsort(-score, axis=1, kind="stable")[:, :keep + 1]
+    rows = np.arange(p)[:, None]
+    out = cand[rows, order]
+    inner = np.flatnonzero(sel & ~on_bnd)
+    if inner.size:
+        out[inner, 1:] = project(out[inner, 1:].reshape(-1, 3)).reshape(inner.size, keep, 3)
+    out[~sel] = x[~sel, None, :]
+    out[:, 0] = x
+    return out
 
 
 class _Rings(NamedTuple):
@@ -330,7 +369,7 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
                      project_boundary: Callable[[np.ndarray], np.ndarray], on_boundary: np.ndarray,
                      guard_points: np.ndarray | None = None, bound: float | None = None,
                      vertex_normals: np.ndarray | None = None, sweeps: int = 40,
-                     active: np.ndarray | None = None) -> OptimizeResult:
+                     active: np.ndarray | None = None, screen: int = 0, tail: float = 0.0) -> OptimizeResult:
     """Move vertices on the surface to raise their triangles' radius ratios.
 
     Parameters
@@ -358,6 +397,13 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
         Rounds of flips and moves.
     active : (p,) bool, optional
         Only these vertices move (default: all).
+    screen : int
+        0: every candidate is projected onto the surface and scored. n > 0: the candidates
+        are screened by their score before projection and only the ``n`` best of each vertex
+        are projected and scored (:func:`_screened_candidates`).
+    tail : float
+        Stop after a sweep that raised the mean score of the triangles (radius ratio, penalised
+        below :data:`SOFT_FLOOR`) by less than this (0: run every sweep that moves).
 
     Returns
     -------
@@ -389,7 +435,8 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
         cr = _corners(f)
         # a vertex whose one-ring did not change since the last sweep has the same candidates and
         # scores as then, when it did not move: only the changed ones are scored again
-        proj = _candidates(x, f, cr, project, project_boundary, on_bnd, dirty)
+        proj = (_screened_candidates(x, f, cr, project, project_boundary, on_bnd, dirty, screen) if screen
+                else _candidates(x, f, cr, project, project_boundary, on_bnd, dirty))
         rings = _rings(x, f, cr, proj, dirty)
         score = np.where(rings.ok, rings.score, -np.inf)
         score[~dirty, 1:] = -np.inf
@@ -412,10 +459,13 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
             mover &= ~failed
         if not mover.any():
             break
-        pick = _independent(mover, np.where(mover, score[rows, best] - score[:, 0], -np.inf), f, cr)
+        gains = np.where(mover, score[rows, best] - score[:, 0], -np.inf)
+        pick = _independent(mover, gains, f, cr)
         x = x.copy()
         x[pick] = proj[pick, best[pick]]
         moves += int(np.count_nonzero(pick))
+        if float(gains[pick].sum()) < tail * f.shape[0]:
+            break  # the sweep raised the mean score by less than ``tail``: the rest cannot pay
         touched = pick[f].any(axis=1)
         dirty[:] = False
         dirty[f[touched].ravel()] = True
@@ -478,16 +528,31 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         cr = _corners(f)
         proj = _candidates(x, f, cr, project, project_boundary, on_bnd, mover)
         rings = _rings(x, f, cr, proj, mover)
-        # screen: every candidate judged on the corner's COVER_SCREEN points that can end farthest;
-        # confirm: the best one judged on all of them, the next best where that fails
+        rows = np.arange(p)
+        # screen 1: of the candidates that keep the quality, the COVER_DIRECTIONS that step most
+        # towards the corner's farthest point; screen 2: each judged on the corner's COVER_SCREEN
+        # points that can end farthest; confirm: the best judged on all of them, the next where that fails
+        fair = (rings.ok & (rings.worst >= np.minimum(rings.worst[:, :1], target[1]) - 1e-12) & mover[:, None])
+        fair[:, 0] = False
+        pv, pq = f[cover.triangle].ravel(), np.repeat(np.arange(pts.shape[0]), 3)
+        on = mover[pv]
+        pv, pq = pv[on], pq[on]
+        last = np.lexsort((pq, cover.distance[pq], pv))
+        pv, pq = pv[last], pq[last]
+        end = np.flatnonzero(np.r_[pv[1:] != pv[:-1], True])
+        far_point = x.copy()
+        far_point[pv[end]] = pts[pq[end]]
+        toward = np.einsum("pkj,pj->pk", proj - x[:, None, :], far_point - x)
+        cols = np.argsort(-np.where(fair, toward, -np.inf), axis=1, kind="stable")[:, :COVER_DIRECTIONS]
+        cols = np.concatenate([np.zeros((p, 1), dtype=np.int64), cols], axis=1)
+        proj, fair = proj[rows[:, None], cols], fair[rows[:, None], cols]
         screen = np.sqrt(np.maximum(_pair_distances(x, f, proj, pts, cover, band * gap, mover, COVER_SCREEN), 0.0))
         gain = screen[:, :1] - screen
-        valid = (rings.ok & (rings.worst >= np.minimum(rings.worst[:, :1], target[1]) - 1e-12)
-                 & (screen <= gap) & (gain > 1e-9 * gap) & mover[:, None])
+        valid = fair & (screen <= gap) & (gain > 1e-9 * gap)
         valid[:, 0] = False
         gain = np.where(valid, gain, -np.inf)
-        rows = np.arange(p)
-        far0 = np.zeros(p)
+        far0 = np.full(p, -np.inf)  # a corner's farthest point now (its own triangle's distance)
+        np.maximum.at(far0, f[cover.triangle].ravel(), np.repeat(cover.distance, 3))
         best_gain = np.full(p, -np.inf)
         best = np.zeros(p, dtype=np.int64)
         todo = mover.copy()
@@ -496,10 +561,10 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
             todo &= np.isfinite(gain[rows, pick_j])
             if not todo.any():
                 break
-            pair = np.stack([x, proj[rows, pick_j]], axis=1)
-            full = np.sqrt(np.maximum(_pair_distances(x, f, pair, pts, cover, band * gap, todo), 0.0))
-            ok = todo & (full[:, 1] <= gap) & (full[:, 0] - full[:, 1] > 1e-9 * gap)
-            best[ok], best_gain[ok], far0[ok] = pick_j[ok], (full[:, 0] - full[:, 1])[ok], full[ok, 0]
+            full = np.sqrt(np.maximum(_pair_distances(x, f, proj[rows, pick_j][:, None, :], pts, cover, band * gap,
+                                                      todo)[:, 0], 0.0))
+            ok = todo & (full <= gap) & (far0 - full > 1e-9 * gap)
+            best[ok], best_gain[ok] = pick_j[ok], (far0 - full)[ok]
             todo &= ~ok
             gain[todo, pick_j[todo]] = -np.inf
         can = np.isfinite(best_gain)
@@ -508,11 +573,11 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         pick = _independent(can, np.where(can, best_gain, -np.inf), f, cr)
         idx = np.flatnonzero(pick)
         idx = idx[np.lexsort((idx, -best_gain[idx], -far0[idx]))]  # the farthest points' corners first
-        cost = rings.total[idx, 0] - rings.total[idx, best[idx]]
+        cost = rings.total[idx, 0] - rings.total[idx, cols[idx, best[idx]]]
         take = idx[np.cumsum(cost) <= slack]
         if take.size == 0:
             break
-        slack -= float((rings.total[take, 0] - rings.total[take, best[take]]).sum())
+        slack -= float((rings.total[take, 0] - rings.total[take, cols[take, best[take]]]).sum())
         x = x.copy()
         x[take] = proj[take, best[take]]
         moves += int(take.size)

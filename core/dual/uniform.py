@@ -85,6 +85,11 @@ class UniformOptions:
         until :meth:`QualityPolicy.meets`.
     optimize_sweeps : int
         Sweeps of one run of :func:`~fiedler.core.dual.optimize.optimize_quality`.
+    optimize_screen : int
+        Candidates per vertex the quality step projects onto the input and scores exactly, the
+        most promising by their score before projection (0: all of them).
+    optimize_tail : float
+        The quality step stops after a sweep that raised the mean radius ratio by less than this.
     candidate_k : int
         Input triangles tried when a candidate move is projected on the input (the proximity
         index's approximate mode; the point found always lies on the input).
@@ -122,6 +127,8 @@ class UniformOptions:
     guard_points: int = 20000
     gap_steps: tuple[float, ...] = (1.0, 1.25, 1.5, 2.0)
     optimize_sweeps: int = 40
+    optimize_screen: int = 4
+    optimize_tail: float = 2e-4
     candidate_k: int = 4
     rebalance_ratios: tuple[float, ...] = (1.0, 1.15, 1.3)
     rebalance_rounds: int = 4
@@ -650,7 +657,8 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
     factor = ctx.options.gap_steps[0]
     for factor in ctx.options.gap_steps:
         out = optimize_quality(x, f, ctx.project, boundary_projector(ctx.tree), on_bnd, guard_points=ctx.watch,
-                               bound=factor * start, vertex_normals=ref, sweeps=ctx.options.optimize_sweeps)
+                               bound=factor * start, vertex_normals=ref, sweeps=ctx.options.optimize_sweeps,
+                               screen=ctx.options.optimize_screen, tail=ctx.options.optimize_tail)
         x, f, moves, flips = out.vertices, out.faces, moves + out.moves, flips + out.flips
         new_rr = radius_ratio(x, f)
         if ctx.policy.meets(new_rr):
@@ -819,7 +827,8 @@ def _cover_step(ctx: _Context, cand: Candidate) -> Candidate:
             break
         active = _grow(np.any(c.vertices != x, axis=1), f, 1)
         q = optimize_quality(c.vertices, c.faces, ctx.project, curve, on_bnd, guard_points=watch, vertex_normals=ref,
-                             sweeps=o.cover_sweeps, active=active)
+                             sweeps=o.cover_sweeps, active=active, screen=o.optimize_screen,
+                             tail=o.optimize_tail)
         if not ctx.policy.meets(radius_ratio(q.vertices, q.faces)):
             break
         x, f, moves, flips = q.vertices, q.faces, moves + c.moves + q.moves, flips + q.flips

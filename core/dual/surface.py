@@ -69,6 +69,9 @@ class RelaxOptions:
     guard : bool
         Undo the polish moves that leave an input point farther from the mesh than the
         farthest one before the polish.
+    coarse_lloyd : int
+        The first this many Lloyd rounds use a quarter of the points (the rounds that move the
+        vertices far need no fine sampling; the last ones place them on the fine one).
     samples_per_vertex : int
         The Lloyd rounds use about this many points of the surface per mesh vertex
         (:func:`surface_samples`: the patches of a finer tree level), at most ``max_samples``;
@@ -92,6 +95,7 @@ class RelaxOptions:
     step: float = 1.0
     lloyd: int = 15
     guard: bool = True
+    coarse_lloyd: int = 10
     samples_per_vertex: int = 64
     max_samples: int = 2 ** 18
     valence: bool = True
@@ -396,6 +400,7 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
     moved = np.zeros(p, dtype=bool)
     cap = min(int(o.samples_per_vertex) * p, int(o.max_samples))
     points, areas, normals, watch = surface_samples(tree, cap)
+    coarse = surface_samples(tree, max(cap // 4, p)) if o.coarse_lloyd > 0 else None
     watch = watch[_stride(watch.shape[0], cap // 8)]
     bound, near = None, watch[:0]
     for it in range(int(o.lloyd) + int(o.iterations)):
@@ -407,7 +412,8 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
         stats["flips"] += n_flips
         vn = vertex_normals(x, f)
         if lloyd:
-            target, step = _lloyd_targets(x, vn, points, areas, normals), 1.0
+            use = coarse if coarse is not None and it < int(o.coarse_lloyd) else (points, areas, normals)
+            target, step = _lloyd_targets(x, vn, use[0], use[1], use[2]), 1.0
         else:
             if o.guard:
                 # the farthest input point from the mesh the Lloyd rounds left bounds the polish;

@@ -480,7 +480,7 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
 def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np.ndarray], np.ndarray],
                   project_boundary: Callable[[np.ndarray], np.ndarray], on_boundary: np.ndarray,
                   points: np.ndarray, target: tuple[float, float] = (0.95, 0.5), band: float = 0.9,
-                  sweeps: int = 15) -> OptimizeResult:
+                  sweeps: int = 15, screen: int = COVER_SCREEN, directions: int = COVER_DIRECTIONS) -> OptimizeResult:
     """Move the corners nearest the input points farthest from the mesh towards them, keeping the quality.
 
     Each sweep takes the points ((q, 3) float64) farther from the mesh than ``band`` times the
@@ -503,6 +503,12 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         The radius-ratio mean and smallest the mesh keeps (it should meet them on entry).
     band : float
     sweeps : int
+    screen : int
+        Every candidate is first judged on the corner's ``screen`` points that can end farthest,
+        then only the best on all of them (0: every candidate on all of them).
+    directions : int
+        Only this many of a corner's candidates that keep the quality are judged, those that step
+        most towards its farthest point (0: all).
 
     Returns
     -------
@@ -529,8 +535,8 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         proj = _candidates(x, f, cr, project, project_boundary, on_bnd, mover)
         rings = _rings(x, f, cr, proj, mover)
         rows = np.arange(p)
-        # screen 1: of the candidates that keep the quality, the COVER_DIRECTIONS that step most
-        # towards the corner's farthest point; screen 2: each judged on the corner's COVER_SCREEN
+        # screen 1: of the candidates that keep the quality, the ``directions`` that step most
+        # towards the corner's farthest point; screen 2: each judged on the corner's ``screen``
         # points that can end farthest; confirm: the best judged on all of them, the next where that fails
         fair = (rings.ok & (rings.worst >= np.minimum(rings.worst[:, :1], target[1]) - 1e-12) & mover[:, None])
         fair[:, 0] = False
@@ -543,12 +549,12 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         far_point = x.copy()
         far_point[pv[end]] = pts[pq[end]]
         toward = np.einsum("pkj,pj->pk", proj - x[:, None, :], far_point - x)
-        cols = np.argsort(-np.where(fair, toward, -np.inf), axis=1, kind="stable")[:, :COVER_DIRECTIONS]
+        cols = np.argsort(-np.where(fair, toward, -np.inf), axis=1, kind="stable")[:, :directions or None]
         cols = np.concatenate([np.zeros((p, 1), dtype=np.int64), cols], axis=1)
         proj, fair = proj[rows[:, None], cols], fair[rows[:, None], cols]
-        screen = np.sqrt(np.maximum(_pair_distances(x, f, proj, pts, cover, band * gap, mover, COVER_SCREEN), 0.0))
-        gain = screen[:, :1] - screen
-        valid = fair & (screen <= gap) & (gain > 1e-9 * gap)
+        near = np.sqrt(np.maximum(_pair_distances(x, f, proj, pts, cover, band * gap, mover, screen), 0.0))
+        gain = near[:, :1] - near
+        valid = fair & (near <= gap) & (gain > 1e-9 * gap)
         valid[:, 0] = False
         gain = np.where(valid, gain, -np.inf)
         far0 = np.full(p, -np.inf)  # a corner's farthest point now (its own triangle's distance)

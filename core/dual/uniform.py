@@ -36,7 +36,7 @@ import numpy as np
 from fiedler.core.dual.cleanup import clean_dual, tree_normals
 from fiedler.core.dual.complex import ClosedBallReport, DualMesh, Topology
 from fiedler.core.dual.extraction import level_topology, tree_mesh
-from fiedler.core.dual.optimize import improve_cover, largest_gap, optimize_quality
+from fiedler.core.dual.optimize import COVER_DIRECTIONS, COVER_SCREEN, improve_cover, largest_gap, optimize_quality
 from fiedler.core.dual.rebalance import boundary_loops, collapse_to_size, rebalance_boundary
 from fiedler.core.dual.repair import balance_antichain, coarsest_merged_ancestor, repair_antichain
 from fiedler.core.dual.result import MeshResult
@@ -114,6 +114,12 @@ class UniformOptions:
         It watches the input vertices farther from the mesh than this fraction of the farthest.
     cover_sweeps : int
         Sweeps of the quality step after each coverage round (on the moved vertices).
+    cover_screen : int
+        The coverage step judges every candidate on a corner's this many input points that can
+        end farthest, then confirms the best on all (0: every candidate on all).
+    cover_directions : int
+        ... and only the quality-keeping candidates that step most towards the corner's farthest
+        point, this many (0: all).
     mesh_k : int
         Mesh triangles tried per input vertex where the distance of the input to the mesh is guarded.
     """
@@ -140,6 +146,8 @@ class UniformOptions:
     cover_floor: float = 0.6
     cover_band: float = 0.25
     cover_sweeps: int = 6
+    cover_screen: int = COVER_SCREEN
+    cover_directions: int = COVER_DIRECTIONS
     mesh_k: int = 6
 
 
@@ -822,7 +830,8 @@ def _cover_step(ctx: _Context, cand: Candidate) -> Candidate:
     for _round in range(o.cover_rounds):
         now = radius_ratio(x, f)
         c = improve_cover(x, f, ctx.project, curve, on_bnd, watch,
-                          target=(target[0] + o.cover_spend * (float(now.mean()) - target[0]), o.cover_floor))
+                          target=(target[0] + o.cover_spend * (float(now.mean()) - target[0]), o.cover_floor),
+                          screen=o.cover_screen, directions=o.cover_directions)
         if not c.moves:
             break
         active = _grow(np.any(c.vertices != x, axis=1), f, 1)

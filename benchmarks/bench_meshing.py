@@ -24,6 +24,7 @@ Built trees are cached in ``benchmarks/out/`` (git-ignored). Usage::
     python benchmarks/bench_meshing.py --held-out    # the held-out set only
     python benchmarks/bench_meshing.py mesh ...      # just these meshes, from either set (section meshing-subset)
     python benchmarks/bench_meshing.py --no-designs  # without the design table
+    python benchmarks/bench_meshing.py --levels 6-10 mesh ...  # only these levels (of the promised range)
 """
 
 from __future__ import annotations
@@ -275,6 +276,7 @@ def _before() -> dict:
 
 BEFORE = {}
 NO_DESIGNS = False  # --no-designs: skip the design table (a shorter run)
+LEVELS = (0, 99)  # --levels LO-HI: only these levels
 
 
 def _row(name, level, method, asked, q, dist, seconds, steps=None):
@@ -354,7 +356,7 @@ def _mesh(name: str, out: Set) -> None:
     first = min(promised, cb.first_good_level if cb.first_good_level is not None else tree.depth)
     dist = Distances(v, f)
     t_uniform = 0.0
-    for level in range(first, tree.depth + 1):
+    for level in range(max(first, LEVELS[0]), min(tree.depth, LEVELS[1]) + 1):
         asked = 2 ** level
         start = time.perf_counter()
         raw = level_mesh(tree, level)
@@ -416,6 +418,8 @@ def _mesh(name: str, out: Set) -> None:
 
 def _designs(name, tree, dist, out: Set) -> None:
     for level in DESIGN_LEVELS[name]:
+        if not LEVELS[0] <= level <= LEVELS[1]:
+            continue
         base = uniform_mesh(tree, level, clean=False)
         for label, options in (
             ("in-patch clean-up only (clean_dual)", None),
@@ -427,11 +431,20 @@ def _designs(name, tree, dist, out: Set) -> None:
             ("relax: Lloyd, then guarded smoothing", RelaxOptions()),
             ("finish_uniform without the coverage step: relax, then (below 0.95 / 0.5) the direct quality "
              "step on the candidates", "no-cover"),
-            ("finish_uniform (kept): relax, direct quality step where needed, then the coverage step", "all"),
+            ("issue 24, design A (before): every candidate of the quality step projected and scored, every "
+             "sweep run; the coverage step judges every candidate on all of a corner's points", "before-24"),
+            ("issue 24, design B: quality step screened (4 candidates projected) and stopped below 2e-4 a "
+             "sweep; coverage step: every candidate on a corner's 24 farthest-reaching points, the best confirmed",
+             "no-directions"),
+            ("finish_uniform (kept; design C): as B, and the coverage step judges only the 8 quality-keeping "
+             "candidates stepping most towards the corner's farthest point", "all"),
         ):
             start = time.perf_counter()
             if isinstance(options, str):
-                chosen = replace(DEFAULT_OPTIONS, cover_rounds=0) if options == "no-cover" else DEFAULT_OPTIONS
+                chosen = {"no-cover": replace(DEFAULT_OPTIONS, cover_rounds=0),
+                          "before-24": replace(DEFAULT_OPTIONS, optimize_screen=0, optimize_tail=0.0, cover_screen=0,
+                                               cover_directions=0),
+                          "no-directions": replace(DEFAULT_OPTIONS, cover_directions=0)}.get(options, DEFAULT_OPTIONS)
                 mesh = finish_uniform(tree, base, options=chosen)[0]
             else:
                 mesh = clean_dual(tree, base)[0]
@@ -497,7 +510,8 @@ def main(names: list[str]) -> None:
     load = Path("/proc/loadavg").read_text().split()[:3] if Path("/proc/loadavg").exists() else ["?"] * 3
     text = "\n".join([
         "## Meshing: uniform meshes from the tree at every level, beside pyacvd and Open3D QEM"
-        + (f" (subset: {', '.join(names)})" if subset else ""),
+        + (f" (subset: {', '.join(names)})" if subset else "")
+        + (f" (levels {LEVELS[0]}-{LEVELS[1]})" if LEVELS != (0, 99) else ""),
         "",
         machine_line() + f" Load average at the end {' / '.join(load)} (1 / 5 / 15 min): other jobs shared the "
         "2 cores, so the seconds are wall-clock under that load; the ratios to pyacvd are measured in the same run.",
@@ -565,7 +579,8 @@ def main(names: list[str]) -> None:
         f"_Total {time.perf_counter() - total:.0f} s (trees from benchmarks/out when cached)._",
     ])
     print(text)
-    write_section(f"meshing-subset {' '.join(names)}" if subset else "meshing", text)
+    levels = f" levels {LEVELS[0]}-{LEVELS[1]}" if LEVELS != (0, 99) else ""
+    write_section(f"meshing-subset {' '.join(names)}{levels}" if subset or levels else "meshing", text)
 
 
 def _speed_lines(out: Set, label: str) -> list[str]:
@@ -586,6 +601,11 @@ def _speed_lines(out: Set, label: str) -> list[str]:
 if __name__ == "__main__":
     args = sys.argv[1:]
     NO_DESIGNS = "--no-designs" in args
+    if "--levels" in args:
+        i = args.index("--levels")
+        lo, _, hi = args[i + 1].partition("-")
+        LEVELS = (int(lo), int(hi or lo))
+        del args[i:i + 2]
     chosen = [a for a in args if a not in ("--held-out", "--no-designs")]
     unknown = [a for a in chosen if a not in ALL_CASES]
     if unknown:

@@ -221,21 +221,32 @@ def project_to_patches(tree: FiedlerTree, patch_ids: np.ndarray, points: np.ndar
     (p, 3) float64
         On the surface of each patch.
     """
-    owner, new_run, a, b, c = _prepared if _prepared is not None else _patch_surfaces(tree, patch_ids)
+    owner, new_run, a, b, c, centroid, radius = (_prepared if _prepared is not None
+                                                 else _patch_surfaces(tree, patch_ids))
     q = np.asarray(points, dtype=np.float64)[owner]
-    close = closest_points_on_triangles(q, a, b, c)
-    diff = close - q
-    d = np.einsum("ij,ij->i", diff, diff)
-    best = np.minimum.reduceat(d, np.flatnonzero(new_run))
-    is_best = d == best[np.cumsum(new_run) - 1]
+    # a triangle nearer than its patch's nearest centroid has its centroid within that distance
+    # plus its radius: only those are measured exactly (the same closest point, far fewer triangles)
+    to_centroid = np.linalg.norm(q - centroid, axis=1)
+    starts = np.flatnonzero(new_run)
+    run = np.cumsum(new_run) - 1
+    near = np.minimum.reduceat(to_centroid, starts)[run]
+    keep = np.flatnonzero(to_centroid - radius <= near * (1.0 + 1e-9))
+    close = closest_points_on_triangles(q[keep], a[keep], b[keep], c[keep])
+    diff = close - q[keep]
+    d = np.full(owner.size, np.inf)
+    d[keep] = np.einsum("ij,ij->i", diff, diff)
+    best = np.minimum.reduceat(d, starts)
+    is_best = d == best[run]
     first = np.full(len(patch_ids), -1, dtype=np.int64)
     idx = np.flatnonzero(is_best)[::-1]
     first[owner[idx]] = idx
-    return close[first]
+    where = np.full(owner.size, -1, dtype=np.int64)
+    where[keep] = np.arange(keep.size)
+    return close[where[first]]
 
 
 def _patch_surfaces(tree: FiedlerTree, patch_ids: np.ndarray):
-    """Refined triangles in subtree order with their patch index, run starts and corners."""
+    """Refined triangles in subtree order with their patch index, run starts, corners, centroids and radii."""
     order, start, count = _patch_face_runs(tree, patch_ids)
     by_start = np.argsort(start, kind="stable")
     owner = np.repeat(by_start, count[by_start])
@@ -243,7 +254,10 @@ def _patch_surfaces(tree: FiedlerTree, patch_ids: np.ndarray):
     new_run[1:] = owner[1:] != owner[:-1]
     f = np.asarray(tree.faces)[order]
     v = tree.vertices
-    return owner, new_run, v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    centroid = (a + b + c) / 3.0
+    radius = np.sqrt(np.max([np.einsum("ij,ij->i", e - centroid, e - centroid) for e in (a, b, c)], axis=0))
+    return owner, new_run, a, b, c, centroid, radius
 
 
 def smooth_in_patches(tree: FiedlerTree, mesh: DualMesh, iterations: int = 3, step: float = 1.0,

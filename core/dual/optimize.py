@@ -414,15 +414,16 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
     p = x.shape[0]
     on_bnd = np.asarray(on_boundary, dtype=bool)
     moves = flips = 0
+    cover = None
     if guard_points is not None:
         guard_points = np.asarray(guard_points, dtype=np.float64)
+        cover = _cover(x, f, guard_points)
         if bound is None:
-            bound = float(_cover(x, f, guard_points).distance.max())
+            bound = float(cover.distance.max())
     else:
         bound = np.inf
     act = np.ones(p, dtype=bool) if active is None else np.asarray(active, dtype=bool)
     dirty = act.copy()  # vertices whose one-ring changed since their candidates were last scored
-    cover = None
     for _sweep in range(int(sweeps)):
         g, n, cover = _covered_flips(x, f, vertex_normals, guard_points, bound, cover)
         if n:

@@ -598,10 +598,15 @@ class _Context(NamedTuple):
     surface: ProximityIndex
     project: Callable[[np.ndarray], np.ndarray]
     watch: np.ndarray
+    gaps: dict
 
     def gap(self, mesh: DualMesh) -> float:
-        """Exact largest distance of the input's vertices to a mesh (float)."""
-        return ProximityIndex(mesh.vertices, mesh.faces).largest_distance(self.tree.input_vertices)
+        """Exact largest distance of the input's vertices to a mesh (float), measured once per mesh."""
+        known = self.gaps.get(id(mesh))
+        if known is None or known[0] is not mesh:
+            known = self.gaps[id(mesh)] = (mesh, ProximityIndex(mesh.vertices, mesh.faces).largest_distance(
+                self.tree.input_vertices))
+        return known[1]
 
     def boundary_mask(self, mesh: DualMesh) -> np.ndarray:
         """The mesh's boundary vertices, (p,) bool."""
@@ -621,7 +626,7 @@ def _context(tree: FiedlerTree, options: UniformOptions, floor: float, log: _Log
     watch = np.asarray(tree.input_vertices, dtype=np.float64)
     watch = watch[::max(1, -(-watch.shape[0] // options.guard_points))]
     return _Context(tree, options, QualityPolicy(options.quality_target), floor, log, surface,
-                    partial(surface.__call__, k=options.candidate_k), watch)
+                    partial(surface.__call__, k=options.candidate_k), watch, {})
 
 
 def _moved(mesh: DualMesh, vertices: np.ndarray, faces: np.ndarray) -> DualMesh:
@@ -760,12 +765,9 @@ def _relaxations(ctx: _Context, mesh: DualMesh) -> Candidate:
         ctx.log.records[-1] = replace(ctx.log.records[-1], kept=True, note="meets the target")
         return relaxed._replace(stats=dict(relaxed.stats, rebalanced=0, optimized=0))
     candidates: list[Candidate] = []
-    gaps: dict[int, float] = {}
 
     def gap(c: Candidate) -> float:
-        if id(c.mesh) not in gaps:
-            gaps[id(c.mesh)] = ctx.gap(c.mesh)
-        return gaps[id(c.mesh)]
+        return ctx.gap(c.mesh)
 
     is_open = bool(boundary_loops(mesh.faces, mesh.vertices.shape[0]).n_loops)
     for options, tag in ((o.relax, ""), (o.smoothing_only, " (smoothing only)")):

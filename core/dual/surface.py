@@ -50,6 +50,11 @@ __all__ = ["RelaxOptions", "ClosestPoints", "SurfaceSamples", "SurfaceProjector"
            "BoundaryProjector", "surface_projector", "boundary_projector", "relax_dual", "distance_to_surface"]
 
 
+#: The polish guard measures every watched input point every this many rounds (the others: only
+#: the points beyond a quarter of the bound when last measured).
+GUARD_REFRESH = 4
+
+
 @dataclass(frozen=True)
 class RelaxOptions:
     """Knobs of :func:`relax_dual`.
@@ -418,10 +423,14 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
             if o.guard:
                 # the farthest input point from the mesh the Lloyd rounds left bounds the polish;
                 # the moves of this round are checked against the points beyond a quarter of it
-                gap = watch - SurfaceProjector(x, f, k=6).closest(watch).point
+                # (every watched point measured every GUARD_REFRESH rounds, the others only those
+                # beyond a quarter when last measured: the small polish moves bring no other that far)
+                polish = it - int(o.lloyd)
+                pool = watch if bound is None or polish % GUARD_REFRESH == 0 else near
+                gap = pool - SurfaceProjector(x, f, k=6).closest(pool).point
                 d = np.sqrt(np.einsum("ij,ij->i", gap, gap))
                 bound = float(d.max()) if bound is None else bound
-                near = watch[d > 0.25 * bound]
+                near = pool[d > 0.25 * bound]
             area = face_areas(x, f)
             centre = _circumcentres(x, f) if o.method == "odt" else x[f].mean(axis=1)
             w = np.repeat(area, 3)

@@ -121,17 +121,16 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
             # has the same triangles, degrees and opposite edge as then: still no candidate
             near = focus[a] | focus[b] | focus[c] | focus[d]
             h, t, fa, fb, a, b, c, d = h[near], t[near], fa[near], fb[near], a[near], b[near], c[near], d[near]
-        exists = he.has_edges(c, d)
         degree = he.degree
-        old_rr = np.minimum(radius_ratio(v, f[fa]), radius_ratio(v, f[fb]))
+        # the cheap tests first; the geometry of a flip only for the edges that pass them
+        ok = (c != d) & (degree[a] > 3) & (degree[b] > 3)
+        ok[ok] = ~he.has_edges(c[ok], d[ok])
+        face_rr = radius_ratio(v, f)
+        old_rr = np.minimum(face_rr[fa], face_rr[fb])
         t1 = np.stack([c, a, d], axis=1)
         t2 = np.stack([d, b, c], axis=1)
-        new_rr = np.minimum(radius_ratio(v, t1), radius_ratio(v, t2))
-        na, nb, n1, n2 = face_normals(v, f[fa]), face_normals(v, f[fb]), face_normals(v, t1), face_normals(v, t2)
-        mean = na + nb
-        mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
-        old_dihedral = np.einsum("ij,ij->i", na, nb)
-        new_dihedral = np.einsum("ij,ij->i", n1, n2)
+        new_rr = np.zeros(h.size)
+        new_rr[ok] = np.minimum(radius_ratio(v, t1[ok]), radius_ratio(v, t2[ok]))
         if valence:
             # boundary vertices: one more edge than the 60-degree wedges of their angle (4 where it is flat)
             corner_angle = np.bincount(f.ravel(), weights=angles(v, f).ravel(), minlength=nv)
@@ -144,12 +143,19 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         else:
             improves = new_rr > old_rr + min_gain
             score = new_rr - old_rr
-        ok = ((c != d) & ~exists & (degree[a] > 3) & (degree[b] > 3)
-              & improves
-              & (np.einsum("ij,ij->i", n1, mean) > 0.5) & (np.einsum("ij,ij->i", n2, mean) > 0.5)
-              & (new_dihedral >= np.minimum(old_dihedral, 0.8)))
+        ok &= improves
+        sel = np.flatnonzero(ok)
+        face_n = face_normals(v, f)
+        na, nb, n1, n2 = face_n[fa[sel]], face_n[fb[sel]], face_normals(v, t1[sel]), face_normals(v, t2[sel])
+        mean = na + nb
+        mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
+        old_dihedral = np.einsum("ij,ij->i", na, nb)
+        new_dihedral = np.einsum("ij,ij->i", n1, n2)
+        good = ((np.einsum("ij,ij->i", n1, mean) > 0.5) & (np.einsum("ij,ij->i", n2, mean) > 0.5)
+                & (new_dihedral >= np.minimum(old_dihedral, 0.8)))
         if vertex_normals is not None:
-            ok &= _faces_agree(n1, t1, vertex_normals) & _faces_agree(n2, t2, vertex_normals)
+            good &= _faces_agree(n1, t1[sel], vertex_normals) & _faces_agree(n2, t2[sel], vertex_normals)
+        ok[sel] = good
         cand = np.flatnonzero(ok)
         if cand.size == 0:
             break

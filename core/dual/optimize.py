@@ -236,17 +236,25 @@ def _ring_offsets() -> np.ndarray:
     return np.concatenate([[(0.0, 0.0)], [(r * np.cos(t), r * np.sin(t)) for r in _RADII for t in theta]])
 
 
-def _tangent_steps(x: np.ndarray, f: np.ndarray, cr: _Corners) -> np.ndarray:
-    """The candidate steps of every vertex in its tangent plane, not projected, (p, k, 3) float64."""
+def _tangent_steps(x: np.ndarray, f: np.ndarray, cr: _Corners, only: np.ndarray | None = None) -> np.ndarray:
+    """The candidate steps of every vertex in its tangent plane, not projected, (p, k, 3) float64.
+
+    With ``only`` ((p,) bool), the other vertices' steps are all their own place.
+    """
     p = x.shape[0]
     vn = vertex_normals(x, f)
     e_len = np.linalg.norm(x[cr.next1] - x[cr.v], axis=1)
     h = np.bincount(cr.v, weights=e_len, minlength=p) / np.maximum(np.bincount(cr.v, minlength=p), 1)
-    t1 = np.cross(vn, np.where(np.abs(vn[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
-    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
-    t2 = np.cross(vn, t1)
     ring = _ring_offsets()
-    return x[:, None, :] + h[:, None, None] * (ring[None, :, :1] * t1[:, None, :] + ring[None, :, 1:] * t2[:, None, :])
+    out = np.repeat(x[:, None, :], ring.shape[0], axis=1)
+    rows = np.arange(p) if only is None else np.flatnonzero(only)
+    n = vn[rows]
+    t1 = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
+    t2 = np.cross(n, t1)
+    out[rows] = x[rows, None, :] + h[rows, None, None] * (ring[None, :, :1] * t1[:, None, :]
+                                                          + ring[None, :, 1:] * t2[:, None, :])
+    return out
 
 
 def _candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Callable[[np.ndarray], np.ndarray],
@@ -257,16 +265,15 @@ def _candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Callable[[n
     With ``only`` ((p,) bool), the other vertices' candidates are all their own place.
     """
     p = x.shape[0]
-    cand = _tangent_steps(x, f, cr)
-    k = cand.shape[1]
     sel = np.ones(p, dtype=bool) if only is None else np.asarray(only, dtype=bool)
-    proj = np.repeat(x[:, None, :], k, axis=1)
+    proj = _tangent_steps(x, f, cr, sel)
+    k = proj.shape[1]
     inner = np.flatnonzero(sel & ~on_bnd)
     if inner.size:
-        proj[inner] = project(cand[inner].reshape(-1, 3)).reshape(inner.size, k, 3)
+        proj[inner] = project(proj[inner].reshape(-1, 3)).reshape(inner.size, k, 3)
     b = np.flatnonzero(sel & on_bnd)
     if b.size:
-        proj[b] = project_boundary(cand[b].reshape(-1, 3)).reshape(b.size, k, 3)
+        proj[b] = project_boundary(proj[b].reshape(-1, 3)).reshape(b.size, k, 3)
     proj[:, 0] = x
     return proj
 
@@ -282,8 +289,8 @@ def _screened_candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Ca
     ``only`` are their own place).
     """
     p = x.shape[0]
-    cand = _tangent_steps(x, f, cr)
     sel = np.asarray(only, dtype=bool)
+    cand = _tangent_steps(x, f, cr, sel)
     b = np.flatnonzero(sel & on_bnd)
     if b.size:
         cand[b] = project_boundary(cand[b].reshape(-1, 3)).reshape(b.size, cand.shape[1], 3)

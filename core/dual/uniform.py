@@ -668,12 +668,19 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
     ref = tree_normals(ctx.tree)[mesh.patch_ids]
     x, f, moves, flips = mesh.vertices, mesh.faces, 0, 0
     factor = ctx.options.gap_steps[0]
+    full = 0
     for factor in ctx.options.gap_steps:
-        out = optimize_quality(x, f, ctx.project, boundary_projector(ctx.tree), on_bnd, guard_points=ctx.watch,
-                               bound=factor * start, vertex_normals=ref, sweeps=ctx.options.optimize_sweeps,
-                               screen=ctx.options.optimize_screen, tail=ctx.options.optimize_tail)
-        x, f, moves, flips = out.vertices, out.faces, moves + out.moves, flips + out.flips
-        new_rr = radius_ratio(x, f)
+        # the screened candidates first (cheap); where they miss the target, every candidate at
+        # the same bound before the bound is let out (a looser bound uncovers the input)
+        for screen in dict.fromkeys((ctx.options.optimize_screen, 0)):
+            out = optimize_quality(x, f, ctx.project, boundary_projector(ctx.tree), on_bnd, guard_points=ctx.watch,
+                                   bound=factor * start, vertex_normals=ref, sweeps=ctx.options.optimize_sweeps,
+                                   screen=screen, tail=ctx.options.optimize_tail)
+            x, f, moves, flips = out.vertices, out.faces, moves + out.moves, flips + out.flips
+            full += screen == 0
+            new_rr = radius_ratio(x, f)
+            if ctx.policy.meets(new_rr):
+                break
         if ctx.policy.meets(new_rr):
             break
     if not ctx.policy.keeps_direct(cand.rr, new_rr, moves, ctx.floor):
@@ -681,8 +688,9 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
         return cand._replace(stats=stats)
     stats.update(optimized=moves, flips=stats.get("flips", 0) + flips, **ctx.distances(x))
     out = Candidate(_moved(mesh, x, f), new_rr, stats)
-    ctx.log.add("improve", name, out.mesh, new_rr, kept=False, note=f"gap bound x{factor:g}", moves=moves,
-                flips=flips)
+    ctx.log.add("improve", name, out.mesh, new_rr, kept=False, note=f"gap bound x{factor:g}" + (
+        f"; {full} runs with every candidate where the screened ones missed" if full else ""), moves=moves,
+        flips=flips, full_runs=full)
     return out
 
 

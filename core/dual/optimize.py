@@ -36,6 +36,17 @@ __all__ = ["SOFT_FLOOR", "OptimizeResult", "largest_gap", "optimize_quality", "i
 #: Radius ratios below this are penalised (four times their shortfall) in a vertex's score.
 SOFT_FLOOR = 0.6
 
+#: A guard point whose triangle changed is searched again on the mesh only where its distance to
+#: that triangle (an upper bound) is above this fraction of the guard's bound.
+SEARCH_ABOVE = 0.5
+
+#: The coverage step screens each candidate on this many of a corner's points (those that can end
+#: farthest), then confirms the best on all of them, at most ``COVER_CHECKS`` candidates a corner.
+COVER_SCREEN = 24
+COVER_CHECKS = 4
+#: ... of the candidates that keep the quality, only the ones stepping most towards the corner's farthest point.
+COVER_DIRECTIONS = 8
+
 _ANGLES = 12
 _RADII = (0.04, 0.12, 0.3)
 
@@ -94,23 +105,40 @@ def largest_gap(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> 
 
 
 def _refresh_cover(x: np.ndarray, f: np.ndarray, points: np.ndarray, cover: _Cover, stale: np.ndarray,
-                   beyond: float = np.inf) -> _Cover:
-    """``cover`` with the points whose triangle is ``stale`` ((m,) bool: moved or flipped) searched again.
+                   beyond: float = np.inf, search_above: float = 0.0) -> _Cover:
+    """``cover`` updated where its triangles are ``stale`` ((m,) bool: moved or flipped), locally.
 
-    A point whose triangle did not change keeps it and its exact distance to it: an upper bound
-    of its distance to the mesh, so a guard on it stays safe (local update, no whole-mesh search).
-    The points farther than ``beyond`` are searched again too (a moved triangle may now be nearer).
+    A point whose triangle did not change keeps it and its exact distance to it. A point whose
+    triangle changed is measured again on that triangle (one closest point, no search): the
+    exact distance to a triangle of the mesh, so an upper bound of its distance to the mesh,
+    and a guard on it stays safe. Only the points whose bound is above ``search_above`` (the
+    ones a guard or the largest gap can see) are searched again on the mesh, and the points
+    farther than ``beyond`` too (a moved triangle may now be nearer); ``search_above`` 0
+    searches every changed point.
     """
-    idx = np.flatnonzero(stale[cover.triangle] | (cover.distance > beyond))
-    if idx.size == 0:
+    changed = stale[cover.triangle]
+    if not changed.any() and not np.isfinite(beyond):
         return cover
-    if idx.size > points.shape[0] // 2:
+    tri, dist, w = cover.triangle, cover.distance.copy(), cover.weights
+    if search_above > 0.0 and changed.any():
+        idx = np.flatnonzero(changed)
+        corners = f[tri[idx]]
+        cp = closest_points_on_triangles(points[idx], x[corners[:, 0]], x[corners[:, 1]], x[corners[:, 2]])
+        dist[idx] = np.linalg.norm(cp - points[idx], axis=1)
+        w = w.copy()
+        w[idx] = _weights(x, corners, cp)
+        search = np.flatnonzero((changed & (dist > search_above)) | (dist > beyond))
+    else:
+        search = np.flatnonzero(changed | (cover.distance > beyond))
+    if search.size == 0:
+        return _Cover(tri, dist, w)
+    if search.size > points.shape[0] // 2:
         return _cover(x, f, points)
-    close = SurfaceProjector(x, f, k=6).closest(points[idx])
-    tri, dist, w = cover.triangle.copy(), cover.distance.copy(), cover.weights.copy()
-    tri[idx] = close.triangle
-    dist[idx] = np.linalg.norm(close.point - points[idx], axis=1)
-    w[idx] = _weights(x, f[close.triangle], close.point)
+    close = SurfaceProjector(x, f, k=6).closest(points[search])
+    tri, w = tri.copy(), w.copy() if w is cover.weights else w
+    tri[search] = close.triangle
+    dist[search] = np.linalg.norm(close.point - points[search], axis=1)
+    w[search] = _weights(x, f[close.triangle], close.point)
     return _Cover(tri, dist, w)
 
 
@@ -129,14 +157,14 @@ def _covered_flips(x: np.ndarray, f: np.ndarray, vertex_normals: np.ndarray | No
         cover = _cover(x, f, points)
     if not n:
         return g, n, cover
-    new = _refresh_cover(x, g, points, cover, np.any(g != f, axis=1))
+    new = _refresh_cover(x, g, points, cover, np.any(g != f, axis=1), search_above=SEARCH_ABOVE * bound)
     if new.distance.max() > bound:
         return f, 0, cover
     return g, n, new
 
 
 def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.ndarray, cover: _Cover,
-                    threshold: float) -> np.ndarray:
+                    threshold: float, only: np.ndarray | None = None, top: int = 0) -> np.ndarray:
     """Largest squared distance of a corner's points to its moved triangles, per candidate, (p, k) float64.
 
     Every point is paired with the corners of its closest triangle; for candidate ``k`` of a
@@ -145,6 +173,9 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.n
     no triangle). Only points that can end beyond ``threshold`` are paired (a corner moved by
     ``s`` moves a point's closest point on its triangle by its barycentric weight ``w`` times
     ``s``, so its distance grows by at most ``w s``); ``-inf`` where a corner has none.
+    With ``only`` ((p,) bool) only those corners are paired (the other rows are ``-inf``); with
+    ``top`` > 0 each corner keeps only its ``top`` points that can end farthest (``d + w s``):
+    a screen whose values are at most the full ones.
     """
     p, k = proj.shape[:2]
     out = np.full((p, k), -np.inf)
@@ -152,10 +183,19 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.n
     reach = np.linalg.norm(proj - x[:, None, :], axis=2).max(axis=1)
     pair_v = f[cover.triangle].ravel()
     pair_q = np.repeat(np.arange(points.shape[0]), 3)
-    keep = d[pair_q] + cover.weights.ravel() * reach[pair_v] > threshold
+    can = d[pair_q] + cover.weights.ravel() * reach[pair_v]
+    keep = can > threshold
+    if only is not None:
+        keep &= np.asarray(only, dtype=bool)[pair_v]
     if not keep.any():
         return out
-    pair_v, pair_q = pair_v[keep], pair_q[keep]
+    pair_v, pair_q, can = pair_v[keep], pair_q[keep], can[keep]
+    if top > 0:
+        order = np.lexsort((pair_q, -can, pair_v))  # per corner, the farthest first (ties: the lower point)
+        pair_v, pair_q = pair_v[order], pair_q[order]
+        first = np.flatnonzero(np.r_[True, pair_v[1:] != pair_v[:-1]])
+        rank = np.arange(pair_v.size) - np.repeat(first, np.diff(np.r_[first, pair_v.size]))
+        pair_v, pair_q = pair_v[rank < top], pair_q[rank < top]
     corner_v = f.ravel()
     order = np.argsort(corner_v, kind="stable")
     ptr = np.concatenate([[0], np.cumsum(np.bincount(corner_v, minlength=p))])
@@ -196,6 +236,27 @@ def _ring_offsets() -> np.ndarray:
     return np.concatenate([[(0.0, 0.0)], [(r * np.cos(t), r * np.sin(t)) for r in _RADII for t in theta]])
 
 
+def _tangent_steps(x: np.ndarray, f: np.ndarray, cr: _Corners, only: np.ndarray | None = None) -> np.ndarray:
+    """The candidate steps of every vertex in its tangent plane, not projected, (p, k, 3) float64.
+
+    With ``only`` ((p,) bool), the other vertices' steps are all their own place.
+    """
+    p = x.shape[0]
+    vn = vertex_normals(x, f)
+    e_len = np.linalg.norm(x[cr.next1] - x[cr.v], axis=1)
+    h = np.bincount(cr.v, weights=e_len, minlength=p) / np.maximum(np.bincount(cr.v, minlength=p), 1)
+    ring = _ring_offsets()
+    out = np.repeat(x[:, None, :], ring.shape[0], axis=1)
+    rows = np.arange(p) if only is None else np.flatnonzero(only)
+    n = vn[rows]
+    t1 = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
+    t2 = np.cross(n, t1)
+    out[rows] = x[rows, None, :] + h[rows, None, None] * (ring[None, :, :1] * t1[:, None, :]
+                                                          + ring[None, :, 1:] * t2[:, None, :])
+    return out
+
+
 def _candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Callable[[np.ndarray], np.ndarray],
                 project_boundary: Callable[[np.ndarray], np.ndarray], on_bnd: np.ndarray,
                 only: np.ndarray | None = None) -> np.ndarray:
@@ -204,25 +265,48 @@ def _candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Callable[[n
     With ``only`` ((p,) bool), the other vertices' candidates are all their own place.
     """
     p = x.shape[0]
-    vn = vertex_normals(x, f)
-    e_len = np.linalg.norm(x[cr.next1] - x[cr.v], axis=1)
-    h = np.bincount(cr.v, weights=e_len, minlength=p) / np.maximum(np.bincount(cr.v, minlength=p), 1)
-    t1 = np.cross(vn, np.where(np.abs(vn[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
-    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
-    t2 = np.cross(vn, t1)
-    ring = _ring_offsets()
-    k = ring.shape[0]
-    cand = x[:, None, :] + h[:, None, None] * (ring[None, :, :1] * t1[:, None, :] + ring[None, :, 1:] * t2[:, None, :])
     sel = np.ones(p, dtype=bool) if only is None else np.asarray(only, dtype=bool)
-    proj = np.repeat(x[:, None, :], k, axis=1)
+    proj = _tangent_steps(x, f, cr, sel)
+    k = proj.shape[1]
     inner = np.flatnonzero(sel & ~on_bnd)
     if inner.size:
-        proj[inner] = project(cand[inner].reshape(-1, 3)).reshape(inner.size, k, 3)
+        proj[inner] = project(proj[inner].reshape(-1, 3)).reshape(inner.size, k, 3)
     b = np.flatnonzero(sel & on_bnd)
     if b.size:
-        proj[b] = project_boundary(cand[b].reshape(-1, 3)).reshape(b.size, k, 3)
+        proj[b] = project_boundary(proj[b].reshape(-1, 3)).reshape(b.size, k, 3)
     proj[:, 0] = x
     return proj
+
+
+def _screened_candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Callable[[np.ndarray], np.ndarray],
+                         project_boundary: Callable[[np.ndarray], np.ndarray], on_bnd: np.ndarray,
+                         only: np.ndarray, keep: int) -> np.ndarray:
+    """The ``keep`` most promising candidates of every vertex, projected, (p, keep + 1, 3) float64, the first its place.
+
+    The screen: the one-ring scores (:func:`_rings`) of the tangent steps *before* projection
+    (the boundary vertices' after their projection onto the boundary, few); only the
+    ``keep`` best that fold nothing are projected onto the input (rows of vertices outside
+    ``only`` are their own place).
+    """
+    p = x.shape[0]
+    sel = np.asarray(only, dtype=bool)
+    cand = _tangent_steps(x, f, cr, sel)
+    b = np.flatnonzero(sel & on_bnd)
+    if b.size:
+        cand[b] = project_boundary(cand[b].reshape(-1, 3)).reshape(b.size, cand.shape[1], 3)
+    cand[:, 0] = x
+    rings = _rings(x, f, cr, cand, sel)
+    score = np.where(rings.ok, rings.score, -np.inf)
+    score[:, 0] = np.inf  # the own place first, always kept
+    order = np.argsort(-score, axis=1, kind="stable")[:, :keep + 1]
+    rows = np.arange(p)[:, None]
+    out = cand[rows, order]
+    inner = np.flatnonzero(sel & ~on_bnd)
+    if inner.size:
+        out[inner, 1:] = project(out[inner, 1:].reshape(-1, 3)).reshape(inner.size, keep, 3)
+    out[~sel] = x[~sel, None, :]
+    out[:, 0] = x
+    return out
 
 
 class _Rings(NamedTuple):
@@ -292,7 +376,7 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
                      project_boundary: Callable[[np.ndarray], np.ndarray], on_boundary: np.ndarray,
                      guard_points: np.ndarray | None = None, bound: float | None = None,
                      vertex_normals: np.ndarray | None = None, sweeps: int = 40,
-                     active: np.ndarray | None = None) -> OptimizeResult:
+                     active: np.ndarray | None = None, screen: int = 0, tail: float = 0.0) -> OptimizeResult:
     """Move vertices on the surface to raise their triangles' radius ratios.
 
     Parameters
@@ -320,6 +404,13 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
         Rounds of flips and moves.
     active : (p,) bool, optional
         Only these vertices move (default: all).
+    screen : int
+        0: every candidate is projected onto the surface and scored. n > 0: the candidates
+        are screened by their score before projection and only the ``n`` best of each vertex
+        are projected and scored (:func:`_screened_candidates`).
+    tail : float
+        Stop after a sweep that raised the mean score of the triangles (radius ratio, penalised
+        below :data:`SOFT_FLOOR`) by less than this (0: run every sweep that moves).
 
     Returns
     -------
@@ -330,15 +421,16 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
     p = x.shape[0]
     on_bnd = np.asarray(on_boundary, dtype=bool)
     moves = flips = 0
+    cover = None
     if guard_points is not None:
         guard_points = np.asarray(guard_points, dtype=np.float64)
+        cover = _cover(x, f, guard_points)
         if bound is None:
-            bound = float(_cover(x, f, guard_points).distance.max())
+            bound = float(cover.distance.max())
     else:
         bound = np.inf
     act = np.ones(p, dtype=bool) if active is None else np.asarray(active, dtype=bool)
     dirty = act.copy()  # vertices whose one-ring changed since their candidates were last scored
-    cover = None
     for _sweep in range(int(sweeps)):
         g, n, cover = _covered_flips(x, f, vertex_normals, guard_points, bound, cover)
         if n:
@@ -351,7 +443,8 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
         cr = _corners(f)
         # a vertex whose one-ring did not change since the last sweep has the same candidates and
         # scores as then, when it did not move: only the changed ones are scored again
-        proj = _candidates(x, f, cr, project, project_boundary, on_bnd, dirty)
+        proj = (_screened_candidates(x, f, cr, project, project_boundary, on_bnd, dirty, screen) if screen
+                else _candidates(x, f, cr, project, project_boundary, on_bnd, dirty))
         rings = _rings(x, f, cr, proj, dirty)
         score = np.where(rings.ok, rings.score, -np.inf)
         score[~dirty, 1:] = -np.inf
@@ -374,16 +467,19 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
             mover &= ~failed
         if not mover.any():
             break
-        pick = _independent(mover, np.where(mover, score[rows, best] - score[:, 0], -np.inf), f, cr)
+        gains = np.where(mover, score[rows, best] - score[:, 0], -np.inf)
+        pick = _independent(mover, gains, f, cr)
         x = x.copy()
         x[pick] = proj[pick, best[pick]]
         moves += int(np.count_nonzero(pick))
+        if float(gains[pick].sum()) < tail * f.shape[0]:
+            break  # the sweep raised the mean score by less than ``tail``: the rest cannot pay
         touched = pick[f].any(axis=1)
         dirty[:] = False
         dirty[f[touched].ravel()] = True
         dirty |= mover & ~pick  # movers left out by a neighbour's move try again
         if cover is not None:
-            cover = _refresh_cover(x, f, guard_points, cover, touched)
+            cover = _refresh_cover(x, f, guard_points, cover, touched, search_above=SEARCH_ABOVE * bound)
     f, n, _ = _covered_flips(x, f, vertex_normals, guard_points, bound, cover)
     flips += n
     return OptimizeResult(x, f, moves, flips)
@@ -392,7 +488,7 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
 def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np.ndarray], np.ndarray],
                   project_boundary: Callable[[np.ndarray], np.ndarray], on_boundary: np.ndarray,
                   points: np.ndarray, target: tuple[float, float] = (0.95, 0.5), band: float = 0.9,
-                  sweeps: int = 15) -> OptimizeResult:
+                  sweeps: int = 15, screen: int = COVER_SCREEN, directions: int = COVER_DIRECTIONS) -> OptimizeResult:
     """Move the corners nearest the input points farthest from the mesh towards them, keeping the quality.
 
     Each sweep takes the points ((q, 3) float64) farther from the mesh than ``band`` times the
@@ -415,6 +511,12 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         The radius-ratio mean and smallest the mesh keeps (it should meet them on entry).
     band : float
     sweeps : int
+    screen : int
+        Every candidate is first judged on the corner's ``screen`` points that can end farthest,
+        then only the best on all of them (0: every candidate on all of them).
+    directions : int
+        Only this many of a corner's candidates that keep the quality are judged, those that step
+        most towards its farthest point (0: all).
 
     Returns
     -------
@@ -440,30 +542,60 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         cr = _corners(f)
         proj = _candidates(x, f, cr, project, project_boundary, on_bnd, mover)
         rings = _rings(x, f, cr, proj, mover)
-        far = np.sqrt(np.maximum(_pair_distances(x, f, proj, pts, cover, band * gap), 0.0))
-        gain = far[:, :1] - far
-        valid = (rings.ok & (rings.worst >= np.minimum(rings.worst[:, :1], target[1]) - 1e-12)
-                 & (far <= gap) & (gain > 1e-9 * gap) & mover[:, None])
+        rows = np.arange(p)
+        # screen 1: of the candidates that keep the quality, the ``directions`` that step most
+        # towards the corner's farthest point; screen 2: each judged on the corner's ``screen``
+        # points that can end farthest; confirm: the best judged on all of them, the next where that fails
+        fair = (rings.ok & (rings.worst >= np.minimum(rings.worst[:, :1], target[1]) - 1e-12) & mover[:, None])
+        fair[:, 0] = False
+        pv, pq = f[cover.triangle].ravel(), np.repeat(np.arange(pts.shape[0]), 3)
+        on = mover[pv]
+        pv, pq = pv[on], pq[on]
+        last = np.lexsort((pq, cover.distance[pq], pv))
+        pv, pq = pv[last], pq[last]
+        end = np.flatnonzero(np.r_[pv[1:] != pv[:-1], True])
+        far_point = x.copy()
+        far_point[pv[end]] = pts[pq[end]]
+        toward = np.einsum("pkj,pj->pk", proj - x[:, None, :], far_point - x)
+        cols = np.argsort(-np.where(fair, toward, -np.inf), axis=1, kind="stable")[:, :directions or None]
+        cols = np.concatenate([np.zeros((p, 1), dtype=np.int64), cols], axis=1)
+        proj, fair = proj[rows[:, None], cols], fair[rows[:, None], cols]
+        near = np.sqrt(np.maximum(_pair_distances(x, f, proj, pts, cover, band * gap, mover, screen), 0.0))
+        gain = near[:, :1] - near
+        valid = fair & (near <= gap) & (gain > 1e-9 * gap)
         valid[:, 0] = False
         gain = np.where(valid, gain, -np.inf)
-        best = np.argmax(gain, axis=1)
-        rows = np.arange(p)
-        best_gain = gain[rows, best]
+        far0 = np.full(p, -np.inf)  # a corner's farthest point now (its own triangle's distance)
+        np.maximum.at(far0, f[cover.triangle].ravel(), np.repeat(cover.distance, 3))
+        best_gain = np.full(p, -np.inf)
+        best = np.zeros(p, dtype=np.int64)
+        todo = mover.copy()
+        for _check in range(COVER_CHECKS):
+            pick_j = np.argmax(gain, axis=1)
+            todo &= np.isfinite(gain[rows, pick_j])
+            if not todo.any():
+                break
+            full = np.sqrt(np.maximum(_pair_distances(x, f, proj[rows, pick_j][:, None, :], pts, cover, band * gap,
+                                                      todo)[:, 0], 0.0))
+            ok = todo & (full <= gap) & (far0 - full > 1e-9 * gap)
+            best[ok], best_gain[ok] = pick_j[ok], (far0 - full)[ok]
+            todo &= ~ok
+            gain[todo, pick_j[todo]] = -np.inf
         can = np.isfinite(best_gain)
         if not can.any():
             break
         pick = _independent(can, np.where(can, best_gain, -np.inf), f, cr)
         idx = np.flatnonzero(pick)
-        idx = idx[np.lexsort((idx, -best_gain[idx], -far[idx, 0]))]  # the farthest points' corners first
-        cost = rings.total[idx, 0] - rings.total[idx, best[idx]]
+        idx = idx[np.lexsort((idx, -best_gain[idx], -far0[idx]))]  # the farthest points' corners first
+        cost = rings.total[idx, 0] - rings.total[idx, cols[idx, best[idx]]]
         take = idx[np.cumsum(cost) <= slack]
         if take.size == 0:
             break
-        slack -= float((rings.total[take, 0] - rings.total[take, best[take]]).sum())
+        slack -= float((rings.total[take, 0] - rings.total[take, cols[take, best[take]]]).sum())
         x = x.copy()
         x[take] = proj[take, best[take]]
         moves += int(take.size)
         moved = np.zeros(p, dtype=bool)
         moved[take] = True
-        cover = _refresh_cover(x, f, pts, cover, moved[f].any(axis=1), 0.5 * band * gap)
+        cover = _refresh_cover(x, f, pts, cover, moved[f].any(axis=1), 0.5 * band * gap, 0.5 * band * gap)
     return OptimizeResult(x, f.copy(), moves, 0)

@@ -36,7 +36,7 @@ import numpy as np
 from fiedler.core.dual.cleanup import clean_dual, tree_normals
 from fiedler.core.dual.complex import ClosedBallReport, DualMesh, Topology
 from fiedler.core.dual.extraction import level_topology, tree_mesh
-from fiedler.core.dual.optimize import improve_cover, largest_gap, optimize_quality
+from fiedler.core.dual.optimize import COVER_DIRECTIONS, COVER_SCREEN, improve_cover, largest_gap, optimize_quality
 from fiedler.core.dual.rebalance import boundary_loops, collapse_to_size, rebalance_boundary
 from fiedler.core.dual.repair import balance_antichain, coarsest_merged_ancestor, repair_antichain
 from fiedler.core.dual.result import MeshResult
@@ -85,6 +85,11 @@ class UniformOptions:
         until :meth:`QualityPolicy.meets`.
     optimize_sweeps : int
         Sweeps of one run of :func:`~fiedler.core.dual.optimize.optimize_quality`.
+    optimize_screen : int
+        Candidates per vertex the quality step projects onto the input and scores exactly, the
+        most promising by their score before projection (0: all of them).
+    optimize_tail : float
+        The quality step stops after a sweep that raised the mean radius ratio by less than this.
     candidate_k : int
         Input triangles tried when a candidate move is projected on the input (the proximity
         index's approximate mode; the point found always lies on the input).
@@ -109,6 +114,12 @@ class UniformOptions:
         It watches the input vertices farther from the mesh than this fraction of the farthest.
     cover_sweeps : int
         Sweeps of the quality step after each coverage round (on the moved vertices).
+    cover_screen : int
+        The coverage step judges every candidate on a corner's this many input points that can
+        end farthest, then confirms the best on all (0: every candidate on all).
+    cover_directions : int
+        ... and only the quality-keeping candidates that step most towards the corner's farthest
+        point, this many (0: all).
     mesh_k : int
         Mesh triangles tried per input vertex where the distance of the input to the mesh is guarded.
     """
@@ -122,6 +133,8 @@ class UniformOptions:
     guard_points: int = 20000
     gap_steps: tuple[float, ...] = (1.0, 1.25, 1.5, 2.0)
     optimize_sweeps: int = 40
+    optimize_screen: int = 4
+    optimize_tail: float = 2e-4
     candidate_k: int = 4
     rebalance_ratios: tuple[float, ...] = (1.0, 1.15, 1.3)
     rebalance_rounds: int = 4
@@ -133,6 +146,8 @@ class UniformOptions:
     cover_floor: float = 0.6
     cover_band: float = 0.25
     cover_sweeps: int = 6
+    cover_screen: int = COVER_SCREEN
+    cover_directions: int = COVER_DIRECTIONS
     mesh_k: int = 6
 
 
@@ -583,10 +598,15 @@ class _Context(NamedTuple):
     surface: ProximityIndex
     project: Callable[[np.ndarray], np.ndarray]
     watch: np.ndarray
+    gaps: dict
 
     def gap(self, mesh: DualMesh) -> float:
-        """Exact largest distance of the input's vertices to a mesh (float)."""
-        return ProximityIndex(mesh.vertices, mesh.faces).largest_distance(self.tree.input_vertices)
+        """Exact largest distance of the input's vertices to a mesh (float), measured once per mesh."""
+        known = self.gaps.get(id(mesh))
+        if known is None or known[0] is not mesh:
+            known = self.gaps[id(mesh)] = (mesh, ProximityIndex(mesh.vertices, mesh.faces).largest_distance(
+                self.tree.input_vertices))
+        return known[1]
 
     def boundary_mask(self, mesh: DualMesh) -> np.ndarray:
         """The mesh's boundary vertices, (p,) bool."""
@@ -606,7 +626,7 @@ def _context(tree: FiedlerTree, options: UniformOptions, floor: float, log: _Log
     watch = np.asarray(tree.input_vertices, dtype=np.float64)
     watch = watch[::max(1, -(-watch.shape[0] // options.guard_points))]
     return _Context(tree, options, QualityPolicy(options.quality_target), floor, log, surface,
-                    partial(surface.__call__, k=options.candidate_k), watch)
+                    partial(surface.__call__, k=options.candidate_k), watch, {})
 
 
 def _moved(mesh: DualMesh, vertices: np.ndarray, faces: np.ndarray) -> DualMesh:
@@ -648,11 +668,19 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
     ref = tree_normals(ctx.tree)[mesh.patch_ids]
     x, f, moves, flips = mesh.vertices, mesh.faces, 0, 0
     factor = ctx.options.gap_steps[0]
+    full = 0
     for factor in ctx.options.gap_steps:
-        out = optimize_quality(x, f, ctx.project, boundary_projector(ctx.tree), on_bnd, guard_points=ctx.watch,
-                               bound=factor * start, vertex_normals=ref, sweeps=ctx.options.optimize_sweeps)
-        x, f, moves, flips = out.vertices, out.faces, moves + out.moves, flips + out.flips
-        new_rr = radius_ratio(x, f)
+        # the screened candidates first (cheap); where they miss the target, every candidate at
+        # the same bound before the bound is let out (a looser bound uncovers the input)
+        for screen in dict.fromkeys((ctx.options.optimize_screen, 0)):
+            out = optimize_quality(x, f, ctx.project, boundary_projector(ctx.tree), on_bnd, guard_points=ctx.watch,
+                                   bound=factor * start, vertex_normals=ref, sweeps=ctx.options.optimize_sweeps,
+                                   screen=screen, tail=ctx.options.optimize_tail)
+            x, f, moves, flips = out.vertices, out.faces, moves + out.moves, flips + out.flips
+            full += screen == 0
+            new_rr = radius_ratio(x, f)
+            if ctx.policy.meets(new_rr):
+                break
         if ctx.policy.meets(new_rr):
             break
     if not ctx.policy.keeps_direct(cand.rr, new_rr, moves, ctx.floor):
@@ -660,8 +688,9 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
         return cand._replace(stats=stats)
     stats.update(optimized=moves, flips=stats.get("flips", 0) + flips, **ctx.distances(x))
     out = Candidate(_moved(mesh, x, f), new_rr, stats)
-    ctx.log.add("improve", name, out.mesh, new_rr, kept=False, note=f"gap bound x{factor:g}", moves=moves,
-                flips=flips)
+    ctx.log.add("improve", name, out.mesh, new_rr, kept=False, note=f"gap bound x{factor:g}" + (
+        f"; {full} runs with every candidate where the screened ones missed" if full else ""), moves=moves,
+        flips=flips, full_runs=full)
     return out
 
 
@@ -744,12 +773,9 @@ def _relaxations(ctx: _Context, mesh: DualMesh) -> Candidate:
         ctx.log.records[-1] = replace(ctx.log.records[-1], kept=True, note="meets the target")
         return relaxed._replace(stats=dict(relaxed.stats, rebalanced=0, optimized=0))
     candidates: list[Candidate] = []
-    gaps: dict[int, float] = {}
 
     def gap(c: Candidate) -> float:
-        if id(c.mesh) not in gaps:
-            gaps[id(c.mesh)] = ctx.gap(c.mesh)
-        return gaps[id(c.mesh)]
+        return ctx.gap(c.mesh)
 
     is_open = bool(boundary_loops(mesh.faces, mesh.vertices.shape[0]).n_loops)
     for options, tag in ((o.relax, ""), (o.smoothing_only, " (smoothing only)")):
@@ -814,12 +840,14 @@ def _cover_step(ctx: _Context, cand: Candidate) -> Candidate:
     for _round in range(o.cover_rounds):
         now = radius_ratio(x, f)
         c = improve_cover(x, f, ctx.project, curve, on_bnd, watch,
-                          target=(target[0] + o.cover_spend * (float(now.mean()) - target[0]), o.cover_floor))
+                          target=(target[0] + o.cover_spend * (float(now.mean()) - target[0]), o.cover_floor),
+                          screen=o.cover_screen, directions=o.cover_directions)
         if not c.moves:
             break
         active = _grow(np.any(c.vertices != x, axis=1), f, 1)
         q = optimize_quality(c.vertices, c.faces, ctx.project, curve, on_bnd, guard_points=watch, vertex_normals=ref,
-                             sweeps=o.cover_sweeps, active=active)
+                             sweeps=o.cover_sweeps, active=active, screen=o.optimize_screen,
+                             tail=o.optimize_tail)
         if not ctx.policy.meets(radius_ratio(q.vertices, q.faces)):
             break
         x, f, moves, flips = q.vertices, q.faces, moves + c.moves + q.moves, flips + q.flips

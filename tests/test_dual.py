@@ -456,18 +456,24 @@ def test_repair_moves_a_bad_vertex_within_its_patch_and_never_lowers_the_minimum
     # push one vertex towards a neighbour, inside its own patch (its patch's closest point to there)
     from fiedler.core.dual.cleanup import project_to_patches
 
-    v0, v1 = mesh.faces[0, 0], mesh.faces[0, 1]
-    target = x.copy()
-    target[v0] = x[v0] + 0.9 * (x[v1] - x[v0])
-    x[v0] = project_to_patches(tree, mesh.patch_ids, target)[v0]
-    before = radius_ratio(x, mesh.faces).min()
+    # the icosphere's Fiedler eigenvalue is threefold, so its tree (and its patches' room) differs
+    # between CPUs' last bits: the first corner that, pushed 0.9 of the way to a neighbour within
+    # its own patch, leaves a triangle below 0.5, so a repair is due
+    start = x.copy()
+    for v0, v1 in mesh.faces[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2):
+        target = start.copy()
+        target[v0] = start[v0] + 0.9 * (start[v1] - start[v0])
+        x = start.copy()
+        x[v0] = project_to_patches(tree, mesh.patch_ids, target)[v0]
+        before = radius_ratio(x, mesh.faces).min()
+        if before < 0.5:
+            break
     fixed, n = repair_worst(tree, mesh.patch_ids, x, mesh.faces)
     after = radius_ratio(fixed, mesh.faces).min()
     assert after >= before
     moved = type(mesh)(vertices=fixed, faces=mesh.faces, patch_ids=mesh.patch_ids, report=mesh.report)
     assert _on_own_patch(tree, moved, type(mesh)(vertices=x, faces=mesh.faces, patch_ids=mesh.patch_ids,
                                                   report=mesh.report))
-    # the level's worst triangle is below 0.5 already (0.455) and the push lowers it: a repair is due
     assert before < 0.5
     assert n >= 1 and after > before
 

@@ -106,10 +106,16 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
     total = 0
     focus = None  # after a pass only edges near its candidates can change
     he = HalfEdges(f, nv) if f.shape[0] >= 2 else None  # updated locally by every pass's flips
+    # the vertices do not move: each triangle's radius ratio, normal and angles are computed once
+    # and again only for the rows a pass flipped
+    face_rr = face_n = face_angles = None
     for _ in range(int(max_passes)):
         if he is None:
             break
         f = he.faces
+        if face_rr is None:
+            face_rr, face_n = radius_ratio(v, f), face_normals(v, f)
+            face_angles = angles(v, f) if valence else None
         h = np.flatnonzero(he.twin > np.arange(he.twin.size))
         t = he.twin[h]
         fa, fb = h // 3, t // 3
@@ -125,7 +131,6 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         # the cheap tests first; the geometry of a flip only for the edges that pass them
         ok = (c != d) & (degree[a] > 3) & (degree[b] > 3)
         ok[ok] = ~he.has_edges(c[ok], d[ok])
-        face_rr = radius_ratio(v, f)
         old_rr = np.minimum(face_rr[fa], face_rr[fb])
         t1 = np.stack([c, a, d], axis=1)
         t2 = np.stack([d, b, c], axis=1)
@@ -133,7 +138,7 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         new_rr[ok] = np.minimum(radius_ratio(v, t1[ok]), radius_ratio(v, t2[ok]))
         if valence:
             # boundary vertices: one more edge than the 60-degree wedges of their angle (4 where it is flat)
-            corner_angle = np.bincount(f.ravel(), weights=angles(v, f).ravel(), minlength=nv)
+            corner_angle = np.bincount(f.ravel(), weights=face_angles.ravel(), minlength=nv)
             opt = np.where(he.on_boundary, np.maximum(np.rint(corner_angle / (np.pi / 3)), 1) + 1, 6)
             dev = (degree - opt).astype(np.float64)
             before = dev[a] ** 2 + dev[b] ** 2 + dev[c] ** 2 + dev[d] ** 2
@@ -145,7 +150,6 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
             score = new_rr - old_rr
         ok &= improves
         sel = np.flatnonzero(ok)
-        face_n = face_normals(v, f)
         na, nb, n1, n2 = face_n[fa[sel]], face_n[fb[sel]], face_normals(v, t1[sel]), face_normals(v, t2[sel])
         mean = na + nb
         mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
@@ -176,6 +180,10 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         e = cand[chosen]
         he.flip(h[e])
         total += int(e.size)
+        rows = np.concatenate([fa[e], fb[e]])
+        face_rr[rows], face_n[rows] = radius_ratio(v, f[rows]), face_normals(v, f[rows])
+        if valence:
+            face_angles[rows] = angles(v, f[rows])
     return f, total
 
 

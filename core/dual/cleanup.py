@@ -23,6 +23,7 @@ from fiedler.core.mesh.geometry import (
     face_cross,
     face_normals,
     radius_ratio,
+    row_norms,
 )
 from fiedler.core.mesh.topology import directed_keys
 from fiedler.core.tree.tree import FiedlerTree, level_of, sum_up_tree
@@ -152,7 +153,7 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         sel = np.flatnonzero(ok)
         na, nb, n1, n2 = face_n[fa[sel]], face_n[fb[sel]], face_normals(v, t1[sel]), face_normals(v, t2[sel])
         mean = na + nb
-        mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
+        mean /= np.maximum(row_norms(mean)[:, None], 1e-300)
         old_dihedral = np.einsum("ij,ij->i", na, nb)
         new_dihedral = np.einsum("ij,ij->i", n1, n2)
         good = ((np.einsum("ij,ij->i", n1, mean) > 0.5) & (np.einsum("ij,ij->i", n2, mean) > 0.5)

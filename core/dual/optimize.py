@@ -25,8 +25,10 @@ from fiedler.core.dual.cleanup import improve_by_flips
 from fiedler.core.dual.surface import SurfaceProjector
 from fiedler.core.mesh.geometry import (
     closest_points_on_triangles,
+    cross3,
     face_normals,
     radius_ratio,
+    row_norms,
     triangle_radius_ratio,
     vertex_normals,
 )
@@ -85,16 +87,16 @@ class _Cover(NamedTuple):
 def _weights(x: np.ndarray, tri: np.ndarray, point: np.ndarray) -> np.ndarray:
     """Barycentric weights, (q, 3), of points on triangles ``tri`` ((q, 3) corner indices)."""
     a, b, c = x[tri[:, 0]], x[tri[:, 1]], x[tri[:, 2]]
-    n = np.cross(b - a, c - a)
+    n = cross3(b - a, c - a)
     nn = np.maximum(np.einsum("ij,ij->i", n, n), 1e-300)
-    wa = np.einsum("ij,ij->i", np.cross(c - b, point - b), n) / nn
-    wb = np.einsum("ij,ij->i", np.cross(a - c, point - c), n) / nn
+    wa = np.einsum("ij,ij->i", cross3(c - b, point - b), n) / nn
+    wb = np.einsum("ij,ij->i", cross3(a - c, point - c), n) / nn
     return np.clip(np.stack([wa, wb, 1.0 - wa - wb], axis=1), 0.0, 1.0)
 
 
 def _cover(x: np.ndarray, f: np.ndarray, points: np.ndarray) -> _Cover:
     close = SurfaceProjector(x, f, k=6).closest(points)
-    return _Cover(close.triangle, np.linalg.norm(close.point - points, axis=1),
+    return _Cover(close.triangle, row_norms(close.point - points),
                   _weights(x, f[close.triangle], close.point))
 
 
@@ -124,7 +126,7 @@ def _refresh_cover(x: np.ndarray, f: np.ndarray, points: np.ndarray, cover: _Cov
         idx = np.flatnonzero(changed)
         corners = f[tri[idx]]
         cp = closest_points_on_triangles(points[idx], x[corners[:, 0]], x[corners[:, 1]], x[corners[:, 2]])
-        dist[idx] = np.linalg.norm(cp - points[idx], axis=1)
+        dist[idx] = row_norms(cp - points[idx])
         w = w.copy()
         w[idx] = _weights(x, corners, cp)
         search = np.flatnonzero((changed & (dist > search_above)) | (dist > beyond))
@@ -137,7 +139,7 @@ def _refresh_cover(x: np.ndarray, f: np.ndarray, points: np.ndarray, cover: _Cov
     close = SurfaceProjector(x, f, k=6).closest(points[search])
     tri, w = tri.copy(), w.copy() if w is cover.weights else w
     tri[search] = close.triangle
-    dist[search] = np.linalg.norm(close.point - points[search], axis=1)
+    dist[search] = row_norms(close.point - points[search])
     w[search] = _weights(x, f[close.triangle], close.point)
     return _Cover(tri, dist, w)
 
@@ -180,7 +182,7 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.n
     p, k = proj.shape[:2]
     out = np.full((p, k), -np.inf)
     d = cover.distance
-    reach = np.linalg.norm(proj - x[:, None, :], axis=2).max(axis=1)
+    reach = row_norms(proj - x[:, None, :]).max(axis=1)
     pair_v = f[cover.triangle].ravel()
     pair_q = np.repeat(np.arange(points.shape[0]), 3)
     can = d[pair_q] + cover.weights.ravel() * reach[pair_v]
@@ -243,15 +245,15 @@ def _tangent_steps(x: np.ndarray, f: np.ndarray, cr: _Corners, only: np.ndarray 
     """
     p = x.shape[0]
     vn = vertex_normals(x, f)
-    e_len = np.linalg.norm(x[cr.next1] - x[cr.v], axis=1)
+    e_len = row_norms(x[cr.next1] - x[cr.v])
     h = np.bincount(cr.v, weights=e_len, minlength=p) / np.maximum(np.bincount(cr.v, minlength=p), 1)
     ring = _ring_offsets()
     out = np.repeat(x[:, None, :], ring.shape[0], axis=1)
     rows = np.arange(p) if only is None else np.flatnonzero(only)
     n = vn[rows]
-    t1 = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
-    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
-    t2 = np.cross(n, t1)
+    t1 = cross3(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
+    t1 /= np.maximum(row_norms(t1)[:, None], 1e-300)
+    t2 = cross3(n, t1)
     out[rows] = x[rows, None, :] + h[rows, None, None] * (ring[None, :, :1] * t1[:, None, :]
                                                           + ring[None, :, 1:] * t2[:, None, :])
     return out
@@ -327,18 +329,28 @@ def _rings(x: np.ndarray, f: np.ndarray, cr: _Corners, proj: np.ndarray, only: n
     c = np.arange(cr.v.size) if only is None else np.flatnonzero(np.asarray(only, dtype=bool)[cr.v])
     cv, n1, n2 = cr.v[c], x[cr.next1[c]][:, None, :], x[cr.next2[c]][:, None, :]
     old_n = face_normals(x, f[cr.face[c]])
-    rr_c = triangle_radius_ratio(proj[cv], n1, n2)  # (corners, k)
-    nrm = np.cross(n1 - proj[cv], n2 - proj[cv])
-    nn = np.linalg.norm(nrm, axis=2)
-    fold = (np.einsum("ijk,ik->ij", nrm, old_n) < 0.5 * nn) | (rr_c < 1e-3)
+    a = proj[cv]
+    rr_c = triangle_radius_ratio(a, n1, n2)  # (corners, k)
+    nrm = cross3(n1 - a, n2 - a)
+    fold = (np.einsum("ijk,ik->ij", nrm, old_n) < 0.5 * row_norms(nrm)) | (rr_c < 1e-3)
+    sc = _score(rr_c)
     total = np.zeros((p, k))
-    np.add.at(total, cv, rr_c)
     score = np.zeros((p, k))
-    np.add.at(score, cv, _score(rr_c))
     worst = np.full((p, k), np.inf)
-    np.minimum.at(worst, cv, rr_c)
     bad = np.zeros((p, k), dtype=bool)
-    np.logical_or.at(bad, cv, fold)
+    # each vertex's corners summed one rank at a time, in their order: the sums np.add.at would
+    # make, bit for bit, without its per-element cost
+    order = np.argsort(cv, kind="stable")
+    sv = cv[order]
+    start = np.flatnonzero(np.r_[True, sv[1:] != sv[:-1]])
+    rank = np.arange(sv.size) - np.repeat(start, np.diff(np.r_[start, sv.size]))
+    for j in range(int(rank.max(initial=-1)) + 1):
+        pos = order[rank == j]
+        rows = cv[pos]
+        total[rows] += rr_c[pos]
+        score[rows] += sc[pos]
+        worst[rows] = np.minimum(worst[rows], rr_c[pos])
+        bad[rows] |= fold[pos]
     ok = ~bad & (worst >= np.minimum(worst[:, :1], 0.5) - 1e-12)
     ok[:, 0] = True
     return _Rings(total, score, worst, ok)

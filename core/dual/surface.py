@@ -37,10 +37,12 @@ from fiedler.core.errors import FiedlerError
 from fiedler.core.mesh.geometry import (
     ClosestPoints,
     ProximityIndex,
+    cross3,
     face_areas,
     face_areas_normals,
     face_normals,
     radius_ratio,
+    row_norms,
     vertex_normals,
 )
 from fiedler.core.mesh.topology import boundary_loops
@@ -285,10 +287,10 @@ def _circumcentres(x: np.ndarray, f: np.ndarray) -> np.ndarray:
     """Circumcentre of every triangle, (m, 3) float64 (the centroid for degenerate ones)."""
     a, b, c = x[f[:, 0]], x[f[:, 1]], x[f[:, 2]]
     ab, ac = b - a, c - a
-    n = np.cross(ab, ac)
+    n = cross3(ab, ac)
     nn = np.einsum("ij,ij->i", n, n)
-    num = (np.einsum("ij,ij->i", ac, ac)[:, None] * np.cross(n, ab)
-           + np.einsum("ij,ij->i", ab, ab)[:, None] * np.cross(ac, n))
+    num = (np.einsum("ij,ij->i", ac, ac)[:, None] * cross3(n, ab)
+           + np.einsum("ij,ij->i", ab, ab)[:, None] * cross3(ac, n))
     ok = nn > 1e-300
     out = (a + b + c) / 3.0
     out[ok] = a[ok] + num[ok] / (2.0 * nn[ok, None])
@@ -325,11 +327,11 @@ def _boundary_targets(x: np.ndarray, vn: np.ndarray, b_src: np.ndarray, b_dst: n
     a, c = x[prev[i]], x[nxt[i]]
     mid = 0.5 * (a + c)
     tangent = c - a
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-300)
-    inward = np.cross(vn[i], tangent)  # the mesh lies on the left of its boundary half-edges
-    s = 0.5 * (np.linalg.norm(x[i] - a, axis=1) + np.linalg.norm(c - x[i], axis=1))
+    tangent /= np.maximum(row_norms(tangent)[:, None], 1e-300)
+    inward = cross3(vn[i], tangent)  # the mesh lies on the left of its boundary half-edges
+    s = 0.5 * (row_norms(x[i] - a) + row_norms(c - x[i]))
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    h = float(np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1).mean())
+    h = float(row_norms(x[e[:, 0]] - x[e[:, 1]]).mean())
     phi = 2.0 * np.einsum("ij,ij->i", mid - x[i], inward) / np.maximum(s, 1e-300)  # < 0 around a hole
     with np.errstate(divide="ignore", invalid="ignore"):
         shift = np.where(np.abs(phi) > 1e-3, -(h - s) / phi, 0.0)

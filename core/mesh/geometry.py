@@ -15,7 +15,8 @@ import numpy as np
 from fiedler.core.errors import FiedlerError
 
 __all__ = [
-    "AreasNormals", "face_cross", "face_areas", "face_normals", "face_areas_normals", "vertex_normals",
+    "AreasNormals", "row_norms", "cross3", "face_cross", "face_areas", "face_normals", "face_areas_normals",
+    "vertex_normals",
     "edge_lengths", "radius_ratio", "triangle_radius_ratio", "angles", "closest_points_on_triangles",
     "distances_to_mesh", "largest_distance_to_mesh", "closest_triangles", "ClosestPoints", "ProximityIndex",
 ]
@@ -26,6 +27,23 @@ class AreasNormals(NamedTuple):
 
     areas: np.ndarray  #: (m,) float64
     normals: np.ndarray  #: (m, 3) float64, zero rows for degenerate triangles
+
+
+def row_norms(x: np.ndarray) -> np.ndarray:
+    """Length of every 3-vector of ``x`` ((..., 3) float64), (...) float64.
+
+    ``np.linalg.norm(x, axis=-1)`` bit for bit (the same three squares summed in order), several
+    times faster on the short rows of a mesh.
+    """
+    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
+    return np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` of 3-vectors ((..., 3) float64 each, broadcast), (..., 3) float64: ``np.cross`` bit for bit, faster."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def face_cross(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -81,7 +99,7 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     cross = np.repeat(face_cross(v, f), 3, axis=0)
     corner = f.ravel()
     acc = np.stack([np.bincount(corner, weights=cross[:, k], minlength=v.shape[0]) for k in range(3)], axis=1)
-    return acc / np.maximum(np.linalg.norm(acc, axis=1, keepdims=True), 1e-300)
+    return acc / np.maximum(row_norms(acc)[:, None], 1e-300)
 
 
 def edge_lengths(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -90,9 +108,9 @@ def edge_lengths(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
     return np.stack([
-        np.linalg.norm(p2 - p1, axis=1),
-        np.linalg.norm(p0 - p2, axis=1),
-        np.linalg.norm(p1 - p0, axis=1),
+        row_norms(p2 - p1),
+        row_norms(p0 - p2),
+        row_norms(p1 - p0),
     ], axis=1)
 
 
@@ -115,9 +133,9 @@ def triangle_radius_ratio(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.nda
     Uses ``2 r / R = (b + c - a)(c + a - b)(a + b - c) / (a b c)`` for the side lengths
     ``a, b, c``; 0 for a triangle with a zero-length side.
     """
-    la = np.linalg.norm(c - b, axis=-1)
-    lb = np.linalg.norm(a - c, axis=-1)
-    lc = np.linalg.norm(b - a, axis=-1)
+    la = row_norms(c - b)
+    lb = row_norms(a - c)
+    lc = row_norms(b - a)
     num = np.clip(lb + lc - la, 0.0, None) * np.clip(lc + la - lb, 0.0, None) * np.clip(la + lb - lc, 0.0, None)
     den = la * lb * lc
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -136,7 +154,7 @@ def angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     for i in range(3):
         e1 = v[f[:, (i + 1) % 3]] - v[f[:, i]]
         e2 = v[f[:, (i + 2) % 3]] - v[f[:, i]]
-        out[:, i] = np.arctan2(np.linalg.norm(np.cross(e1, e2), axis=1), np.einsum("ij,ij->i", e1, e2))
+        out[:, i] = np.arctan2(row_norms(cross3(e1, e2)), np.einsum("ij,ij->i", e1, e2))
     return out
 
 
@@ -412,7 +430,7 @@ class ProximityIndex:
         q = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         if exact:
             return _exact_distances(q, self.vertices, self.faces, 16, 1 << 21)
-        return np.linalg.norm(self(q, k) - q, axis=1)
+        return row_norms(self(q, k) - q)
 
     def largest_distance(self, points: np.ndarray) -> float:
         """Exact largest distance of the points to the mesh (:func:`largest_distance_to_mesh`), float."""

@@ -221,19 +221,42 @@ def _stride(n: int, cap: int) -> slice:
     return slice(None, None, max(1, -(-int(n) // max(int(cap), 1))))
 
 
+def _nearest_vertices(kd, x: np.ndarray, points: np.ndarray, guess: np.ndarray | None) -> np.ndarray:
+    """The nearest of the vertices ``x`` ((p, 3), in the k-d tree ``kd``) to every point, (m,) int64.
+
+    ``guess`` ((m,) int64, e.g. the owners of the last Lloyd round) is taken where the point
+    lies strictly inside the ball of half the guess's distance to its nearest other vertex
+    (every other vertex is then strictly farther: the same answer as the query, which runs
+    only for the other points).
+    """
+    if guess is None or x.shape[0] < 2:
+        return kd.query(points)[1]
+    half = 0.5 * kd.query(x, k=2)[0][:, 1] * (1.0 - 1e-9)
+    inside = row_norms(points - x[guess]) < half[guess]
+    owner = guess.copy()
+    rest = np.flatnonzero(~inside)
+    if rest.size:
+        owner[rest] = kd.query(points[rest])[1]
+    return owner
+
+
 def _lloyd_targets(x: np.ndarray, vn: np.ndarray, points: np.ndarray, areas: np.ndarray,
-                   normals: np.ndarray, k: int = 4) -> np.ndarray:
+                   normals: np.ndarray, k: int = 4, guess: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """One Lloyd step on the input: the area-weighted centroid of the input points nearest each vertex, (p, 3).
 
     Each point goes to the nearest of its ``k`` nearest vertices whose normal (``vn``,
     (p, 3)) faces its own (``normals``), so the two sides of a thin part do not trade
-    points; a vertex without points keeps its place.
+    points; a vertex without points keeps its place. ``guess``: the nearest vertices of the
+    last round (:func:`_nearest_vertices`). Returns the targets and the nearest vertex of
+    every point ((m,) int64, the next round's ``guess``).
     """
     from scipy.spatial import cKDTree
 
     p = x.shape[0]
     kd = cKDTree(x)
-    owner = kd.query(points)[1]
+    nearest = _nearest_vertices(kd, x, points, guess)
+    owner = nearest.copy()
     other = np.flatnonzero(np.einsum("ij,ij->i", vn[owner], normals) <= 0)  # facing away: try the next ones
     if other.size and p > 1:
         near = kd.query(points[other], k=min(int(k), p))[1]
@@ -243,7 +266,7 @@ def _lloyd_targets(x: np.ndarray, vn: np.ndarray, points: np.ndarray, areas: np.
     weight = np.bincount(owner, weights=areas, minlength=p)
     target = _scatter(owner, points * areas[:, None], p) / np.maximum(weight, 1e-300)[:, None]
     target[weight <= 0] = x[weight <= 0]
-    return target
+    return target, nearest
 
 
 def _uncovering(x: np.ndarray, y: np.ndarray, f: np.ndarray, points: np.ndarray, bound: float,
@@ -410,6 +433,7 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
     coarse = surface_samples(tree, max(cap // 4, p)) if o.coarse_lloyd > 0 else None
     watch = watch[_stride(watch.shape[0], cap // 8)]
     bound, near = None, watch[:0]
+    owners: dict[bool, np.ndarray] = {}  # the last Lloyd round's nearest vertex of every point, per sampling
     for it in range(int(o.lloyd) + int(o.iterations)):
         lloyd = it < int(o.lloyd)
         try:
@@ -419,8 +443,10 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
         stats["flips"] += n_flips
         vn = vertex_normals(x, f)
         if lloyd:
-            use = coarse if coarse is not None and it < int(o.coarse_lloyd) else (points, areas, normals)
-            target, step = _lloyd_targets(x, vn, use[0], use[1], use[2]), 1.0
+            fine = coarse is None or it >= int(o.coarse_lloyd)
+            use = (points, areas, normals) if fine else coarse
+            target, owners[fine] = _lloyd_targets(x, vn, use[0], use[1], use[2], guess=owners.get(fine))
+            step = 1.0
         else:
             if o.guard:
                 # the farthest input point from the mesh the Lloyd rounds left bounds the polish;

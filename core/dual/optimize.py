@@ -25,7 +25,9 @@ from fiedler.core.dual.cleanup import improve_by_flips
 from fiedler.core.dual.surface import SurfaceProjector
 from fiedler.core.mesh.geometry import (
     closest_points_on_triangles,
+    corner_cross,
     cross3,
+    distances3,
     face_normals,
     radius_ratio,
     row_norms,
@@ -182,7 +184,7 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.n
     p, k = proj.shape[:2]
     out = np.full((p, k), -np.inf)
     d = cover.distance
-    reach = row_norms(proj - x[:, None, :]).max(axis=1)
+    reach = distances3(proj, x[:, None, :]).max(axis=1)
     pair_v = f[cover.triangle].ravel()
     pair_q = np.repeat(np.arange(points.shape[0]), 3)
     can = d[pair_q] + cover.weights.ravel() * reach[pair_v]
@@ -331,7 +333,7 @@ def _rings(x: np.ndarray, f: np.ndarray, cr: _Corners, proj: np.ndarray, only: n
     old_n = face_normals(x, f[cr.face[c]])
     a = proj[cv]
     rr_c = triangle_radius_ratio(a, n1, n2)  # (corners, k)
-    nrm = cross3(n1 - a, n2 - a)
+    nrm = corner_cross(a, n1, n2)
     fold = (np.einsum("ijk,ik->ij", nrm, old_n) < 0.5 * row_norms(nrm)) | (rr_c < 1e-3)
     sc = _score(rr_c)
     total = np.zeros((p, k))

@@ -15,7 +15,8 @@ import numpy as np
 from fiedler.core.errors import FiedlerError
 
 __all__ = [
-    "AreasNormals", "row_norms", "cross3", "face_cross", "face_areas", "face_normals", "face_areas_normals",
+    "AreasNormals", "row_norms", "cross3", "distances3", "corner_cross", "face_cross", "face_areas", "face_normals",
+    "face_areas_normals",
     "vertex_normals",
     "edge_lengths", "radius_ratio", "triangle_radius_ratio", "angles", "closest_points_on_triangles",
     "distances_to_mesh", "largest_distance_to_mesh", "closest_triangles", "ClosestPoints", "ProximityIndex",
@@ -43,6 +44,28 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a x b`` of 3-vectors ((..., 3) float64 each, broadcast), (..., 3) float64: ``np.cross`` bit for bit, faster."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def _planes(p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three coordinates of ``p - q`` ((..., 3) each, broadcast), each (...) float64.
+
+    Subtracted plane by plane: broadcasting a (k, 1, 3) against a (k, j, 3) array runs numpy's
+    inner loop over the rows of three, several times slower than over the planes.
+    """
+    return p[..., 0] - q[..., 0], p[..., 1] - q[..., 1], p[..., 2] - q[..., 2]
+
+
+def distances3(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``|p - q|`` of 3-vectors ((..., 3) each, broadcast), (...) float64: ``row_norms(p - q)`` bit for bit."""
+    d0, d1, d2 = _planes(p, q)
+    return np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+
+
+def corner_cross(o: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``(p - o) x (q - o)`` ((..., 3) each, broadcast), (..., 3) float64: ``cross3(p - o, q - o)`` bit for bit."""
+    a0, a1, a2 = _planes(p, o)
+    b0, b1, b2 = _planes(q, o)
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
@@ -133,9 +156,9 @@ def triangle_radius_ratio(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.nda
     Uses ``2 r / R = (b + c - a)(c + a - b)(a + b - c) / (a b c)`` for the side lengths
     ``a, b, c``; 0 for a triangle with a zero-length side.
     """
-    la = row_norms(c - b)
-    lb = row_norms(a - c)
-    lc = row_norms(b - a)
+    la = distances3(c, b)
+    lb = distances3(a, c)
+    lc = distances3(b, a)
     num = np.clip(lb + lc - la, 0.0, None) * np.clip(lc + la - lb, 0.0, None) * np.clip(la + lb - lc, 0.0, None)
     den = la * lb * lc
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -414,8 +437,9 @@ class ProximityIndex:
         idx = np.asarray(idx).reshape(q.shape[0], -1)
         rep = np.repeat(q, idx.shape[1], axis=0)
         t = idx.ravel()
-        close = closest_points_on_triangles(rep, self.a[t], self.b[t], self.c[t]).reshape(q.shape[0], -1, 3)
-        diff = close - q[:, None, :]
+        close = closest_points_on_triangles(rep, self.a[t], self.b[t], self.c[t])
+        diff = (close - rep).reshape(q.shape[0], -1, 3)  # not broadcast: numpy's loop over rows of three is slow
+        close = close.reshape(q.shape[0], -1, 3)
         d = np.einsum("ijk,ijk->ij", diff, diff)
         best = np.argmin(d, axis=1)
         rows = np.arange(q.shape[0])

@@ -64,7 +64,8 @@ class CleanOptions:
 
 def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 50,
                      min_gain: float = 1e-6, vertex_normals: np.ndarray | None = None,
-                     valence: bool = False, valence_floor: float = 0.3) -> tuple[np.ndarray, int]:
+                     valence: bool = False, valence_floor: float = 0.3,
+                     halfedges: HalfEdges | None = None) -> tuple[np.ndarray, int]:
     """Quality-improving edge flips that keep the vertices and the topology.
 
     An interior edge ``ab`` with triangles ``abc`` and ``bad`` is flipped to ``cd`` when the
@@ -94,6 +95,9 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         (the same geometric guards apply). The smallest radius ratio may then drop, down to
         that floor.
     valence_floor : float
+    halfedges : HalfEdges, optional
+        The half-edges of ``faces``, kept from an earlier call (the vertices may have moved
+        since): flipped in place, its ``faces`` array returned, no copy made.
 
     Returns
     -------
@@ -102,11 +106,14 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
     n_flips : int
     """
     v = np.asarray(vertices, dtype=np.float64)
-    f = np.array(faces, dtype=np.int64, copy=True).reshape(-1, 3)
     nv = v.shape[0]
+    if halfedges is not None:
+        f, he = halfedges.faces, halfedges
+    else:
+        f = np.array(faces, dtype=np.int64, copy=True).reshape(-1, 3)
+        he = HalfEdges(f, nv) if f.shape[0] >= 2 else None  # updated locally by every pass's flips
     total = 0
     focus = None  # after a pass only edges near its candidates can change
-    he = HalfEdges(f, nv) if f.shape[0] >= 2 else None  # updated locally by every pass's flips
     # the vertices do not move: each triangle's radius ratio, normal and angles are computed once
     # and again only for the rows a pass flipped
     face_rr = face_n = face_angles = None

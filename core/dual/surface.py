@@ -45,7 +45,7 @@ from fiedler.core.mesh.geometry import (
     row_norms,
     vertex_normals,
 )
-from fiedler.core.mesh.topology import boundary_loops
+from fiedler.core.mesh.topology import HalfEdges, boundary_loops
 from fiedler.core.tree.tree import FiedlerTree
 
 __all__ = ["RelaxOptions", "ClosestPoints", "SurfaceSamples", "SurfaceProjector", "surface_samples",
@@ -434,12 +434,16 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
     watch = watch[_stride(watch.shape[0], cap // 8)]
     bound, near = None, watch[:0]
     owners: dict[bool, np.ndarray] = {}  # the last Lloyd round's nearest vertex of every point, per sampling
+    try:  # one half-edge structure for every round's flips, updated by them
+        he, manifold = (HalfEdges(f, p) if f.shape[0] >= 2 else None), True
+    except FiedlerError:
+        he, manifold = None, False
     for it in range(int(o.lloyd) + int(o.iterations)):
         lloyd = it < int(o.lloyd)
-        try:
-            f, n_flips = improve_by_flips(x, f, max_passes=8, vertex_normals=ref, valence=o.valence and not lloyd)
-        except FiedlerError:
+        if not manifold:
             break
+        f, n_flips = improve_by_flips(x, f, max_passes=8, vertex_normals=ref, valence=o.valence and not lloyd,
+                                      halfedges=he)
         stats["flips"] += n_flips
         vn = vertex_normals(x, f)
         if lloyd:

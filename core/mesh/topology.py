@@ -213,6 +213,7 @@ class HalfEdges:
         self.vertex_corner = np.full(nv, -1, dtype=np.int64)
         self.vertex_corner[self.src] = h
         self._edge_keys: np.ndarray | None = None
+        self._sorted_keys: np.ndarray | None = skey  # every half-edge's key, sorted (until a flip)
         self._degree: np.ndarray | None = None
         self._loops: BoundaryLoops | None = None
 
@@ -228,7 +229,10 @@ class HalfEdges:
     @property
     def edge_keys(self) -> np.ndarray:
         """Sorted key (:func:`edge_keys`) of every edge once, (e,) int64; updated by :meth:`flip`."""
-        if self._edge_keys is None:
+        if self._edge_keys is None and self._sorted_keys is not None:
+            s = self._sorted_keys
+            self._edge_keys = s[np.r_[True, s[1:] != s[:-1]]] if s.size else s
+        elif self._edge_keys is None:
             self._edge_keys = np.unique(edge_keys(self.src, self.dst, self.n_vertices))
         return self._edge_keys
 
@@ -266,6 +270,7 @@ class HalfEdges:
         h = np.asarray(h, dtype=np.int64)
         if h.size == 0:
             return
+        self._sorted_keys = None
         f, twin = self.faces, self.twin
         t = twin[h]
         fa, fb = h // 3, t // 3

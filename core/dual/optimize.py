@@ -25,13 +25,12 @@ from fiedler.core.dual.cleanup import improve_by_flips
 from fiedler.core.dual.surface import SurfaceProjector
 from fiedler.core.mesh.geometry import (
     closest_points_on_triangles,
-    corner_cross,
     cross3,
     distances3,
     face_normals,
     radius_ratio,
+    radius_ratio_of_sides,
     row_norms,
-    triangle_radius_ratio,
     vertex_normals,
 )
 
@@ -292,7 +291,6 @@ def _screened_candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Ca
     ``keep`` best that fold nothing are projected onto the input (rows of vertices outside
     ``only`` are their own place).
     """
-    p = x.shape[0]
     sel = np.asarray(only, dtype=bool)
     cand = _tangent_steps(x, f, cr, sel)
     b = np.flatnonzero(sel & on_bnd)
@@ -300,15 +298,15 @@ def _screened_candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Ca
         cand[b] = project_boundary(cand[b].reshape(-1, 3)).reshape(b.size, cand.shape[1], 3)
     cand[:, 0] = x
     rings = _rings(x, f, cr, cand, sel)
-    score = np.where(rings.ok, rings.score, -np.inf)
+    rows = np.flatnonzero(sel)
+    score = np.where(rings.ok[rows], rings.score[rows], -np.inf)
     score[:, 0] = np.inf  # the own place first, always kept
     order = np.argsort(-score, axis=1, kind="stable")[:, :keep + 1]
-    rows = np.arange(p)[:, None]
-    out = cand[rows, order]
+    out = np.repeat(x[:, None, :], keep + 1, axis=1)
+    out[rows] = cand[rows[:, None], order]
     inner = np.flatnonzero(sel & ~on_bnd)
     if inner.size:
         out[inner, 1:] = project(out[inner, 1:].reshape(-1, 3)).reshape(inner.size, keep, 3)
-    out[~sel] = x[~sel, None, :]
     out[:, 0] = x
     return out
 
@@ -329,11 +327,16 @@ def _rings(x: np.ndarray, f: np.ndarray, cr: _Corners, proj: np.ndarray, only: n
     """
     p, k = proj.shape[:2]
     c = np.arange(cr.v.size) if only is None else np.flatnonzero(np.asarray(only, dtype=bool)[cr.v])
-    cv, n1, n2 = cr.v[c], x[cr.next1[c]][:, None, :], x[cr.next2[c]][:, None, :]
+    cv, b, d = cr.v[c], x[cr.next1[c]], x[cr.next2[c]]
     old_n = face_normals(x, f[cr.face[c]])
-    a = proj[cv]
-    rr_c = triangle_radius_ratio(a, n1, n2)  # (corners, k)
-    nrm = corner_cross(a, n1, n2)
+    # plane by plane ((corners, k) each, contiguous): the candidate corner a, the fixed corners b, d;
+    # the same numbers as triangle_radius_ratio(a, b, d) and cross3(b - a, d - a), bit for bit
+    u = [b[:, i, None] - proj[cv, :, i] for i in range(3)]  # b - a
+    w = [d[:, i, None] - proj[cv, :, i] for i in range(3)]  # d - a
+    lb = np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    lc = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+    rr_c = radius_ratio_of_sides(distances3(d, b)[:, None], lb, lc)  # (corners, k)
+    nrm = np.stack([u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]], axis=-1)
     fold = (np.einsum("ijk,ik->ij", nrm, old_n) < 0.5 * row_norms(nrm)) | (rr_c < 1e-3)
     sc = _score(rr_c)
     total = np.zeros((p, k))

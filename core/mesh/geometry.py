@@ -15,10 +15,11 @@ import numpy as np
 from fiedler.core.errors import FiedlerError
 
 __all__ = [
-    "AreasNormals", "row_norms", "cross3", "distances3", "corner_cross", "face_cross", "face_areas", "face_normals",
+    "AreasNormals", "row_norms", "cross3", "distances3", "face_cross", "face_areas", "face_normals",
     "face_areas_normals",
     "vertex_normals",
-    "edge_lengths", "radius_ratio", "triangle_radius_ratio", "angles", "closest_points_on_triangles",
+    "edge_lengths", "radius_ratio", "triangle_radius_ratio", "radius_ratio_of_sides", "angles",
+    "closest_points_on_triangles",
     "distances_to_mesh", "largest_distance_to_mesh", "closest_triangles", "ClosestPoints", "ProximityIndex",
 ]
 
@@ -60,13 +61,6 @@ def distances3(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """``|p - q|`` of 3-vectors ((..., 3) each, broadcast), (...) float64: ``row_norms(p - q)`` bit for bit."""
     d0, d1, d2 = _planes(p, q)
     return np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-
-
-def corner_cross(o: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``(p - o) x (q - o)`` ((..., 3) each, broadcast), (..., 3) float64: ``cross3(p - o, q - o)`` bit for bit."""
-    a0, a1, a2 = _planes(p, o)
-    b0, b1, b2 = _planes(q, o)
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def face_cross(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -156,9 +150,14 @@ def triangle_radius_ratio(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.nda
     Uses ``2 r / R = (b + c - a)(c + a - b)(a + b - c) / (a b c)`` for the side lengths
     ``a, b, c``; 0 for a triangle with a zero-length side.
     """
-    la = distances3(c, b)
-    lb = distances3(a, c)
-    lc = distances3(b, a)
+    return radius_ratio_of_sides(distances3(c, b), distances3(a, c), distances3(b, a))
+
+
+def radius_ratio_of_sides(la: np.ndarray, lb: np.ndarray, lc: np.ndarray) -> np.ndarray:
+    """Radius ratio ``2 r / R`` of triangles given by their side lengths (float64 arrays, broadcast), in [0, 1].
+
+    ``(b + c - a)(c + a - b)(a + b - c) / (a b c)``; 0 for a triangle with a zero-length side.
+    """
     num = np.clip(lb + lc - la, 0.0, None) * np.clip(lc + la - lb, 0.0, None) * np.clip(la + lb - lc, 0.0, None)
     den = la * lb * lc
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -166,7 +166,7 @@ def _covered_flips(x: np.ndarray, f: np.ndarray, vertex_normals: np.ndarray | No
     return g, n, new
 
 
-def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.ndarray, cover: _Cover,
+def _pair_distances(x: np.ndarray, f: np.ndarray, cr: _Corners, proj: np.ndarray, points: np.ndarray, cover: _Cover,
                     threshold: float, only: np.ndarray | None = None, top: int = 0) -> np.ndarray:
     """Largest squared distance of a corner's points to its moved triangles, per candidate, (p, k) float64.
 
@@ -199,9 +199,7 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.n
         first = np.flatnonzero(np.r_[True, pair_v[1:] != pair_v[:-1]])
         rank = np.arange(pair_v.size) - np.repeat(first, np.diff(np.r_[first, pair_v.size]))
         pair_v, pair_q = pair_v[rank < top], pair_q[rank < top]
-    corner_v = f.ravel()
-    order = np.argsort(corner_v, kind="stable")
-    ptr = np.concatenate([[0], np.cumsum(np.bincount(corner_v, minlength=p))])
+    order, ptr = cr.by_vertex, cr.ptr
     count = ptr[pair_v + 1] - ptr[pair_v]
     rep = np.repeat(np.arange(pair_v.size), count)
     within = np.arange(rep.size) - np.repeat(np.cumsum(count) - count, count)
@@ -221,16 +219,21 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.n
 
 
 class _Corners(NamedTuple):
-    """Every corner of a mesh: its vertex, the next two corners' vertices and its triangle, (3m,) int64 each."""
+    """Every corner of a mesh: its vertex, the next two corners' vertices and its triangle, (3m,) int64 each;
+    the corners in the order of their vertices (stable), (3m,) int64, and where each vertex's begin, (p + 1,) int64."""
 
     v: np.ndarray
     next1: np.ndarray
     next2: np.ndarray
     face: np.ndarray
+    by_vertex: np.ndarray
+    ptr: np.ndarray
 
 
-def _corners(f: np.ndarray) -> _Corners:
-    return _Corners(f.ravel(), f[:, [1, 2, 0]].ravel(), f[:, [2, 0, 1]].ravel(), np.repeat(np.arange(f.shape[0]), 3))
+def _corners(f: np.ndarray, p: int) -> _Corners:
+    v = f.ravel()
+    return _Corners(v, f[:, [1, 2, 0]].ravel(), f[:, [2, 0, 1]].ravel(), np.repeat(np.arange(f.shape[0]), 3),
+                    np.argsort(v, kind="stable"), np.concatenate([[0], np.cumsum(np.bincount(v, minlength=p))]))
 
 
 def _ring_offsets() -> np.ndarray:
@@ -246,8 +249,10 @@ def _tangent_steps(x: np.ndarray, f: np.ndarray, cr: _Corners, only: np.ndarray 
     """
     p = x.shape[0]
     vn = vertex_normals(x, f)
-    e_len = row_norms(x[cr.next1] - x[cr.v])
-    h = np.bincount(cr.v, weights=e_len, minlength=p) / np.maximum(np.bincount(cr.v, minlength=p), 1)
+    # the mean edge length of the vertices asked for: their corners only (each one's in the same order)
+    c = slice(None) if only is None else np.flatnonzero(np.asarray(only, dtype=bool)[cr.v])
+    e_len = row_norms(x[cr.next1[c]] - x[cr.v[c]])
+    h = np.bincount(cr.v[c], weights=e_len, minlength=p) / np.maximum(np.bincount(cr.v[c], minlength=p), 1)
     ring = _ring_offsets()
     out = np.repeat(x[:, None, :], ring.shape[0], axis=1)
     rows = np.arange(p) if only is None else np.flatnonzero(only)
@@ -366,25 +371,28 @@ def _independent(mover: np.ndarray, gain: np.ndarray, f: np.ndarray, cr: _Corner
     p = mover.size
     pick = np.zeros(p, dtype=bool)
     free = mover.copy()
+    # only the triangles of movers can matter: every corner of a free vertex is among theirs
+    c = (3 * np.flatnonzero(mover[f].any(axis=1))[:, None] + np.arange(3)).ravel()
+    cv, cf = cr.v[c], cr.face[c]
     while free.any():
         g = np.where(free, gain, -np.inf)
         top = np.full(f.shape[0], -np.inf)
-        np.maximum.at(top, cr.face, g[cr.v])
+        np.maximum.at(top, cf, g[cv])
         ring_top = np.full(p, -np.inf)
-        np.maximum.at(ring_top, cr.v, top[cr.face])
+        np.maximum.at(ring_top, cv, top[cf])
         new = free & (g >= ring_top)
         first = np.full(f.shape[0], p)  # ties: the lowest index of each triangle
-        np.minimum.at(first, cr.face, np.where(new[cr.v], cr.v, p))
+        np.minimum.at(first, cf, np.where(new[cv], cv, p))
         alone = np.ones(p, dtype=bool)
-        np.logical_and.at(alone, cr.v, (first[cr.face] == cr.v) | ~new[cr.v])
+        np.logical_and.at(alone, cv, (first[cf] == cv) | ~new[cv])
         new &= alone
         if not new.any():
             break
         pick |= new
         touched = np.zeros(f.shape[0], dtype=bool)
-        np.logical_or.at(touched, cr.face, new[cr.v])
+        np.logical_or.at(touched, cf, new[cv])
         blocked = np.zeros(p, dtype=bool)
-        np.logical_or.at(blocked, cr.v, touched[cr.face])
+        np.logical_or.at(blocked, cv, touched[cf])
         free &= ~blocked
     return pick
 
@@ -457,7 +465,7 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
         dirty &= act
         if not dirty.any():
             break
-        cr = _corners(f)
+        cr = _corners(f, p)
         # a vertex whose one-ring did not change since the last sweep has the same candidates and
         # scores as then, when it did not move: only the changed ones are scored again
         proj = (_screened_candidates(x, f, cr, project, project_boundary, on_bnd, dirty, screen) if screen
@@ -474,7 +482,7 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
                 break
             todo = mover & ~passed  # only the movers whose best candidate changed are measured again
             chosen = np.where(todo[:, None], proj[rows, best], x)
-            reach = _pair_distances(x, f, chosen[:, None, :], guard_points, cover, bound)[:, 0]
+            reach = _pair_distances(x, f, cr, chosen[:, None, :], guard_points, cover, bound)[:, 0]
             failed = todo & (reach > bound * bound)
             passed |= todo & ~failed
             if not failed.any():
@@ -549,6 +557,7 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
     slack = float(rr.sum()) - float(target[0]) * f.shape[0]
     moves = 0
     cover = None
+    cr = _corners(f, p)  # the faces do not change
     for _sweep in range(int(sweeps)):
         if slack <= 0:
             break
@@ -556,7 +565,6 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         gap = float(cover.distance.max())
         mover = np.zeros(p, dtype=bool)
         mover[f[cover.triangle[cover.distance > band * gap]].ravel()] = True
-        cr = _corners(f)
         proj = _candidates(x, f, cr, project, project_boundary, on_bnd, mover)
         rings = _rings(x, f, cr, proj, mover)
         rows = np.arange(p)
@@ -573,11 +581,14 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         end = np.flatnonzero(np.r_[pv[1:] != pv[:-1], True])
         far_point = x.copy()
         far_point[pv[end]] = pts[pq[end]]
-        toward = np.einsum("pkj,pj->pk", proj - x[:, None, :], far_point - x)
-        cols = np.argsort(-np.where(fair, toward, -np.inf), axis=1, kind="stable")[:, :directions or None]
-        cols = np.concatenate([np.zeros((p, 1), dtype=np.int64), cols], axis=1)
+        # only the movers' rows: the others have no fair candidate and keep their own place
+        m = np.flatnonzero(mover)
+        toward = np.einsum("pkj,pj->pk", proj[m] - x[m, None, :], far_point[m] - x[m])
+        width = len(range(proj.shape[1])[:directions or None])
+        cols = np.tile(np.r_[0, np.arange(width)], (p, 1))
+        cols[m, 1:] = np.argsort(-np.where(fair[m], toward, -np.inf), axis=1, kind="stable")[:, :width]
         proj, fair = proj[rows[:, None], cols], fair[rows[:, None], cols]
-        near = np.sqrt(np.maximum(_pair_distances(x, f, proj, pts, cover, band * gap, mover, screen), 0.0))
+        near = np.sqrt(np.maximum(_pair_distances(x, f, cr, proj, pts, cover, band * gap, mover, screen), 0.0))
         gain = near[:, :1] - near
         valid = fair & (near <= gap) & (gain > 1e-9 * gap)
         valid[:, 0] = False
@@ -592,7 +603,7 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
             todo &= np.isfinite(gain[rows, pick_j])
             if not todo.any():
                 break
-            full = np.sqrt(np.maximum(_pair_distances(x, f, proj[rows, pick_j][:, None, :], pts, cover, band * gap,
+            full = np.sqrt(np.maximum(_pair_distances(x, f, cr, proj[rows, pick_j][:, None, :], pts, cover, band * gap,
                                                       todo)[:, 0], 0.0))
             ok = todo & (full <= gap) & (far0 - full > 1e-9 * gap)
             best[ok], best_gain[ok] = pick_j[ok], (far0 - full)[ok]

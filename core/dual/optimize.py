@@ -64,12 +64,16 @@ class OptimizeResult(NamedTuple):
     moves : int
         Vertex moves made.
     flips : int
+    bound : float
+        The guard's bound (the guard points' largest distance to the input mesh where none was
+        given; inf without guard points).
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     moves: int
     flips: int
+    bound: float = float("inf")
 
 
 def _score(rr: np.ndarray) -> np.ndarray:
@@ -507,7 +511,7 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
             cover = _refresh_cover(x, f, guard_points, cover, touched, search_above=SEARCH_ABOVE * bound)
     f, n, _ = _covered_flips(x, f, vertex_normals, guard_points, bound, cover)
     flips += n
-    return OptimizeResult(x, f, moves, flips)
+    return OptimizeResult(x, f, moves, flips, float(bound))
 
 
 def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np.ndarray], np.ndarray],

@@ -664,7 +664,8 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
     ctx.log.start()
     mesh = cand.mesh
     on_bnd = ctx.boundary_mask(mesh)
-    start = largest_gap(mesh.vertices, mesh.faces, ctx.watch)
+    # the guard's start (its points' largest distance to the mesh): measured by the first run where its factor is 1
+    start = None if ctx.options.gap_steps[0] == 1.0 else largest_gap(mesh.vertices, mesh.faces, ctx.watch)
     ref = tree_normals(ctx.tree)[mesh.patch_ids]
     x, f, moves, flips = mesh.vertices, mesh.faces, 0, 0
     factor = ctx.options.gap_steps[0]
@@ -674,8 +675,9 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
         # the same bound before the bound is let out (a looser bound uncovers the input)
         for screen in dict.fromkeys((ctx.options.optimize_screen, 0)):
             out = optimize_quality(x, f, ctx.project, boundary_projector(ctx.tree), on_bnd, guard_points=ctx.watch,
-                                   bound=factor * start, vertex_normals=ref, sweeps=ctx.options.optimize_sweeps,
-                                   screen=screen, tail=ctx.options.optimize_tail)
+                                   bound=None if start is None else factor * start, vertex_normals=ref,
+                                   sweeps=ctx.options.optimize_sweeps, screen=screen, tail=ctx.options.optimize_tail)
+            start = out.bound if start is None else start
             x, f, moves, flips = out.vertices, out.faces, moves + out.moves, flips + out.flips
             full += screen == 0
             new_rr = radius_ratio(x, f)

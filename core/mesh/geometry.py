@@ -233,7 +233,7 @@ def closest_points_on_triangles(points: np.ndarray, a: np.ndarray, b: np.ndarray
         out = a + ab * v[:, None] + ac * w[:, None]
     out[in_b] = b[in_b]  # the corners exactly
     out[in_c & ~in_b & ~in_a & ~e_ab] = c[in_c & ~in_b & ~in_a & ~e_ab]
-    bad = ~np.isfinite(out).all(axis=1)
+    bad = ~(np.isfinite(out[:, 0]) & np.isfinite(out[:, 1]) & np.isfinite(out[:, 2]))  # .all(axis=1) is slow here
     out[bad] = a[bad]
     return out
 

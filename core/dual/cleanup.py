@@ -15,7 +15,7 @@ import numpy as np
 
 from fiedler.core.dual.complex import DualMesh, HalfEdges
 from fiedler.core.errors import FiedlerError
-from fiedler.core.mesh.arrays import unique_ints
+from fiedler.core.mesh.arrays import any_of_three, rows_differ, unique_ints
 from fiedler.core.mesh.geometry import (
     angles,
     closest_points_on_triangles,
@@ -345,14 +345,14 @@ def smooth_in_patches(tree: FiedlerTree, mesh: DualMesh, iterations: int = 3, st
             un = face_normals(y, f)
             bad = ((radius_ratio(y, f) < floor) | (np.einsum("ij,ij->i", un, un_old) < 0.5)
                    | (agree_old & ~_faces_agree(un, f, ref)))
-            bad &= accept[f].any(axis=1)
+            bad &= any_of_three(accept[f])
             if not bad.any():
                 break
             accept[f[bad].ravel()] = False
         else:
             accept[:] = False
         y = np.where(accept[:, None], proposal, x)
-        moved |= accept & (np.abs(y - x).max(axis=1) > 0)
+        moved |= accept & rows_differ(y, x)
         x = y
     return x, int(np.count_nonzero(moved))
 

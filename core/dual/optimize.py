@@ -23,6 +23,7 @@ import numpy as np
 
 from fiedler.core.dual.cleanup import improve_by_flips
 from fiedler.core.dual.surface import SurfaceProjector
+from fiedler.core.mesh.arrays import any_of_three, rows_differ
 from fiedler.core.mesh.geometry import (
     closest_points_on_triangles,
     cross3,
@@ -164,7 +165,7 @@ def _covered_flips(x: np.ndarray, f: np.ndarray, vertex_normals: np.ndarray | No
         cover = _cover(x, f, points)
     if not n:
         return g, n, cover
-    new = _refresh_cover(x, g, points, cover, np.any(g != f, axis=1), search_above=SEARCH_ABOVE * bound)
+    new = _refresh_cover(x, g, points, cover, rows_differ(g, f), search_above=SEARCH_ABOVE * bound)
     if new.distance.max() > bound:
         return f, 0, cover
     return g, n, new
@@ -376,7 +377,7 @@ def _independent(mover: np.ndarray, gain: np.ndarray, f: np.ndarray, cr: _Corner
     pick = np.zeros(p, dtype=bool)
     free = mover.copy()
     # only the triangles of movers can matter: every corner of a free vertex is among theirs
-    c = (3 * np.flatnonzero(mover[f].any(axis=1))[:, None] + np.arange(3)).ravel()
+    c = (3 * np.flatnonzero(any_of_three(mover[f]))[:, None] + np.arange(3)).ravel()
     cv, cf = cr.v[c], cr.face[c]
     while free.any():
         g = np.where(free, gain, -np.inf)
@@ -463,7 +464,7 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
     for _sweep in range(int(sweeps)):
         g, n, cover = _covered_flips(x, f, vertex_normals, guard_points, bound, cover)
         if n:
-            dirty[g[np.any(g != f, axis=1)].ravel()] = True
+            dirty[g[rows_differ(g, f)].ravel()] = True
         f = g
         flips += n
         dirty &= act
@@ -503,7 +504,7 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
         moves += int(np.count_nonzero(pick))
         if float(gains[pick].sum()) < tail * f.shape[0]:
             break  # the sweep raised the mean score by less than ``tail``: the rest cannot pay
-        touched = pick[f].any(axis=1)
+        touched = any_of_three(pick[f])
         dirty[:] = False
         dirty[f[touched].ravel()] = True
         dirty |= mover & ~pick  # movers left out by a neighbour's move try again
@@ -629,5 +630,5 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         moves += int(take.size)
         moved = np.zeros(p, dtype=bool)
         moved[take] = True
-        cover = _refresh_cover(x, f, pts, cover, moved[f].any(axis=1), 0.5 * band * gap, 0.5 * band * gap)
+        cover = _refresh_cover(x, f, pts, cover, any_of_three(moved[f]), 0.5 * band * gap, 0.5 * band * gap)
     return OptimizeResult(x, f.copy(), moves, 0)

@@ -34,6 +34,7 @@ from fiedler.core.dual.cleanup import improve_by_flips, repair_worst, tree_norma
 from fiedler.core.dual.complex import DualMesh
 from fiedler.core.dual.embedding import node_moments
 from fiedler.core.errors import FiedlerError
+from fiedler.core.mesh.arrays import any_of_three, rows_differ
 from fiedler.core.mesh.geometry import (
     ClosestPoints,
     ProximityIndex,
@@ -293,7 +294,7 @@ def _uncovering(x: np.ndarray, y: np.ndarray, f: np.ndarray, points: np.ndarray,
     kd = cKDTree(points[far])
     for z in (x, y):
         out |= np.isfinite(kd.query(z, distance_upper_bound=radius)[0])
-    return out & np.any(y != x, axis=1)
+    return out & rows_differ(y, x)
 
 
 def distance_to_surface(points: np.ndarray, projector: ProximityIndex) -> np.ndarray:
@@ -374,7 +375,7 @@ def _safe_move(x: np.ndarray, proposal: np.ndarray, f: np.ndarray) -> tuple[np.n
         y = np.where(accept[:, None], proposal, x)
         un = face_normals(y, f)
         fold = (np.einsum("ij,ij->i", un, un_old) < 0.5) | (radius_ratio(y, f) < 1e-3)
-        fold &= accept[f].any(axis=1)
+        fold &= any_of_three(accept[f])
         if not fold.any():
             break
         accept[f[fold].ravel()] = False
@@ -464,7 +465,7 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
                 bound = float(d.max()) if bound is None else bound
                 near = pool[d > 0.25 * bound]
             area = face_areas(x, f)
-            centre = _circumcentres(x, f) if o.method == "odt" else x[f].mean(axis=1)
+            centre = _circumcentres(x, f) if o.method == "odt" else (x[f[:, 0]] + x[f[:, 1]] + x[f[:, 2]]) / 3.0
             w = np.repeat(area, 3)
             corner = f.ravel()
             target = _scatter(corner, np.repeat(centre, 3, axis=0) * w[:, None], p)
@@ -483,7 +484,7 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
                     break
                 y[back] = x[back]
                 stats["guarded"] += int(np.count_nonzero(back))
-        moved |= np.abs(y - x).max(axis=1) > 0
+        moved |= rows_differ(y, x)
         x = y
     f, n_flips = improve_by_flips(x, f, vertex_normals=ref)
     stats["flips"] += n_flips

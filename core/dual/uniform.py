@@ -47,6 +47,7 @@ from fiedler.core.dual.surface import (
     relax_dual,
     surface_projector,
 )
+from fiedler.core.mesh.arrays import any_of_three, rows_differ
 from fiedler.core.mesh.geometry import radius_ratio
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
@@ -810,7 +811,7 @@ def _grow(mask: np.ndarray, faces: np.ndarray, rings: int) -> np.ndarray:
     """The vertices within ``rings`` one-rings of ``mask`` ((p,) bool), (p,) bool."""
     out = np.asarray(mask, dtype=bool).copy()
     for _ in range(int(rings)):
-        out[faces[out[faces].any(axis=1)].ravel()] = True
+        out[faces[any_of_three(out[faces])].ravel()] = True
     return out
 
 
@@ -846,7 +847,7 @@ def _cover_step(ctx: _Context, cand: Candidate) -> Candidate:
                           screen=o.cover_screen, directions=o.cover_directions)
         if not c.moves:
             break
-        active = _grow(np.any(c.vertices != x, axis=1), f, 1)
+        active = _grow(rows_differ(c.vertices, x), f, 1)
         q = optimize_quality(c.vertices, c.faces, ctx.project, curve, on_bnd, guard_points=watch, vertex_normals=ref,
                              sweeps=o.cover_sweeps, active=active, screen=o.optimize_screen,
                              tail=o.optimize_tail)

@@ -1,4 +1,4 @@
-"""Integer-array helpers shared by the core.
+"""Array helpers shared by the core: integer sets and rows, tests over rows of three.
 
 With numpy 2.4, ``np.unique`` on a large integer array (without ``return_inverse``)
 takes a hash path that is about ten times slower than sorting; these sort instead.
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["unique_ints", "unique_labels", "row_keys"]
+__all__ = ["unique_ints", "unique_labels", "row_keys", "any_of_three", "rows_differ"]
 
 
 def unique_ints(values: np.ndarray, return_inverse: bool = False, return_counts: bool = False):
@@ -74,3 +74,16 @@ def row_keys(rows: np.ndarray) -> np.ndarray:
     for i in range(r.shape[1]):
         key = key * base + r[:, i]
     return key
+
+
+def any_of_three(mask: np.ndarray) -> np.ndarray:
+    """Whether any of the three entries of each row is set, ((m, 3) bool) -> (m,) bool.
+
+    ``mask.any(axis=1)``, several times faster: numpy reduces rows of three one short row at a time.
+    """
+    return mask[:, 0] | mask[:, 1] | mask[:, 2]
+
+
+def rows_differ(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Whether the rows of two (m, 3) arrays differ anywhere, (m,) bool: ``np.any(a != b, axis=1)``, faster."""
+    return (a[:, 0] != b[:, 0]) | (a[:, 1] != b[:, 1]) | (a[:, 2] != b[:, 2])

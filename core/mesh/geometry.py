@@ -333,8 +333,8 @@ def _exact_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     if f.shape[0] == 0:
         raise FiedlerError("cannot find distances to a mesh without triangles")
     corners = v[f]
-    centroids = corners.mean(axis=1)
-    reach = float(np.linalg.norm(corners - centroids[:, None, :], axis=2).max())
+    centroids = (corners[:, 0] + corners[:, 1] + corners[:, 2]) / 3.0  # corners.mean(axis=1) bit for bit, faster
+    reach = float(distances3(corners, centroids[:, None, :]).max())
     kd = cKDTree(centroids)
     out = np.full(q.shape[0], np.inf)
     todo = np.arange(q.shape[0])

@@ -138,12 +138,6 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         degree = he.degree
         # the cheap tests first; the geometry of a flip only for the edges that pass them
         ok = (c != d) & (degree[a] > 3) & (degree[b] > 3)
-        ok[ok] = ~he.has_edges(c[ok], d[ok])
-        old_rr = np.minimum(face_rr[fa], face_rr[fb])
-        t1 = np.stack([c, a, d], axis=1)
-        t2 = np.stack([d, b, c], axis=1)
-        new_rr = np.zeros(h.size)
-        new_rr[ok] = np.minimum(radius_ratio(v, t1[ok]), radius_ratio(v, t2[ok]))
         if valence:
             # boundary vertices: one more edge than the 60-degree wedges of their angle (4 where it is flat)
             corner_angle = np.bincount(f.ravel(), weights=face_angles.ravel(), minlength=nv)
@@ -151,7 +145,15 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
             dev = (degree - opt).astype(np.float64)
             before = dev[a] ** 2 + dev[b] ** 2 + dev[c] ** 2 + dev[d] ** 2
             after = (dev[a] - 1) ** 2 + (dev[b] - 1) ** 2 + (dev[c] + 1) ** 2 + (dev[d] + 1) ** 2
-            improves = (after < before) & (new_rr > np.minimum(old_rr, valence_floor))
+            ok &= after < before  # (integer test: the flip's geometry only where the valences gain)
+        ok[ok] = ~he.has_edges(c[ok], d[ok])
+        old_rr = np.minimum(face_rr[fa], face_rr[fb])
+        t1 = np.stack([c, a, d], axis=1)
+        t2 = np.stack([d, b, c], axis=1)
+        new_rr = np.zeros(h.size)
+        new_rr[ok] = np.minimum(radius_ratio(v, t1[ok]), radius_ratio(v, t2[ok]))
+        if valence:
+            improves = new_rr > np.minimum(old_rr, valence_floor)
             score = (before - after) + 1e-3 * (new_rr - old_rr)
         else:
             improves = new_rr > old_rr + min_gain

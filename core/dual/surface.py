@@ -242,15 +242,15 @@ def _nearest_vertices(kd, x: np.ndarray, points: np.ndarray, guess: np.ndarray |
 
 
 def _lloyd_targets(x: np.ndarray, vn: np.ndarray, points: np.ndarray, areas: np.ndarray,
-                   normals: np.ndarray, k: int = 4, guess: np.ndarray | None = None
-                   ) -> tuple[np.ndarray, np.ndarray]:
+                   normals: np.ndarray, k: int = 4, guess: np.ndarray | None = None,
+                   weighted: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One Lloyd step on the input: the area-weighted centroid of the input points nearest each vertex, (p, 3).
 
     Each point goes to the nearest of its ``k`` nearest vertices whose normal (``vn``,
     (p, 3)) faces its own (``normals``), so the two sides of a thin part do not trade
     points; a vertex without points keeps its place. ``guess``: the nearest vertices of the
-    last round (:func:`_nearest_vertices`). Returns the targets and the nearest vertex of
-    every point ((m,) int64, the next round's ``guess``).
+    last round (:func:`_nearest_vertices`); ``weighted``: ``points * areas[:, None]`` if known.
+    Returns the targets and the nearest vertex of every point ((m,) int64, the next round's ``guess``).
     """
     from scipy.spatial import cKDTree
 
@@ -265,7 +265,8 @@ def _lloyd_targets(x: np.ndarray, vn: np.ndarray, points: np.ndarray, areas: np.
         pick = np.where(agree.any(axis=1), agree.argmax(axis=1), 0)
         owner[other] = near[np.arange(other.size), pick]
     weight = np.bincount(owner, weights=areas, minlength=p)
-    target = _scatter(owner, points * areas[:, None], p) / np.maximum(weight, 1e-300)[:, None]
+    target = _scatter(owner, points * areas[:, None] if weighted is None else weighted, p) / \
+        np.maximum(weight, 1e-300)[:, None]
     target[weight <= 0] = x[weight <= 0]
     return target, nearest
 
@@ -435,6 +436,7 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
     watch = watch[_stride(watch.shape[0], cap // 8)]
     bound, near = None, watch[:0]
     owners: dict[bool, np.ndarray] = {}  # the last Lloyd round's nearest vertex of every point, per sampling
+    weighted: dict[bool, np.ndarray] = {}  # the points times their areas, per sampling
     try:  # one half-edge structure for every round's flips, updated by them
         he, manifold = (HalfEdges(f, p) if f.shape[0] >= 2 else None), True
     except FiedlerError:
@@ -450,7 +452,10 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
         if lloyd:
             fine = coarse is None or it >= int(o.coarse_lloyd)
             use = (points, areas, normals) if fine else coarse
-            target, owners[fine] = _lloyd_targets(x, vn, use[0], use[1], use[2], guess=owners.get(fine))
+            if fine not in weighted:
+                weighted[fine] = use[0] * use[1][:, None]
+            target, owners[fine] = _lloyd_targets(x, vn, use[0], use[1], use[2], guess=owners.get(fine),
+                                                  weighted=weighted[fine])
             step = 1.0
         else:
             if o.guard:

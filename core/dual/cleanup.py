@@ -15,7 +15,7 @@ import numpy as np
 
 from fiedler.core.dual.complex import DualMesh, HalfEdges
 from fiedler.core.errors import FiedlerError
-from fiedler.core.mesh.arrays import unique_ints
+from fiedler.core.mesh.arrays import any_of_three, rows_differ, unique_ints
 from fiedler.core.mesh.geometry import (
     angles,
     closest_points_on_triangles,
@@ -23,6 +23,7 @@ from fiedler.core.mesh.geometry import (
     face_cross,
     face_normals,
     radius_ratio,
+    row_norms,
 )
 from fiedler.core.mesh.topology import directed_keys
 from fiedler.core.tree.tree import FiedlerTree, level_of, sum_up_tree
@@ -63,7 +64,8 @@ class CleanOptions:
 
 def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 50,
                      min_gain: float = 1e-6, vertex_normals: np.ndarray | None = None,
-                     valence: bool = False, valence_floor: float = 0.3) -> tuple[np.ndarray, int]:
+                     valence: bool = False, valence_floor: float = 0.3,
+                     halfedges: HalfEdges | None = None) -> tuple[np.ndarray, int]:
     """Quality-improving edge flips that keep the vertices and the topology.
 
     An interior edge ``ab`` with triangles ``abc`` and ``bad`` is flipped to ``cd`` when the
@@ -93,6 +95,9 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         (the same geometric guards apply). The smallest radius ratio may then drop, down to
         that floor.
     valence_floor : float
+    halfedges : HalfEdges, optional
+        The half-edges of ``faces``, kept from an earlier call (the vertices may have moved
+        since): flipped in place, its ``faces`` array returned, no copy made.
 
     Returns
     -------
@@ -101,15 +106,24 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
     n_flips : int
     """
     v = np.asarray(vertices, dtype=np.float64)
-    f = np.array(faces, dtype=np.int64, copy=True).reshape(-1, 3)
     nv = v.shape[0]
+    if halfedges is not None:
+        f, he = halfedges.faces, halfedges
+    else:
+        f = np.array(faces, dtype=np.int64, copy=True).reshape(-1, 3)
+        he = HalfEdges(f, nv) if f.shape[0] >= 2 else None  # updated locally by every pass's flips
     total = 0
     focus = None  # after a pass only edges near its candidates can change
-    he = HalfEdges(f, nv) if f.shape[0] >= 2 else None  # updated locally by every pass's flips
+    # the vertices do not move: each triangle's radius ratio, normal and angles are computed once
+    # and again only for the rows a pass flipped
+    face_rr = face_n = face_angles = None
     for _ in range(int(max_passes)):
         if he is None:
             break
         f = he.faces
+        if face_rr is None:
+            face_rr, face_n = radius_ratio(v, f), face_normals(v, f)
+            face_angles = angles(v, f) if valence else None
         h = np.flatnonzero(he.twin > np.arange(he.twin.size))
         t = he.twin[h]
         fa, fb = h // 3, t // 3
@@ -124,31 +138,31 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         degree = he.degree
         # the cheap tests first; the geometry of a flip only for the edges that pass them
         ok = (c != d) & (degree[a] > 3) & (degree[b] > 3)
+        if valence:
+            # boundary vertices: one more edge than the 60-degree wedges of their angle (4 where it is flat)
+            corner_angle = np.bincount(f.ravel(), weights=face_angles.ravel(), minlength=nv)
+            opt = np.where(he.on_boundary, np.maximum(np.rint(corner_angle / (np.pi / 3)), 1) + 1, 6)
+            dev = (degree - opt).astype(np.float64)
+            before = dev[a] ** 2 + dev[b] ** 2 + dev[c] ** 2 + dev[d] ** 2
+            after = (dev[a] - 1) ** 2 + (dev[b] - 1) ** 2 + (dev[c] + 1) ** 2 + (dev[d] + 1) ** 2
+            ok &= after < before  # (integer test: the flip's geometry only where the valences gain)
         ok[ok] = ~he.has_edges(c[ok], d[ok])
-        face_rr = radius_ratio(v, f)
         old_rr = np.minimum(face_rr[fa], face_rr[fb])
         t1 = np.stack([c, a, d], axis=1)
         t2 = np.stack([d, b, c], axis=1)
         new_rr = np.zeros(h.size)
         new_rr[ok] = np.minimum(radius_ratio(v, t1[ok]), radius_ratio(v, t2[ok]))
         if valence:
-            # boundary vertices: one more edge than the 60-degree wedges of their angle (4 where it is flat)
-            corner_angle = np.bincount(f.ravel(), weights=angles(v, f).ravel(), minlength=nv)
-            opt = np.where(he.on_boundary, np.maximum(np.rint(corner_angle / (np.pi / 3)), 1) + 1, 6)
-            dev = (degree - opt).astype(np.float64)
-            before = dev[a] ** 2 + dev[b] ** 2 + dev[c] ** 2 + dev[d] ** 2
-            after = (dev[a] - 1) ** 2 + (dev[b] - 1) ** 2 + (dev[c] + 1) ** 2 + (dev[d] + 1) ** 2
-            improves = (after < before) & (new_rr > np.minimum(old_rr, valence_floor))
+            improves = new_rr > np.minimum(old_rr, valence_floor)
             score = (before - after) + 1e-3 * (new_rr - old_rr)
         else:
             improves = new_rr > old_rr + min_gain
             score = new_rr - old_rr
         ok &= improves
         sel = np.flatnonzero(ok)
-        face_n = face_normals(v, f)
         na, nb, n1, n2 = face_n[fa[sel]], face_n[fb[sel]], face_normals(v, t1[sel]), face_normals(v, t2[sel])
         mean = na + nb
-        mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
+        mean /= np.maximum(row_norms(mean)[:, None], 1e-300)
         old_dihedral = np.einsum("ij,ij->i", na, nb)
         new_dihedral = np.einsum("ij,ij->i", n1, n2)
         good = ((np.einsum("ij,ij->i", n1, mean) > 0.5) & (np.einsum("ij,ij->i", n2, mean) > 0.5)
@@ -176,6 +190,10 @@ def improve_by_flips(vertices: np.ndarray, faces: np.ndarray, max_passes: int = 
         e = cand[chosen]
         he.flip(h[e])
         total += int(e.size)
+        rows = np.concatenate([fa[e], fb[e]])
+        face_rr[rows], face_n[rows] = radius_ratio(v, f[rows]), face_normals(v, f[rows])
+        if valence:
+            face_angles[rows] = angles(v, f[rows])
     return f, total
 
 
@@ -329,14 +347,14 @@ def smooth_in_patches(tree: FiedlerTree, mesh: DualMesh, iterations: int = 3, st
             un = face_normals(y, f)
             bad = ((radius_ratio(y, f) < floor) | (np.einsum("ij,ij->i", un, un_old) < 0.5)
                    | (agree_old & ~_faces_agree(un, f, ref)))
-            bad &= accept[f].any(axis=1)
+            bad &= any_of_three(accept[f])
             if not bad.any():
                 break
             accept[f[bad].ravel()] = False
         else:
             accept[:] = False
         y = np.where(accept[:, None], proposal, x)
-        moved |= accept & (np.abs(y - x).max(axis=1) > 0)
+        moved |= accept & rows_differ(y, x)
         x = y
     return x, int(np.count_nonzero(moved))
 

@@ -23,11 +23,15 @@ import numpy as np
 
 from fiedler.core.dual.cleanup import improve_by_flips
 from fiedler.core.dual.surface import SurfaceProjector
+from fiedler.core.mesh.arrays import any_of_three, rows_differ
 from fiedler.core.mesh.geometry import (
     closest_points_on_triangles,
+    cross3,
+    distances3,
     face_normals,
     radius_ratio,
-    triangle_radius_ratio,
+    radius_ratio_of_sides,
+    row_norms,
     vertex_normals,
 )
 
@@ -61,12 +65,16 @@ class OptimizeResult(NamedTuple):
     moves : int
         Vertex moves made.
     flips : int
+    bound : float
+        The guard's bound (the guard points' largest distance to the input mesh where none was
+        given; inf without guard points).
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     moves: int
     flips: int
+    bound: float = float("inf")
 
 
 def _score(rr: np.ndarray) -> np.ndarray:
@@ -85,16 +93,16 @@ class _Cover(NamedTuple):
 def _weights(x: np.ndarray, tri: np.ndarray, point: np.ndarray) -> np.ndarray:
     """Barycentric weights, (q, 3), of points on triangles ``tri`` ((q, 3) corner indices)."""
     a, b, c = x[tri[:, 0]], x[tri[:, 1]], x[tri[:, 2]]
-    n = np.cross(b - a, c - a)
+    n = cross3(b - a, c - a)
     nn = np.maximum(np.einsum("ij,ij->i", n, n), 1e-300)
-    wa = np.einsum("ij,ij->i", np.cross(c - b, point - b), n) / nn
-    wb = np.einsum("ij,ij->i", np.cross(a - c, point - c), n) / nn
+    wa = np.einsum("ij,ij->i", cross3(c - b, point - b), n) / nn
+    wb = np.einsum("ij,ij->i", cross3(a - c, point - c), n) / nn
     return np.clip(np.stack([wa, wb, 1.0 - wa - wb], axis=1), 0.0, 1.0)
 
 
 def _cover(x: np.ndarray, f: np.ndarray, points: np.ndarray) -> _Cover:
     close = SurfaceProjector(x, f, k=6).closest(points)
-    return _Cover(close.triangle, np.linalg.norm(close.point - points, axis=1),
+    return _Cover(close.triangle, row_norms(close.point - points),
                   _weights(x, f[close.triangle], close.point))
 
 
@@ -124,7 +132,7 @@ def _refresh_cover(x: np.ndarray, f: np.ndarray, points: np.ndarray, cover: _Cov
         idx = np.flatnonzero(changed)
         corners = f[tri[idx]]
         cp = closest_points_on_triangles(points[idx], x[corners[:, 0]], x[corners[:, 1]], x[corners[:, 2]])
-        dist[idx] = np.linalg.norm(cp - points[idx], axis=1)
+        dist[idx] = row_norms(cp - points[idx])
         w = w.copy()
         w[idx] = _weights(x, corners, cp)
         search = np.flatnonzero((changed & (dist > search_above)) | (dist > beyond))
@@ -137,7 +145,7 @@ def _refresh_cover(x: np.ndarray, f: np.ndarray, points: np.ndarray, cover: _Cov
     close = SurfaceProjector(x, f, k=6).closest(points[search])
     tri, w = tri.copy(), w.copy() if w is cover.weights else w
     tri[search] = close.triangle
-    dist[search] = np.linalg.norm(close.point - points[search], axis=1)
+    dist[search] = row_norms(close.point - points[search])
     w[search] = _weights(x, f[close.triangle], close.point)
     return _Cover(tri, dist, w)
 
@@ -157,13 +165,13 @@ def _covered_flips(x: np.ndarray, f: np.ndarray, vertex_normals: np.ndarray | No
         cover = _cover(x, f, points)
     if not n:
         return g, n, cover
-    new = _refresh_cover(x, g, points, cover, np.any(g != f, axis=1), search_above=SEARCH_ABOVE * bound)
+    new = _refresh_cover(x, g, points, cover, rows_differ(g, f), search_above=SEARCH_ABOVE * bound)
     if new.distance.max() > bound:
         return f, 0, cover
     return g, n, new
 
 
-def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.ndarray, cover: _Cover,
+def _pair_distances(x: np.ndarray, f: np.ndarray, cr: _Corners, proj: np.ndarray, points: np.ndarray, cover: _Cover,
                     threshold: float, only: np.ndarray | None = None, top: int = 0) -> np.ndarray:
     """Largest squared distance of a corner's points to its moved triangles, per candidate, (p, k) float64.
 
@@ -180,7 +188,7 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.n
     p, k = proj.shape[:2]
     out = np.full((p, k), -np.inf)
     d = cover.distance
-    reach = np.linalg.norm(proj - x[:, None, :], axis=2).max(axis=1)
+    reach = distances3(proj, x[:, None, :]).max(axis=1)
     pair_v = f[cover.triangle].ravel()
     pair_q = np.repeat(np.arange(points.shape[0]), 3)
     can = d[pair_q] + cover.weights.ravel() * reach[pair_v]
@@ -196,9 +204,7 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.n
         first = np.flatnonzero(np.r_[True, pair_v[1:] != pair_v[:-1]])
         rank = np.arange(pair_v.size) - np.repeat(first, np.diff(np.r_[first, pair_v.size]))
         pair_v, pair_q = pair_v[rank < top], pair_q[rank < top]
-    corner_v = f.ravel()
-    order = np.argsort(corner_v, kind="stable")
-    ptr = np.concatenate([[0], np.cumsum(np.bincount(corner_v, minlength=p))])
+    order, ptr = cr.by_vertex, cr.ptr
     count = ptr[pair_v + 1] - ptr[pair_v]
     rep = np.repeat(np.arange(pair_v.size), count)
     within = np.arange(rep.size) - np.repeat(np.cumsum(count) - count, count)
@@ -218,16 +224,21 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, proj: np.ndarray, points: np.n
 
 
 class _Corners(NamedTuple):
-    """Every corner of a mesh: its vertex, the next two corners' vertices and its triangle, (3m,) int64 each."""
+    """Every corner of a mesh: its vertex, the next two corners' vertices and its triangle, (3m,) int64 each;
+    the corners in the order of their vertices (stable), (3m,) int64, and where each vertex's begin, (p + 1,) int64."""
 
     v: np.ndarray
     next1: np.ndarray
     next2: np.ndarray
     face: np.ndarray
+    by_vertex: np.ndarray
+    ptr: np.ndarray
 
 
-def _corners(f: np.ndarray) -> _Corners:
-    return _Corners(f.ravel(), f[:, [1, 2, 0]].ravel(), f[:, [2, 0, 1]].ravel(), np.repeat(np.arange(f.shape[0]), 3))
+def _corners(f: np.ndarray, p: int) -> _Corners:
+    v = f.ravel()
+    return _Corners(v, f[:, [1, 2, 0]].ravel(), f[:, [2, 0, 1]].ravel(), np.repeat(np.arange(f.shape[0]), 3),
+                    np.argsort(v, kind="stable"), np.concatenate([[0], np.cumsum(np.bincount(v, minlength=p))]))
 
 
 def _ring_offsets() -> np.ndarray:
@@ -243,15 +254,17 @@ def _tangent_steps(x: np.ndarray, f: np.ndarray, cr: _Corners, only: np.ndarray 
     """
     p = x.shape[0]
     vn = vertex_normals(x, f)
-    e_len = np.linalg.norm(x[cr.next1] - x[cr.v], axis=1)
-    h = np.bincount(cr.v, weights=e_len, minlength=p) / np.maximum(np.bincount(cr.v, minlength=p), 1)
+    # the mean edge length of the vertices asked for: their corners only (each one's in the same order)
+    c = slice(None) if only is None else np.flatnonzero(np.asarray(only, dtype=bool)[cr.v])
+    e_len = row_norms(x[cr.next1[c]] - x[cr.v[c]])
+    h = np.bincount(cr.v[c], weights=e_len, minlength=p) / np.maximum(np.bincount(cr.v[c], minlength=p), 1)
     ring = _ring_offsets()
     out = np.repeat(x[:, None, :], ring.shape[0], axis=1)
     rows = np.arange(p) if only is None else np.flatnonzero(only)
     n = vn[rows]
-    t1 = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
-    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
-    t2 = np.cross(n, t1)
+    t1 = cross3(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
+    t1 /= np.maximum(row_norms(t1)[:, None], 1e-300)
+    t2 = cross3(n, t1)
     out[rows] = x[rows, None, :] + h[rows, None, None] * (ring[None, :, :1] * t1[:, None, :]
                                                           + ring[None, :, 1:] * t2[:, None, :])
     return out
@@ -288,7 +301,6 @@ def _screened_candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Ca
     ``keep`` best that fold nothing are projected onto the input (rows of vertices outside
     ``only`` are their own place).
     """
-    p = x.shape[0]
     sel = np.asarray(only, dtype=bool)
     cand = _tangent_steps(x, f, cr, sel)
     b = np.flatnonzero(sel & on_bnd)
@@ -296,15 +308,15 @@ def _screened_candidates(x: np.ndarray, f: np.ndarray, cr: _Corners, project: Ca
         cand[b] = project_boundary(cand[b].reshape(-1, 3)).reshape(b.size, cand.shape[1], 3)
     cand[:, 0] = x
     rings = _rings(x, f, cr, cand, sel)
-    score = np.where(rings.ok, rings.score, -np.inf)
+    rows = np.flatnonzero(sel)
+    score = np.where(rings.ok[rows], rings.score[rows], -np.inf)
     score[:, 0] = np.inf  # the own place first, always kept
     order = np.argsort(-score, axis=1, kind="stable")[:, :keep + 1]
-    rows = np.arange(p)[:, None]
-    out = cand[rows, order]
+    out = np.repeat(x[:, None, :], keep + 1, axis=1)
+    out[rows] = cand[rows[:, None], order]
     inner = np.flatnonzero(sel & ~on_bnd)
     if inner.size:
         out[inner, 1:] = project(out[inner, 1:].reshape(-1, 3)).reshape(inner.size, keep, 3)
-    out[~sel] = x[~sel, None, :]
     out[:, 0] = x
     return out
 
@@ -325,20 +337,35 @@ def _rings(x: np.ndarray, f: np.ndarray, cr: _Corners, proj: np.ndarray, only: n
     """
     p, k = proj.shape[:2]
     c = np.arange(cr.v.size) if only is None else np.flatnonzero(np.asarray(only, dtype=bool)[cr.v])
-    cv, n1, n2 = cr.v[c], x[cr.next1[c]][:, None, :], x[cr.next2[c]][:, None, :]
+    cv, b, d = cr.v[c], x[cr.next1[c]], x[cr.next2[c]]
     old_n = face_normals(x, f[cr.face[c]])
-    rr_c = triangle_radius_ratio(proj[cv], n1, n2)  # (corners, k)
-    nrm = np.cross(n1 - proj[cv], n2 - proj[cv])
-    nn = np.linalg.norm(nrm, axis=2)
-    fold = (np.einsum("ijk,ik->ij", nrm, old_n) < 0.5 * nn) | (rr_c < 1e-3)
+    # plane by plane ((corners, k) each, contiguous): the candidate corner a, the fixed corners b, d;
+    # the same numbers as triangle_radius_ratio(a, b, d) and cross3(b - a, d - a), bit for bit
+    u = [b[:, i, None] - proj[cv, :, i] for i in range(3)]  # b - a
+    w = [d[:, i, None] - proj[cv, :, i] for i in range(3)]  # d - a
+    lb = np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    lc = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+    rr_c = radius_ratio_of_sides(distances3(d, b)[:, None], lb, lc)  # (corners, k)
+    nrm = np.stack([u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]], axis=-1)
+    fold = (np.einsum("ijk,ik->ij", nrm, old_n) < 0.5 * row_norms(nrm)) | (rr_c < 1e-3)
+    sc = _score(rr_c)
     total = np.zeros((p, k))
-    np.add.at(total, cv, rr_c)
     score = np.zeros((p, k))
-    np.add.at(score, cv, _score(rr_c))
     worst = np.full((p, k), np.inf)
-    np.minimum.at(worst, cv, rr_c)
     bad = np.zeros((p, k), dtype=bool)
-    np.logical_or.at(bad, cv, fold)
+    # each vertex's corners summed one rank at a time, in their order: the sums np.add.at would
+    # make, bit for bit, without its per-element cost
+    order = np.argsort(cv, kind="stable")
+    sv = cv[order]
+    start = np.flatnonzero(np.r_[True, sv[1:] != sv[:-1]])
+    rank = np.arange(sv.size) - np.repeat(start, np.diff(np.r_[start, sv.size]))
+    for j in range(int(rank.max(initial=-1)) + 1):
+        pos = order[rank == j]
+        rows = cv[pos]
+        total[rows] += rr_c[pos]
+        score[rows] += sc[pos]
+        worst[rows] = np.minimum(worst[rows], rr_c[pos])
+        bad[rows] |= fold[pos]
     ok = ~bad & (worst >= np.minimum(worst[:, :1], 0.5) - 1e-12)
     ok[:, 0] = True
     return _Rings(total, score, worst, ok)
@@ -349,25 +376,28 @@ def _independent(mover: np.ndarray, gain: np.ndarray, f: np.ndarray, cr: _Corner
     p = mover.size
     pick = np.zeros(p, dtype=bool)
     free = mover.copy()
+    # only the triangles of movers can matter: every corner of a free vertex is among theirs
+    c = (3 * np.flatnonzero(any_of_three(mover[f]))[:, None] + np.arange(3)).ravel()
+    cv, cf = cr.v[c], cr.face[c]
     while free.any():
         g = np.where(free, gain, -np.inf)
         top = np.full(f.shape[0], -np.inf)
-        np.maximum.at(top, cr.face, g[cr.v])
+        np.maximum.at(top, cf, g[cv])
         ring_top = np.full(p, -np.inf)
-        np.maximum.at(ring_top, cr.v, top[cr.face])
+        np.maximum.at(ring_top, cv, top[cf])
         new = free & (g >= ring_top)
         first = np.full(f.shape[0], p)  # ties: the lowest index of each triangle
-        np.minimum.at(first, cr.face, np.where(new[cr.v], cr.v, p))
+        np.minimum.at(first, cf, np.where(new[cv], cv, p))
         alone = np.ones(p, dtype=bool)
-        np.logical_and.at(alone, cr.v, (first[cr.face] == cr.v) | ~new[cr.v])
+        np.logical_and.at(alone, cv, (first[cf] == cv) | ~new[cv])
         new &= alone
         if not new.any():
             break
         pick |= new
         touched = np.zeros(f.shape[0], dtype=bool)
-        np.logical_or.at(touched, cr.face, new[cr.v])
+        np.logical_or.at(touched, cf, new[cv])
         blocked = np.zeros(p, dtype=bool)
-        np.logical_or.at(blocked, cr.v, touched[cr.face])
+        np.logical_or.at(blocked, cv, touched[cf])
         free &= ~blocked
     return pick
 
@@ -434,13 +464,13 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
     for _sweep in range(int(sweeps)):
         g, n, cover = _covered_flips(x, f, vertex_normals, guard_points, bound, cover)
         if n:
-            dirty[g[np.any(g != f, axis=1)].ravel()] = True
+            dirty[g[rows_differ(g, f)].ravel()] = True
         f = g
         flips += n
         dirty &= act
         if not dirty.any():
             break
-        cr = _corners(f)
+        cr = _corners(f, p)
         # a vertex whose one-ring did not change since the last sweep has the same candidates and
         # scores as then, when it did not move: only the changed ones are scored again
         proj = (_screened_candidates(x, f, cr, project, project_boundary, on_bnd, dirty, screen) if screen
@@ -457,7 +487,7 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
                 break
             todo = mover & ~passed  # only the movers whose best candidate changed are measured again
             chosen = np.where(todo[:, None], proj[rows, best], x)
-            reach = _pair_distances(x, f, chosen[:, None, :], guard_points, cover, bound)[:, 0]
+            reach = _pair_distances(x, f, cr, chosen[:, None, :], guard_points, cover, bound)[:, 0]
             failed = todo & (reach > bound * bound)
             passed |= todo & ~failed
             if not failed.any():
@@ -474,7 +504,7 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
         moves += int(np.count_nonzero(pick))
         if float(gains[pick].sum()) < tail * f.shape[0]:
             break  # the sweep raised the mean score by less than ``tail``: the rest cannot pay
-        touched = pick[f].any(axis=1)
+        touched = any_of_three(pick[f])
         dirty[:] = False
         dirty[f[touched].ravel()] = True
         dirty |= mover & ~pick  # movers left out by a neighbour's move try again
@@ -482,7 +512,7 @@ def optimize_quality(vertices: np.ndarray, faces: np.ndarray, project: Callable[
             cover = _refresh_cover(x, f, guard_points, cover, touched, search_above=SEARCH_ABOVE * bound)
     f, n, _ = _covered_flips(x, f, vertex_normals, guard_points, bound, cover)
     flips += n
-    return OptimizeResult(x, f, moves, flips)
+    return OptimizeResult(x, f, moves, flips, float(bound))
 
 
 def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np.ndarray], np.ndarray],
@@ -532,6 +562,7 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
     slack = float(rr.sum()) - float(target[0]) * f.shape[0]
     moves = 0
     cover = None
+    cr = _corners(f, p)  # the faces do not change
     for _sweep in range(int(sweeps)):
         if slack <= 0:
             break
@@ -539,7 +570,6 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         gap = float(cover.distance.max())
         mover = np.zeros(p, dtype=bool)
         mover[f[cover.triangle[cover.distance > band * gap]].ravel()] = True
-        cr = _corners(f)
         proj = _candidates(x, f, cr, project, project_boundary, on_bnd, mover)
         rings = _rings(x, f, cr, proj, mover)
         rows = np.arange(p)
@@ -556,11 +586,14 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         end = np.flatnonzero(np.r_[pv[1:] != pv[:-1], True])
         far_point = x.copy()
         far_point[pv[end]] = pts[pq[end]]
-        toward = np.einsum("pkj,pj->pk", proj - x[:, None, :], far_point - x)
-        cols = np.argsort(-np.where(fair, toward, -np.inf), axis=1, kind="stable")[:, :directions or None]
-        cols = np.concatenate([np.zeros((p, 1), dtype=np.int64), cols], axis=1)
+        # only the movers' rows: the others have no fair candidate and keep their own place
+        m = np.flatnonzero(mover)
+        toward = np.einsum("pkj,pj->pk", proj[m] - x[m, None, :], far_point[m] - x[m])
+        width = len(range(proj.shape[1])[:directions or None])
+        cols = np.tile(np.r_[0, np.arange(width)], (p, 1))
+        cols[m, 1:] = np.argsort(-np.where(fair[m], toward, -np.inf), axis=1, kind="stable")[:, :width]
         proj, fair = proj[rows[:, None], cols], fair[rows[:, None], cols]
-        near = np.sqrt(np.maximum(_pair_distances(x, f, proj, pts, cover, band * gap, mover, screen), 0.0))
+        near = np.sqrt(np.maximum(_pair_distances(x, f, cr, proj, pts, cover, band * gap, mover, screen), 0.0))
         gain = near[:, :1] - near
         valid = fair & (near <= gap) & (gain > 1e-9 * gap)
         valid[:, 0] = False
@@ -575,7 +608,7 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
             todo &= np.isfinite(gain[rows, pick_j])
             if not todo.any():
                 break
-            full = np.sqrt(np.maximum(_pair_distances(x, f, proj[rows, pick_j][:, None, :], pts, cover, band * gap,
+            full = np.sqrt(np.maximum(_pair_distances(x, f, cr, proj[rows, pick_j][:, None, :], pts, cover, band * gap,
                                                       todo)[:, 0], 0.0))
             ok = todo & (full <= gap) & (far0 - full > 1e-9 * gap)
             best[ok], best_gain[ok] = pick_j[ok], (far0 - full)[ok]
@@ -597,5 +630,5 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         moves += int(take.size)
         moved = np.zeros(p, dtype=bool)
         moved[take] = True
-        cover = _refresh_cover(x, f, pts, cover, moved[f].any(axis=1), 0.5 * band * gap, 0.5 * band * gap)
+        cover = _refresh_cover(x, f, pts, cover, any_of_three(moved[f]), 0.5 * band * gap, 0.5 * band * gap)
     return OptimizeResult(x, f.copy(), moves, 0)

@@ -34,16 +34,19 @@ from fiedler.core.dual.cleanup import improve_by_flips, repair_worst, tree_norma
 from fiedler.core.dual.complex import DualMesh
 from fiedler.core.dual.embedding import node_moments
 from fiedler.core.errors import FiedlerError
+from fiedler.core.mesh.arrays import any_of_three, rows_differ
 from fiedler.core.mesh.geometry import (
     ClosestPoints,
     ProximityIndex,
+    cross3,
     face_areas,
     face_areas_normals,
     face_normals,
     radius_ratio,
+    row_norms,
     vertex_normals,
 )
-from fiedler.core.mesh.topology import boundary_loops
+from fiedler.core.mesh.topology import HalfEdges, boundary_loops
 from fiedler.core.tree.tree import FiedlerTree
 
 __all__ = ["RelaxOptions", "ClosestPoints", "SurfaceSamples", "SurfaceProjector", "surface_samples",
@@ -219,19 +222,42 @@ def _stride(n: int, cap: int) -> slice:
     return slice(None, None, max(1, -(-int(n) // max(int(cap), 1))))
 
 
+def _nearest_vertices(kd, x: np.ndarray, points: np.ndarray, guess: np.ndarray | None) -> np.ndarray:
+    """The nearest of the vertices ``x`` ((p, 3), in the k-d tree ``kd``) to every point, (m,) int64.
+
+    ``guess`` ((m,) int64, e.g. the owners of the last Lloyd round) is taken where the point
+    lies strictly inside the ball of half the guess's distance to its nearest other vertex
+    (every other vertex is then strictly farther: the same answer as the query, which runs
+    only for the other points).
+    """
+    if guess is None or x.shape[0] < 2:
+        return kd.query(points)[1]
+    half = 0.5 * kd.query(x, k=2)[0][:, 1] * (1.0 - 1e-9)
+    inside = row_norms(points - x[guess]) < half[guess]
+    owner = guess.copy()
+    rest = np.flatnonzero(~inside)
+    if rest.size:
+        owner[rest] = kd.query(points[rest])[1]
+    return owner
+
+
 def _lloyd_targets(x: np.ndarray, vn: np.ndarray, points: np.ndarray, areas: np.ndarray,
-                   normals: np.ndarray, k: int = 4) -> np.ndarray:
+                   normals: np.ndarray, k: int = 4, guess: np.ndarray | None = None,
+                   weighted: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One Lloyd step on the input: the area-weighted centroid of the input points nearest each vertex, (p, 3).
 
     Each point goes to the nearest of its ``k`` nearest vertices whose normal (``vn``,
     (p, 3)) faces its own (``normals``), so the two sides of a thin part do not trade
-    points; a vertex without points keeps its place.
+    points; a vertex without points keeps its place. ``guess``: the nearest vertices of the
+    last round (:func:`_nearest_vertices`); ``weighted``: ``points * areas[:, None]`` if known.
+    Returns the targets and the nearest vertex of every point ((m,) int64, the next round's ``guess``).
     """
     from scipy.spatial import cKDTree
 
     p = x.shape[0]
     kd = cKDTree(x)
-    owner = kd.query(points)[1]
+    nearest = _nearest_vertices(kd, x, points, guess)
+    owner = nearest.copy()
     other = np.flatnonzero(np.einsum("ij,ij->i", vn[owner], normals) <= 0)  # facing away: try the next ones
     if other.size and p > 1:
         near = kd.query(points[other], k=min(int(k), p))[1]
@@ -239,9 +265,10 @@ def _lloyd_targets(x: np.ndarray, vn: np.ndarray, points: np.ndarray, areas: np.
         pick = np.where(agree.any(axis=1), agree.argmax(axis=1), 0)
         owner[other] = near[np.arange(other.size), pick]
     weight = np.bincount(owner, weights=areas, minlength=p)
-    target = _scatter(owner, points * areas[:, None], p) / np.maximum(weight, 1e-300)[:, None]
+    target = _scatter(owner, points * areas[:, None] if weighted is None else weighted, p) / \
+        np.maximum(weight, 1e-300)[:, None]
     target[weight <= 0] = x[weight <= 0]
-    return target
+    return target, nearest
 
 
 def _uncovering(x: np.ndarray, y: np.ndarray, f: np.ndarray, points: np.ndarray, bound: float,
@@ -268,7 +295,7 @@ def _uncovering(x: np.ndarray, y: np.ndarray, f: np.ndarray, points: np.ndarray,
     kd = cKDTree(points[far])
     for z in (x, y):
         out |= np.isfinite(kd.query(z, distance_upper_bound=radius)[0])
-    return out & np.any(y != x, axis=1)
+    return out & rows_differ(y, x)
 
 
 def distance_to_surface(points: np.ndarray, projector: ProximityIndex) -> np.ndarray:
@@ -285,10 +312,10 @@ def _circumcentres(x: np.ndarray, f: np.ndarray) -> np.ndarray:
     """Circumcentre of every triangle, (m, 3) float64 (the centroid for degenerate ones)."""
     a, b, c = x[f[:, 0]], x[f[:, 1]], x[f[:, 2]]
     ab, ac = b - a, c - a
-    n = np.cross(ab, ac)
+    n = cross3(ab, ac)
     nn = np.einsum("ij,ij->i", n, n)
-    num = (np.einsum("ij,ij->i", ac, ac)[:, None] * np.cross(n, ab)
-           + np.einsum("ij,ij->i", ab, ab)[:, None] * np.cross(ac, n))
+    num = (np.einsum("ij,ij->i", ac, ac)[:, None] * cross3(n, ab)
+           + np.einsum("ij,ij->i", ab, ab)[:, None] * cross3(ac, n))
     ok = nn > 1e-300
     out = (a + b + c) / 3.0
     out[ok] = a[ok] + num[ok] / (2.0 * nn[ok, None])
@@ -325,11 +352,11 @@ def _boundary_targets(x: np.ndarray, vn: np.ndarray, b_src: np.ndarray, b_dst: n
     a, c = x[prev[i]], x[nxt[i]]
     mid = 0.5 * (a + c)
     tangent = c - a
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-300)
-    inward = np.cross(vn[i], tangent)  # the mesh lies on the left of its boundary half-edges
-    s = 0.5 * (np.linalg.norm(x[i] - a, axis=1) + np.linalg.norm(c - x[i], axis=1))
+    tangent /= np.maximum(row_norms(tangent)[:, None], 1e-300)
+    inward = cross3(vn[i], tangent)  # the mesh lies on the left of its boundary half-edges
+    s = 0.5 * (row_norms(x[i] - a) + row_norms(c - x[i]))
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    h = float(np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1).mean())
+    h = float(row_norms(x[e[:, 0]] - x[e[:, 1]]).mean())
     phi = 2.0 * np.einsum("ij,ij->i", mid - x[i], inward) / np.maximum(s, 1e-300)  # < 0 around a hole
     with np.errstate(divide="ignore", invalid="ignore"):
         shift = np.where(np.abs(phi) > 1e-3, -(h - s) / phi, 0.0)
@@ -349,7 +376,7 @@ def _safe_move(x: np.ndarray, proposal: np.ndarray, f: np.ndarray) -> tuple[np.n
         y = np.where(accept[:, None], proposal, x)
         un = face_normals(y, f)
         fold = (np.einsum("ij,ij->i", un, un_old) < 0.5) | (radius_ratio(y, f) < 1e-3)
-        fold &= accept[f].any(axis=1)
+        fold &= any_of_three(accept[f])
         if not fold.any():
             break
         accept[f[fold].ravel()] = False
@@ -408,17 +435,28 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
     coarse = surface_samples(tree, max(cap // 4, p)) if o.coarse_lloyd > 0 else None
     watch = watch[_stride(watch.shape[0], cap // 8)]
     bound, near = None, watch[:0]
+    owners: dict[bool, np.ndarray] = {}  # the last Lloyd round's nearest vertex of every point, per sampling
+    weighted: dict[bool, np.ndarray] = {}  # the points times their areas, per sampling
+    try:  # one half-edge structure for every round's flips, updated by them
+        he, manifold = (HalfEdges(f, p) if f.shape[0] >= 2 else None), True
+    except FiedlerError:
+        he, manifold = None, False
     for it in range(int(o.lloyd) + int(o.iterations)):
         lloyd = it < int(o.lloyd)
-        try:
-            f, n_flips = improve_by_flips(x, f, max_passes=8, vertex_normals=ref, valence=o.valence and not lloyd)
-        except FiedlerError:
+        if not manifold:
             break
+        f, n_flips = improve_by_flips(x, f, max_passes=8, vertex_normals=ref, valence=o.valence and not lloyd,
+                                      halfedges=he)
         stats["flips"] += n_flips
         vn = vertex_normals(x, f)
         if lloyd:
-            use = coarse if coarse is not None and it < int(o.coarse_lloyd) else (points, areas, normals)
-            target, step = _lloyd_targets(x, vn, use[0], use[1], use[2]), 1.0
+            fine = coarse is None or it >= int(o.coarse_lloyd)
+            use = (points, areas, normals) if fine else coarse
+            if fine not in weighted:
+                weighted[fine] = use[0] * use[1][:, None]
+            target, owners[fine] = _lloyd_targets(x, vn, use[0], use[1], use[2], guess=owners.get(fine),
+                                                  weighted=weighted[fine])
+            step = 1.0
         else:
             if o.guard:
                 # the farthest input point from the mesh the Lloyd rounds left bounds the polish;
@@ -432,7 +470,7 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
                 bound = float(d.max()) if bound is None else bound
                 near = pool[d > 0.25 * bound]
             area = face_areas(x, f)
-            centre = _circumcentres(x, f) if o.method == "odt" else x[f].mean(axis=1)
+            centre = _circumcentres(x, f) if o.method == "odt" else (x[f[:, 0]] + x[f[:, 1]] + x[f[:, 2]]) / 3.0
             w = np.repeat(area, 3)
             corner = f.ravel()
             target = _scatter(corner, np.repeat(centre, 3, axis=0) * w[:, None], p)
@@ -451,7 +489,7 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
                     break
                 y[back] = x[back]
                 stats["guarded"] += int(np.count_nonzero(back))
-        moved |= np.abs(y - x).max(axis=1) > 0
+        moved |= rows_differ(y, x)
         x = y
     f, n_flips = improve_by_flips(x, f, vertex_normals=ref)
     stats["flips"] += n_flips

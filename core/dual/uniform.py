@@ -47,6 +47,7 @@ from fiedler.core.dual.surface import (
     relax_dual,
     surface_projector,
 )
+from fiedler.core.mesh.arrays import any_of_three, rows_differ
 from fiedler.core.mesh.geometry import radius_ratio
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
@@ -664,7 +665,8 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
     ctx.log.start()
     mesh = cand.mesh
     on_bnd = ctx.boundary_mask(mesh)
-    start = largest_gap(mesh.vertices, mesh.faces, ctx.watch)
+    # the guard's start (its points' largest distance to the mesh): measured by the first run where its factor is 1
+    start = None if ctx.options.gap_steps[0] == 1.0 else largest_gap(mesh.vertices, mesh.faces, ctx.watch)
     ref = tree_normals(ctx.tree)[mesh.patch_ids]
     x, f, moves, flips = mesh.vertices, mesh.faces, 0, 0
     factor = ctx.options.gap_steps[0]
@@ -674,8 +676,9 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
         # the same bound before the bound is let out (a looser bound uncovers the input)
         for screen in dict.fromkeys((ctx.options.optimize_screen, 0)):
             out = optimize_quality(x, f, ctx.project, boundary_projector(ctx.tree), on_bnd, guard_points=ctx.watch,
-                                   bound=factor * start, vertex_normals=ref, sweeps=ctx.options.optimize_sweeps,
-                                   screen=screen, tail=ctx.options.optimize_tail)
+                                   bound=None if start is None else factor * start, vertex_normals=ref,
+                                   sweeps=ctx.options.optimize_sweeps, screen=screen, tail=ctx.options.optimize_tail)
+            start = out.bound if start is None else start
             x, f, moves, flips = out.vertices, out.faces, moves + out.moves, flips + out.flips
             full += screen == 0
             new_rr = radius_ratio(x, f)
@@ -808,7 +811,7 @@ def _grow(mask: np.ndarray, faces: np.ndarray, rings: int) -> np.ndarray:
     """The vertices within ``rings`` one-rings of ``mask`` ((p,) bool), (p,) bool."""
     out = np.asarray(mask, dtype=bool).copy()
     for _ in range(int(rings)):
-        out[faces[out[faces].any(axis=1)].ravel()] = True
+        out[faces[any_of_three(out[faces])].ravel()] = True
     return out
 
 
@@ -844,7 +847,7 @@ def _cover_step(ctx: _Context, cand: Candidate) -> Candidate:
                           screen=o.cover_screen, directions=o.cover_directions)
         if not c.moves:
             break
-        active = _grow(np.any(c.vertices != x, axis=1), f, 1)
+        active = _grow(rows_differ(c.vertices, x), f, 1)
         q = optimize_quality(c.vertices, c.faces, ctx.project, curve, on_bnd, guard_points=watch, vertex_normals=ref,
                              sweeps=o.cover_sweeps, active=active, screen=o.optimize_screen,
                              tail=o.optimize_tail)

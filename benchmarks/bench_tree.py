@@ -28,9 +28,11 @@ CASES = [("rocker-arm.obj", 13), ("armadillo.obj", 15), ("igea.ply", 16)]
 REFERENCE = r"""
 import sys, time, json
 import numpy as np, scipy.sparse as sp, scipy.sparse.linalg as spla
+from threadpoolctl import threadpool_limits
 from fiedler.core.formats.loading import load_mesh
 from fiedler.core.mesh.operators import laplacian
-mesh = load_mesh(sys.argv[1])
+threadpool_limits(1, user_api="blas")  # as the build's steps run: two BLAS threads on ARPACK's 20-column products
+mesh = load_mesh(sys.argv[1])          # cost 5-10x more on a shared 2-core machine (rocker-arm eigsh 0.05 -> 0.6 s)
 t0 = time.perf_counter()
 c0 = time.process_time()
 L, mass = laplacian(mesh.vertices, mesh.faces)
@@ -250,7 +252,9 @@ def cut_section(cases: list[tuple[str, int]], repeat: int) -> str:
         f"One process each (`FIEDLER_WORKERS=0`), fastest of {repeat} `fiedler build --json --cut C` runs (wall",
         "`build_seconds` and, steadier on a shared machine, the build's CPU seconds `build_cpu_seconds`), beside",
         f"the fastest of {repeat} plain whole-mesh reference solves in the same run (wall, and CPU including its",
-        "assembly). Agreement with the exact tree of seed 0,",
+        "assembly), with one BLAS thread as the build's steps (before 2026-12-25 the reference ran with two, and",
+        "OpenBLAS's threads on ARPACK's small products made it 3-5x slower on this shared machine: rocker-arm",
+        "0.53 s against 0.12 s). Agreement with the exact tree of seed 0,",
         "per level, in % of the area (`fiedler compare`'s numbers: closest-triangle transfer, both directions):",
         "matched = one-to-one patches (Hungarian; '-' above 5000 patches), hierarchical = children matched",
         "top-down. 'seeds' = the exact tree of seed 1 against seed 0, the yardstick of the default rule.",
@@ -360,7 +364,8 @@ def main() -> None:
         f"({helper_count()} here: a level's parts shared out between the build and them); one process = the same "
         "with `FIEDLER_WORKERS=0` (bit-identical tree).",
         "Peak MB = peak resident memory of the build process plus the largest helper's peak once per helper.",
-        "Reference = one plain whole-mesh Fiedler solve: `splu(L - sigma M)` then `eigsh(k=2, sigma, OPinv)`.",
+        "Reference = one plain whole-mesh Fiedler solve: `splu(L - sigma M)` then `eigsh(k=2, sigma, OPinv)`, "
+        "one BLAS thread.",
         "Disconnected = leaves of the finished tree whose triangles form more than one piece.",
         "Child area ratio = smaller / larger child over all splits (5 %, median, 95 %).",
         "First version (one process, edge-split rounds without own-points-first): 2.69 / 13.98 / 44.2 s.",

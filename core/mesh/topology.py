@@ -33,7 +33,10 @@ def edge_keys(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
     """Key of every undirected edge ``{a, b}``, ``min * n + max``, (k,) int64."""
     a = np.asarray(a, dtype=np.int64)
     b = np.asarray(b, dtype=np.int64)
-    return np.minimum(a, b) * int(n) + np.maximum(a, b)
+    key = np.minimum(a, b)
+    key *= int(n)
+    key += np.maximum(a, b)
+    return key
 
 
 def directed_keys(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
@@ -64,16 +67,20 @@ def face_pairs(faces: np.ndarray, n: int) -> FacePairs:
     """
     src, dst = half_edges(faces)
     key = edge_keys(src, dst, n)
+    del src, dst  # a cut mesh's last level peaks here: no more than two (3m,) arrays at a time
     order = np.argsort(key)
-    ks = key[order]
-    equal = ks[1:] == ks[:-1]
+    equal = key[order]
+    equal = equal[1:] == equal[:-1]
     if (equal[1:] & equal[:-1]).any():  # an edge of three triangles or more: its first two, in order
         order = np.argsort(key, kind="stable")
-        same = np.flatnonzero(ks[1:] == ks[:-1])
+        same = np.flatnonzero(equal)
         return FacePairs(order[same] // 3, order[same + 1] // 3)
+    del key
     # Every edge has at most two half-edges: the lower one first, as a stable sort gives.
     same = np.flatnonzero(equal)
+    del equal
     a, b = order[same], order[same + 1]
+    del order, same
     return FacePairs(np.minimum(a, b) // 3, np.maximum(a, b) // 3)
 
 

@@ -284,7 +284,7 @@ class _Plan:
 
     fiedler: np.ndarray  # labels cut by their Fiedler vector
     components: np.ndarray  # labels split by grouping components
-    corner_values: np.ndarray  # (nf, 3) values on triangles of `fiedler` patches
+    corner_values: np.ndarray | None  # (nf, 3) values on triangles of `fiedler` patches (None once cut)
     n_solved: int
 
 
@@ -535,6 +535,7 @@ class _State:
         if last:  # cotangents not used again
             self.face_cot = np.zeros((0, 3))
         result = cut_mesh(self.V, self.F, labels, plan.corner_values, active, overwrite_values=True)
+        plan.corner_values = None  # the cut's scratch: the last level's peak is ahead (pairs, components)
         self.V, self.F = result.vertices, result.faces
         parent = result.parent
         labels = labels[parent]
@@ -551,6 +552,8 @@ class _State:
             new_area = face_areas(self.V, self.F[result.n_kept:])
         self.face_area = np.concatenate([self.face_area[kept], new_area])
         chord = np.bincount(self.labels[active], weights=result.chord_length[active], minlength=2 * lo)
+        n_kept = result.n_kept
+        del result, new_area, kept, active
 
         # Child order: the side of larger area becomes 2k.
         cut_faces = side != 0
@@ -563,6 +566,7 @@ class _State:
         child = 2 * k + np.where((side[cut_faces] > 0) == first_is_pos[k], 0, 1)
         new_labels = labels.copy()
         new_labels[cut_faces] = child
+        del k, child
 
         # A patch whose function kept one sign is not cut after all.
         empty = plan.fiedler[(pos_area[plan.fiedler] <= 0) | (neg_area[plan.fiedler] <= 0)]
@@ -572,14 +576,16 @@ class _State:
             self.reason[empty] = StopReason.NO_SIGN_CHANGE
 
         # Disconnected patches: group their components into two halves of similar area.
-        comp_before = self.component[parent]
         if plan.components.size:
-            grouped = _group_components(labels, comp_before, self.face_area, plan.components)
+            grouped = _group_components(labels, self.component[parent], self.face_area, plan.components)
             mask = np.isin(labels, plan.components)
             new_labels[mask] = 2 * labels[mask] + grouped[mask]
 
         cut_ok = np.setdiff1d(plan.fiedler, empty)
-        self.pairs = _updated_pairs(self.pairs, parent, result.n_kept, self.F, len(self.V))
+        del labels, side, cut_faces
+        self.component = None  # the pieces before the cut, replaced below
+        self.pairs = _updated_pairs(self.pairs, parent, n_kept, self.F, len(self.V))
+        del parent
         comp = face_components(self.F, len(self.V), new_labels, self.pairs)
         absorbed = _absorb_fragments(self.pairs, new_labels, self.face_area, cut_ok, comp)
         if absorbed is not new_labels and level + 1 < self.levels:  # the last level's are not used
@@ -634,14 +640,18 @@ def _updated_pairs(pairs: tuple[np.ndarray, np.ndarray], parent: np.ndarray, n_k
                         dtype=np.int64)
     new_index[parent[:n_kept]] = np.arange(n_kept)
     g1, g2 = new_index[f1], new_index[f2]
+    del new_index
     both = (g1 >= 0) & (g2 >= 0)
     # Old triangles next to a cut one (their shared edge was not split).
     border = np.concatenate([g1[(g1 >= 0) & (g2 < 0)], g2[(g2 >= 0) & (g1 < 0)]])
+    g1, g2 = g1[both], g2[both]
+    del both
     local = np.concatenate([unique_ints(border), np.arange(n_kept, len(F))])
+    del border
     h1, h2 = face_pairs(F[local], n)
     h1, h2 = local[h1], local[h2]
     fresh = (h1 >= n_kept) | (h2 >= n_kept)
-    return np.concatenate([g1[both], h1[fresh]]), np.concatenate([g2[both], h2[fresh]])
+    return np.concatenate([g1, h1[fresh]]), np.concatenate([g2, h2[fresh]])
 
 
 def _group_components(labels: np.ndarray, comp: np.ndarray, area: np.ndarray, nodes: np.ndarray) -> np.ndarray:

@@ -101,13 +101,44 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
     chord = np.zeros(nf)
 
     fi, ci = np.nonzero(crossed)
+    del crossed
     if fi.size == 0:
         return CutResult(vertices.copy(), faces.copy(), np.arange(nf), _side_of(active, pos), chord, nf)
+    # Each step in its own function, so that its temporaries (several per crossed edge) are
+    # freed before the next: the last level of a build peaks here.
+    point_of, p_lo, p_hi, p_t, p_key = _cut_points(vertices, faces, vals, patch, fi, ci, chord)
+    all_vertices = np.concatenate([vertices, vertices[p_lo] + p_t[:, None] * (vertices[p_hi] - vertices[p_lo])])
+    edge_first = np.flatnonzero(np.r_[True, p_key[1:] != p_key[:-1]])
+    work = _split_slots(faces, nv, p_lo, p_hi, p_key, edge_first, fi, ci, point_of)
+    del fi, ci, point_of, p_key
+    F, parent = _refine(work, nv + edge_first)
+    touched = np.zeros(nf, dtype=bool)
+    touched[parent] = True  # every triangle on a split edge is split
+    untouched = np.flatnonzero(~touched)
+    del touched
+    new_faces = np.concatenate([faces[untouched], F])
+    new_parent = np.concatenate([untouched, parent])
+    side_cut = _refined_side(faces, vals, F, parent, nv, p_lo, p_hi, p_t)
+    del F, parent
+    side = np.concatenate([np.where(pos[untouched, 0], 1, -1), side_cut])
+    side = np.where(active[new_parent], side, 0).astype(np.int8)
+    return CutResult(all_vertices, new_faces, new_parent, side, chord, len(untouched), p_lo, p_hi, p_t)
 
+
+def _cut_points(vertices: np.ndarray, faces: np.ndarray, vals: np.ndarray, patch: np.ndarray, fi: np.ndarray,
+                ci: np.ndarray, chord: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The new points on the crossed edges (triangle ``fi``, slot ``ci``), one per (edge, patch)
+    and parameter, numbered by edge, then by parameter along the edge (from its lower vertex).
+
+    Writes each crossed triangle's chord length into ``chord``. Returns the point of every
+    crossing ((k,) int64) and each point's edge ends ``lo < hi``, parameter from ``lo`` and edge key.
+    """
+    nv = len(vertices)
+    nxt = np.array([1, 2, 0])
     a = faces[fi, ci]
-    b = faces[fi, np.take(nxt, ci)]
+    b = faces[fi, nxt[ci]]
     va = vals[fi, ci]
-    vb = vals[fi, np.take(nxt, ci)]
+    vb = vals[fi, nxt[ci]]
     t = va / (va - vb)  # from a to b
     lo = np.minimum(a, b)
     hi = np.maximum(a, b)
@@ -118,6 +149,7 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
     order = np.argsort(fi, kind="stable")
     pairs = point[order].reshape(-1, 2, 3)
     chord[fi[order][::2]] = np.linalg.norm(pairs[:, 0] - pairs[:, 1], axis=1)
+    del point, pairs, order
 
     # One new vertex per (edge, patch); equal parameters from two patches are merged too.
     key = edge_keys(a, b, nv)
@@ -129,53 +161,53 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
     sel = uniq[first]
     point_of = np.empty(len(fi), dtype=np.int64)
     point_of[uniq] = np.cumsum(first) - 1
-    # Points numbered by edge, then by parameter along the edge (from its lower vertex).
     by_edge = np.lexsort((tc[sel], key[sel]))
     sel = sel[by_edge]
     rank = np.empty(len(sel), dtype=np.int64)
     rank[by_edge] = np.arange(len(sel))
-    point_of = rank[point_of]
-    p_lo, p_hi, p_t, p_key = lo[sel], hi[sel], tc[sel], key[sel]
-    new_vertices = vertices[p_lo] + p_t[:, None] * (vertices[p_hi] - vertices[p_lo])
-    all_vertices = np.concatenate([vertices, new_vertices])
-    edge_first = np.flatnonzero(np.r_[True, p_key[1:] != p_key[:-1]])
+    return rank[point_of], lo[sel], hi[sel], tc[sel], key[sel]
+
+
+def _split_slots(faces: np.ndarray, nv: int, p_lo: np.ndarray, p_hi: np.ndarray, p_key: np.ndarray,
+                 edge_first: np.ndarray, fi: np.ndarray, ci: np.ndarray, point_of: np.ndarray
+                 ) -> list[np.ndarray]:
+    """The triangles that touch a split edge and their old indices, then the per-slot arrays
+    ``E, R0, R1, FW, own`` of :func:`_refine` for them (slot i runs from corner i to corner i + 1):
+    the split edge it lies on, the range of that edge's points still on it, whether it runs along
+    the edge's parameter, and the position of the point of the triangle's own cut."""
     split_keys = p_key[edge_first]
     edge_count = np.diff(np.r_[edge_first, len(p_key)])
-
-    # Work only on the triangles that touch a split edge (both ends flagged, then exact keys).
+    # Both ends flagged first, then exact keys.
     flagged = np.zeros(nv, dtype=bool)
     flagged[p_lo] = True
     flagged[p_hi] = True
     maybe = np.flatnonzero(flagged[faces].sum(axis=1) >= 2)
+    del flagged
     ek = face_edge_keys(faces[maybe], nv)
     slot_edge = np.minimum(np.searchsorted(split_keys, ek), len(split_keys) - 1)
     on_split = split_keys[slot_edge] == ek
+    del ek
     hit = on_split.any(axis=1)
     sub = maybe[hit]
-    touched = np.zeros(nf, dtype=bool)
-    touched[sub] = True
-    F = faces[sub].copy()
-    parent = sub.copy()
-    # Per edge slot of every triangle (slot i runs from corner i to corner i + 1): the split
-    # edge it lies on, the range of that edge's points still on it, whether it runs
-    # along the edge's parameter, and the position of the point of the triangle's own cut.
     E = np.where(on_split[hit], slot_edge[hit], -1)
+    del on_split, slot_edge, maybe, hit
+    F = faces[sub]
     R0 = np.zeros_like(E)
     R1 = np.where(E >= 0, edge_count[np.maximum(E, 0)], 0)
     FW = F < F[:, [1, 2, 0]]
     own = np.full(E.shape, -1, dtype=np.int64)
-    row_of = np.full(nf, -1, dtype=np.int64)
+    row_of = np.full(len(faces), -1, dtype=np.int64)
     row_of[sub] = np.arange(len(sub))
     r_own = row_of[fi]
     own[r_own, ci] = point_of - edge_first[E[r_own, ci]]
-    F, parent = _refine(F, parent, E, R0, R1, FW, own, nv + edge_first)
+    return [F, sub, E, R0, R1, FW, own]
 
-    untouched = np.flatnonzero(~touched)
-    new_faces = np.concatenate([faces[untouched], F])
-    new_parent = np.concatenate([untouched, parent])
 
-    # Side of a refined triangle: the sign of its parent's linear function at its centroid
-    # (untouched triangles have one sign on all corners).
+def _refined_side(faces: np.ndarray, vals: np.ndarray, F: np.ndarray, parent: np.ndarray, nv: int,
+                  p_lo: np.ndarray, p_hi: np.ndarray, p_t: np.ndarray) -> np.ndarray:
+    """Side (+1 / -1) of every refined triangle ``F`` (in old triangle ``parent``): the sign of its
+    parent's linear function at its centroid; new vertex ``nv + i`` is on edge ``p_lo[i], p_hi[i]``
+    at ``p_t[i]``."""
     origin_lo = np.concatenate([np.arange(nv), p_lo])
     origin_hi = np.concatenate([np.arange(nv), p_hi])
     origin_t = np.concatenate([np.zeros(nv), p_t])
@@ -187,10 +219,7 @@ def cut_mesh(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, corner_
         val_lo = _corner_value(pf, pvals, origin_lo[v])
         val_hi = _corner_value(pf, pvals, origin_hi[v])
         total += (1.0 - origin_t[v]) * val_lo + origin_t[v] * val_hi
-    side_untouched = np.where(pos[untouched, 0], 1, -1)
-    side = np.concatenate([side_untouched, np.where(total > 0, 1, -1)])
-    side = np.where(active[new_parent], side, 0).astype(np.int8)
-    return CutResult(all_vertices, new_faces, new_parent, side, chord, len(untouched), p_lo, p_hi, p_t)
+    return np.where(total > 0, 1, -1)
 
 
 def _side_of(active: np.ndarray, pos: np.ndarray) -> np.ndarray:
@@ -209,8 +238,7 @@ def _columns(*cols: np.ndarray) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def _refine(F: np.ndarray, parent: np.ndarray, E: np.ndarray, R0: np.ndarray, R1: np.ndarray, FW: np.ndarray,
-            own: np.ndarray, edge_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _refine(work: list[np.ndarray], edge_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Split every triangle at all the points on its edges, one edge split per round.
 
     A triangle splits first at the points of its own cut (so that the segment of its
@@ -220,16 +248,12 @@ def _refine(F: np.ndarray, parent: np.ndarray, E: np.ndarray, R0: np.ndarray, R1
 
     Parameters
     ----------
-    F : (m, 3) int64
-        The triangles to refine.
-    parent : (m,) int64
-        Old triangle of each.
-    E, R0, R1 : (m, 3) int64
-        Per edge slot: split edge (-1: none) and the range ``[R0, R1)`` of its points.
-    FW : (m, 3) bool
-        Whether the slot runs in the direction of increasing edge parameter.
-    own : (m, 3) int64
-        Position of the triangle's own cut point on the slot's edge, or -1.
+    work : list of 7 arrays, emptied (so that the rounds free what they no longer need)
+        ``F`` (m, 3) int64, the triangles to refine; ``parent`` (m,) int64, the old triangle of
+        each; per edge slot (all (m, 3)): ``E``, ``R0``, ``R1`` int64, the split edge (-1: none)
+        and the range ``[R0, R1)`` of its points; ``FW`` bool, whether the slot runs in the
+        direction of increasing edge parameter; ``own`` int64, the position of the triangle's
+        own cut point on the slot's edge, or -1.
     edge_base : (k,) int64
         Vertex id of the first point of every split edge (points are consecutive).
 
@@ -238,6 +262,8 @@ def _refine(F: np.ndarray, parent: np.ndarray, E: np.ndarray, R0: np.ndarray, R1
     faces : (m', 3) int64
     parent : (m',) int64
     """
+    F, parent, E, R0, R1, FW, own = work
+    work.clear()
     done_faces, done_parent = [], []
     nxt, prv = np.array([1, 2, 0]), np.array([2, 0, 1])
     while len(F):

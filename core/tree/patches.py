@@ -17,7 +17,7 @@ a seeded random factor (section 3.1 of the paper), so cuts leave no slivers.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -302,10 +302,11 @@ def _solve_in_parts(vertices: np.ndarray, labels: np.ndarray, part: Callable[[np
     by_part = np.argsort(part_of_face.astype(np.int16), kind="stable")  # radix sort: fewer than 2**15 parts
     face_ptr = np.searchsorted(part_of_face[by_part], np.arange(len(bounds)))
     members = [by_part[face_ptr[i]:face_ptr[i + 1]] for i in range(len(bounds) - 1)]
-    parts = []
-    for i, rows in enumerate(members):
+
+    def arguments(i: int) -> dict:
+        # Made when the part is sent or solved, never all at once (a copy of the level's triangles).
         solver_seed, push_seed = _seeds(seed, i, push)
-        parts.append({**part(rows), "seed": solver_seed, "push_seed": push_seed})
+        return {**part(members[i]), "seed": solver_seed, "push_seed": push_seed}
 
     helpers = [w for w in _workers(worker) if w.ready]
     loads = [len(rows) for rows in members]
@@ -318,12 +319,21 @@ def _solve_in_parts(vertices: np.ndarray, labels: np.ndarray, part: Callable[[np
         try:
             start = w.vertices_sent.get(vertex_token, 0) if vertex_token else 0
             pending[h] = (mine, w.submit(remote, token=vertex_token, start=start,
-                                         tail=np.asarray(vertices)[start:], parts=[parts[i] for i in mine]))
+                                         tail=np.asarray(vertices)[start:], parts=[arguments(i) for i in mine]))
             if vertex_token:
                 w.vertices_sent = {vertex_token: len(vertices)}
         except WorkerFailed:
             share[0].extend(mine)
-    solved: dict[int, PatchSolution] = {i: local(vertices, **parts[i]) for i in share[0]}
+    corner_values = np.empty((len(labels), 3))
+    solved: dict[int, PatchSolution] = {}
+
+    def take(i: int, solution: PatchSolution) -> None:
+        # Each part's corner values go to their rows at once; the rest of the answer is small.
+        corner_values[members[i]] = solution.corner_values
+        solved[i] = replace(solution, corner_values=corner_values[:0])
+
+    for i in share[0]:
+        take(i, local(vertices, **arguments(i)))
     for mine, answer in pending.values():
         try:
             result = answer.result()
@@ -331,12 +341,11 @@ def _solve_in_parts(vertices: np.ndarray, labels: np.ndarray, part: Callable[[np
             result = None
         if isinstance(result, list) and len(result) == len(mine) and all(isinstance(r, PatchSolution)
                                                                          for r in result):
-            solved.update(zip(mine, result, strict=True))
-    corner_values = np.empty((len(labels), 3))
-    for i, rows in enumerate(members):
+            for i, r in zip(mine, result, strict=True):
+                take(i, r)
+    for i in range(len(members)):
         if i not in solved:  # its helper failed: the same computation here
-            solved[i] = local(vertices, **parts[i])
-        corner_values[rows] = solved[i].corner_values
+            take(i, local(vertices, **arguments(i)))
     ordered = [solved[i] for i in range(len(members))]
     return PatchSolution(labels=np.concatenate([s.labels for s in ordered]),
                          eigenvalues=np.concatenate([s.eigenvalues for s in ordered]),

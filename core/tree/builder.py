@@ -429,7 +429,6 @@ class _State:
         Patches with fewer than ``SYMBOLIC_MIN_ROWS`` input vertices are solved as the exact cut
         solves them, on their refined triangles (see the module notes).
         """
-        F = self.F[act]
         labels = self.labels[act]
         origin = self.origin[act]
         n_in = len(self.input_faces)
@@ -439,21 +438,24 @@ class _State:
         cell_tri = cell_key % n_in
         row_label = unique_ints((cell_label[:, None] * nv_in + self.input_faces[cell_tri]).ravel()) // nv_in
         patch, rows = unique_ints(row_label, return_counts=True)
+        del row_label
         small = patch[rows < SYMBOLIC_MIN_ROWS]
-        values = np.empty((len(act), 3))
         parts = []
         if small.size:
             fine = np.isin(labels, small)
-            ff = F[fine]
             fa = act[fine]  # their cotangents are kept up to date by the cut, as the exact cut's
-            exact = level_fiedler(self.V, ff, labels[fine], (self.face_cot[fa], self.face_area[fa]),
+            exact = level_fiedler(self.V, self.F[fa], labels[fine], (self.face_cot[fa], self.face_area[fa]),
                                   seed=level_seed(self.seed, level) + _FINE_SEED, worker=self.worker,
                                   vertex_token=self.token)
+            del fa
+            values = np.empty((len(act), 3))  # made after that solve, the last level's peak
             values[fine] = exact.corner_values
-            parts.append(exact)
+            parts.append(dataclasses.replace(exact, corner_values=values[:0]))
+            del exact
             keep = ~np.isin(cell_label, small)
             coarse = np.flatnonzero(~fine)
         else:
+            values = np.empty((len(act), 3))
             keep = np.ones(len(cell_key), dtype=bool)
             coarse = np.arange(len(act))
         if coarse.size:
@@ -466,7 +468,7 @@ class _State:
             # Integral of each input corner's hat over a cell: over each of its refined triangles, the
             # triangle's area times the mean of the hat at its three vertices (the hat is linear there),
             # from the vertices' exact weights (no projection of a centroid).
-            fc = F[coarse]
+            fc = self.F[act[coarse]]
             corners = self.input_faces[origin[coarse]]
             bary = [self._barycentric(fc[:, k], corners) for k in range(3)]  # also interpolate the values below
             hat = (bary[0] + bary[1] + bary[2]) * (area / 3.0)[:, None]

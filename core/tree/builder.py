@@ -405,7 +405,6 @@ class _State:
         multi = candidates[(n_comp[candidates - lo] > 1) & (counts[candidates - lo] >= MIN_FACES)]
         fiedler = candidates[(n_comp[candidates - lo] == 1) & (counts[candidates - lo] >= MIN_FACES)]
 
-        corner_values = np.zeros((len(self.F), 3))
         if fiedler.size:
             is_fiedler = np.zeros(2 * lo, dtype=bool)
             is_fiedler[fiedler] = True
@@ -413,14 +412,18 @@ class _State:
             if self.symbolic:
                 sol = self._solve_pieces(level, act)
             else:
-                sol = level_fiedler(self.V, self.F[act], labels[act], (self.face_cot[act], self.face_area[act]),
-                                    seed=level_seed(self.seed, level), worker=self.worker, vertex_token=self.token)
+                sol = level_fiedler(self.V, self.F, labels, (self.face_cot, self.face_area),
+                                    seed=level_seed(self.seed, level), worker=self.worker, vertex_token=self.token,
+                                    rows=act)
             self.eigenvalue[sol.labels] = sol.eigenvalues
             bad = ~sol.ok
             if bad.any():
                 self.reason[sol.labels[bad]] = StopReason.SOLVER_FAILED
                 fiedler = np.setdiff1d(fiedler, sol.labels[bad])
+            corner_values = np.zeros((len(self.F), 3))  # made after the solve, the deep levels' peak
             corner_values[act] = sol.corner_values
+        else:
+            corner_values = np.zeros((len(self.F), 3))
         return _Plan(fiedler, multi, corner_values, int(fiedler.size + multi.size))
 
     def _solve_pieces(self, level: int, act: np.ndarray) -> PatchSolution:
@@ -444,9 +447,9 @@ class _State:
         if small.size:
             fine = np.isin(labels, small)
             fa = act[fine]  # their cotangents are kept up to date by the cut, as the exact cut's
-            exact = level_fiedler(self.V, self.F[fa], labels[fine], (self.face_cot[fa], self.face_area[fa]),
+            exact = level_fiedler(self.V, self.F, self.labels, (self.face_cot, self.face_area),
                                   seed=level_seed(self.seed, level) + _FINE_SEED, worker=self.worker,
-                                  vertex_token=self.token)
+                                  vertex_token=self.token, rows=fa)
             del fa
             values = np.empty((len(act), 3))  # made after that solve, the last level's peak
             values[fine] = exact.corner_values

@@ -228,7 +228,8 @@ def level_parts(counts: np.ndarray) -> np.ndarray:
 
 def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
                   cotangents: tuple[np.ndarray, np.ndarray] | None = None, seed: int = 0, push: bool = True,
-                  worker: SolveWorker | SolvePool | None = None, vertex_token: str = "") -> PatchSolution:
+                  worker: SolveWorker | SolvePool | None = None, vertex_token: str = "",
+                  rows: np.ndarray | None = None) -> PatchSolution:
     """:func:`patch_fiedler` of a level's patches, in parts (:func:`level_parts`).
 
     Part ``i`` is solved with seeds derived from ``(seed, i)``. With ready helper
@@ -249,22 +250,26 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     vertex_token : str
         Names the growing vertex array of one build: each helper keeps its copy and
         is sent only the vertices added since its last request with the same token.
+    rows : (k,) int64, optional
+        Solve only these triangles of ``faces``, ``labels`` and ``cotangents``, as if they had
+        been passed alone (the same answer), without a copy of them all.
 
     Returns
     -------
     PatchSolution
-        Patches in increasing label order, corner values in the order of ``faces``.
+        Patches in increasing label order, corner values in the order of ``faces`` (of ``rows``).
     """
     labels = np.asarray(labels, dtype=np.int64)
     F = np.asarray(faces, dtype=np.int64)
 
-    def part(rows: np.ndarray | None) -> dict:
-        if rows is None:
+    def part(sub: np.ndarray | None) -> dict:
+        pick = rows if sub is None else (sub if rows is None else rows[sub])
+        if pick is None:
             return {"faces": F, "labels": labels, "cotangents": cotangents}
-        return {"faces": F[rows], "labels": labels[rows], "cotangents": _rows(cotangents, rows)}
+        return {"faces": F[pick], "labels": labels[pick], "cotangents": _rows(cotangents, pick)}
 
-    return _solve_in_parts(vertices, labels, part, patch_fiedler, "patch_fiedler_parts", seed, push, worker,
-                           vertex_token)
+    return _solve_in_parts(vertices, labels if rows is None else labels[rows], part, patch_fiedler,
+                           "patch_fiedler_parts", seed, push, worker, vertex_token)
 
 
 def level_piece_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, cotangents: np.ndarray,

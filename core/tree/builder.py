@@ -284,7 +284,7 @@ class _Plan:
 
     fiedler: np.ndarray  # labels cut by their Fiedler vector
     components: np.ndarray  # labels split by grouping components
-    corner_values: np.ndarray  # (nf, 3) values on triangles of `fiedler` patches
+    corner_values: np.ndarray | None  # (nf, 3) values on triangles of `fiedler` patches (None once cut)
     n_solved: int
 
 
@@ -405,7 +405,6 @@ class _State:
         multi = candidates[(n_comp[candidates - lo] > 1) & (counts[candidates - lo] >= MIN_FACES)]
         fiedler = candidates[(n_comp[candidates - lo] == 1) & (counts[candidates - lo] >= MIN_FACES)]
 
-        corner_values = np.zeros((len(self.F), 3))
         if fiedler.size:
             is_fiedler = np.zeros(2 * lo, dtype=bool)
             is_fiedler[fiedler] = True
@@ -413,14 +412,18 @@ class _State:
             if self.symbolic:
                 sol = self._solve_pieces(level, act)
             else:
-                sol = level_fiedler(self.V, self.F[act], labels[act], (self.face_cot[act], self.face_area[act]),
-                                    seed=level_seed(self.seed, level), worker=self.worker, vertex_token=self.token)
+                sol = level_fiedler(self.V, self.F, labels, (self.face_cot, self.face_area),
+                                    seed=level_seed(self.seed, level), worker=self.worker, vertex_token=self.token,
+                                    rows=act)
             self.eigenvalue[sol.labels] = sol.eigenvalues
             bad = ~sol.ok
             if bad.any():
                 self.reason[sol.labels[bad]] = StopReason.SOLVER_FAILED
                 fiedler = np.setdiff1d(fiedler, sol.labels[bad])
+            corner_values = np.zeros((len(self.F), 3))  # made after the solve, the deep levels' peak
             corner_values[act] = sol.corner_values
+        else:
+            corner_values = np.zeros((len(self.F), 3))
         return _Plan(fiedler, multi, corner_values, int(fiedler.size + multi.size))
 
     def _solve_pieces(self, level: int, act: np.ndarray) -> PatchSolution:
@@ -429,7 +432,6 @@ class _State:
         Patches with fewer than ``SYMBOLIC_MIN_ROWS`` input vertices are solved as the exact cut
         solves them, on their refined triangles (see the module notes).
         """
-        F = self.F[act]
         labels = self.labels[act]
         origin = self.origin[act]
         n_in = len(self.input_faces)
@@ -439,21 +441,24 @@ class _State:
         cell_tri = cell_key % n_in
         row_label = unique_ints((cell_label[:, None] * nv_in + self.input_faces[cell_tri]).ravel()) // nv_in
         patch, rows = unique_ints(row_label, return_counts=True)
+        del row_label
         small = patch[rows < SYMBOLIC_MIN_ROWS]
-        values = np.empty((len(act), 3))
         parts = []
         if small.size:
             fine = np.isin(labels, small)
-            ff = F[fine]
             fa = act[fine]  # their cotangents are kept up to date by the cut, as the exact cut's
-            exact = level_fiedler(self.V, ff, labels[fine], (self.face_cot[fa], self.face_area[fa]),
+            exact = level_fiedler(self.V, self.F, self.labels, (self.face_cot, self.face_area),
                                   seed=level_seed(self.seed, level) + _FINE_SEED, worker=self.worker,
-                                  vertex_token=self.token)
+                                  vertex_token=self.token, rows=fa)
+            del fa
+            values = np.empty((len(act), 3))  # made after that solve, the last level's peak
             values[fine] = exact.corner_values
-            parts.append(exact)
+            parts.append(dataclasses.replace(exact, corner_values=values[:0]))
+            del exact
             keep = ~np.isin(cell_label, small)
             coarse = np.flatnonzero(~fine)
         else:
+            values = np.empty((len(act), 3))
             keep = np.ones(len(cell_key), dtype=bool)
             coarse = np.arange(len(act))
         if coarse.size:
@@ -466,7 +471,7 @@ class _State:
             # Integral of each input corner's hat over a cell: over each of its refined triangles, the
             # triangle's area times the mean of the hat at its three vertices (the hat is linear there),
             # from the vertices' exact weights (no projection of a centroid).
-            fc = F[coarse]
+            fc = self.F[act[coarse]]
             corners = self.input_faces[origin[coarse]]
             bary = [self._barycentric(fc[:, k], corners) for k in range(3)]  # also interpolate the values below
             hat = (bary[0] + bary[1] + bary[2]) * (area / 3.0)[:, None]
@@ -535,6 +540,7 @@ class _State:
         if last:  # cotangents not used again
             self.face_cot = np.zeros((0, 3))
         result = cut_mesh(self.V, self.F, labels, plan.corner_values, active, overwrite_values=True)
+        plan.corner_values = None  # the cut's scratch: the last level's peak is ahead (pairs, components)
         self.V, self.F = result.vertices, result.faces
         parent = result.parent
         labels = labels[parent]
@@ -551,6 +557,8 @@ class _State:
             new_area = face_areas(self.V, self.F[result.n_kept:])
         self.face_area = np.concatenate([self.face_area[kept], new_area])
         chord = np.bincount(self.labels[active], weights=result.chord_length[active], minlength=2 * lo)
+        n_kept = result.n_kept
+        del result, new_area, kept, active
 
         # Child order: the side of larger area becomes 2k.
         cut_faces = side != 0
@@ -563,6 +571,7 @@ class _State:
         child = 2 * k + np.where((side[cut_faces] > 0) == first_is_pos[k], 0, 1)
         new_labels = labels.copy()
         new_labels[cut_faces] = child
+        del k, child
 
         # A patch whose function kept one sign is not cut after all.
         empty = plan.fiedler[(pos_area[plan.fiedler] <= 0) | (neg_area[plan.fiedler] <= 0)]
@@ -572,14 +581,16 @@ class _State:
             self.reason[empty] = StopReason.NO_SIGN_CHANGE
 
         # Disconnected patches: group their components into two halves of similar area.
-        comp_before = self.component[parent]
         if plan.components.size:
-            grouped = _group_components(labels, comp_before, self.face_area, plan.components)
+            grouped = _group_components(labels, self.component[parent], self.face_area, plan.components)
             mask = np.isin(labels, plan.components)
             new_labels[mask] = 2 * labels[mask] + grouped[mask]
 
         cut_ok = np.setdiff1d(plan.fiedler, empty)
-        self.pairs = _updated_pairs(self.pairs, parent, result.n_kept, self.F, len(self.V))
+        del labels, side, cut_faces
+        self.component = None  # the pieces before the cut, replaced below
+        self.pairs = _updated_pairs(self.pairs, parent, n_kept, self.F, len(self.V))
+        del parent
         comp = face_components(self.F, len(self.V), new_labels, self.pairs)
         absorbed = _absorb_fragments(self.pairs, new_labels, self.face_area, cut_ok, comp)
         if absorbed is not new_labels and level + 1 < self.levels:  # the last level's are not used
@@ -634,14 +645,18 @@ def _updated_pairs(pairs: tuple[np.ndarray, np.ndarray], parent: np.ndarray, n_k
                         dtype=np.int64)
     new_index[parent[:n_kept]] = np.arange(n_kept)
     g1, g2 = new_index[f1], new_index[f2]
+    del new_index
     both = (g1 >= 0) & (g2 >= 0)
     # Old triangles next to a cut one (their shared edge was not split).
     border = np.concatenate([g1[(g1 >= 0) & (g2 < 0)], g2[(g2 >= 0) & (g1 < 0)]])
+    g1, g2 = g1[both], g2[both]
+    del both
     local = np.concatenate([unique_ints(border), np.arange(n_kept, len(F))])
+    del border
     h1, h2 = face_pairs(F[local], n)
     h1, h2 = local[h1], local[h2]
     fresh = (h1 >= n_kept) | (h2 >= n_kept)
-    return np.concatenate([g1[both], h1[fresh]]), np.concatenate([g2[both], h2[fresh]])
+    return np.concatenate([g1, h1[fresh]]), np.concatenate([g2, h2[fresh]])
 
 
 def _group_components(labels: np.ndarray, comp: np.ndarray, area: np.ndarray, nodes: np.ndarray) -> np.ndarray:

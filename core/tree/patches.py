@@ -17,7 +17,7 @@ a seeded random factor (section 3.1 of the paper), so cuts leave no slivers.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -228,7 +228,8 @@ def level_parts(counts: np.ndarray) -> np.ndarray:
 
 def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
                   cotangents: tuple[np.ndarray, np.ndarray] | None = None, seed: int = 0, push: bool = True,
-                  worker: SolveWorker | SolvePool | None = None, vertex_token: str = "") -> PatchSolution:
+                  worker: SolveWorker | SolvePool | None = None, vertex_token: str = "",
+                  rows: np.ndarray | None = None) -> PatchSolution:
     """:func:`patch_fiedler` of a level's patches, in parts (:func:`level_parts`).
 
     Part ``i`` is solved with seeds derived from ``(seed, i)``. With ready helper
@@ -249,22 +250,26 @@ def level_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray,
     vertex_token : str
         Names the growing vertex array of one build: each helper keeps its copy and
         is sent only the vertices added since its last request with the same token.
+    rows : (k,) int64, optional
+        Solve only these triangles of ``faces``, ``labels`` and ``cotangents``, as if they had
+        been passed alone (the same answer), without a copy of them all.
 
     Returns
     -------
     PatchSolution
-        Patches in increasing label order, corner values in the order of ``faces``.
+        Patches in increasing label order, corner values in the order of ``faces`` (of ``rows``).
     """
     labels = np.asarray(labels, dtype=np.int64)
     F = np.asarray(faces, dtype=np.int64)
 
-    def part(rows: np.ndarray | None) -> dict:
-        if rows is None:
+    def part(sub: np.ndarray | None) -> dict:
+        pick = rows if sub is None else (sub if rows is None else rows[sub])
+        if pick is None:
             return {"faces": F, "labels": labels, "cotangents": cotangents}
-        return {"faces": F[rows], "labels": labels[rows], "cotangents": _rows(cotangents, rows)}
+        return {"faces": F[pick], "labels": labels[pick], "cotangents": _rows(cotangents, pick)}
 
-    return _solve_in_parts(vertices, labels, part, patch_fiedler, "patch_fiedler_parts", seed, push, worker,
-                           vertex_token)
+    return _solve_in_parts(vertices, labels if rows is None else labels[rows], part, patch_fiedler,
+                           "patch_fiedler_parts", seed, push, worker, vertex_token)
 
 
 def level_piece_fiedler(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, cotangents: np.ndarray,
@@ -302,10 +307,11 @@ def _solve_in_parts(vertices: np.ndarray, labels: np.ndarray, part: Callable[[np
     by_part = np.argsort(part_of_face.astype(np.int16), kind="stable")  # radix sort: fewer than 2**15 parts
     face_ptr = np.searchsorted(part_of_face[by_part], np.arange(len(bounds)))
     members = [by_part[face_ptr[i]:face_ptr[i + 1]] for i in range(len(bounds) - 1)]
-    parts = []
-    for i, rows in enumerate(members):
+
+    def arguments(i: int) -> dict:
+        # Made when the part is sent or solved, never all at once (a copy of the level's triangles).
         solver_seed, push_seed = _seeds(seed, i, push)
-        parts.append({**part(rows), "seed": solver_seed, "push_seed": push_seed})
+        return {**part(members[i]), "seed": solver_seed, "push_seed": push_seed}
 
     helpers = [w for w in _workers(worker) if w.ready]
     loads = [len(rows) for rows in members]
@@ -318,12 +324,21 @@ def _solve_in_parts(vertices: np.ndarray, labels: np.ndarray, part: Callable[[np
         try:
             start = w.vertices_sent.get(vertex_token, 0) if vertex_token else 0
             pending[h] = (mine, w.submit(remote, token=vertex_token, start=start,
-                                         tail=np.asarray(vertices)[start:], parts=[parts[i] for i in mine]))
+                                         tail=np.asarray(vertices)[start:], parts=[arguments(i) for i in mine]))
             if vertex_token:
                 w.vertices_sent = {vertex_token: len(vertices)}
         except WorkerFailed:
             share[0].extend(mine)
-    solved: dict[int, PatchSolution] = {i: local(vertices, **parts[i]) for i in share[0]}
+    corner_values = np.empty((len(labels), 3))
+    solved: dict[int, PatchSolution] = {}
+
+    def take(i: int, solution: PatchSolution) -> None:
+        # Each part's corner values go to their rows at once; the rest of the answer is small.
+        corner_values[members[i]] = solution.corner_values
+        solved[i] = replace(solution, corner_values=corner_values[:0])
+
+    for i in share[0]:
+        take(i, local(vertices, **arguments(i)))
     for mine, answer in pending.values():
         try:
             result = answer.result()
@@ -331,12 +346,11 @@ def _solve_in_parts(vertices: np.ndarray, labels: np.ndarray, part: Callable[[np
             result = None
         if isinstance(result, list) and len(result) == len(mine) and all(isinstance(r, PatchSolution)
                                                                          for r in result):
-            solved.update(zip(mine, result, strict=True))
-    corner_values = np.empty((len(labels), 3))
-    for i, rows in enumerate(members):
+            for i, r in zip(mine, result, strict=True):
+                take(i, r)
+    for i in range(len(members)):
         if i not in solved:  # its helper failed: the same computation here
-            solved[i] = local(vertices, **parts[i])
-        corner_values[rows] = solved[i].corner_values
+            take(i, local(vertices, **arguments(i)))
     ordered = [solved[i] for i in range(len(members))]
     return PatchSolution(labels=np.concatenate([s.labels for s in ordered]),
                          eigenvalues=np.concatenate([s.eigenvalues for s in ordered]),

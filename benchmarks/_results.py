@@ -22,6 +22,16 @@ def machine_line() -> str:
             f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}._")
 
 
+def load_average() -> str:
+    """The 1, 5 and 15 minute load averages, as ``"1.2 / 1.4 / 1.6"``."""
+    return " / ".join(f"{x:.1f}" for x in os.getloadavg())
+
+
+def measured_line(load_before: str) -> str:
+    """:func:`machine_line` with the load averages before (``load_before``) and after the run."""
+    return machine_line() + f" Load average before: {load_before}, after: {load_average()}."
+
+
 def write_section(name: str, markdown: str) -> None:
     """Replace (or append) the section ``name`` of RESULTS.md with ``markdown``."""
     text = RESULTS.read_text() if RESULTS.exists() else HEADER

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _results import machine_line, write_section  # noqa: E402
+from _results import load_average, machine_line, measured_line, write_section  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 MESHES = HERE.parent.parent / "shared" / "meshes" / "real"
@@ -129,7 +129,7 @@ def ordering_section(cases: list[tuple[str, int]], repeat: int) -> str:
     """Orderings on every sparse matrix of a build: order + factor + 8 four-column solves."""
     groups = [("largest block >= 60K rows", 60000, 1 << 62), ("20K-60K", 20000, 60000), ("< 20K", 0, 20000)]
     kinds = ("geometric", "metis", "mmd")
-    load_before = " / ".join(f"{x:.1f}" for x in os.getloadavg())
+    load_before = load_average()
     rows = []
     for name, levels in cases:
         mats = run_json([sys.executable, "-c", ORDERING, str(MESHES / name), str(levels), str(repeat)])
@@ -201,7 +201,7 @@ CUT_NOTES = [
 
 def cut_section(cases: list[tuple[str, int]], repeat: int) -> str:
     """Symbolic and exact cuts, one process each: time, memory, and agreement per level."""
-    load_before = " / ".join(f"{x:.1f}" for x in os.getloadavg())
+    load_before = load_average()
     rows, agree_rows, details = [], [], []
     verdict = []
     for name, levels in cases:
@@ -246,8 +246,7 @@ def cut_section(cases: list[tuple[str, int]], repeat: int) -> str:
     return "\n".join([
         "## Tree build: symbolic and exact cuts (issue 20)",
         "",
-        machine_line() + f" Load average before: {load_before}, after: "
-        + " / ".join(f"{x:.1f}" for x in os.getloadavg()) + ".",
+        measured_line(load_before),
         "",
         f"One process each (`FIEDLER_WORKERS=0`), fastest of {repeat} `fiedler build --json --cut C` runs (wall",
         "`build_seconds` and, steadier on a shared machine, the build's CPU seconds `build_cpu_seconds`), beside",
@@ -325,7 +324,7 @@ def main() -> None:
         return
     if args.big:
         cases = [(str(big_mesh(args.big)), 16 if args.big == 1 else 18)]
-    load_before = " / ".join(f"{x:.1f}" for x in os.getloadavg())
+    load_before = load_average()
     rows, details = [], []
     for name, levels in cases:
         mesh = MESHES / name
@@ -355,8 +354,7 @@ def main() -> None:
     text = "\n".join([
         "## Tree build (issues 2 and 12)",
         "",
-        machine_line() + f" Load average before: {load_before}, after: "
-        + " / ".join(f"{x:.1f}" for x in os.getloadavg()) + ".",
+        measured_line(load_before),
         "",
         f"Build = fastest of {args.repeat} `fiedler build --json` run(s), `build_seconds` (all levels, loading "
         "excluded; this",

@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _results import machine_line, write_section  # noqa: E402
+from _results import load_average, measured_line, write_section  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 MESHES = HERE.parent.parent / "shared" / "meshes" / "real"
@@ -106,7 +106,7 @@ def main() -> None:
     parser.add_argument("--cuts", nargs="+", default=["exact", "symbolic"], choices=("exact", "symbolic"))
     parser.add_argument("--no-write", action="store_true", help="print only, leave RESULTS.md alone")
     args = parser.parse_args()
-    load_before = " / ".join(f"{x:.1f}" for x in os.getloadavg())
+    load_before = load_average()
     body = []
     for spec in args.meshes:
         name, levels = spec.rsplit(":", 1)
@@ -117,8 +117,7 @@ def main() -> None:
     text = "\n".join([
         "## Tree build: seconds per level and stage (issue 20)",
         "",
-        machine_line() + f" Load average before: {load_before}, after: "
-        + " / ".join(f"{x:.1f}" for x in os.getloadavg()) + ".",
+        measured_line(load_before),
         "",
         "`benchmarks/bench_tree_stages.py`: one process (`FIEDLER_WORKERS=0`), one build per row group; stages as",
         "in the script's notes (sparse = factor + Rayleigh-Ritz + the LU solves and set-up between them).",

@@ -342,9 +342,11 @@ rows, cols = np.concatenate([right, down]), np.concatenate([right + 1, down + n]
 start = time.perf_counter()
 metis_order(rows, cols, n * n)
 took = time.perf_counter() - start
-# a user's kill, in the middle of the next METIS run
+# a user's kill, in the middle of one of the next METIS runs (several: on a loaded machine the
+# killer's shell can start later than one run takes)
 subprocess.Popen(["sh", "-c", f"sleep {0.5 * took:.2f}; kill -TERM {os.getpid()}"])
-metis_order(rows, cols, n * n)
+for _ in range(30):
+    metis_order(rows, cols, n * n)
 print("finished")
 """
 

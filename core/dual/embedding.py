@@ -203,9 +203,13 @@ def patch_positions(vertices: np.ndarray, faces: np.ndarray, face_patch: np.ndar
 
 # ------------------------------------------------------------------ every node of a tree
 def node_moments(tree: FiedlerTree) -> np.ndarray:
-    """Area and first moments of every node, (n_nodes, 4) float64, in linear time."""
-    leaves = _group_sum(face_moments(tree.vertices, tree.faces), np.asarray(tree.labels), tree.n_nodes)
-    return sum_up_tree(leaves)
+    """Area and first moments of every node, (n_nodes, 4) float64 (read-only), in linear time, once per tree."""
+    out = tree._cache.get("dual.node_moments")
+    if out is None:
+        leaves = _group_sum(face_moments(tree.vertices, tree.faces), np.asarray(tree.labels), tree.n_nodes)
+        out = tree._cache["dual.node_moments"] = sum_up_tree(leaves)
+        out.setflags(write=False)
+    return out
 
 
 def node_centroids(tree: FiedlerTree) -> np.ndarray:

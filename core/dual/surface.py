@@ -201,9 +201,7 @@ def surface_samples(tree: FiedlerTree, n: int) -> SurfaceSamples:
         key = f"dual.surface_samples.{level}"
         out = tree._cache.get(key)
         if out is None:
-            moments = tree._cache.get("dual.node_moments")
-            if moments is None:
-                moments = tree._cache["dual.node_moments"] = node_moments(tree)
+            moments = node_moments(tree)
             ids = np.arange(2 ** level, 2 ** (level + 1))
             ids = ids[ids < moments.shape[0]]
             ids = ids[moments[ids, 0] > 0]

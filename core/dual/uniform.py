@@ -49,11 +49,13 @@ from fiedler.core.dual.surface import (
 )
 from fiedler.core.mesh.arrays import any_of_three, rows_differ
 from fiedler.core.mesh.geometry import radius_ratio
+from fiedler.core.mesh.quality import topology
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
 __all__ = ["UniformOptions", "DEFAULT_OPTIONS", "QualityPolicy", "StepRecord", "Candidate", "AntichainChoice",
            "UniformRepair", "QUALITY_TARGET", "SMOOTHING_ONLY", "GAP_STEPS", "GUARD_POINTS", "REBALANCE_RATIOS",
            "REBALANCE_ROUNDS", "REBALANCE_GAP", "COVER_ROUNDS", "coarsest_merged_ancestor", "within_tolerance",
+           "promised_size",
            "choose_antichain", "embed", "fit_size", "improve", "finish_uniform", "raw_dual", "uniform_mesh"]
 
 #: ``progress(fraction, message)``: called as the pipeline goes (fraction 0 .. 1).
@@ -123,6 +125,12 @@ class UniformOptions:
         point, this many (0: all).
     mesh_k : int
         Mesh triangles tried per input vertex where the distance of the input to the mesh is guarded.
+    promise : int
+        The quality target is promised from ``promise * (g + b + 1)`` vertices on (genus ``g``,
+        ``b`` boundary loops of the input, :func:`promised_size`). A smaller mesh gets only the
+        relaxation and the direct quality step on its screened candidates, watching at most
+        ``small_guard_points`` input vertices: the other rescue candidates cannot pay there.
+    small_guard_points : int
     """
 
     quality_target: tuple[float, float] = (0.95, 0.5)
@@ -150,6 +158,8 @@ class UniformOptions:
     cover_screen: int = COVER_SCREEN
     cover_directions: int = COVER_DIRECTIONS
     mesh_k: int = 6
+    promise: int = 16
+    small_guard_points: int = 2000
 
 
 DEFAULT_OPTIONS = UniformOptions()
@@ -424,6 +434,20 @@ def _changes(tree: FiedlerTree, level: int, level_ids: np.ndarray, new_ids: np.n
                 splits=int(finer.size) - refined, merged_nodes=coarser)
 
 
+def promised_size(tree: FiedlerTree, options: UniformOptions = DEFAULT_OPTIONS) -> int:
+    """``options.promise * (g + b + 1)``: the vertices from which a mesh of the tree's input is promised the target.
+
+    ``g`` the input's genus, ``b`` its boundary loops (computed once per tree, ``tree._cache``).
+    """
+    gb = tree._cache.get("dual.genus_loops")
+    if gb is None:
+        v, f = tree.input_vertices, np.asarray(tree.input_faces, dtype=np.int64)
+        t = topology(v, f)
+        b = int(boundary_loops(f, v.shape[0]).n_loops)
+        gb = tree._cache["dual.genus_loops"] = ((2 * t["components"] - b - t["euler"]) // 2, b)
+    return int(options.promise) * (gb[0] + gb[1] + 1)
+
+
 def within_tolerance(given: int, asked: int, options: UniformOptions = DEFAULT_OPTIONS) -> bool:
     """Whether a mesh of ``given`` vertices has the size asked for: within 5 % or 4 vertices."""
     frac, count = options.size_tolerance
@@ -450,13 +474,42 @@ class AntichainChoice(NamedTuple):
     fields: dict
 
 
+def _level_topology(tree: FiedlerTree, level: int) -> Topology:
+    """The plain level's complex (patches checked), built once per tree and level (``tree._cache``)."""
+    cache = tree._cache.setdefault("dual.level_topologies", {})
+    topo = cache.get(int(level))
+    if topo is None:
+        topo = cache[int(level)] = level_topology(tree, int(level), True)
+    return topo
+
+
 def _repaired(tree: FiedlerTree, source: int, topo: Topology, options: UniformOptions):
-    """A level's antichain repaired: ``(face_patch, topology, rounds, choices)``."""
-    fp = tree.labels_at(source)
-    if topo.report.ok:
-        return fp, topo, 0, {}
-    out = repair_antichain(tree, fp, topo, max_rounds=options.max_rounds)
-    return out.face_patch, out.topology, out.rounds, out.choices
+    """A level's antichain repaired: ``(face_patch, topology, rounds, choices)``.
+
+    Built once per tree, level and ``max_rounds`` (``tree._cache``): the choice of a level
+    tries its neighbours' repairs, and :func:`fit_size` chooses a finer level's antichain again.
+    """
+    cache = tree._cache.setdefault("dual.repairs", {})
+    key = (int(source), int(options.max_rounds))
+    if key not in cache:
+        fp = tree.labels_at(source)
+        if topo.report.ok:
+            cache[key] = (fp, topo, 0, {})
+        else:
+            out = repair_antichain(tree, fp, topo, max_rounds=options.max_rounds)
+            cache[key] = (out.face_patch, out.topology, out.rounds, out.choices)
+    fp, topo, rounds, choices = cache[key]
+    return fp, topo, rounds, dict(choices)
+
+
+def _balanced(tree: FiedlerTree, source: int, fp: np.ndarray, topo: Topology, target: int,
+              options: UniformOptions) -> tuple[np.ndarray, Topology, int]:
+    """:func:`~fiedler.core.dual.repair.balance_antichain` of a level's repair, once per tree, level and size."""
+    cache = tree._cache.setdefault("dual.balanced", {})
+    key = (int(source), int(options.max_rounds), int(target))
+    if key not in cache:
+        cache[key] = balance_antichain(tree, fp, topo, target)
+    return cache[key]
 
 
 def choose_antichain(tree: FiedlerTree, level: int, repair: bool = True,
@@ -474,7 +527,7 @@ def choose_antichain(tree: FiedlerTree, level: int, repair: bool = True,
     log = log if log is not None else _Log()
     level = int(level)
     log.start()
-    plain = level_topology(tree, level, True)
+    plain = _level_topology(tree, level)
     level_ids = plain.patch_ids
     target = int(level_ids.size)
     fields = dict(level=level, level_report=plain.report, level_patches=target,
@@ -492,7 +545,7 @@ def choose_antichain(tree: FiedlerTree, level: int, repair: bool = True,
     for source in sources:
         if source < level and best is not None and within_tolerance(best[0].patch_ids.size, target, options):
             break
-        topo = plain if source == level else level_topology(tree, source, True)
+        topo = plain if source == level else _level_topology(tree, source)
         fp, topo, r, c = _repaired(tree, source, topo, options)
         rounds += r
         for key, value in c.items():
@@ -501,7 +554,7 @@ def choose_antichain(tree: FiedlerTree, level: int, repair: bool = True,
             log.add("choose", "repair", ran=True, kept=False, note=f"level {source}: the repair left "
                     f"{topo.report.violations} violations", level=source, rounds=r)
             continue
-        fp, topo, balanced = balance_antichain(tree, fp, topo, target)
+        fp, topo, balanced = _balanced(tree, source, fp, topo, target, options)
         off = abs(int(topo.patch_ids.size) - target)
         better = best is None or off < abs(int(best[0].patch_ids.size) - target)
         log.add("choose", "repair" if source == level else "finer level" if source > level else "coarser level",
@@ -600,6 +653,7 @@ class _Context(NamedTuple):
     project: Callable[[np.ndarray], np.ndarray]
     watch: np.ndarray
     gaps: dict
+    promised: bool
 
     def gap(self, mesh: DualMesh) -> float:
         """Exact largest distance of the input's vertices to a mesh (float), measured once per mesh."""
@@ -622,12 +676,14 @@ class _Context(NamedTuple):
         return {"distance_mean": float(dist.mean()), "distance_max": float(dist.max())}
 
 
-def _context(tree: FiedlerTree, options: UniformOptions, floor: float, log: _Log) -> _Context:
+def _context(tree: FiedlerTree, options: UniformOptions, floor: float, log: _Log, vertices: int) -> _Context:
     surface = surface_projector(tree)
+    promised = int(vertices) >= promised_size(tree, options)
     watch = np.asarray(tree.input_vertices, dtype=np.float64)
-    watch = watch[::max(1, -(-watch.shape[0] // options.guard_points))]
+    cap = options.guard_points if promised else options.small_guard_points
+    watch = watch[::max(1, -(-watch.shape[0] // cap))]
     return _Context(tree, options, QualityPolicy(options.quality_target), floor, log, surface,
-                    partial(surface.__call__, k=options.candidate_k), watch, {})
+                    partial(surface.__call__, k=options.candidate_k), watch, {}, promised)
 
 
 def _moved(mesh: DualMesh, vertices: np.ndarray, faces: np.ndarray) -> DualMesh:
@@ -674,7 +730,8 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
     for factor in ctx.options.gap_steps:
         # the screened candidates first (cheap); where they miss the target, every candidate at
         # the same bound before the bound is let out (a looser bound uncovers the input)
-        for screen in dict.fromkeys((ctx.options.optimize_screen, 0)):
+        for screen in dict.fromkeys((ctx.options.optimize_screen, 0) if ctx.promised else
+                                    (ctx.options.optimize_screen,)):
             out = optimize_quality(x, f, ctx.project, boundary_projector(ctx.tree), on_bnd, guard_points=ctx.watch,
                                    bound=None if start is None else factor * start, vertex_normals=ref,
                                    sweeps=ctx.options.optimize_sweeps, screen=screen, tail=ctx.options.optimize_tail)
@@ -781,6 +838,15 @@ def _relaxations(ctx: _Context, mesh: DualMesh) -> Candidate:
         return ctx.gap(c.mesh)
 
     is_open = bool(boundary_loops(mesh.faces, mesh.vertices.shape[0]).n_loops)
+    if not ctx.promised:
+        direct = _direct_step(ctx, relaxed._replace(stats=dict(relaxed.stats, rebalanced=0)))
+        note = (f"skipped: {mesh.vertices.shape[0]} vertices, below the promised "
+                f"{promised_size(ctx.tree, o)} (the target is not promised there)")
+        for step in ("relax (smoothing only)",) + (("rebalance",) if is_open else ()):
+            ctx.log.add("improve", step, ran=False, kept=False, note=note)
+        chosen = ctx.policy.choose([direct], gap, ctx.floor)
+        ctx.log.add("improve", "select", chosen.mesh, chosen.rr, note="below the promised size: the direct step")
+        return chosen
     for options, tag in ((o.relax, ""), (o.smoothing_only, " (smoothing only)")):
         if options is not o.relax:
             relaxed = _relax(ctx, mesh, options, "relax" + tag)
@@ -898,7 +964,7 @@ def improve(tree: FiedlerTree, mesh, relax: bool = True, in_patches: bool = True
         return out, stats
     # the relaxation must not leave a triangle worse than min(0.5, the clean-up's worst)
     floor = min(0.5, float(radius_ratio(out.vertices, out.faces).min())) - 1e-12
-    ctx = _context(tree, options, floor, log)
+    ctx = _context(tree, options, floor, log, out.vertices.shape[0])
     log.tell(0.1, "relaxing the dual mesh on the input")
     chosen = _relaxations(ctx, out)
     log.tell(0.8, "covering the input better")

@@ -123,6 +123,11 @@ class ClosedBallReport:
         """Total number of violations of every kind."""
         return int(sum(getattr(self, name) for name in self.VIOLATIONS))
 
+    def kinds(self) -> str:
+        """The violations by kind, e.g. ``"2 dangling arcs, 4 boundary pinches"`` ("" without any)."""
+        return ", ".join(f"{getattr(self, name)} {name.replace('_', ' ')}" for name in self.VIOLATIONS
+                         if getattr(self, name))
+
     @property
     def ok(self) -> bool:
         """Whether the closed-ball property holds (no violation at all)."""

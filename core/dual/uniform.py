@@ -536,7 +536,7 @@ def choose_antichain(tree: FiedlerTree, level: int, repair: bool = True,
         log.add("choose", "level", note="the plain level" + ("" if plain.report.ok else ", violations and all"),
                 patches=target, violations=int(plain.report.violations))
         return AntichainChoice(plain, plain, fields)
-    best = None
+    best, left = None, plain.report
     rounds, choices = 0, {}
     last = min(level + options.max_finer, tree.depth)
     # the level, then the finer levels; where none is within the size (at a tree's deepest
@@ -552,7 +552,9 @@ def choose_antichain(tree: FiedlerTree, level: int, repair: bool = True,
             choices[key] = choices.get(key, 0) + value
         if not topo.report.ok:
             log.add("choose", "repair", ran=True, kept=False, note=f"level {source}: the repair left "
-                    f"{topo.report.violations} violations", level=source, rounds=r)
+                    f"{topo.report.violations} violations ({topo.report.kinds()})", level=source, rounds=r)
+            if source == level:
+                left = topo.report
             continue
         fp, topo, balanced = _balanced(tree, source, fp, topo, target, options)
         off = abs(int(topo.patch_ids.size) - target)
@@ -569,7 +571,11 @@ def choose_antichain(tree: FiedlerTree, level: int, repair: bool = True,
     if best is None:
         fields.update(failed=True, source_level=level)
         note = (f"no repair of level {level}, of the finer levels up to {last} or of the coarser levels "
-                f"down to {sources[-1]} removes the closed-ball violations")
+                f"down to {sources[-1]} removes the closed-ball violations (level {level} repaired: "
+                f"{left.kinds()})")
+        if left.boundary_pinches:
+            note += ("; a boundary pinch no antichain removes is a patch between two boundary loops closer than "
+                     "the tree's finest patches")
         log.add("choose", "fallback", kept=False, note=note)
         return AntichainChoice(plain, plain, fields)
     topo, source, balanced = best

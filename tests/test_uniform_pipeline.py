@@ -72,3 +72,30 @@ def test_the_policy_decides_meets_better_and_choice():
     assert not policy.meets(np.array([0.96, 0.4])) and policy.meets(np.array([0.96, 0.95]))
     assert policy.better(good, weak, floor=0.5) and not policy.better(weak, good, floor=0.5)
     assert policy.better(weak, good, floor=0.3)  # both above the floor: the higher mean wins
+
+
+@pytest.mark.parametrize("level", [2, 4, 6])
+def test_the_input_gap_measured_from_the_guard_points_is_the_exact_largest_distance(holed_tree, level):
+    """``_Context.gap`` (the guard points' bound, then only the input vertices it cannot rule out)
+    equals the exact largest distance of every input vertex to the mesh, bit for bit."""
+    from fiedler.core.dual.uniform import _context, _Log
+    from fiedler.core.mesh.geometry import largest_distance_to_mesh
+
+    mesh = raw_dual(holed_tree, level)
+    options = dataclasses.replace(DEFAULT_OPTIONS, guard_points=97, small_guard_points=31)
+    ctx = _context(holed_tree, options, 0.0, _Log(), mesh.vertices.shape[0])
+    assert 1 < ctx.watch.shape[0] < holed_tree.input_vertices.shape[0]
+    exact = largest_distance_to_mesh(holed_tree.input_vertices, mesh.vertices, mesh.faces)
+    assert ctx.gap(mesh) == exact
+
+
+def test_below_the_promised_size_only_the_relaxation_and_the_direct_step_run(holed_tree):
+    """16 (g + b + 1) = 64 on a sphere with 3 holes; a 16-vertex level skips (and records) the other rescues."""
+    from fiedler.core.dual.uniform import promised_size
+
+    assert promised_size(holed_tree) == 64
+    mesh = uniform_mesh(holed_tree, 4)
+    steps = {s.step: s for s in mesh.details.steps if s.stage == "improve"}
+    for name in ("relax (smoothing only)", "rebalance"):
+        assert not steps[name].ran and "promised" in steps[name].note
+    assert steps["relax"].ran

@@ -660,13 +660,25 @@ class _Context(NamedTuple):
     watch: np.ndarray
     gaps: dict
     promised: bool
+    reach: tuple[np.ndarray, np.ndarray]
 
     def gap(self, mesh: DualMesh) -> float:
-        """Exact largest distance of the input's vertices to a mesh (float), measured once per mesh."""
+        """Exact largest distance of the input's vertices to a mesh (float), measured once per mesh.
+
+        The guard points first: their largest exact distance is a lower bound, and an input
+        vertex at ``r`` from its nearest guard point is at most ``r`` farther than that point's
+        upper bound; only the vertices whose bound exceeds the lower bound are measured too.
+        """
         known = self.gaps.get(id(mesh))
         if known is None or known[0] is not mesh:
-            known = self.gaps[id(mesh)] = (mesh, ProximityIndex(mesh.vertices, mesh.faces).largest_distance(
-                self.tree.input_vertices))
+            index = ProximityIndex(mesh.vertices, mesh.faces)
+            low = index.largest_distance(self.watch)
+            if self.watch.shape[0] == self.tree.input_vertices.shape[0]:  # every input vertex is a guard point
+                known = self.gaps[id(mesh)] = (mesh, low)
+                return low
+            nearest, r = self.reach
+            rest = self.tree.input_vertices[index.distance_bounds(self.watch)[nearest] + r > low]
+            known = self.gaps[id(mesh)] = (mesh, max(low, index.largest_distance(rest)) if rest.shape[0] else low)
         return known[1]
 
     def boundary_mask(self, mesh: DualMesh) -> np.ndarray:
@@ -687,9 +699,16 @@ def _context(tree: FiedlerTree, options: UniformOptions, floor: float, log: _Log
     promised = int(vertices) >= promised_size(tree, options)
     watch = np.asarray(tree.input_vertices, dtype=np.float64)
     cap = options.guard_points if promised else options.small_guard_points
-    watch = watch[::max(1, -(-watch.shape[0] // cap))]
+    stride = max(1, -(-watch.shape[0] // cap))
+    reach = tree._cache.get(f"dual.guard_reach.{stride}")
+    if reach is None:
+        from scipy.spatial import cKDTree
+
+        r, nearest = cKDTree(watch[::stride]).query(watch)
+        # the bound's round-off: distances are float64 sums of a few products
+        reach = tree._cache[f"dual.guard_reach.{stride}"] = (nearest.astype(np.int64), r * (1 + 1e-9) + 1e-12)
     return _Context(tree, options, QualityPolicy(options.quality_target), floor, log, surface,
-                    partial(surface.__call__, k=options.candidate_k), watch, {}, promised)
+                    partial(surface.__call__, k=options.candidate_k), watch[::stride], {}, promised, reach)
 
 
 def _moved(mesh: DualMesh, vertices: np.ndarray, faces: np.ndarray) -> DualMesh:

@@ -455,6 +455,11 @@ class ProximityIndex:
             return _exact_distances(q, self.vertices, self.faces, 16, 1 << 21)
         return row_norms(self(q, k) - q)
 
+    def distance_bounds(self, points: np.ndarray) -> np.ndarray:
+        """Upper bounds of the points' ((q, 3) float64) distances to the mesh, (q,) float64 (4 nearest triangles)."""
+        return _exact_distances(np.asarray(points, dtype=np.float64).reshape(-1, 3), self.vertices, self.faces, 4,
+                                1 << 21, rounds=1)
+
     def largest_distance(self, points: np.ndarray) -> float:
         """Exact largest distance of the points to the mesh (:func:`largest_distance_to_mesh`), float."""
         return largest_distance_to_mesh(points, self.vertices, self.faces)

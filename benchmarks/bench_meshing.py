@@ -364,6 +364,7 @@ def _mesh(name: str, out: Set) -> None:
         ok = "closed-ball ok" if raw.report.ok else f"{raw.report.violations} violations"
         out.rows.append(_row(name, level, f"level dual, raw ({ok})", asked, mesh_quality(raw.vertices, raw.faces),
                              None, raw_seconds))
+        tree._cache.clear()  # what a lone `fiedler remesh TREE --level N` pays: no other level's work reused
         start = time.perf_counter()
         u = uniform_mesh(tree, level)
         seconds = time.perf_counter() - start
@@ -514,7 +515,9 @@ def main(names: list[str]) -> None:
         + (f" (levels {LEVELS[0]}-{LEVELS[1]})" if LEVELS != (0, 99) else ""),
         "",
         machine_line() + f" Load average at the end {' / '.join(load)} (1 / 5 / 15 min): other jobs shared the "
-        "2 cores, so the seconds are wall-clock under that load; the ratios to pyacvd are measured in the same run.",
+        "2 cores, so the seconds are wall-clock under that load; the ratios to pyacvd are measured in the same run. "
+        "Each level's *tree uniform* seconds start from an empty tree cache (since 2026-12-25): what a lone "
+        "`fiedler remesh TREE --level N` pays, tree loading excluded, with no other level's work reused.",
         "",
         *_speed_lines(bench, "benchmark"),
         *_speed_lines(held, "held-out"),

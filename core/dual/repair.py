@@ -21,7 +21,7 @@ import numpy as np
 from fiedler.core.dual.complex import Topology
 from fiedler.core.dual.extraction import antichain_topology
 from fiedler.core.mesh.topology import components
-from fiedler.core.tree.tree import FiedlerTree, ancestor_at, level_of
+from fiedler.core.tree.tree import FiedlerTree, level_of
 
 __all__ = ["OPTIONS", "RepairOutcome", "violation_clusters", "coarsest_merged_ancestor", "repair_antichain",
            "balance_antichain"]
@@ -52,6 +52,16 @@ class RepairOutcome(NamedTuple):
     choices: dict
 
 
+def _per_label(ids: np.ndarray, values: np.ndarray, n_nodes: int) -> np.ndarray:
+    """``values`` ((p,) int64, one per node of ``ids``) as a table over every node, (n_nodes,) int64 (-1 elsewhere).
+
+    Indexing it with a labelling of those nodes is ``values[np.searchsorted(ids, labels)]`` without the search.
+    """
+    out = np.full(int(n_nodes), -1, dtype=np.int64)
+    out[ids] = values
+    return out
+
+
 def coarsest_merged_ancestor(labels: np.ndarray, merged: np.ndarray) -> np.ndarray:
     """Replace every label by its coarsest ancestor marked in ``merged`` (itself if none is).
 
@@ -67,15 +77,21 @@ def coarsest_merged_ancestor(labels: np.ndarray, merged: np.ndarray) -> np.ndarr
     (n,) int64
     """
     labels = np.asarray(labels, dtype=np.int64)
-    out = labels.copy()
+    merged = np.asarray(merged, dtype=bool)
     if labels.size == 0:
-        return out
-    lv = level_of(labels)
-    for j in range(int(lv.max()) - 1, -1, -1):  # deep to shallow: the coarsest hit is written last
-        anc = ancestor_at(labels, j)
-        hit = (lv > j) & merged[anc]
-        out[hit] = anc[hit]
-    return out
+        return labels.copy()
+    # per node, not per label: a tree has far fewer nodes than an antichain has triangles
+    nodes = np.arange(max(merged.size, int(labels.max()) + 1), dtype=np.int64)
+    out = nodes.copy()
+    lv = level_of(np.maximum(nodes, 1))
+    marked = np.flatnonzero(merged)
+    merged = np.append(merged, np.zeros(nodes.size - merged.size, dtype=bool))
+    for j in np.unique(level_of(marked[marked >= 1]))[::-1]:  # deep to shallow: the coarsest hit is written last
+        hit = lv > j
+        anc = nodes[hit] >> (lv[hit] - j)
+        take = merged[anc]
+        out[np.flatnonzero(hit)[take]] = anc[take]
+    return out[labels]
 
 
 def violation_clusters(topo: Topology) -> np.ndarray:
@@ -127,7 +143,7 @@ def _attribute(fp_old: np.ndarray, fp_new: np.ndarray, face_cluster: np.ndarray,
         The largest cluster id among the old bad patches a new patch overlaps (-1 for none).
     delta : (n_clusters,) int64
     """
-    new_idx = np.searchsorted(new_ids, fp_new)
+    new_idx = _per_label(new_ids, np.arange(new_ids.size), int(new_ids[-1]) + 1 if new_ids.size else 1)[fp_new]
     new_cluster = np.full(new_ids.size, -1, dtype=np.int64)
     np.maximum.at(new_cluster, new_idx, face_cluster)
     face_new_cluster = new_cluster[new_idx]
@@ -178,8 +194,7 @@ rather than merged towards the root). The chosen options are applied
         if n_c == 0:
             rounds -= 1
             break
-        face_idx = np.searchsorted(topo.patch_ids, fp)
-        face_cluster = cluster[face_idx]
+        face_cluster = _per_label(topo.patch_ids, cluster, tree.n_nodes)[fp]
         face_bad = face_cluster >= 0
         labels, removed, delta, left = [], [], [], []
         for name in options:

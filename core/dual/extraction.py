@@ -161,7 +161,7 @@ class TreeBoundaries:
         # triangles off the candidates, else the common ancestor of the leaves on the left of
         # its outgoing candidates (one per wedge between cuts)
         n = tree.n_nodes
-        order = np.argsort(self.src, kind="stable")
+        order = np.argsort(self.src)  # only minima and maxima per vertex are taken: any order in a group
         starts = np.flatnonzero(np.diff(self.src[order], prepend=-1))
         grouped = self.leaf[order]
         glv = level_of(grouped)

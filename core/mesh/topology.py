@@ -196,7 +196,7 @@ class HalfEdges:
         self.n_vertices = nv
         self.src, self.dst = half_edges(f)
         key = edge_keys(self.src, self.dst, nv)
-        order = np.argsort(key, kind="stable")
+        order = np.argsort(key)  # the twins pair both ways: any order of a pair gives the same ones
         skey = key[order]
         same_next = np.zeros(skey.size, dtype=bool)
         same_next[:-1] = skey[1:] == skey[:-1]

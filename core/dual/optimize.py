@@ -23,7 +23,7 @@ import numpy as np
 
 from fiedler.core.dual.cleanup import improve_by_flips
 from fiedler.core.dual.surface import SurfaceProjector
-from fiedler.core.mesh.arrays import any_of_three, rows_differ
+from fiedler.core.mesh.arrays import any_of_three, rows_differ, run_ranks
 from fiedler.core.mesh.geometry import (
     closest_points_on_triangles,
     cross3,
@@ -201,8 +201,7 @@ def _pair_distances(x: np.ndarray, f: np.ndarray, cr: _Corners, proj: np.ndarray
     if top > 0:
         order = np.lexsort((pair_q, -can, pair_v))  # per corner, the farthest first (ties: the lower point)
         pair_v, pair_q = pair_v[order], pair_q[order]
-        first = np.flatnonzero(np.r_[True, pair_v[1:] != pair_v[:-1]])
-        rank = np.arange(pair_v.size) - np.repeat(first, np.diff(np.r_[first, pair_v.size]))
+        rank = run_ranks(pair_v)
         pair_v, pair_q = pair_v[rank < top], pair_q[rank < top]
     order, ptr = cr.by_vertex, cr.ptr
     count = ptr[pair_v + 1] - ptr[pair_v]
@@ -356,9 +355,7 @@ def _rings(x: np.ndarray, f: np.ndarray, cr: _Corners, proj: np.ndarray, only: n
     # each vertex's corners summed one rank at a time, in their order: the sums np.add.at would
     # make, bit for bit, without its per-element cost
     order = np.argsort(cv, kind="stable")
-    sv = cv[order]
-    start = np.flatnonzero(np.r_[True, sv[1:] != sv[:-1]])
-    rank = np.arange(sv.size) - np.repeat(start, np.diff(np.r_[start, sv.size]))
+    rank = run_ranks(cv[order])
     for j in range(int(rank.max(initial=-1)) + 1):
         pos = order[rank == j]
         rows = cv[pos]
@@ -589,7 +586,7 @@ def improve_cover(vertices: np.ndarray, faces: np.ndarray, project: Callable[[np
         # only the movers' rows: the others have no fair candidate and keep their own place
         m = np.flatnonzero(mover)
         toward = np.einsum("pkj,pj->pk", proj[m] - x[m, None, :], far_point[m] - x[m])
-        width = len(range(proj.shape[1])[:directions or None])
+        width = min(directions, proj.shape[1]) if directions else proj.shape[1]
         cols = np.tile(np.r_[0, np.arange(width)], (p, 1))
         cols[m, 1:] = np.argsort(-np.where(fair[m], toward, -np.inf), axis=1, kind="stable")[:, :width]
         proj, fair = proj[rows[:, None], cols], fair[rows[:, None], cols]

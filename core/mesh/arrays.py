@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["unique_ints", "unique_labels", "row_keys", "any_of_three", "rows_differ"]
+__all__ = ["unique_ints", "unique_labels", "row_keys", "run_ranks", "any_of_three", "rows_differ"]
 
 
 def unique_ints(values: np.ndarray, return_inverse: bool = False, return_counts: bool = False):
@@ -74,6 +74,15 @@ def row_keys(rows: np.ndarray) -> np.ndarray:
     for i in range(r.shape[1]):
         key = key * base + r[:, i]
     return key
+
+
+def run_ranks(keys: np.ndarray) -> np.ndarray:
+    """Position of every entry within its run of equal ``keys`` ((n,) sorted), (n,) int64: 0, 1, ... per run."""
+    keys = np.asarray(keys)
+    if keys.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    start = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+    return np.arange(keys.size) - np.repeat(start, np.diff(np.r_[start, keys.size]))
 
 
 def any_of_three(mask: np.ndarray) -> np.ndarray:

@@ -168,13 +168,35 @@ def _cut_points(vertices: np.ndarray, faces: np.ndarray, vals: np.ndarray, patch
     return rank[point_of], lo[sel], hi[sel], tc[sel], key[sel]
 
 
+@dataclass
+class _Slots:
+    """The triangles that touch a split edge, for :func:`_refine`, which takes them (and so frees them).
+
+    ``F`` (m, 3) int64, the triangles to refine; ``parent`` (m,) int64, the old triangle of each;
+    per edge slot (all (m, 3); slot i runs from corner i to corner i + 1): ``E``, ``R0``, ``R1``
+    int64, the split edge (-1: none) and the range ``[R0, R1)`` of its points still on it; ``FW``
+    bool, whether the slot runs in the direction of increasing edge parameter; ``own`` int64, the
+    position of the triangle's own cut point on the slot's edge, or -1.
+    """
+
+    F: np.ndarray | None
+    parent: np.ndarray | None
+    E: np.ndarray | None
+    R0: np.ndarray | None
+    R1: np.ndarray | None
+    FW: np.ndarray | None
+    own: np.ndarray | None
+
+    def take(self) -> tuple[np.ndarray, ...]:
+        """The seven arrays, in field order; the slots keep none of them."""
+        out = (self.F, self.parent, self.E, self.R0, self.R1, self.FW, self.own)
+        self.F = self.parent = self.E = self.R0 = self.R1 = self.FW = self.own = None
+        return out
+
+
 def _split_slots(faces: np.ndarray, nv: int, p_lo: np.ndarray, p_hi: np.ndarray, p_key: np.ndarray,
-                 edge_first: np.ndarray, fi: np.ndarray, ci: np.ndarray, point_of: np.ndarray
-                 ) -> list[np.ndarray]:
-    """The triangles that touch a split edge and their old indices, then the per-slot arrays
-    ``E, R0, R1, FW, own`` of :func:`_refine` for them (slot i runs from corner i to corner i + 1):
-    the split edge it lies on, the range of that edge's points still on it, whether it runs along
-    the edge's parameter, and the position of the point of the triangle's own cut."""
+                 edge_first: np.ndarray, fi: np.ndarray, ci: np.ndarray, point_of: np.ndarray) -> _Slots:
+    """The triangles that touch a split edge, with their old indices and per-slot arrays (:class:`_Slots`)."""
     split_keys = p_key[edge_first]
     edge_count = np.diff(np.r_[edge_first, len(p_key)])
     # Both ends flagged first, then exact keys.
@@ -200,7 +222,7 @@ def _split_slots(faces: np.ndarray, nv: int, p_lo: np.ndarray, p_hi: np.ndarray,
     row_of[sub] = np.arange(len(sub))
     r_own = row_of[fi]
     own[r_own, ci] = point_of - edge_first[E[r_own, ci]]
-    return [F, sub, E, R0, R1, FW, own]
+    return _Slots(F, sub, E, R0, R1, FW, own)
 
 
 def _refined_side(faces: np.ndarray, vals: np.ndarray, F: np.ndarray, parent: np.ndarray, nv: int,
@@ -238,7 +260,7 @@ def _columns(*cols: np.ndarray) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def _refine(work: list[np.ndarray], edge_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _refine(work: _Slots, edge_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Split every triangle at all the points on its edges, one edge split per round.
 
     A triangle splits first at the points of its own cut (so that the segment of its
@@ -248,12 +270,8 @@ def _refine(work: list[np.ndarray], edge_base: np.ndarray) -> tuple[np.ndarray, 
 
     Parameters
     ----------
-    work : list of 7 arrays, emptied (so that the rounds free what they no longer need)
-        ``F`` (m, 3) int64, the triangles to refine; ``parent`` (m,) int64, the old triangle of
-        each; per edge slot (all (m, 3)): ``E``, ``R0``, ``R1`` int64, the split edge (-1: none)
-        and the range ``[R0, R1)`` of its points; ``FW`` bool, whether the slot runs in the
-        direction of increasing edge parameter; ``own`` int64, the position of the triangle's
-        own cut point on the slot's edge, or -1.
+    work : _Slots
+        Taken (emptied), so that the rounds free what they no longer need.
     edge_base : (k,) int64
         Vertex id of the first point of every split edge (points are consecutive).
 
@@ -262,8 +280,7 @@ def _refine(work: list[np.ndarray], edge_base: np.ndarray) -> tuple[np.ndarray, 
     faces : (m', 3) int64
     parent : (m',) int64
     """
-    F, parent, E, R0, R1, FW, own = work
-    work.clear()
+    F, parent, E, R0, R1, FW, own = work.take()
     done_faces, done_parent = [], []
     nxt, prv = np.array([1, 2, 0]), np.array([2, 0, 1])
     while len(F):

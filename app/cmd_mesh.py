@@ -200,7 +200,7 @@ def _remesh_level(level: int, options: dict) -> dict:
     import numpy as np
 
     from fiedler.core.dual.uniform import finish_uniform, uniform_mesh
-    from fiedler.core.mesh.quality import mesh_quality, topology
+    from fiedler.core.mesh.quality import mesh_quality
 
     tree = _TREE
     start = time.perf_counter()
@@ -236,7 +236,7 @@ def _remesh_level(level: int, options: dict) -> dict:
     result["steps"] = [record.as_dict() for record in steps]
     result["seconds_by_stage"] = _stage_seconds(steps)
     # the input's topology, kept or not: said plainly
-    inp = topology(tree.input_vertices, tree.input_faces)
+    inp = tree.input_topology()
     warnings = []
     if not (raw["manifold"] and raw["nonmanifold_edges"] == 0) or raw["euler"] != inp["euler"]:
         deepest = level >= tree.depth

@@ -49,7 +49,6 @@ from fiedler.core.dual.surface import (
 )
 from fiedler.core.mesh.arrays import any_of_three, rows_differ
 from fiedler.core.mesh.geometry import radius_ratio
-from fiedler.core.mesh.quality import topology
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
 __all__ = ["UniformOptions", "DEFAULT_OPTIONS", "QualityPolicy", "StepRecord", "Candidate", "AntichainChoice",
@@ -442,7 +441,7 @@ def promised_size(tree: FiedlerTree, options: UniformOptions = DEFAULT_OPTIONS) 
     gb = tree._cache.get("dual.genus_loops")
     if gb is None:
         v, f = tree.input_vertices, np.asarray(tree.input_faces, dtype=np.int64)
-        t = topology(v, f)
+        t = tree.input_topology()
         b = int(boundary_loops(f, v.shape[0]).n_loops)
         gb = tree._cache["dual.genus_loops"] = ((2 * t["components"] - b - t["euler"]) // 2, b)
     return int(options.promise) * (gb[0] + gb[1] + 1)

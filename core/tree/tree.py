@@ -258,6 +258,16 @@ class FiedlerTree:
             return np.zeros(0, dtype=np.int64)
         return lo + np.flatnonzero(self.node_exists[lo:hi]).astype(np.int64)
 
+    def input_topology(self) -> dict:
+        """:func:`fiedler.core.mesh.quality.topology` of the input mesh (its Euler characteristic,
+        components, boundary edges...), computed once per tree (``_cache``)."""
+        out = self._cache.get("input.topology")
+        if out is None:
+            from fiedler.core.mesh.quality import topology
+
+            out = self._cache["input.topology"] = topology(self.input_vertices, self.input_faces)
+        return out
+
     def input_labels(self, level: int) -> np.ndarray:
         """Heap label of every input triangle at ``level``: the patch holding most of its area.
 

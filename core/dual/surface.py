@@ -435,14 +435,13 @@ def relax_dual(tree: FiedlerTree, mesh: DualMesh, options: RelaxOptions | None =
     bound, near = None, watch[:0]
     owners: dict[bool, np.ndarray] = {}  # the last Lloyd round's nearest vertex of every point, per sampling
     weighted: dict[bool, np.ndarray] = {}  # the points times their areas, per sampling
+    rounds = int(o.lloyd) + int(o.iterations)
     try:  # one half-edge structure for every round's flips, updated by them
-        he, manifold = (HalfEdges(f, p) if f.shape[0] >= 2 else None), True
-    except FiedlerError:
-        he, manifold = None, False
-    for it in range(int(o.lloyd) + int(o.iterations)):
+        he = HalfEdges(f, p) if f.shape[0] >= 2 else None
+    except FiedlerError:  # not a manifold: no rounds
+        he, rounds = None, 0
+    for it in range(rounds):
         lloyd = it < int(o.lloyd)
-        if not manifold:
-            break
         f, n_flips = improve_by_flips(x, f, max_passes=8, vertex_normals=ref, valence=o.valence and not lloyd,
                                       halfedges=he)
         stats["flips"] += n_flips

@@ -75,6 +75,7 @@ HELD_OUT = {  # meshes that no test uses (issue 13: "open and high-genus meshes 
     "genus3-plate": ("genus3_plate", 11),
     "bunny-holes": ("bunny.off+holes", 10),
     "camelhead-12-holes": ("camelhead.off+holes12", 12),  # issue 24: an open surface with 10+ boundary loops
+    "armadillo-12-holes": ("armadillo.obj+spread12", 12),  # the same, its holes apart (no bridge one edge wide)
     "beetle": ("faulty/beetle.obj", 9),
 }
 ALL_CASES = {**CASES, **HELD_OUT}
@@ -178,6 +179,10 @@ def _input(name: str):
         v, f = shapes.torus(1.0, 0.35, 160, 60)
         ang = np.arange(6) * 2 * np.pi / 6
         return shapes.cut_holes(v, f, np.stack([1.35 * np.cos(ang), 1.35 * np.sin(ang), 0 * ang], 1), 0.2)
+    if file.endswith("+spread12"):
+        m = load_mesh(SHARED / file.split("+")[0])
+        diag = float(np.ptp(m.vertices, axis=0).max())
+        return shapes.cut_holes(m.vertices, m.faces, m.vertices[_spread(m.vertices, 12)], 0.03 * diag)
     if file.endswith("+holes") or file.endswith("+holes12"):
         m = load_mesh(SHARED / file.split("+")[0])
         many = file.endswith("+holes12")  # 12 disks of 3 % of the diagonal: 14 boundary loops on camelhead
@@ -186,6 +191,16 @@ def _input(name: str):
         return shapes.cut_holes(m.vertices, m.faces, m.vertices[idx], (0.03 if many else 0.04) * diag)
     m = load_mesh(SHARED / file)
     return m.vertices, m.faces
+
+
+def _spread(points: np.ndarray, n: int) -> np.ndarray:
+    """``n`` indices of ``points`` ((m, 3) float64) spread by farthest-point sampling from point 0, (n,) int64."""
+    picked = [0]
+    d = np.linalg.norm(points - points[0], axis=1)
+    for _ in range(n - 1):
+        picked.append(int(np.argmax(d)))
+        d = np.minimum(d, np.linalg.norm(points - points[picked[-1]], axis=1))
+    return np.asarray(picked, dtype=np.int64)
 
 
 def _tree(name: str, v, f, levels: int):

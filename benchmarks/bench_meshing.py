@@ -496,8 +496,11 @@ def _miss_lines(out: Set, have_pyacvd: bool) -> list[str]:
         tree, acvd = np.array(out.d_in).T
         ratio = float(np.median(tree / np.maximum(acvd, ROUND_OFF)))
         at_or_below = int(np.count_nonzero(tree <= acvd + ROUND_OFF))
-        lines += ["", f"*d input max* (reported, not a target): the tree mesh's is at or below pyacvd's at "
-                      f"{at_or_below} of {len(out.d_in)} promised levels; median ratio tree / pyacvd {ratio:.2f}."]
+        met = at_or_below >= 0.8 * len(out.d_in)
+        lines += ["", f"*d input max* (issue 24's target: at or below pyacvd's at >= 80 % of the promised levels): "
+                      f"the tree mesh's is at or below pyacvd's at {at_or_below} of {len(out.d_in)} promised levels "
+                      f"({100 * at_or_below / len(out.d_in):.0f} %, target {'met' if met else 'missed'}); "
+                      f"median ratio tree / pyacvd {ratio:.2f}."]
     return lines
 
 

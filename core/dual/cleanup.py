@@ -217,16 +217,43 @@ def tree_normals(tree: FiedlerTree) -> np.ndarray:
     return out
 
 
-def _subtree_face_order(tree: FiedlerTree) -> np.ndarray:
-    """Refined triangles ordered so that every node's triangles are contiguous (once per tree), (nf,) int64."""
-    order = tree._cache.get("dual.face_order")
-    if order is None:
+def _subtree_face_order(tree: FiedlerTree) -> tuple[np.ndarray, np.ndarray, int]:
+    """Refined triangles ordered so that every node's triangles are contiguous (once per tree).
+
+    Returns the order, (nf,) int64, each triangle's leaf in that order as its in-order position
+    at the deepest level, (nf,) int64 (ascending), and that level.
+    """
+    out = tree._cache.get("dual.face_order")
+    if out is None:
         leaf = np.asarray(tree.labels, dtype=np.int64)
-        key = leaf << (tree.depth - level_of(leaf))  # in-order position of the leaf at the deepest level
+        lv = level_of(leaf)
+        depth = int(lv.max()) if lv.size else 0
+        key = leaf << (depth - lv)  # in-order position of the leaf at the deepest level
         order = np.argsort(key, kind="stable")
+        key = key[order]
         order.setflags(write=False)
-        tree._cache["dual.face_order"] = order
-    return order
+        key.setflags(write=False)
+        out = tree._cache["dual.face_order"] = (order, key, depth)
+    return out
+
+
+def _subtree_face_geometry(tree: FiedlerTree) -> tuple[np.ndarray, ...]:
+    """The refined triangles in subtree order: corners ``a, b, c``, centroids and radii (once per tree).
+
+    Corners and centroids (nf, 3) float64, radii (nf,) float64: the largest distance of a
+    corner to the centroid.
+    """
+    out = tree._cache.get("dual.face_geometry")
+    if out is None:
+        f = np.asarray(tree.faces)[_subtree_face_order(tree)[0]]
+        v = tree.vertices
+        a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+        centroid = (a + b + c) / 3.0
+        radius = np.sqrt(np.max([np.einsum("ij,ij->i", e - centroid, e - centroid) for e in (a, b, c)], axis=0))
+        for arr in (a, b, c, centroid, radius):
+            arr.setflags(write=False)
+        out = tree._cache["dual.face_geometry"] = (a, b, c, centroid, radius)
+    return out
 
 
 def project_to_patches(tree: FiedlerTree, patch_ids: np.ndarray, points: np.ndarray, _prepared=None) -> np.ndarray:
@@ -271,17 +298,12 @@ def project_to_patches(tree: FiedlerTree, patch_ids: np.ndarray, points: np.ndar
 
 def _patch_surfaces(tree: FiedlerTree, patch_ids: np.ndarray):
     """Refined triangles in subtree order with their patch index, run starts, corners, centroids and radii."""
-    order, start, count = _patch_face_runs(tree, patch_ids)
+    _order, start, count = _patch_face_runs(tree, patch_ids)
     by_start = np.argsort(start, kind="stable")
     owner = np.repeat(by_start, count[by_start])
     new_run = np.ones(owner.size, dtype=bool)
     new_run[1:] = owner[1:] != owner[:-1]
-    f = np.asarray(tree.faces)[order]
-    v = tree.vertices
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    centroid = (a + b + c) / 3.0
-    radius = np.sqrt(np.max([np.einsum("ij,ij->i", e - centroid, e - centroid) for e in (a, b, c)], axis=0))
-    return owner, new_run, a, b, c, centroid, radius
+    return (owner, new_run) + _subtree_face_geometry(tree)
 
 
 def smooth_in_patches(tree: FiedlerTree, mesh: DualMesh, iterations: int = 3, step: float = 1.0,
@@ -369,12 +391,10 @@ def _patch_face_runs(tree: FiedlerTree, patch_ids: np.ndarray) -> tuple[np.ndarr
     start, count : (p,) int64
         Each patch's run in ``faces``.
     """
-    order = _subtree_face_order(tree)
-    leaf = np.asarray(tree.labels, dtype=np.int64)[order]
-    depth_key = leaf << (tree.depth - level_of(leaf))
+    order, depth_key, depth = _subtree_face_order(tree)
     ids = np.asarray(patch_ids, dtype=np.int64)
-    p_lo = ids << (tree.depth - level_of(ids))
-    p_hi = (ids + 1) << (tree.depth - level_of(ids))
+    p_lo = ids << (depth - level_of(ids))
+    p_hi = (ids + 1) << (depth - level_of(ids))
     start = np.searchsorted(depth_key, p_lo, side="left")
     return np.asarray(order), start, np.searchsorted(depth_key, p_hi, side="left") - start
 

@@ -19,12 +19,12 @@ from typing import NamedTuple
 import numpy as np
 
 from fiedler.core.dual.complex import Topology
-from fiedler.core.dual.extraction import antichain_topology
+from fiedler.core.dual.extraction import antichain_topology, tree_halfedges
 from fiedler.core.mesh.topology import components
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
-__all__ = ["OPTIONS", "RepairOutcome", "violation_clusters", "coarsest_merged_ancestor", "repair_antichain",
-           "balance_antichain"]
+__all__ = ["OPTIONS", "RepairOutcome", "violation_clusters", "coarsest_merged_ancestor", "unrepairable_leaves",
+           "repair_antichain", "balance_antichain"]
 
 #: The replacements tried for the patches of a violation, in the order that breaks ties.
 OPTIONS = ("children", "merge", "grandchildren")
@@ -111,6 +111,33 @@ def violation_clusters(topo: Topology) -> np.ndarray:
     comp = components(p, e[:, 0], e[:, 1])
     idx = np.flatnonzero(bad)
     _, out[idx] = np.unique(comp[idx], return_inverse=True)
+    return out
+
+
+def unrepairable_leaves(tree: FiedlerTree) -> np.ndarray:
+    """The leaves whose triangles touch two or more boundary loops of the surface, (k,) int64 (sorted).
+
+    Every antichain covers a leaf's triangles with one node, the leaf or an ancestor, and that
+    node then meets both loops: it pinches against the boundary (two runs) or has a whole loop
+    among its own boundary loops (not a disk). So where such a leaf exists no antichain of the
+    tree has the closed-ball property and no repair can work. Computed once per tree
+    (``tree._cache``), from the refined mesh's boundary half-edges only.
+    """
+    out = tree._cache.get("dual.unrepairable_leaves")
+    if out is None:
+        he = tree_halfedges(tree)
+        bh = np.flatnonzero(he.is_boundary_half)
+        out = np.zeros(0, dtype=np.int64)
+        if bh.size:
+            # loops sharing a vertex count as one here: that only misses leaves, never adds one
+            loop = components(he.n_vertices, he.src[bh], he.dst[bh])[he.src[bh]]
+            leaf = np.asarray(tree.labels, dtype=np.int64)[bh // 3]
+            n_loops = int(loop.max()) + 1
+            pairs = np.unique(leaf * n_loops + loop)
+            leaves, count = np.unique(pairs // n_loops, return_counts=True)
+            out = leaves[count > 1]
+        out.setflags(write=False)
+        tree._cache["dual.unrepairable_leaves"] = out
     return out
 
 

@@ -7,7 +7,8 @@
    children, grandchildren or parents, whichever removes it with the fewest vertices changed
    (:func:`~fiedler.core.dual.repair.repair_antichain`), brought back to the level's size
    (:func:`~fiedler.core.dual.repair.balance_antichain`), and where that is off the size the
-   first finer level that works (the finer-level fallback).
+   first finer level that works (the finer-level fallback); none of it where no antichain of
+   the tree can have the property (a leaf touching two boundary loops).
 2. :func:`embed` -- the dual vertices at the patches' positions (``alpha``: centroids ..
    quadric points).
 3. :func:`fit_size` -- edge collapses where the chosen antichain is still off ``2 ** level``.
@@ -38,7 +39,12 @@ from fiedler.core.dual.complex import ClosedBallReport, DualMesh, Topology
 from fiedler.core.dual.extraction import level_topology, tree_mesh
 from fiedler.core.dual.optimize import COVER_DIRECTIONS, COVER_SCREEN, improve_cover, largest_gap, optimize_quality
 from fiedler.core.dual.rebalance import boundary_loops, collapse_to_size, rebalance_boundary
-from fiedler.core.dual.repair import balance_antichain, coarsest_merged_ancestor, repair_antichain
+from fiedler.core.dual.repair import (
+    balance_antichain,
+    coarsest_merged_ancestor,
+    repair_antichain,
+    unrepairable_leaves,
+)
 from fiedler.core.dual.result import MeshResult
 from fiedler.core.dual.surface import (
     ProximityIndex,
@@ -335,7 +341,8 @@ class UniformRepair:
     rounds : int
         Repair rounds run (0 without a repair).
     failed : bool
-        A repair was tried but the antichain still had violations after ``max_rounds``:
+        A repair was tried but the antichain still had violations after ``max_rounds``, or
+        none was tried because no antichain can have the closed-ball property (``rounds`` 0):
         the mesh is then the plain level's, with its violations counted.
     choices : dict
         Per option of :data:`~fiedler.core.dual.repair.OPTIONS` (and ``"none"``), how many
@@ -400,6 +407,9 @@ class UniformRepair:
                 parts.append(f"{self.collapsed} edges collapsed")
             return (f"repaired: {' and '.join(parts)} to keep the closed-ball property; "
                     f"{self.vertices_given} vertices for {self.vertices_asked} asked")
+        if self.failed and not self.rounds:
+            return (f"not repaired: no antichain of the tree has the closed-ball property (a leaf patch touches "
+                    f"two boundary loops); level {self.level} is left as it is")
         if self.failed:
             return (f"not repaired: refining or merging the {self.bad_patches} violating patches did not "
                     f"remove the violations; level {self.level} is left as it is")
@@ -521,7 +531,8 @@ def choose_antichain(tree: FiedlerTree, level: int, repair: bool = True,
     that is off by more than :func:`within_tolerance` allows, the next finer levels (at most
     ``options.max_finer``, not past the tree's depth), repaired and coarsened to the size,
     until one is within it; the closest to the size wins. Where no repair works, the plain
-    level with its violations (``failed``).
+    level with its violations (``failed``); no repair is tried where no antichain of the tree
+    can have the property (:func:`~fiedler.core.dual.repair.unrepairable_leaves`).
     """
     log = log if log is not None else _Log()
     level = int(level)
@@ -534,6 +545,15 @@ def choose_antichain(tree: FiedlerTree, level: int, repair: bool = True,
     if plain.report.ok or not repair:
         log.add("choose", "level", note="the plain level" + ("" if plain.report.ok else ", violations and all"),
                 patches=target, violations=int(plain.report.violations))
+        return AntichainChoice(plain, plain, fields)
+    stuck = unrepairable_leaves(tree)
+    if stuck.size:
+        fields.update(failed=True, source_level=level)
+        log.add("choose", "repair", ran=False, kept=False,
+                note=f"skipped: no antichain of the tree has the closed-ball property ({stuck.size} leaf patches, "
+                     f"e.g. node {int(stuck[0])}, touch two boundary loops each: a patch holding one pinches "
+                     f"against the boundary or is not a disk); level {level} is left with its violations "
+                     f"({plain.report.kinds()})", leaves=int(stuck.size))
         return AntichainChoice(plain, plain, fields)
     best, left = None, plain.report
     rounds, choices = 0, {}
@@ -699,7 +719,8 @@ def _context(tree: FiedlerTree, options: UniformOptions, floor: float, log: _Log
     watch = np.asarray(tree.input_vertices, dtype=np.float64)
     cap = options.guard_points if promised else options.small_guard_points
     stride = max(1, -(-watch.shape[0] // cap))
-    reach = tree._cache.get(f"dual.guard_reach.{stride}")
+    # with every input vertex a guard point, :meth:`_Context.gap` needs no bound of the others
+    reach = (np.zeros(0, dtype=np.int64), np.zeros(0)) if stride == 1 else tree._cache.get(f"dual.guard_reach.{stride}")
     if reach is None:
         from scipy.spatial import cKDTree
 

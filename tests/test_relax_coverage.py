@@ -42,6 +42,24 @@ def test_projector_names_the_triangle_of_each_closest_point():
     assert np.allclose(again, close.point) and np.allclose(proj(q), close.point)
 
 
+def test_large_queries_on_every_core_give_the_same_bits_as_one_core(monkeypatch):
+    from scipy.spatial import cKDTree
+
+    from fiedler.core.mesh import geometry, shapes
+
+    v, f = shapes.torus(1.0, 0.35, 64, 24)
+    q = np.random.default_rng(5).normal(size=(3 * geometry.THREADED_QUERY, 3))
+    kd = cKDTree(v)
+    for k in (1, 4):
+        dist, idx = geometry.kd_query(kd, q, k=k)
+        one_d, one_i = kd.query(q, k=k, workers=1)
+        assert np.array_equal(dist, one_d) and np.array_equal(idx, one_i)
+    every = SurfaceProjector(v, f, k=6).closest(q)
+    monkeypatch.setattr(geometry, "THREADED_QUERY", 10 ** 12)
+    one = SurfaceProjector(v, f, k=6).closest(q)
+    assert np.array_equal(every.triangle, one.triangle) and np.array_equal(every.point, one.point)
+
+
 def test_surface_samples_partition_the_surface_by_area(shared_mesh):
     v, f, tree = _camelhead(str(shared_mesh("real", "camelhead.off")))
     total = face_areas(v, f).sum()

@@ -42,6 +42,7 @@ from fiedler.core.mesh.geometry import (
     face_areas,
     face_areas_normals,
     face_normals,
+    kd_query,
     radius_ratio,
     row_norms,
     vertex_normals,
@@ -163,7 +164,7 @@ class BoundaryProjector:
         q = np.asarray(points, dtype=np.float64)
         if self.empty or q.shape[0] == 0:
             return q.copy()
-        _, idx = self._kd.query(q, k=self.k)
+        _, idx = kd_query(self._kd, q, k=self.k)
         idx = idx.reshape(q.shape[0], -1)
         a, b = self.a[idx], self.b[idx]
         ab = b - a
@@ -229,13 +230,13 @@ def _nearest_vertices(kd, x: np.ndarray, points: np.ndarray, guess: np.ndarray |
     only for the other points).
     """
     if guess is None or x.shape[0] < 2:
-        return kd.query(points)[1]
-    half = 0.5 * kd.query(x, k=2)[0][:, 1] * (1.0 - 1e-9)
+        return kd_query(kd, points)[1]
+    half = 0.5 * kd_query(kd, x, k=2)[0][:, 1] * (1.0 - 1e-9)
     inside = row_norms(points - x[guess]) < half[guess]
     owner = guess.copy()
     rest = np.flatnonzero(~inside)
     if rest.size:
-        owner[rest] = kd.query(points[rest])[1]
+        owner[rest] = kd_query(kd, points[rest])[1]
     return owner
 
 
@@ -258,7 +259,7 @@ def _lloyd_targets(x: np.ndarray, vn: np.ndarray, points: np.ndarray, areas: np.
     owner = nearest.copy()
     other = np.flatnonzero(np.einsum("ij,ij->i", vn[owner], normals) <= 0)  # facing away: try the next ones
     if other.size and p > 1:
-        near = kd.query(points[other], k=min(int(k), p))[1]
+        near = kd_query(kd, points[other], k=min(int(k), p))[1]
         agree = np.einsum("ijk,ik->ij", vn[near], normals[other]) > 0
         pick = np.where(agree.any(axis=1), agree.argmax(axis=1), 0)
         owner[other] = near[np.arange(other.size), pick]
@@ -292,7 +293,7 @@ def _uncovering(x: np.ndarray, y: np.ndarray, f: np.ndarray, points: np.ndarray,
     out[f[close.triangle[far]].ravel()] = True
     kd = cKDTree(points[far])
     for z in (x, y):
-        out |= np.isfinite(kd.query(z, distance_upper_bound=radius)[0])
+        out |= np.isfinite(kd_query(kd, z, distance_upper_bound=radius)[0])
     return out & rows_differ(y, x)
 
 

@@ -21,7 +21,12 @@ __all__ = [
     "edge_lengths", "radius_ratio", "triangle_radius_ratio", "radius_ratio_of_sides", "angles",
     "closest_points_on_triangles",
     "distances_to_mesh", "largest_distance_to_mesh", "closest_triangles", "ClosestPoints", "ProximityIndex",
+    "kd_query",
 ]
+
+#: k-d tree queries of at least this many points run on every core (the answers are the same;
+#: below it the threads cost more than they save).
+THREADED_QUERY = 2048
 
 
 class AreasNormals(NamedTuple):
@@ -238,6 +243,17 @@ def closest_points_on_triangles(points: np.ndarray, a: np.ndarray, b: np.ndarray
     return out
 
 
+def kd_query(kd, points: np.ndarray, k: int = 1, **kwargs) -> tuple[np.ndarray, np.ndarray]:
+    """``kd.query(points, k, **kwargs)`` of a :class:`scipy.spatial.cKDTree`, on every core for large queries.
+
+    Every point's answer is independent of the others', so it is the same whichever thread
+    computes it: the distances ((q,) or (q, k) float64) and indices ((q,) or (q, k) int64) bit for bit.
+    """
+    q = np.asarray(points)
+    workers = -1 if q.shape[0] >= THREADED_QUERY else 1
+    return kd.query(q, k=k, workers=workers, **kwargs)
+
+
 def _open3d_scene(vertices: np.ndarray, faces: np.ndarray):
     import open3d as o3d
 
@@ -346,7 +362,7 @@ def _exact_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray
         left = []
         for start in range(0, todo.size, step):
             idx = todo[start:start + step]
-            dist, tri = kd.query(q[idx], k=kk)
+            dist, tri = kd_query(kd, q[idx], k=kk)
             dist, tri = np.asarray(dist).reshape(idx.size, -1), np.asarray(tri).reshape(idx.size, -1)
             t = tri.ravel()
             rep = np.repeat(q[idx], kk, axis=0)
@@ -432,7 +448,7 @@ class ProximityIndex:
         if q.shape[0] == 0:
             return ClosestPoints(np.zeros(0, dtype=np.int64), q.copy())
         kk = self.k if k is None else int(min(k, self.a.shape[0]))
-        _, idx = self._kd.query(q, k=kk)
+        _, idx = kd_query(self._kd, q, k=kk)
         idx = np.asarray(idx).reshape(q.shape[0], -1)
         rep = np.repeat(q, idx.shape[1], axis=0)
         t = idx.ravel()

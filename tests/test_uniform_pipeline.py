@@ -99,3 +99,14 @@ def test_below_the_promised_size_only_the_relaxation_and_the_direct_step_run(hol
     for name in ("relax (smoothing only)", "rebalance"):
         assert not steps[name].ran and "promised" in steps[name].note
     assert steps["relax"].ran
+
+
+def test_the_smoothing_only_rescue_runs_only_where_no_candidate_meets_the_target(holed_tree):
+    """Level 6 of the sphere with 3 holes: the relaxation misses 0.95 / 0.5, the direct step on it meets
+    it, so the smoothing-only relaxation and its direct step are recorded as skipped, not run."""
+    steps = {s.step: s for s in uniform_mesh(holed_tree, 6).details.steps if s.stage == "improve"}
+    relax, direct = steps["relax"], steps["direct"]
+    assert relax.ran and not (relax.rr_mean >= 0.95 and relax.rr_min >= 0.5)
+    assert direct.ran and direct.rr_mean >= 0.95 and direct.rr_min >= 0.5
+    for name in ("relax (smoothing only)", "direct (smoothing only)"):
+        assert not steps[name].ran and "meets the target" in steps[name].note

@@ -868,8 +868,8 @@ def _relaxations(ctx: _Context, mesh: DualMesh) -> Candidate:
     candidates, each only where a cheap measure says it can pay (the records say which ran):
     the direct quality step on it; on an open mesh, the boundary rebalanced then the direct
     step, only where the direct step alone misses the target; then the same from the
-    smoothing-only relaxation, only where no candidate meets the target yet or the
-    smoothing-only relaxation leaves the input closer than the best one that does.
+    smoothing-only relaxation, only where no candidate meets the target yet (the Lloyd rounds
+    cover the input better than smoothing alone, and the coverage step follows).
     :meth:`QualityPolicy.choose` picks among them.
     """
     o = ctx.options
@@ -894,12 +894,12 @@ def _relaxations(ctx: _Context, mesh: DualMesh) -> Candidate:
         return chosen
     for options, tag in ((o.relax, ""), (o.smoothing_only, " (smoothing only)")):
         if options is not o.relax:
-            relaxed = _relax(ctx, mesh, options, "relax" + tag)
-            meeting = [c for c in candidates if ctx.policy.meets(c.rr)]
-            if meeting and gap(relaxed) >= min(gap(c) for c in meeting):
-                ctx.log.add("improve", "direct" + tag, ran=False, kept=False,
-                            note="skipped: a candidate meets the target and covers the input at least as well")
+            if any(ctx.policy.meets(c.rr) for c in candidates):
+                for step in ("relax", "direct") + (("rebalance",) if is_open else ()):
+                    ctx.log.add("improve", step + tag, ran=False, kept=False,
+                                note="skipped: a candidate meets the target (the coverage step follows)")
                 continue
+            relaxed = _relax(ctx, mesh, options, "relax" + tag)
         direct = _direct_step(ctx, relaxed._replace(stats=dict(relaxed.stats, rebalanced=0)), "direct" + tag)
         candidates.append(direct)
         if not is_open:

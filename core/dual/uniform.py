@@ -815,10 +815,11 @@ def _rebalance_step(ctx: _Context, cand: Candidate, options: RelaxOptions, name:
 
     Each round, every ratio of ``rebalance_ratios``
     (:func:`~fiedler.core.dual.rebalance.rebalance_boundary`) is judged after a quick
-    relaxation (``rebalance_quick`` rounds: the cheap measure); only the best, if it beats the
-    mesh so far, is relaxed in full (``options``) and kept where
-    :meth:`QualityPolicy.keeps_rebalanced`; up to ``rebalance_rounds`` rounds, each from the
-    mesh kept, while one improves. The stats gain ``rebalanced``: the collapse-and-split pairs
+    relaxation (``rebalance_quick`` rounds: the cheap measure); then they are relaxed in full
+    (``options``), the most promising first, until one is kept
+    (:meth:`QualityPolicy.keeps_rebalanced`; relaxing only the most promising loses the target
+    on torus-6-holes level 7); up to ``rebalance_rounds`` rounds, each from the mesh kept,
+    while one improves. The stats gain ``rebalanced``: the collapse-and-split pairs
     made in the mesh kept.
     """
     o = ctx.options

@@ -89,14 +89,36 @@ class DualJobs(QtCore.QObject):
             # Progressive: the raw dual at once (milliseconds), the improved one when it is ready.
             raw = side.raw_duals.get(level_key)
             if raw is not None:
-                self.show_dual(side, raw)
+                if side.view.renderer.dual is not raw:
+                    self.show_dual(side, raw)
             elif side.raw_worker is not None:
-                side.raw_pending = level_key
+                side.raw_pending = None if side.raw_running == (id(side.scene), level_key) else level_key
             else:
                 self.start_raw_dual(side, level_key)
             if side.dual_worker is not None:
-                side.dual_pending = level_key
+                side.dual_pending = None if side.dual_running == (id(side.scene), level_key) else level_key
             else:
+                self.start_dual(side, level_key)
+
+    def start_jobs(self) -> None:
+        """Start the current level's raw and improved dual jobs where none is running, showing nothing.
+
+        Called as a level is chosen by a key, a click or a play step, before its frame is drawn,
+        so the jobs do not wait for it; :meth:`request` (once the frame is drawn) shows what is
+        ready and leaves the jobs running for this level alone.
+        """
+        if not self.dual_needed():
+            return
+        key = (self.window.level, self.window.alpha())
+        for side in self.window._shown_sides():
+            if side.adaptive is not None or side.scene is None or side.pending is not None:
+                continue  # (a pending deeper scene is installed first, then its jobs start)
+            level_key = (side.scene.clamp(key[0]), key[1])
+            if level_key in side.duals or level_key in side.dual_failed:
+                continue
+            if level_key not in side.raw_duals and side.raw_worker is None:
+                self.start_raw_dual(side, level_key)
+            if side.dual_worker is None:
                 self.start_dual(side, level_key)
 
     def current_key(self, side: Side) -> tuple[int, float] | None:
@@ -114,15 +136,18 @@ class DualJobs(QtCore.QObject):
                     self.show_dual(side, result)
 
         def finished() -> None:
-            side.raw_worker = None
+            side.raw_worker = side.raw_running = None
             pending, side.raw_pending = side.raw_pending, None
             if pending is not None and side.scene is not None and not self.window._closing \
                     and pending not in side.raw_duals and pending not in side.duals:
                 self.start_raw_dual(side, pending)
 
+        def attach(worker) -> None:
+            side.raw_worker = worker
+            side.raw_running = (id(scene), key)
+
         self.window._start(workers.raw_dual_job, scene, key[0], key[1], what="Computing the raw dual mesh",
-                    returned=done, errored=lambda _error: True, finished=finished,
-                    attach=lambda worker: setattr(side, "raw_worker", worker))
+                    returned=done, errored=lambda _error: True, finished=finished, attach=attach)
 
     def start_dual(self, side: Side, key: tuple[int, float]) -> None:
         scene = side.scene
@@ -137,7 +162,7 @@ class DualJobs(QtCore.QObject):
                     self.show_dual(side, result)
 
         def finished(_what=None) -> None:
-            side.dual_worker = None
+            side.dual_worker = side.dual_running = None
             side.dual_progress = None
             self.update_dual_status()
             pending, side.dual_pending = side.dual_pending, None
@@ -156,6 +181,7 @@ class DualJobs(QtCore.QObject):
 
         def attach(worker) -> None:
             side.dual_worker = worker
+            side.dual_running = (id(scene), key)
             side.dual_progress = progress
 
         self.window._start(workers.dual_job, scene, key[0], key[1], progress, what="Computing the dual mesh",

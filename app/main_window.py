@@ -50,6 +50,9 @@ from fiedler.core.errors import FiedlerError
 from fiedler.widgets.model.scene import COLOR_MODES
 from fiedler.widgets.model.viewer import DUAL_MODES, ViewerModel
 
+#: While the level slider is dragged, a level's dual jobs start only after it rested this long.
+DUAL_DRAG_DEBOUNCE_MS = 120
+
 #: The previous / next level keys, which step the level wherever the focus is.
 LEVEL_KEYS = (QtCore.Qt.Key.Key_BracketLeft, QtCore.Qt.Key.Key_BracketRight)
 
@@ -92,7 +95,7 @@ class MainWindow(LoadingMixin, BuildMixin, NoiseMixin, ExportMixin, StatsMixin, 
             "original": Side("original", self.view_a),
             "noisy": Side("noisy", self.view_b),
         }
-        self._dual_timer = QtCore.QTimer(self, singleShot=True, interval=120)
+        self._dual_timer = QtCore.QTimer(self, singleShot=True, interval=DUAL_DRAG_DEBOUNCE_MS)
         self.duals = DualJobs(self)
         self._dual_timer.timeout.connect(self.duals.request)
         self._play_timer = QtCore.QTimer(self, interval=PLAY_INTERVAL_MS)
@@ -321,6 +324,8 @@ class MainWindow(LoadingMixin, BuildMixin, NoiseMixin, ExportMixin, StatsMixin, 
         if not self._following:
             self._follow_build = False
         installing = self._installing
+        if installing is None and not self.slider.slider.isSliderDown():
+            self.duals.start_jobs()  # the dual jobs run while the level's frame is drawn
         for side in self._shown_sides():
             if side is installing:
                 continue  # its new scene is drawn at this level next, in one render
@@ -402,7 +407,9 @@ class MainWindow(LoadingMixin, BuildMixin, NoiseMixin, ExportMixin, StatsMixin, 
 
     # ---------------------------------------------------------------- duals
     def _schedule_duals(self) -> None:
-        self._dual_timer.start()
+        # a drag of the slider changes the level many times a second: its dual jobs wait until it
+        # rests; a key, a click or a play step gets them as soon as its frame is drawn
+        self._dual_timer.start(DUAL_DRAG_DEBOUNCE_MS if self.slider.slider.isSliderDown() else 0)
 
     def current_dual(self, key: str = "original"):
         """The improved dual mesh of a side's current level, or None while it is computed."""

@@ -17,9 +17,11 @@ class Side(SideState):
         self.build_job = None
         self.dual_worker = None
         self.dual_pending: DualKey | None = None
+        self.dual_running: tuple[int, DualKey] | None = None  # id of the scene and level it improves
         self.dual_progress = None  # workers.DualProgress of the running improvement
         self.raw_worker = None
         self.raw_pending: DualKey | None = None
+        self.raw_running: tuple[int, DualKey] | None = None
         self.fiedler_worker = None
 
     @property
@@ -30,3 +32,5 @@ class Side(SideState):
         super().forget()
         self.dual_pending = None
         self.raw_pending = None
+        self.dual_running = None
+        self.raw_running = None

@@ -672,11 +672,15 @@ def dual_benchmark() -> str:
             frames.clear()
             ready.clear()
             start = time.perf_counter()
+            # the window's own event loop runs until the improved dual is drawn (as in the app: a
+            # polling loop of processEvents and sleeps would take the GIL from the worker 1000 times a second)
+            loop = QtCore.QEventLoop()
+            window.dualReady.connect(loop.quit)
+            QtCore.QTimer.singleShot(120000, loop.quit)
             QTest.keyClick(slider, Qt.Key.Key_Right)
-            deadline = start + 120.0
-            while not ready and time.perf_counter() < deadline:
-                app.processEvents()
-                time.sleep(0.001)
+            if not ready:
+                loop.exec()
+            window.dualReady.disconnect(loop.quit)
             first = (frames[0] - start) if frames else float("nan")
             improved = (ready[0] - start) if ready else float("nan")
             dual = window.duals.current_dual("original")

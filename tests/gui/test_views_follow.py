@@ -87,6 +87,36 @@ def test_a_dual_job_that_ends_before_start_returns_is_not_lost(qtbot, built, qui
     assert not window.busy()
 
 
+def test_an_arrow_key_starts_the_levels_dual_jobs_before_its_frame_is_drawn(qtbot, built, monkeypatch):
+    """Issue 24: a level chosen by a key gets its raw and improved dual jobs from the key event
+    itself, before the level's frame is drawn (no timer in between); each job runs once and the
+    improved mesh is shown once."""
+    window = built
+    choose_dual(qtbot, window, "alone")
+    qtbot.waitUntil(lambda: dual_shown(window, "original") and not window.busy(), timeout=60000)
+    events: list[str] = []
+    real_start = window._start
+
+    def start(func, *args, **kwargs):
+        events.append(func.__name__)
+        return real_start(func, *args, **kwargs)
+
+    monkeypatch.setattr(window, "_start", start)
+    window.view_a.plotter.render_window.AddObserver("EndEvent", lambda *_: events.append("frame"))
+    shown: list[str] = []
+    window.dualReady.connect(shown.append)
+    window.slider.slider.setFocus()
+    level = window.slider.value() - 1
+    qtbot.keyClick(window.slider.slider, QtCore.Qt.Key.Key_Left)
+    assert window.level == level
+    qtbot.waitUntil(lambda: dual_shown(window, "original") and not window.busy(), timeout=60000)
+    jobs = [e for e in events if e != "frame"]
+    assert sorted(jobs) == ["dual_job", "raw_dual_job"]  # once each
+    assert "frame" in events and events.index("frame") > max(events.index(j) for j in jobs)
+    assert shown == ["original"]
+    assert window.current_dual().level == level
+
+
 def test_the_second_mesh_of_compare_gets_its_dual(qtbot, window, tmp_path, monkeypatch, quick_duals):
     """File > Compare with mesh… with the dual drawn: the right view gets its dual and its
     "Dual V / F", at this level and after a level change."""

@@ -25,6 +25,7 @@ from fiedler.core.dual.complex import (
     dual_topology,
 )
 from fiedler.core.dual.embedding import node_positions
+from fiedler.core.mesh.topology import face_components
 from fiedler.core.tree.tree import (
     FiedlerTree,
     ancestor_at,
@@ -176,7 +177,7 @@ class TreeBoundaries:
         sums = np.rint(sum_up_tree(counts.astype(np.float64))).astype(np.int64)
         self.node_faces, self.node_inside = sums[:, 0], sums[:, 1]
         self.n_nodes = n
-        self.simple = bool(half.size) and he.n_components == 1
+        self.simple = bool(half.size) and _pieces(tree) == 1
         if max(he.src.size, n) < 2 ** 31:  # halve the memory kept per tree
             for name in ("half", "leaf", "twin_leaf", "face", "twin_face", "twin", "first", "after", "src", "dst"):
                 setattr(self, name, getattr(self, name).astype(np.int32))
@@ -219,6 +220,16 @@ class TreeBoundaries:
                       on_surface_boundary=self.on_surface_boundary, vertex_ids=self.vertex_ids)
         disk_counts = (self.node_faces[patch_ids], self.node_inside[patch_ids]) if check_patches and p else None
         return cell_complex(b, p, disk_counts)._replace(patch_ids=patch_ids)
+
+
+def _pieces(tree: FiedlerTree) -> int:
+    """Edge-connected pieces of a tree's refined mesh, counted on the input's triangles.
+
+    The cuts split triangles and their edges, never the surface, so the refined mesh has the
+    input's pieces; the input has several times fewer triangles to count them on.
+    """
+    comp = face_components(tree.input_faces, tree.input_vertices.shape[0])
+    return int(comp.max(initial=-1)) + 1
 
 
 def tree_boundaries(tree: FiedlerTree) -> TreeBoundaries:

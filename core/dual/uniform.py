@@ -832,13 +832,18 @@ def _rebalance_step(ctx: _Context, cand: Candidate, options: RelaxOptions, name:
                                                                                           o.rebalance_quick))
     total = tried = full = 0
     for _round in range(o.rebalance_rounds):
-        start, picks = keep.mesh, []
+        start, picks, seen = keep.mesh, [], []
         for ratio in o.rebalance_ratios:
             r = rebalance_boundary(start.vertices, start.faces, surface_projector(ctx.tree),
                                    boundary_projector(ctx.tree), ratio)
             if r.collapsed + r.grown == 0:
                 continue
             moved = _rebalanced_mesh(start, r)
+            # two ratios often move the same vertices: the same mesh is relaxed and judged once
+            if any(np.array_equal(moved.faces, m.faces) and np.array_equal(moved.vertices, m.vertices)
+                   for m in seen):
+                continue
+            seen.append(moved)
             rough = relax_dual(ctx.tree, moved, quick)[0]
             tried += 1
             picks.append((ctx.policy.key(radius_ratio(rough.vertices, rough.faces), ctx.floor), -len(picks), moved,

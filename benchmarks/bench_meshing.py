@@ -454,13 +454,27 @@ def _designs(name, tree, dist, out: Set) -> None:
              "no-directions"),
             ("finish_uniform (kept; design C): as B, and the coverage step judges only the 8 quality-keeping "
              "candidates stepping most towards the corner's farthest point", "all"),
+            # issue 24's speed designs of 2026-12-25, measured and not kept (the seconds they save cost coverage)
+            ("issue 24, not kept: C with one coverage round, not two", "cover-1"),
+            ("issue 24, not kept: C with the guards on at most 4000 input vertices, not 20000", "guard-4000"),
+            ("issue 24, not kept: C with the Lloyd rounds on at most 2^16 samples, not 2^18", "samples-16"),
+            ("issue 24, not kept: C with 10 Lloyd rounds (7 coarse), not 15 (10)", "lloyd-10"),
+            ("issue 24, not kept: C with 6 polish rounds, not 10", "polish-6"),
         ):
             start = time.perf_counter()
             if isinstance(options, str):
                 chosen = {"no-cover": replace(DEFAULT_OPTIONS, cover_rounds=0),
                           "before-24": replace(DEFAULT_OPTIONS, optimize_screen=0, optimize_tail=0.0, cover_screen=0,
                                                cover_directions=0),
-                          "no-directions": replace(DEFAULT_OPTIONS, cover_directions=0)}.get(options, DEFAULT_OPTIONS)
+                          "no-directions": replace(DEFAULT_OPTIONS, cover_directions=0),
+                          "cover-1": replace(DEFAULT_OPTIONS, cover_rounds=1),
+                          "guard-4000": replace(DEFAULT_OPTIONS, guard_points=4000),
+                          "samples-16": replace(DEFAULT_OPTIONS, relax=replace(DEFAULT_OPTIONS.relax,
+                                                                                max_samples=2 ** 16)),
+                          "lloyd-10": replace(DEFAULT_OPTIONS, relax=replace(DEFAULT_OPTIONS.relax, lloyd=10,
+                                                                              coarse_lloyd=7)),
+                          "polish-6": replace(DEFAULT_OPTIONS, relax=replace(DEFAULT_OPTIONS.relax, iterations=6)),
+                          }.get(options, DEFAULT_OPTIONS)
                 mesh = finish_uniform(tree, base, options=chosen)[0]
             else:
                 mesh = clean_dual(tree, base)[0]

@@ -110,3 +110,30 @@ def test_the_smoothing_only_rescue_runs_only_where_no_candidate_meets_the_target
     assert direct.ran and direct.rr_mean >= 0.95 and direct.rr_min >= 0.5
     for name in ("relax (smoothing only)", "direct (smoothing only)"):
         assert not steps[name].ran and "meets the target" in steps[name].note
+
+
+def test_a_few_bad_triangles_are_repaired_where_they_are(holed_tree):
+    """A mesh that meets the mean radius ratio asked for but has a sliver: the direct step moves only
+    vertices within ``local_rings`` rings of the triangles below the smallest asked for, and meets the
+    target (asked for here as mean 0.94, smallest 0.5: this small mesh's mean is 0.956)."""
+    from fiedler.core.dual.complex import DualMesh
+    from fiedler.core.dual.uniform import Candidate, _context, _direct_step, _grow, _Log
+
+    good = uniform_mesh(holed_tree, 7)
+    rr = radius_ratio(good.vertices, good.faces)
+    options = dataclasses.replace(DEFAULT_OPTIONS, quality_target=(0.94, 0.5))
+    ctx = _context(holed_tree, options, 0.0, _Log(), good.vertices.shape[0])
+    x = good.vertices.copy()
+    a, b = good.faces[int(np.argmax(rr))][:2]
+    x[a] = ctx.project((x[a] + 0.75 * (x[b] - x[a]))[None])[0]  # a sliver next to b
+    bad = radius_ratio(x, good.faces)
+    assert bad.mean() >= 0.94 and bad.min() < 0.5
+    mesh = DualMesh(vertices=x, faces=good.faces, patch_ids=good.patch_ids, report=good.report)
+    out = _direct_step(ctx, Candidate(mesh, bad, {}))
+    assert "local" in ctx.log.records[-1].note
+    assert out.rr.mean() >= 0.94 and out.rr.min() >= 0.5
+    corners = np.zeros(len(x), dtype=bool)
+    corners[good.faces[bad < 0.5].ravel()] = True
+    near = _grow(corners, good.faces, options.local_rings)
+    moved = np.flatnonzero(np.any(out.mesh.vertices != x, axis=1))
+    assert moved.size and near[moved].all() and not near.all()

@@ -37,7 +37,14 @@ import numpy as np
 from fiedler.core.dual.cleanup import clean_dual, tree_normals
 from fiedler.core.dual.complex import ClosedBallReport, DualMesh, Topology
 from fiedler.core.dual.extraction import level_topology, tree_mesh
-from fiedler.core.dual.optimize import COVER_DIRECTIONS, COVER_SCREEN, improve_cover, largest_gap, optimize_quality
+from fiedler.core.dual.optimize import (
+    COVER_DIRECTIONS,
+    COVER_SCREEN,
+    OptimizeResult,
+    improve_cover,
+    largest_gap,
+    optimize_quality,
+)
 from fiedler.core.dual.rebalance import boundary_loops, collapse_to_size, rebalance_boundary
 from fiedler.core.dual.repair import (
     balance_antichain,
@@ -98,6 +105,10 @@ class UniformOptions:
         most promising by their score before projection (0: all of them).
     optimize_tail : float
         The quality step stops after a sweep that raised the mean radius ratio by less than this.
+    local_rings : int
+        Where a candidate meets the mean radius ratio and only some triangles miss the smallest,
+        the quality step first moves only the vertices within this many rings of them (the whole
+        mesh where that misses the target).
     candidate_k : int
         Input triangles tried when a candidate move is projected on the input (the proximity
         index's approximate mode; the point found always lies on the input).
@@ -149,6 +160,7 @@ class UniformOptions:
     optimize_sweeps: int = 40
     optimize_screen: int = 4
     optimize_tail: float = 2e-4
+    local_rings: int = 2
     candidate_k: int = 4
     rebalance_ratios: tuple[float, ...] = (1.0, 1.15, 1.3)
     rebalance_rounds: int = 4
@@ -757,8 +769,11 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
     :func:`~fiedler.core.dual.optimize.optimize_quality` (every vertex tries points of the input
     around it and takes the one that most raises its triangles' radius ratios) with the farthest
     of the guard points bounded by ``gap_steps[i]`` times where the relaxation left it, one
-    factor after the other, stopping as soon as :meth:`QualityPolicy.meets`. Kept where
-    :meth:`QualityPolicy.keeps_direct`; the stats gain ``optimized`` (moves kept, 0: none).
+    factor after the other, stopping as soon as :meth:`QualityPolicy.meets`. Where the candidate
+    meets the mean and only some triangles miss the smallest radius ratio, first only the vertices
+    within ``local_rings`` rings of them move (:func:`_local_repair`: seconds less on a mesh of
+    thousands with one sliver). Kept where :meth:`QualityPolicy.keeps_direct`; the stats gain
+    ``optimized`` (moves kept, 0: none).
     """
     stats = dict(cand.stats, optimized=0)
     if ctx.policy.meets(cand.rr):
@@ -772,6 +787,16 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
     x, f, moves, flips = mesh.vertices, mesh.faces, 0, 0
     factor = ctx.options.gap_steps[0]
     full = 0
+    local = _local_repair(ctx, cand, on_bnd, ref) if float(cand.rr.mean()) >= ctx.policy.target[0] else None
+    if local is not None:
+        out, active = local
+        stats.update(optimized=out.moves, flips=stats.get("flips", 0) + out.flips, **ctx.distances(out.vertices))
+        new_rr = radius_ratio(out.vertices, out.faces)
+        done = Candidate(_moved(mesh, out.vertices, out.faces), new_rr, stats)
+        ctx.log.add("improve", name, done.mesh, new_rr, kept=False,
+                    note=f"local: the {active} vertices within {ctx.options.local_rings} rings of the triangles below "
+                         f"{ctx.policy.target[1]:g}", moves=out.moves, flips=out.flips, full_runs=0)
+        return done
     for factor in ctx.options.gap_steps:
         # the screened candidates first (cheap); where they miss the target, every candidate at
         # the same bound before the bound is let out (a looser bound uncovers the input)
@@ -797,6 +822,29 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
         f"; {full} runs with every candidate where the screened ones missed" if full else ""), moves=moves,
         flips=flips, full_runs=full)
     return out
+
+
+def _local_repair(ctx: _Context, cand: Candidate, on_bnd: np.ndarray,
+                  ref: np.ndarray) -> tuple[OptimizeResult, int] | None:
+    """The quality step on the vertices near the triangles below the target's smallest radius ratio.
+
+    The guard's bound is the guard points' largest distance as the candidate leaves it (the
+    input no less covered). Returns the :class:`~fiedler.core.dual.optimize.OptimizeResult` and
+    the count of vertices that could move where it meets the target, else None (then the whole
+    mesh's quality step runs).
+    """
+    mesh = cand.mesh
+    corners = np.zeros(mesh.vertices.shape[0], dtype=bool)
+    corners[mesh.faces[cand.rr < ctx.policy.target[1]].ravel()] = True
+    active = _grow(corners, mesh.faces, ctx.options.local_rings)
+    # every sweep that moves runs: the few vertices' gains are small beside the whole mesh's tail
+    out = optimize_quality(mesh.vertices, mesh.faces, ctx.project, boundary_projector(ctx.tree), on_bnd,
+                           guard_points=ctx.watch, vertex_normals=ref, sweeps=ctx.options.optimize_sweeps,
+                           active=active, screen=ctx.options.optimize_screen, tail=0.0)
+    rr = radius_ratio(out.vertices, out.faces)
+    if not (ctx.policy.meets(rr) and ctx.policy.keeps_direct(cand.rr, rr, out.moves, ctx.floor)):
+        return None
+    return out, int(np.count_nonzero(active))
 
 
 def _rebalanced_mesh(start: DualMesh, r) -> DualMesh:

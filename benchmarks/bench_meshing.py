@@ -460,6 +460,8 @@ def _designs(name, tree, dist, out: Set) -> None:
             ("issue 24, not kept: C with the Lloyd rounds on at most 2^16 samples, not 2^18", "samples-16"),
             ("issue 24, not kept: C with 10 Lloyd rounds (7 coarse), not 15 (10)", "lloyd-10"),
             ("issue 24, not kept: C with 6 polish rounds, not 10", "polish-6"),
+            ("issue 24, not kept yet: C with the boundary vertices pinned to the input's boundary curves in the "
+             "relaxation (open meshes: coverage at fine levels, the rescue path at coarse ones)", "snap"),
         ):
             start = time.perf_counter()
             if isinstance(options, str):
@@ -474,6 +476,7 @@ def _designs(name, tree, dist, out: Set) -> None:
                           "lloyd-10": replace(DEFAULT_OPTIONS, relax=replace(DEFAULT_OPTIONS.relax, lloyd=10,
                                                                               coarse_lloyd=7)),
                           "polish-6": replace(DEFAULT_OPTIONS, relax=replace(DEFAULT_OPTIONS.relax, iterations=6)),
+                          "snap": replace(DEFAULT_OPTIONS, relax=replace(DEFAULT_OPTIONS.relax, snap_boundary=True)),
                           }.get(options, DEFAULT_OPTIONS)
                 mesh = finish_uniform(tree, base, options=chosen)[0]
             else:

@@ -109,11 +109,10 @@ class DualJobs(QtCore.QObject):
         """
         if not self.dual_needed():
             return
-        key = (self.window.level, self.window.alpha())
         for side in self.window._shown_sides():
             if side.adaptive is not None or side.scene is None or side.pending is not None:
                 continue  # (a pending deeper scene is installed first, then its jobs start)
-            level_key = (side.scene.clamp(key[0]), key[1])
+            level_key = self.current_key(side)
             if level_key in side.duals or level_key in side.dual_failed:
                 continue
             if level_key not in side.raw_duals and side.raw_worker is None:

@@ -117,7 +117,7 @@ def test_a_few_bad_triangles_are_repaired_where_they_are(holed_tree):
     vertices within ``local_rings`` rings of the triangles below the smallest asked for, and meets the
     target (asked for here as mean 0.94, smallest 0.5: this small mesh's mean is 0.956)."""
     from fiedler.core.dual.complex import DualMesh
-    from fiedler.core.dual.uniform import Candidate, _context, _direct_step, _grow, _Log
+    from fiedler.core.dual.uniform import Candidate, _context, _direct_step, _Log
 
     good = uniform_mesh(holed_tree, 7)
     rr = radius_ratio(good.vertices, good.faces)
@@ -132,8 +132,9 @@ def test_a_few_bad_triangles_are_repaired_where_they_are(holed_tree):
     out = _direct_step(ctx, Candidate(mesh, bad, {}))
     assert "local" in ctx.log.records[-1].note
     assert out.rr.mean() >= 0.94 and out.rr.min() >= 0.5
-    corners = np.zeros(len(x), dtype=bool)
-    corners[good.faces[bad < 0.5].ravel()] = True
-    near = _grow(corners, good.faces, options.local_rings)
+    near = np.zeros(len(x), dtype=bool)
+    near[good.faces[bad < 0.5].ravel()] = True
+    for _ring in range(options.local_rings):  # the vertices of every triangle that touches the set
+        near[good.faces[near[good.faces].any(axis=1)].ravel()] = True
     moved = np.flatnonzero(np.any(out.mesh.vertices != x, axis=1))
     assert moved.size and near[moved].all() and not near.all()

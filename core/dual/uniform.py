@@ -61,7 +61,7 @@ from fiedler.core.dual.surface import (
     surface_projector,
 )
 from fiedler.core.mesh.arrays import any_of_three, rows_differ
-from fiedler.core.mesh.geometry import radius_ratio
+from fiedler.core.mesh.geometry import kd_query, radius_ratio
 from fiedler.core.tree.tree import FiedlerTree, level_of
 
 __all__ = ["UniformOptions", "DEFAULT_OPTIONS", "QualityPolicy", "StepRecord", "Candidate", "AntichainChoice",
@@ -736,7 +736,7 @@ def _context(tree: FiedlerTree, options: UniformOptions, floor: float, log: _Log
     if reach is None:
         from scipy.spatial import cKDTree
 
-        r, nearest = cKDTree(watch[::stride]).query(watch)
+        r, nearest = kd_query(cKDTree(watch[::stride]), watch)
         # the bound's round-off: distances are float64 sums of a few products
         reach = tree._cache[f"dual.guard_reach.{stride}"] = (nearest.astype(np.int64), r * (1 + 1e-9) + 1e-12)
     return _Context(tree, options, QualityPolicy(options.quality_target), floor, log, surface,
@@ -781,22 +781,21 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
     ctx.log.start()
     mesh = cand.mesh
     on_bnd = ctx.boundary_mask(mesh)
+    ref = tree_normals(ctx.tree)[mesh.patch_ids]
+    local = _local_repair(ctx, cand, on_bnd, ref) if float(cand.rr.mean()) >= ctx.policy.target[0] else None
+    if local is not None:
+        out = local.result
+        stats.update(optimized=out.moves, flips=stats.get("flips", 0) + out.flips, **ctx.distances(out.vertices))
+        done = Candidate(_moved(mesh, out.vertices, out.faces), local.rr, stats)
+        ctx.log.add("improve", name, done.mesh, local.rr, kept=False,
+                    note=f"local: the {local.active} vertices within {ctx.options.local_rings} rings of the "
+                         f"triangles below {ctx.policy.target[1]:g}", moves=out.moves, flips=out.flips, full_runs=0)
+        return done
     # the guard's start (its points' largest distance to the mesh): measured by the first run where its factor is 1
     start = None if ctx.options.gap_steps[0] == 1.0 else largest_gap(mesh.vertices, mesh.faces, ctx.watch)
-    ref = tree_normals(ctx.tree)[mesh.patch_ids]
     x, f, moves, flips = mesh.vertices, mesh.faces, 0, 0
     factor = ctx.options.gap_steps[0]
     full = 0
-    local = _local_repair(ctx, cand, on_bnd, ref) if float(cand.rr.mean()) >= ctx.policy.target[0] else None
-    if local is not None:
-        out, active = local
-        stats.update(optimized=out.moves, flips=stats.get("flips", 0) + out.flips, **ctx.distances(out.vertices))
-        new_rr = radius_ratio(out.vertices, out.faces)
-        done = Candidate(_moved(mesh, out.vertices, out.faces), new_rr, stats)
-        ctx.log.add("improve", name, done.mesh, new_rr, kept=False,
-                    note=f"local: the {active} vertices within {ctx.options.local_rings} rings of the triangles below "
-                         f"{ctx.policy.target[1]:g}", moves=out.moves, flips=out.flips, full_runs=0)
-        return done
     for factor in ctx.options.gap_steps:
         # the screened candidates first (cheap); where they miss the target, every candidate at
         # the same bound before the bound is let out (a looser bound uncovers the input)
@@ -824,14 +823,21 @@ def _direct_step(ctx: _Context, cand: Candidate, name: str = "direct") -> Candid
     return out
 
 
-def _local_repair(ctx: _Context, cand: Candidate, on_bnd: np.ndarray,
-                  ref: np.ndarray) -> tuple[OptimizeResult, int] | None:
+class _LocalRepair(NamedTuple):
+    """What :func:`_local_repair` made: the quality step's result, its radius ratios, (m,) float64,
+    and the count of vertices that could move."""
+
+    result: OptimizeResult
+    rr: np.ndarray
+    active: int
+
+
+def _local_repair(ctx: _Context, cand: Candidate, on_bnd: np.ndarray, ref: np.ndarray) -> _LocalRepair | None:
     """The quality step on the vertices near the triangles below the target's smallest radius ratio.
 
     The guard's bound is the guard points' largest distance as the candidate leaves it (the
-    input no less covered). Returns the :class:`~fiedler.core.dual.optimize.OptimizeResult` and
-    the count of vertices that could move where it meets the target, else None (then the whole
-    mesh's quality step runs).
+    input no less covered). None where it misses the target (then the whole mesh's quality
+    step runs).
     """
     mesh = cand.mesh
     corners = np.zeros(mesh.vertices.shape[0], dtype=bool)
@@ -844,7 +850,7 @@ def _local_repair(ctx: _Context, cand: Candidate, on_bnd: np.ndarray,
     rr = radius_ratio(out.vertices, out.faces)
     if not (ctx.policy.meets(rr) and ctx.policy.keeps_direct(cand.rr, rr, out.moves, ctx.floor)):
         return None
-    return out, int(np.count_nonzero(active))
+    return _LocalRepair(out, rr, int(np.count_nonzero(active)))
 
 
 def _rebalanced_mesh(start: DualMesh, r) -> DualMesh:
@@ -880,7 +886,7 @@ def _rebalance_step(ctx: _Context, cand: Candidate, options: RelaxOptions, name:
                                                                                           o.rebalance_quick))
     total = tried = full = 0
     for _round in range(o.rebalance_rounds):
-        start, picks, seen = keep.mesh, [], []
+        start, picks = keep.mesh, []
         for ratio in o.rebalance_ratios:
             r = rebalance_boundary(start.vertices, start.faces, surface_projector(ctx.tree),
                                    boundary_projector(ctx.tree), ratio)
@@ -889,9 +895,8 @@ def _rebalance_step(ctx: _Context, cand: Candidate, options: RelaxOptions, name:
             moved = _rebalanced_mesh(start, r)
             # two ratios often move the same vertices: the same mesh is relaxed and judged once
             if any(np.array_equal(moved.faces, m.faces) and np.array_equal(moved.vertices, m.vertices)
-                   for m in seen):
+                   for _key, _i, m, _pairs in picks):
                 continue
-            seen.append(moved)
             rough = relax_dual(ctx.tree, moved, quick)[0]
             tried += 1
             picks.append((ctx.policy.key(radius_ratio(rough.vertices, rough.faces), ctx.floor), -len(picks), moved,
